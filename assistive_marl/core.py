@@ -1,0 +1,276 @@
+"""The shared core of every assistive env: a PettingZoo ParallelEnv over one PyBullet client.
+
+An env subclass builds its scene once (no URDF reloads on reset), places it for a condition, applies
+both agents' actions and says what each agent sees and which reward terms it earned. This class does
+everything that must be the same across envs: seeding, condition handling, action checking, the
+cooperative reward with the two action-cost terms, infos, the fixed horizon, rendering and cleanup.
+
+Conventions (see ``docs/envs``):
+
+- agents ``human_0`` and ``robot_0``; both receive the same cooperative reward;
+- actions are float Boxes in [-1, 1]; values outside are clipped, a wrong shape, NaN or inf is
+  refused with a ``ValueError`` before anything changes, so the env stays usable;
+- the human observes the task block of its condition; the robot does not unless
+  ``robot_observes_task=True`` (co-optimized experts, oracles);
+- every ``reward_<term>`` in infos is a summand of the reward; ``task_reward`` is their task part
+  (all but the two action costs); ``task`` is the privileged task vector;
+- the episode ends by truncation after ``max_steps`` steps; there is no termination.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+import pybullet as p
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from assistive_marl.conditions import Schema, resolve_condition
+
+__all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS"]
+
+logger = logging.getLogger(__name__)
+
+HUMAN = "human_0"
+ROBOT = "robot_0"
+AGENTS = (HUMAN, ROBOT)
+RENDER_MODES = ("human", "rgb_array")
+
+
+class AssistiveEnv(ParallelEnv):
+    """Base class; subclasses set the class attributes below and implement the ``_scene_*`` hooks."""
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "assistive_env",
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+    #: Registered id, e.g. "ItchScratching-v0".
+    env_id: ClassVar[str] = ""
+    condition_schema: ClassVar[Schema] = {}
+    #: Action sizes of the two agents.
+    human_action_dim: ClassVar[int] = 0
+    robot_action_dim: ClassVar[int] = 0
+    #: Size of the privileged task vector (infos["task"]), and of the task block that the human
+    #: (and an oracle robot) observes.
+    task_dim: ClassVar[int] = 0
+    task_obs_dim: ClassVar[int] = 0
+    human_core_obs_dim: ClassVar[int] = 0
+    robot_core_obs_dim: ClassVar[int] = 0
+    #: Names of the task reward terms the subclass reports (without the "reward_" prefix).
+    task_terms: ClassVar[tuple[str, ...]] = ()
+    #: Extra scalar infos the subclass reports every step (and at reset).
+    info_extras: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        *,
+        max_steps: int,
+        action_cost_scale: float,
+        robot_action_penalty: float,
+        robot_observes_task: bool = False,
+        render_mode: str | None = None,
+        render_width: int = 320,
+        render_height: int = 240,
+    ) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode: expected one of {list(RENDER_MODES)} or None, got {render_mode!r}")
+        if not (isinstance(max_steps, int) and max_steps > 0):
+            raise ValueError(f"max_steps: expected a positive int, got {max_steps!r}")
+        for name, value in (("action_cost_scale", action_cost_scale), ("robot_action_penalty", robot_action_penalty)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+        self.max_steps = max_steps
+        self.action_cost_scale = float(action_cost_scale)
+        self.robot_action_penalty = float(robot_action_penalty)
+        self.robot_observes_task = bool(robot_observes_task)
+        self.render_mode = render_mode
+        self.render_width, self.render_height = int(render_width), int(render_height)
+
+        self.possible_agents = list(AGENTS)
+        self.agents: list[str] = []
+        self._np_random, self._np_random_seed = seeding.np_random(None)
+        self._action_dims = {HUMAN: self.human_action_dim, ROBOT: self.robot_action_dim}
+        robot_obs_dim = self.robot_core_obs_dim + (self.task_obs_dim if self.robot_observes_task else 0)
+        obs_dims = {HUMAN: self.human_core_obs_dim + self.task_obs_dim, ROBOT: robot_obs_dim}
+        self._observation_spaces = {
+            a: spaces.Box(-np.inf, np.inf, shape=(obs_dims[a],), dtype=np.float32) for a in AGENTS
+        }
+        self._action_spaces = {
+            a: spaces.Box(-1.0, 1.0, shape=(self._action_dims[a],), dtype=np.float32) for a in AGENTS
+        }
+        self.condition: dict[str, Any] = {}
+        self.task = np.zeros(self.task_dim, dtype=np.float32)
+        self.step_count = 0
+
+        self._client = p.connect(p.GUI if render_mode == "human" else p.DIRECT)
+        if self._client < 0:
+            raise RuntimeError("could not connect to a PyBullet physics server")
+        if render_mode == "human":
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self._client)
+        self._scene_build()
+
+    # ------------------------------------------------------------------ hooks for subclasses
+    def _scene_build(self) -> None:
+        """Create every body once."""
+        raise NotImplementedError
+
+    def _scene_task_vector(self, condition: dict[str, Any]) -> np.ndarray:
+        """The privileged task vector of a condition (float32, shape [task_dim])."""
+        raise NotImplementedError
+
+    def _scene_reset(self, condition: dict[str, Any], rng: np.random.Generator) -> None:
+        """Place the scene for ``condition``; may draw start noise from ``rng``."""
+        raise NotImplementedError
+
+    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        """Apply the two clipped actions and advance the physics by one env step."""
+        raise NotImplementedError
+
+    def _scene_observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(human core obs, robot core obs, task obs block), float32."""
+        raise NotImplementedError
+
+    def _scene_rewards(self) -> dict[str, float]:
+        """Task reward terms of the step just taken, keyed by ``task_terms``; extras may be read after."""
+        raise NotImplementedError
+
+    def _scene_infos(self) -> dict[str, float]:
+        """Scalars named by ``info_extras``, valid after reset and after every step."""
+        raise NotImplementedError
+
+    def _scene_camera(self) -> tuple[list[float], float, float, float]:
+        """(target position, distance, yaw, pitch) of the render camera."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ PettingZoo API
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._observation_spaces[self._known(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._action_spaces[self._known(agent)]
+
+    def reset(
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode. ``options={"condition": {...}}`` sets (part of) who the human is.
+
+        Keys of ``options`` other than ``"condition"`` are ignored (PettingZoo's API test passes some).
+        """
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        given = None
+        if options is not None:
+            if not isinstance(options, Mapping):
+                raise ValueError(f"options: expected a dict such as {{'condition': {{...}}}}, got {options!r}")
+            given = options.get("condition")
+        condition = resolve_condition(self.condition_schema, given, self._np_random)
+        self.condition = condition
+        self.task = np.asarray(self._scene_task_vector(condition), dtype=np.float32)
+        self._scene_reset(condition, self._np_random)
+        self.step_count = 0
+        self.agents = list(AGENTS)
+        zero = {f"reward_{t}": 0.0 for t in (*self.task_terms, "human_action", "robot_action")}
+        zero["task_reward"] = 0.0
+        return self._observations(), self._infos(zero)
+
+    def step(self, actions: Mapping[str, Any]):
+        if not self.agents:
+            raise RuntimeError("the episode is over (or reset() was never called): call reset() first")
+        human_action, robot_action = self._check_actions(actions)
+        self._scene_step(human_action, robot_action)
+        self.step_count += 1
+
+        terms = {f"reward_{k}": float(v) for k, v in self._scene_rewards().items()}
+        task_reward = sum(terms.values())
+        penalty = float(self.condition["human_action_penalty"])
+        terms["reward_human_action"] = -penalty * self.action_cost_scale * float(np.linalg.norm(human_action))
+        terms["reward_robot_action"] = (
+            -self.robot_action_penalty * self.action_cost_scale * float(np.linalg.norm(robot_action))
+        )
+        reward = task_reward + terms["reward_human_action"] + terms["reward_robot_action"]
+        terms["task_reward"] = task_reward
+
+        truncated = self.step_count >= self.max_steps
+        observations = self._observations()
+        infos = self._infos(terms)
+        rewards = {HUMAN: reward, ROBOT: reward}
+        terminations = {HUMAN: False, ROBOT: False}
+        truncations = {HUMAN: truncated, ROBOT: truncated}
+        if truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            logger.warning("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self.render_mode == "human":
+            return None
+        target, distance, yaw, pitch = self._scene_camera()
+        cid = self._client
+        view = p.computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch, 0.0, 2, physicsClientId=cid)
+        aspect = self.render_width / self.render_height
+        proj = p.computeProjectionMatrixFOV(50.0, aspect, 0.05, 10.0, physicsClientId=cid)
+        _, _, rgba, _, _ = p.getCameraImage(
+            self.render_width, self.render_height, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=cid
+        )
+        image = np.asarray(rgba, dtype=np.uint8).reshape(self.render_height, self.render_width, 4)
+        return image[:, :, :3].copy()
+
+    def close(self) -> None:
+        if getattr(self, "_client", -1) >= 0:
+            try:
+                p.disconnect(physicsClientId=self._client)
+            except p.error:  # already gone
+                pass
+            self._client = -1
+
+    def __del__(self) -> None:  # leaked clients stall long runs; free them even without close()
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown
+            pass
+
+    # ------------------------------------------------------------------ helpers
+    def _known(self, agent: str) -> str:
+        if agent not in self._action_dims:
+            raise ValueError(f"unknown agent {agent!r}: expected one of {list(AGENTS)}")
+        return agent
+
+    def _check_actions(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions: expected a dict {{agent: array}} for agents {list(AGENTS)}, got {type(actions).__name__}")
+        for agent in actions:
+            if agent not in self._action_dims:
+                raise ValueError(f"unknown agent {agent!r} in actions: expected agents {list(AGENTS)}")
+        checked = []
+        for agent in AGENTS:
+            if agent not in actions:
+                raise ValueError(f"missing action for agent {agent!r}: expected actions for {list(AGENTS)}")
+            dim = self._action_dims[agent]
+            try:
+                action = np.asarray(actions[agent], dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"action for agent {agent!r}: expected {dim} numbers, got {actions[agent]!r}") from err
+            if action.shape != (dim,):
+                raise ValueError(f"action for agent {agent!r}: expected shape ({dim},), got {action.shape}")
+            if not np.isfinite(action).all():
+                raise ValueError(f"action for agent {agent!r}: expected finite values in [-1, 1], got {action.tolist()}")
+            checked.append(np.clip(action, -1.0, 1.0))
+        return checked[0], checked[1]
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        human_core, robot_core, task_obs = self._scene_observe()
+        human = np.concatenate((human_core, task_obs)).astype(np.float32, copy=False)
+        robot = np.concatenate((robot_core, task_obs)) if self.robot_observes_task else robot_core
+        return {HUMAN: human, ROBOT: robot.astype(np.float32, copy=False)}
+
+    def _infos(self, terms: dict[str, float]) -> dict[str, dict[str, Any]]:
+        info: dict[str, Any] = {"task": self.task.copy(), **terms, **self._scene_infos()}
+        return {HUMAN: info, ROBOT: dict(info, task=self.task.copy())}

@@ -1,0 +1,1 @@
+"""The env modules; each one's docstring is its doc page."""
