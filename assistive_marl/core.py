@@ -148,6 +148,9 @@ class AssistiveEnv(ParallelEnv):
         """(target position, distance, yaw, pitch) of the render camera."""
         raise NotImplementedError
 
+    def _scene_before_render(self) -> None:
+        """Move markers that only a picture needs (kept off the step's hot path)."""
+
     # ------------------------------------------------------------------ PettingZoo API
     def observation_space(self, agent: str) -> spaces.Box:
         return self._observation_spaces[self._known(agent)]
@@ -212,6 +215,7 @@ class AssistiveEnv(ParallelEnv):
             return None
         if self.render_mode == "human":
             return None
+        self._scene_before_render()
         target, distance, yaw, pitch = self._scene_camera()
         cid = self._client
         view = p.computeViewMatrixFromYawPitchRoll(target, distance, yaw, pitch, 0.0, 2, physicsClientId=cid)

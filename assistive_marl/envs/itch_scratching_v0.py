@@ -97,7 +97,7 @@ import pybullet as p
 from assistive_marl.conditions import Choice, Interval
 from assistive_marl.core import AssistiveEnv
 from assistive_marl.envs.bodies import build_human_arm, load_tool_arm, surface_point
-from assistive_marl.physics import configure_world, joint_positions, rotate, static_body
+from assistive_marl.physics import configure_world, joint_positions, rotate, static_body, visual_body
 
 __all__ = ["ItchScratchingEnv", "parallel_env", "env"]
 
@@ -185,6 +185,7 @@ class ItchScratchingEnv(AssistiveEnv):
         self._tool = self._robot.tool_link
         self._arm_joints = self._arm.joints
         self._robot_joints = self._robot.joints
+        self._itch_marker = visual_body(cid, p.GEOM_SPHERE, (0.9, 0.1, 0.1, 1), (0, 0, -1), radius=0.012)
         self._itch_local = np.zeros(3)
         self._itch_link = 3
         self._last_scratch = FAR.copy()
@@ -283,8 +284,11 @@ class ItchScratchingEnv(AssistiveEnv):
             "scratches": float(self._scratches),
         }
 
+    def _scene_before_render(self) -> None:
+        p.resetBasePositionAndOrientation(self._itch_marker, list(self._itch), [0, 0, 0, 1], physicsClientId=self._client)
+
     def _scene_camera(self) -> tuple[list[float], float, float, float]:
-        return [0.2, -0.35, 0.85], 1.5, 35.0, -25.0
+        return [0.25, -0.35, 0.8], 1.3, -30.0, -45.0
 
 
 def parallel_env(**kwargs: Any) -> ItchScratchingEnv:

@@ -1,0 +1,141 @@
+"""Speed and memory benchmark of the envs: one process, random actions for both agents.
+
+``assistive-marl bench`` prints these figures; the performance page in ``docs/`` records them.
+Three passes per env, each on a fresh instance seeded alike:
+
+1. throughput: ``steps`` steps with auto-reset, through the public ParallelEnv API;
+2. physics share: the same steps again with ``pybullet.stepSimulation`` timed, as a share of the
+   step time (measured separately so the timer does not slow the throughput pass);
+3. resets: ``resets`` resets with conditions drawn by the env; median and p99 in ms, and the growth
+   of the process's resident memory over them.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import resource
+import time
+from dataclasses import asdict, dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+import pybullet
+
+from assistive_marl.core import AGENTS
+from assistive_marl.registration import make
+
+__all__ = ["BenchResult", "bench_env", "format_table", "rss_mb"]
+
+
+@dataclass
+class BenchResult:
+    env_id: str
+    steps_per_s: float
+    physics_share: float
+    reset_median_ms: float
+    reset_p99_ms: float
+    peak_rss_mb: float
+    reset_memory_growth_mb: float
+    steps: int
+    resets: int
+
+    def as_dict(self) -> dict[str, float | int | str]:
+        return asdict(self)
+
+
+def rss_mb() -> float:
+    """Resident memory of this process now, MB."""
+    with open("/proc/self/statm", encoding="ascii") as handle:
+        pages = int(handle.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def _action_pool(env, rng: np.random.Generator, size: int = 512) -> list[dict[str, np.ndarray]]:
+    return [
+        {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in AGENTS} for _ in range(size)
+    ]
+
+
+def _run_steps(env, actions: list[dict[str, np.ndarray]], steps: int, tick: Callable[[int], None]) -> float:
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for i in range(steps):
+        _, _, _, truncations, _ = env.step(actions[i % len(actions)])
+        if truncations[AGENTS[0]]:
+            env.reset()
+        if i % 1000 == 999:
+            tick(1000)
+    return time.perf_counter() - start
+
+
+def bench_env(
+    env_id: str, steps: int = 20_000, resets: int = 2_000, progress: Callable[[int], None] | None = None
+) -> BenchResult:
+    """Measure one env; ``progress(n)`` is called as work is done (steps and resets)."""
+    tick = progress or (lambda n: None)
+    rng = np.random.default_rng(0)
+
+    env = make(env_id)
+    actions = _action_pool(env, rng)
+    _run_steps(env, actions, min(steps, 500), lambda n: None)  # warm caches
+    elapsed = _run_steps(env, actions, steps, tick)
+    env.close()
+
+    env = make(env_id)
+    physics = [0.0]
+    real_step = pybullet.stepSimulation
+
+    def timed_step(*args, **kwargs):
+        t0 = time.perf_counter()
+        out = real_step(*args, **kwargs)
+        physics[0] += time.perf_counter() - t0
+        return out
+
+    pybullet.stepSimulation = timed_step
+    try:
+        timed_elapsed = _run_steps(env, actions, steps, lambda n: None)
+    finally:
+        pybullet.stepSimulation = real_step
+    env.close()
+
+    env = make(env_id)
+    env.reset(seed=0)
+    gc.collect()
+    before = rss_mb()
+    durations = np.empty(resets)
+    for i in range(resets):
+        t0 = time.perf_counter()
+        env.reset()
+        durations[i] = time.perf_counter() - t0
+        if i % 100 == 99:
+            tick(100)
+    gc.collect()
+    growth = rss_mb() - before
+    env.close()
+
+    return BenchResult(
+        env_id=env_id,
+        steps_per_s=steps / elapsed,
+        physics_share=physics[0] / timed_elapsed,
+        reset_median_ms=float(np.median(durations) * 1e3),
+        reset_p99_ms=float(np.percentile(durations, 99) * 1e3),
+        peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3,
+        reset_memory_growth_mb=growth,
+        steps=steps,
+        resets=resets,
+    )
+
+
+def format_table(results: Iterable[BenchResult]) -> str:
+    """A Markdown table of results."""
+    lines = [
+        "| env | steps/s | stepSimulation share | reset median ms | reset p99 ms | peak RSS MB | RSS growth over resets MB |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lines.append(
+            f"| {r.env_id} | {r.steps_per_s:,.0f} | {r.physics_share:.0%} | {r.reset_median_ms:.3f} | "
+            f"{r.reset_p99_ms:.3f} | {r.peak_rss_mb:.0f} | {r.reset_memory_growth_mb:+.1f} (over {r.resets:,}) |"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,120 @@
+"""The ``assistive-marl`` command: list envs, render an episode to GIF, benchmark the envs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from typing import Sequence
+
+from tqdm import tqdm
+
+from assistive_marl.core import AGENTS
+from assistive_marl.registration import list_envs, make, spec
+
+__all__ = ["main", "build_parser"]
+
+
+def _cmd_envs(args: argparse.Namespace) -> int:
+    rows = []
+    for env_id in list_envs():
+        env = make(env_id)
+        row = {
+            "id": env_id,
+            "summary": spec(env_id).summary,
+            "agents": {
+                a: {
+                    "observation": list(env.observation_space(a).shape),
+                    "action": list(env.action_space(a).shape),
+                }
+                for a in AGENTS
+            },
+            "max_steps": env.max_steps,
+        }
+        env.close()
+        rows.append(row)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for row in rows:
+        print(f"{row['id']}: {row['summary']} (horizon {row['max_steps']})")
+        for agent, sp in row["agents"].items():
+            print(f"  {agent}: observation Box{tuple(sp['observation'])}, action Box{tuple(sp['action'])} in [-1, 1]")
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from assistive_marl.rendering import render_episode, save_gif
+
+    spec(args.env)  # a clear error for an unknown id before any work
+    with tqdm(total=args.steps, desc=f"render {args.env}", unit="step") as bar:
+        frames = render_episode(
+            args.env, steps=args.steps, seed=args.seed, policy=args.policy, width=args.width,
+            height=args.height, every=args.every, progress=bar.update,
+        )
+    save_gif(frames, args.out, fps=max(1, 10 // args.every))
+    print(f"wrote {len(frames)} frames to {args.out}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from assistive_marl.bench import bench_env, format_table
+
+    env_ids = args.env or list_envs()
+    for env_id in env_ids:
+        spec(env_id)
+    results = []
+    for env_id in env_ids:
+        with tqdm(total=2 * args.steps // 1000 * 1000 // 2 + args.resets, desc=f"bench {env_id}", leave=False) as bar:
+            results.append(bench_env(env_id, steps=args.steps, resets=args.resets, progress=bar.update))
+    if args.json:
+        print(json.dumps([r.as_dict() for r in results], indent=2))
+    else:
+        print(format_table(results))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="assistive-marl", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    envs = sub.add_parser("envs", help="list env ids, agents and spaces")
+    envs.add_argument("--json", action="store_true", help="print JSON instead of text")
+    envs.set_defaults(func=_cmd_envs)
+
+    render = sub.add_parser("render", help="render one episode to a GIF, headless")
+    render.add_argument("env", help="env id, e.g. ItchScratching-v0")
+    render.add_argument("--out", required=True, help="output .gif path")
+    render.add_argument("--policy", choices=("demo", "random", "zero"), default="demo",
+                        help="who acts: a scripted privileged demo, random actions, or nobody")
+    render.add_argument("--steps", type=int, default=100, help="env steps to render (at most the horizon)")
+    render.add_argument("--seed", type=int, default=0, help="reset seed")
+    render.add_argument("--width", type=int, default=320, help="frame width, px")
+    render.add_argument("--height", type=int, default=240, help="frame height, px")
+    render.add_argument("--every", type=int, default=1, help="keep every N-th frame")
+    render.set_defaults(func=_cmd_render)
+
+    bench = sub.add_parser("bench", help="steps/s, reset times, physics share and memory per env")
+    bench.add_argument("--env", action="append", help="env id (repeatable); default: all")
+    bench.add_argument("--steps", type=int, default=20_000, help="random-action steps per pass")
+    bench.add_argument("--resets", type=int, default=2_000, help="resets timed (and memory growth over them)")
+    bench.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as err:
+        print(f"assistive-marl: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

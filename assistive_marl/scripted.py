@@ -1,0 +1,68 @@
+"""Scripted, privileged controllers: demos for ``assistive-marl render`` and physics checks in tests.
+
+They read the env's true state (the goal, the itch), so they are not policies a learner could use;
+they show that the tasks can be solved by the physics as built.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import pybullet as p
+
+from assistive_marl.core import HUMAN, ROBOT, AssistiveEnv
+from assistive_marl.physics import rotate
+
+__all__ = ["reacher_human", "reacher_robot", "itch_robot", "demo_controller"]
+
+Controller = Callable[[AssistiveEnv], dict[str, np.ndarray]]
+
+
+def reacher_human(env: AssistiveEnv) -> np.ndarray:
+    """Push towards the goal at full force, easing off within 5 cm."""
+    offset = env._goal - env._human_pos
+    distance = float(np.linalg.norm(offset))
+    return offset / (distance + 1e-9) * min(1.0, distance * 20.0)
+
+
+def _planar_ik(x: float, y: float, link: float) -> np.ndarray:
+    cos_elbow = np.clip((x * x + y * y - 2 * link * link) / (2 * link * link), -1.0, 1.0)
+    elbow = np.arccos(cos_elbow)
+    shoulder = np.arctan2(y, x) - np.arctan2(link * np.sin(elbow), link + link * np.cos(elbow))
+    return np.array((shoulder, elbow))
+
+
+def reacher_robot(env: AssistiveEnv) -> np.ndarray:
+    """Fetch the human, then carry it to the goal (knows the goal: an oracle)."""
+    from assistive_marl.envs.assistive_reacher_v0 import LINK_LENGTH
+
+    target = env._goal if env._contact else env._human_pos
+    q = _planar_ik(float(target[0]), float(target[1]), LINK_LENGTH)
+    return np.clip((q - env._q) / env.robot_max_delta, -1.0, 1.0)
+
+
+def itch_robot(env: AssistiveEnv, approach_steps: int = 30) -> np.ndarray:
+    """Bring the scratcher 6 cm above the itch along the skin normal, then stroke across it."""
+    cid = env._client
+    frame = p.getLinkState(env._arm.body, env._itch_link, physicsClientId=cid)[5]
+    around = env.condition["itch"]["around"]
+    normal = rotate(frame, (np.cos(around), np.sin(around), 0.0))
+    axis = rotate(frame, (0.0, 0.0, 1.0))
+    if env.step_count < approach_steps:
+        target = env._itch + normal * 0.07
+    else:
+        target = env._itch + normal * 0.007 + axis * 0.012 * np.sin(1.3 * env.step_count)
+    q = p.calculateInverseKinematics(
+        env._robot.body, env._robot.tool_link, list(target), maxNumIterations=50, physicsClientId=cid
+    )
+    return np.clip((np.asarray(q[:7]) - env._q_robot) / env.robot_max_delta, -1.0, 1.0)
+
+
+def demo_controller(env: AssistiveEnv) -> Controller:
+    """A controller for both agents that shows the task being done, for rendering."""
+    if env.env_id == "AssistiveReacher-v0":
+        return lambda e: {HUMAN: reacher_human(e), ROBOT: reacher_robot(e)}
+    if env.env_id == "ItchScratching-v0":
+        return lambda e: {HUMAN: np.zeros(e.human_action_dim), ROBOT: itch_robot(e)}
+    raise ValueError(f"no demo controller for {env.env_id!r}")
