@@ -1,4 +1,4 @@
-"""The ``assistive-marl`` command: list envs, render an episode to GIF, benchmark the envs."""
+"""The ``assistive-marl`` command: list envs, render an episode to GIF, benchmark the envs, write docs."""
 
 from __future__ import annotations
 
@@ -75,6 +75,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_docs(args: argparse.Namespace) -> int:
+    from assistive_marl.docpages import write_env_pages
+
+    for path in write_env_pages(args.out):
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="assistive-marl", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -102,6 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--resets", type=int, default=2_000, help="resets timed (and memory growth over them)")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
     bench.set_defaults(func=_cmd_bench)
+
+    docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")
+    docs.add_argument("--out", default="docs/envs", help="output directory")
+    docs.set_defaults(func=_cmd_docs)
     return parser
 
 

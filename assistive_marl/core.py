@@ -19,6 +19,7 @@ Conventions (see ``docs/envs``):
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from typing import Any, ClassVar, Mapping
@@ -39,6 +40,7 @@ HUMAN = "human_0"
 ROBOT = "robot_0"
 AGENTS = (HUMAN, ROBOT)
 RENDER_MODES = ("human", "rgb_array")
+OBS_BOUND = 10.0
 
 
 class AssistiveEnv(ParallelEnv):
@@ -98,8 +100,10 @@ class AssistiveEnv(ParallelEnv):
         self._action_dims = {HUMAN: self.human_action_dim, ROBOT: self.robot_action_dim}
         robot_obs_dim = self.robot_core_obs_dim + (self.task_obs_dim if self.robot_observes_task else 0)
         obs_dims = {HUMAN: self.human_core_obs_dim + self.task_obs_dim, ROBOT: robot_obs_dim}
+        # Every entry is a position (m), angle (rad), velocity (m/s), flag or time fraction of a scene
+        # a metre or two across: +-10 bounds them all with room to spare (tests check ``contains``).
         self._observation_spaces = {
-            a: spaces.Box(-np.inf, np.inf, shape=(obs_dims[a],), dtype=np.float32) for a in AGENTS
+            a: spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(obs_dims[a],), dtype=np.float32) for a in AGENTS
         }
         self._action_spaces = {
             a: spaces.Box(-1.0, 1.0, shape=(self._action_dims[a],), dtype=np.float32) for a in AGENTS
@@ -165,14 +169,18 @@ class AssistiveEnv(ParallelEnv):
 
         Keys of ``options`` other than ``"condition"`` are ignored (PettingZoo's API test passes some).
         """
-        if seed is not None:
-            self._np_random, self._np_random_seed = seeding.np_random(seed)
         given = None
         if options is not None:
             if not isinstance(options, Mapping):
                 raise ValueError(f"options: expected a dict such as {{'condition': {{...}}}}, got {options!r}")
             given = options.get("condition")
-        condition = resolve_condition(self.condition_schema, given, self._np_random)
+        # Draw into a copy of the RNG so that a refused condition leaves the env exactly as it was.
+        if seed is not None:
+            rng, rng_seed = seeding.np_random(seed)
+        else:
+            rng, rng_seed = copy.deepcopy(self._np_random), self._np_random_seed
+        condition = resolve_condition(self.condition_schema, given, rng)
+        self._np_random, self._np_random_seed = rng, rng_seed
         self.condition = condition
         self.task = np.asarray(self._scene_task_vector(condition), dtype=np.float32)
         self._scene_reset(condition, self._np_random)
