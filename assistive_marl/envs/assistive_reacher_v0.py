@@ -4,7 +4,8 @@ PALM's toy task, on PyBullet. A 2-link planar robot arm (links 0.45 m, base at t
 human, a 1 kg puck that moves in the plane under its own force. A goal disc lies on a circle of
 radius 0.3 m around the human's start point (0, 0.5) m; only the human knows where. The human alone
 moves slowly (heavy damping, weak force); while the robot's hand touches the human (centres closer
-than 0.09 m) the human holds on, a spring-damper that carries it along with the hand. So the task
+than 0.09 m) the human holds on, a spring-damper that carries it along with the hand (and that
+holds it still when the hand stays still: the human cannot pull free). So the task
 needs the two together: an active human (low action penalty) pulls towards the goal and the robot
 can read the pull from the human's offset; a passive one (high penalty) leaves the work, and the
 guessing, to the robot. No body collides (the scene is a plane without obstacles), so one

@@ -110,6 +110,7 @@ ROBOT_BASE_YAW = np.pi / 2
 ROBOT_REST = np.array((0.185, 0.005, 0.284, -2.095, 0.048, 0.678, 0.604))  # tool tip at (0.25, -0.42, 0.86)
 ARM_LINKS = [2, 3, 4]  # upper arm (frame at the shoulder), forearm (at the elbow), hand (at the wrist)
 FAR = np.full(3, 1e3)
+MOTOR_GAIN = 0.5
 
 
 class ItchScratchingEnv(AssistiveEnv):
@@ -218,9 +219,10 @@ class ItchScratchingEnv(AssistiveEnv):
         self._read_state()
 
     def _hold(self, body: int, joints: list[int], target: np.ndarray, force: float) -> None:
+        # Gain 0.5 tracks ~92 % of a commanded delta within the step (Bullet's 0.1 default: ~35 %).
         p.setJointMotorControlArray(
             body, joints, p.POSITION_CONTROL, targetPositions=target, forces=[force] * len(joints),
-            physicsClientId=self._client,
+            positionGains=[MOTOR_GAIN] * len(joints), physicsClientId=self._client,
         )
 
     def _read_state(self) -> None:

@@ -1,0 +1,64 @@
+"""The command line, the generated doc pages, and the torch-free import of the env library."""
+
+import json
+import os
+import subprocess
+import sys
+
+from PIL import Image
+
+import assistive_marl
+from assistive_marl.cli import main
+from assistive_marl.docpages import env_page
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_envs_json(capsys):
+    assert main(["envs", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["id"] for r in rows] == assistive_marl.list_envs()
+    itch = next(r for r in rows if r["id"] == "ItchScratching-v0")
+    assert itch["agents"]["robot_0"] == {"observation": [25], "action": [7]}
+
+
+def test_render_writes_gif(tmp_path):
+    out = tmp_path / "reach.gif"
+    assert main(["render", "AssistiveReacher-v0", "--out", str(out), "--steps", "6", "--width", "64", "--height", "48"]) == 0
+    with Image.open(out) as gif:
+        assert gif.size == (64, 48) and gif.n_frames >= 2
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".partial")]
+
+
+def test_unknown_env_is_a_clear_error(tmp_path, capsys):
+    assert main(["render", "Nope-v0", "--out", str(tmp_path / "x.gif")]) == 2
+    assert "unknown env id 'Nope-v0'" in capsys.readouterr().err
+
+
+def test_bench_small(capsys):
+    assert main(["bench", "--env", "AssistiveReacher-v0", "--steps", "1000", "--resets", "50", "--json"]) == 0
+    (result,) = json.loads(capsys.readouterr().out)
+    assert result["steps_per_s"] > 100
+    assert 0.0 < result["physics_share"] < 1.0
+    assert 0.0 < result["reset_median_ms"] <= result["reset_p99_ms"]
+
+
+def test_doc_pages_match_docstrings():
+    for env_id in assistive_marl.list_envs():
+        with open(os.path.join(ROOT, "docs", "envs", f"{env_id}.md"), encoding="utf-8") as handle:
+            assert handle.read() == env_page(env_id), f"docs/envs/{env_id}.md is stale: run `assistive-marl docs`"
+
+
+def test_env_library_imports_without_torch():
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('torch', 'torchrl', 'tensordict'):\n"
+        "            raise ImportError('blocked ' + name)\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import assistive_marl\n"
+        "env = assistive_marl.make('ItchScratching-v0'); env.reset(seed=0)\n"
+        "assert not any(m.split('.')[0] in ('torch', 'torchrl', 'tensordict') for m in sys.modules)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
