@@ -66,7 +66,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         spec(env_id)
     results = []
     for env_id in env_ids:
-        with tqdm(total=2 * args.steps // 1000 * 1000 // 2 + args.resets, desc=f"bench {env_id}", leave=False) as bar:
+        with tqdm(total=args.steps // 1000 * 1000 + args.resets // 100 * 100, desc=f"bench {env_id}", leave=False) as bar:
             results.append(bench_env(env_id, steps=args.steps, resets=args.resets, progress=bar.update))
     if args.json:
         print(json.dumps([r.as_dict() for r in results], indent=2))

@@ -63,6 +63,9 @@ def save_gif(frames: list[np.ndarray], path: str, fps: int = 10) -> None:
     os.close(fd)
     try:
         images[0].save(partial, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(partial, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
         os.replace(partial, path)
     except BaseException:
         if os.path.exists(partial):
