@@ -31,6 +31,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from assistive_marl.conditions import Schema, resolve_condition
+from assistive_marl.physics import clip, norm
 
 __all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS"]
 
@@ -200,9 +201,9 @@ class AssistiveEnv(ParallelEnv):
         terms = {f"reward_{k}": float(v) for k, v in self._scene_rewards().items()}
         task_reward = sum(terms.values())
         penalty = float(self.condition["human_action_penalty"])
-        terms["reward_human_action"] = -penalty * self.action_cost_scale * float(np.linalg.norm(human_action))
+        terms["reward_human_action"] = -penalty * self.action_cost_scale * norm(human_action)
         terms["reward_robot_action"] = (
-            -self.robot_action_penalty * self.action_cost_scale * float(np.linalg.norm(robot_action))
+            -self.robot_action_penalty * self.action_cost_scale * norm(robot_action)
         )
         reward = task_reward + terms["reward_human_action"] + terms["reward_robot_action"]
         terms["task_reward"] = task_reward
@@ -274,7 +275,7 @@ class AssistiveEnv(ParallelEnv):
                 raise ValueError(f"action for agent {agent!r}: expected shape ({dim},), got {action.shape}")
             if not np.isfinite(action).all():
                 raise ValueError(f"action for agent {agent!r}: expected finite values in [-1, 1], got {action.tolist()}")
-            checked.append(np.clip(action, -1.0, 1.0))
+            checked.append(clip(action, -1.0, 1.0))
         return checked[0], checked[1]
 
     def _observations(self) -> dict[str, np.ndarray]:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
 import pybullet as p
 
 __all__ = [
+    "norm",
+    "clip",
     "configure_world",
     "visual_body",
     "static_body",
@@ -16,6 +19,16 @@ __all__ = [
     "disable_collisions",
     "rotate",
 ]
+
+
+def norm(vector: np.ndarray) -> float:
+    """Euclidean norm of a small vector (np.linalg.norm's generality costs ~3 us a call)."""
+    return math.sqrt(float(np.dot(vector, vector)))
+
+
+def clip(values: np.ndarray, low: np.ndarray | float, high: np.ndarray | float) -> np.ndarray:
+    """np.clip without its dispatch overhead (~2 us a call on the step's hot path)."""
+    return np.minimum(np.maximum(values, low), high)
 
 
 def configure_world(client: int, *, gravity: float, env_dt: float, substeps: int, solver_iterations: int = 10) -> None:

@@ -88,7 +88,7 @@ import pybullet as p
 
 from assistive_marl.conditions import Interval
 from assistive_marl.core import AssistiveEnv
-from assistive_marl.physics import configure_world, disable_collisions, joint_positions, visual_body
+from assistive_marl.physics import clip, configure_world, disable_collisions, joint_positions, norm, visual_body
 
 __all__ = ["AssistiveReacherEnv", "parallel_env", "env"]
 
@@ -247,7 +247,7 @@ class AssistiveReacherEnv(AssistiveEnv):
         hand = p.getLinkState(self._robot, HAND_LINK, computeLinkVelocity=1, physicsClientId=cid)
         self._hand_pos = np.array(hand[0][:2])
         self._hand_vel = np.array(hand[6][:2])
-        self._contact = bool(np.linalg.norm(self._hand_pos - self._human_pos) < CONTACT_DISTANCE)
+        self._contact = bool(norm(self._hand_pos - self._human_pos) < CONTACT_DISTANCE)
 
     def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
         cid = self._client
@@ -260,7 +260,7 @@ class AssistiveReacherEnv(AssistiveEnv):
             self._human, -1, [force[0], force[1], 0.0], [self._human_pos[0], self._human_pos[1], HEIGHT],
             p.WORLD_FRAME, physicsClientId=cid,
         )
-        target = np.clip(self._q + self.robot_max_delta * robot_action, self._limits[:, 0], self._limits[:, 1])
+        target = clip(self._q + self.robot_max_delta * robot_action, self._limits[:, 0], self._limits[:, 1])
         p.setJointMotorControlArray(
             self._robot, ARM_JOINTS, p.POSITION_CONTROL, targetPositions=target, forces=[50.0, 50.0], positionGains=[0.5, 0.5],
             physicsClientId=cid,
@@ -277,8 +277,8 @@ class AssistiveReacherEnv(AssistiveEnv):
         return human, robot, self._goal
 
     def _scene_rewards(self) -> dict[str, float]:
-        self._goal_distance = float(np.linalg.norm(self._human_pos - self._goal))
-        hand_distance = float(np.linalg.norm(self._hand_pos - self._goal))
+        self._goal_distance = norm(self._human_pos - self._goal)
+        hand_distance = norm(self._hand_pos - self._goal)
         self._at_goal = self._goal_distance < self.goal_radius and hand_distance < self.goal_radius
         return {
             "distance": -self.distance_weight * self._goal_distance,

@@ -97,7 +97,7 @@ import pybullet as p
 from assistive_marl.conditions import Choice, Interval
 from assistive_marl.core import AssistiveEnv
 from assistive_marl.envs.bodies import build_human_arm, load_tool_arm, surface_point
-from assistive_marl.physics import configure_world, joint_positions, rotate, static_body, visual_body
+from assistive_marl.physics import clip, configure_world, joint_positions, norm, rotate, static_body, visual_body
 
 __all__ = ["ItchScratchingEnv", "parallel_env", "env"]
 
@@ -204,7 +204,7 @@ class ItchScratchingEnv(AssistiveEnv):
         link, length, radius = self._arm.limbs[itch["limb"]]
         self._itch_link = link
         self._itch_local = surface_point(length, radius, itch["along"], itch["around"])
-        q_human = np.clip(HUMAN_REST + rng.uniform(-0.05, 0.05, 4), self._arm.limits[:, 0], self._arm.limits[:, 1])
+        q_human = clip(HUMAN_REST + rng.uniform(-0.05, 0.05, 4), self._arm.limits[:, 0], self._arm.limits[:, 1])
         q_robot = ROBOT_REST + rng.uniform(-0.02, 0.02, 7)
         p.resetJointStatesMultiDof(self._arm.body, self._arm_joints, [[q] for q in q_human], physicsClientId=cid)
         p.resetJointStatesMultiDof(self._robot.body, self._robot_joints, [[q] for q in q_robot], physicsClientId=cid)
@@ -236,15 +236,16 @@ class ItchScratchingEnv(AssistiveEnv):
         self._itch = np.asarray(origin) + rotate(orientation, self._itch_local)
         tool = p.getLinkState(self._robot.body, self._tool, physicsClientId=cid)
         self._tool_tip = np.array(tool[4])
-        self._tool_axis = rotate(tool[5], np.array((0.0, 0.0, 1.0)))
+        self._tool_axis = rotate(tool[5], (0.0, 0.0, 1.0))
+        self._tool_itch_distance = norm(self._tool_tip - self._itch)
         contacts = p.getContactPoints(self._robot.body, self._arm.body, self._tool, physicsClientId=cid)
         self._contact_force = float(sum(c[9] for c in contacts))
         self._contacts = contacts
 
     def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
         limits_h, limits_r = self._arm.limits, self._robot.limits
-        self._human_target = np.clip(self._q_human + self.human_max_delta * human_action, limits_h[:, 0], limits_h[:, 1])
-        self._robot_target = np.clip(self._q_robot + self.robot_max_delta * robot_action, limits_r[:, 0], limits_r[:, 1])
+        self._human_target = clip(self._q_human + self.human_max_delta * human_action, limits_h[:, 0], limits_h[:, 1])
+        self._robot_target = clip(self._q_robot + self.robot_max_delta * robot_action, limits_r[:, 0], limits_r[:, 1])
         self._hold(self._arm.body, self._arm_joints, self._human_target, 100.0)
         self._hold(self._robot.body, self._robot_joints, self._robot_target, 300.0)
         p.stepSimulation(physicsClientId=self._client)
@@ -257,8 +258,8 @@ class ItchScratchingEnv(AssistiveEnv):
             return False
         for contact in self._contacts:
             point = np.asarray(contact[6])  # on the human
-            if np.linalg.norm(point - self._itch) < self.scratch_radius:
-                if np.linalg.norm(point - self._last_scratch) > self.scratch_move:
+            if norm(point - self._itch) < self.scratch_radius:
+                if norm(point - self._last_scratch) > self.scratch_move:
                     self._last_scratch = point
                     self._scratches += 1
                     return True
@@ -274,14 +275,13 @@ class ItchScratchingEnv(AssistiveEnv):
         return human, robot, np.concatenate((self._itch, self.task))
 
     def _scene_rewards(self) -> dict[str, float]:
-        distance = float(np.linalg.norm(self._tool_tip - self._itch))
-        return {"distance": -self.distance_weight * distance, "scratch": self.scratch_bonus * float(self._scratched)}
+        return {"distance": -self.distance_weight * self._tool_itch_distance, "scratch": self.scratch_bonus * float(self._scratched)}
 
     def _scene_infos(self) -> dict[str, float]:
         return {
             "contact": 1.0 if self._contacts else 0.0,
             "contact_force": self._contact_force,
-            "tool_itch_distance": float(np.linalg.norm(self._tool_tip - self._itch)),
+            "tool_itch_distance": self._tool_itch_distance,
             "scratched": float(self._scratched),
             "scratches": float(self._scratches),
         }
