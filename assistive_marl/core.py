@@ -33,7 +33,7 @@ from pettingzoo import ParallelEnv
 from assistive_marl.conditions import Schema, resolve_condition
 from assistive_marl.physics import clip, norm
 
-__all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS"]
+__all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS", "env_functions"]
 
 logger = logging.getLogger(__name__)
 
@@ -45,7 +45,16 @@ OBS_BOUND = 10.0
 
 
 class AssistiveEnv(ParallelEnv):
-    """Base class; subclasses set the class attributes below and implement the ``_scene_*`` hooks."""
+    """Base class; subclasses set the class attributes below and implement the ``_scene_*`` hooks.
+
+    Arguments every env takes (subclasses forward them as ``**common``):
+
+    - ``max_steps`` (100): episode horizon, ended by truncation;
+    - ``action_cost_scale`` (0.05): multiplies both action costs, C_H * scale * |a_H| and C_R * scale * |a_R|;
+    - ``robot_action_penalty`` (1.0): C_R;
+    - ``robot_observes_task`` (False): append the task block to the robot's observation (experts, oracles);
+    - ``render_mode`` (None, "rgb_array" or "human"), ``render_width`` (320), ``render_height`` (240).
+    """
 
     metadata: ClassVar[dict[str, Any]] = {
         "name": "assistive_env",
@@ -73,9 +82,9 @@ class AssistiveEnv(ParallelEnv):
     def __init__(
         self,
         *,
-        max_steps: int,
-        action_cost_scale: float,
-        robot_action_penalty: float,
+        max_steps: int = 100,
+        action_cost_scale: float = 0.05,
+        robot_action_penalty: float = 1.0,
         robot_observes_task: bool = False,
         render_mode: str | None = None,
         render_width: int = 320,
@@ -83,14 +92,10 @@ class AssistiveEnv(ParallelEnv):
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode: expected one of {list(RENDER_MODES)} or None, got {render_mode!r}")
-        if not (isinstance(max_steps, int) and max_steps > 0):
+        if isinstance(max_steps, bool) or not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps: expected a positive int, got {max_steps!r}")
-        for name, value in (("action_cost_scale", action_cost_scale), ("robot_action_penalty", robot_action_penalty)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
         self.max_steps = max_steps
-        self.action_cost_scale = float(action_cost_scale)
-        self.robot_action_penalty = float(robot_action_penalty)
+        self._store_parameters(action_cost_scale=action_cost_scale, robot_action_penalty=robot_action_penalty)
         self.robot_observes_task = bool(robot_observes_task)
         self.render_mode = render_mode
         self.render_width, self.render_height = int(render_width), int(render_height)
@@ -119,6 +124,15 @@ class AssistiveEnv(ParallelEnv):
         if render_mode == "human":
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self._client)
         self._scene_build()
+
+    def _store_parameters(self, **parameters: float) -> None:
+        """Check that each physical or reward parameter is a finite number >= 0 and keep it as a float."""
+        for name, value in parameters.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+                math.isfinite(value) and value >= 0
+            ):
+                raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+            setattr(self, name, float(value))
 
     # ------------------------------------------------------------------ hooks for subclasses
     def _scene_build(self) -> None:
@@ -287,3 +301,19 @@ class AssistiveEnv(ParallelEnv):
     def _infos(self, terms: dict[str, float]) -> dict[str, dict[str, Any]]:
         info: dict[str, Any] = {"task": self.task.copy(), **terms, **self._scene_infos()}
         return {HUMAN: info, ROBOT: dict(info, task=self.task.copy())}
+
+
+def env_functions(cls: type[AssistiveEnv]):
+    """PettingZoo's per-module ``parallel_env(**kwargs)`` and ``env(**kwargs)`` (AEC) for an env class."""
+
+    def parallel_env(**kwargs: Any) -> AssistiveEnv:
+        return cls(**kwargs)
+
+    def env(**kwargs: Any):
+        from pettingzoo.utils.conversions import parallel_to_aec
+
+        return parallel_to_aec(cls(**kwargs))
+
+    parallel_env.__doc__ = f"The PettingZoo ParallelEnv {cls.env_id}; keyword arguments as for :class:`{cls.__name__}`."
+    env.__doc__ = f"The PettingZoo AEC env {cls.env_id}, through ``parallel_to_aec``."
+    return parallel_env, env

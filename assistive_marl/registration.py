@@ -55,7 +55,12 @@ def make(env_id: str, **kwargs: Any) -> AssistiveEnv:
     except TypeError as err:  # an unknown keyword: name it and what the env takes
         import inspect
 
-        accepted = [n for n in inspect.signature(cls.__init__).parameters if n != "self"]
+        accepted = [
+            name
+            for klass in (cls, AssistiveEnv)
+            for name, param in inspect.signature(klass.__init__).parameters.items()
+            if name != "self" and param.kind is param.KEYWORD_ONLY
+        ]
         raise ValueError(f"{env_id}: {err}; accepted arguments: {accepted}") from err
 
 

@@ -132,3 +132,9 @@ def test_refused_reset_keeps_random_stream(env_id):
     np.testing.assert_array_equal(info["robot_0"]["task"], info_twin["robot_0"]["task"])
     env.close()
     twin.close()
+
+
+@pytest.mark.parametrize("name, value", [("scratch_bonus", float("nan")), ("force_limit", -1.0), ("robot_max_delta", "big")])
+def test_bad_constructor_parameters(name, value):
+    with pytest.raises(ValueError, match=rf"{name}: expected a finite number >= 0"):
+        assistive_marl.make(ITCH, **{name: value})

@@ -87,7 +87,7 @@ import numpy as np
 import pybullet as p
 
 from assistive_marl.conditions import Interval
-from assistive_marl.core import AssistiveEnv
+from assistive_marl.core import AssistiveEnv, env_functions
 from assistive_marl.physics import clip, configure_world, disable_collisions, joint_positions, norm, visual_body
 
 __all__ = ["AssistiveReacherEnv", "parallel_env", "env"]
@@ -126,39 +126,27 @@ class AssistiveReacherEnv(AssistiveEnv):
     def __init__(
         self,
         *,
-        max_steps: int = 100,
         distance_weight: float = 1.0,
         goal_bonus: float = 1.0,
         goal_radius: float = 0.05,
-        action_cost_scale: float = 0.05,
-        robot_action_penalty: float = 1.0,
         human_max_force: float = 0.25,
         human_damping: float = 5.0,
         grip_stiffness: float = 100.0,
         grip_damping: float = 10.0,
         robot_max_delta: float = 0.1,
-        robot_observes_task: bool = False,
-        render_mode: str | None = None,
-        render_width: int = 320,
-        render_height: int = 240,
+        **common: Any,
     ) -> None:
-        self.distance_weight = float(distance_weight)
-        self.goal_bonus = float(goal_bonus)
-        self.goal_radius = float(goal_radius)
-        self.human_max_force = float(human_max_force)
-        self.human_damping = float(human_damping)
-        self.grip_stiffness = float(grip_stiffness)
-        self.grip_damping = float(grip_damping)
-        self.robot_max_delta = float(robot_max_delta)
-        super().__init__(
-            max_steps=max_steps,
-            action_cost_scale=action_cost_scale,
-            robot_action_penalty=robot_action_penalty,
-            robot_observes_task=robot_observes_task,
-            render_mode=render_mode,
-            render_width=render_width,
-            render_height=render_height,
+        self._store_parameters(
+            distance_weight=distance_weight,
+            goal_bonus=goal_bonus,
+            goal_radius=goal_radius,
+            human_max_force=human_max_force,
+            human_damping=human_damping,
+            grip_stiffness=grip_stiffness,
+            grip_damping=grip_damping,
+            robot_max_delta=robot_max_delta,
         )
+        super().__init__(**common)
 
     # ------------------------------------------------------------------ scene
     def _scene_build(self) -> None:
@@ -298,13 +286,4 @@ class AssistiveReacherEnv(AssistiveEnv):
         return [0.0, 0.4, 0.0], 1.6, 0.0, -89.0
 
 
-def parallel_env(**kwargs: Any) -> AssistiveReacherEnv:
-    """The PettingZoo ParallelEnv; keyword arguments as for :class:`AssistiveReacherEnv`."""
-    return AssistiveReacherEnv(**kwargs)
-
-
-def env(**kwargs: Any):
-    """The PettingZoo AEC env, through ``parallel_to_aec``."""
-    from pettingzoo.utils.conversions import parallel_to_aec
-
-    return parallel_to_aec(parallel_env(**kwargs))
+parallel_env, env = env_functions(AssistiveReacherEnv)

@@ -95,7 +95,7 @@ import numpy as np
 import pybullet as p
 
 from assistive_marl.conditions import Choice, Interval
-from assistive_marl.core import AssistiveEnv
+from assistive_marl.core import AssistiveEnv, env_functions
 from assistive_marl.envs.bodies import build_human_arm, load_tool_arm, surface_point
 from assistive_marl.physics import clip, configure_world, joint_positions, norm, rotate, static_body, visual_body
 
@@ -136,37 +136,25 @@ class ItchScratchingEnv(AssistiveEnv):
     def __init__(
         self,
         *,
-        max_steps: int = 100,
         distance_weight: float = 1.0,
         scratch_bonus: float = 5.0,
         scratch_radius: float = 0.025,
         scratch_move: float = 0.01,
         force_limit: float = 10.0,
-        action_cost_scale: float = 0.05,
-        robot_action_penalty: float = 1.0,
         human_max_delta: float = 0.05,
         robot_max_delta: float = 0.05,
-        robot_observes_task: bool = False,
-        render_mode: str | None = None,
-        render_width: int = 320,
-        render_height: int = 240,
+        **common: Any,
     ) -> None:
-        self.distance_weight = float(distance_weight)
-        self.scratch_bonus = float(scratch_bonus)
-        self.scratch_radius = float(scratch_radius)
-        self.scratch_move = float(scratch_move)
-        self.force_limit = float(force_limit)
-        self.human_max_delta = float(human_max_delta)
-        self.robot_max_delta = float(robot_max_delta)
-        super().__init__(
-            max_steps=max_steps,
-            action_cost_scale=action_cost_scale,
-            robot_action_penalty=robot_action_penalty,
-            robot_observes_task=robot_observes_task,
-            render_mode=render_mode,
-            render_width=render_width,
-            render_height=render_height,
+        self._store_parameters(
+            distance_weight=distance_weight,
+            scratch_bonus=scratch_bonus,
+            scratch_radius=scratch_radius,
+            scratch_move=scratch_move,
+            force_limit=force_limit,
+            human_max_delta=human_max_delta,
+            robot_max_delta=robot_max_delta,
         )
+        super().__init__(**common)
 
     # ------------------------------------------------------------------ scene
     def _scene_build(self) -> None:
@@ -293,13 +281,4 @@ class ItchScratchingEnv(AssistiveEnv):
         return [0.25, -0.35, 0.8], 1.3, -30.0, -45.0
 
 
-def parallel_env(**kwargs: Any) -> ItchScratchingEnv:
-    """The PettingZoo ParallelEnv; keyword arguments as for :class:`ItchScratchingEnv`."""
-    return ItchScratchingEnv(**kwargs)
-
-
-def env(**kwargs: Any):
-    """The PettingZoo AEC env, through ``parallel_to_aec``."""
-    from pettingzoo.utils.conversions import parallel_to_aec
-
-    return parallel_to_aec(parallel_env(**kwargs))
+parallel_env, env = env_functions(ItchScratchingEnv)
