@@ -189,26 +189,48 @@ class AssistiveEnv(ParallelEnv):
             if not isinstance(options, Mapping):
                 raise ValueError(f"options: expected a dict such as {{'condition': {{...}}}}, got {options!r}")
             given = options.get("condition")
+        human_obs, robot_obs, info = self.reset_arrays(seed, given)
+        return {HUMAN: human_obs, ROBOT: robot_obs}, self._agent_infos(info)
+
+    def step(self, actions: Mapping[str, Any]):
+        human_action, robot_action = self._check_actions(actions)
+        human_obs, robot_obs, reward, truncated, info = self.step_arrays(human_action, robot_action)
+        observations = {HUMAN: human_obs, ROBOT: robot_obs}
+        rewards = {HUMAN: reward, ROBOT: reward}
+        terminations = {HUMAN: False, ROBOT: False}
+        truncations = {HUMAN: truncated, ROBOT: truncated}
+        return observations, rewards, terminations, truncations, self._agent_infos(info)
+
+    # ------------------------------------------------------------------ array API (used by assistive_marl.vector)
+    def reset_arrays(
+        self, seed: int | None = None, condition: Mapping[str, Any] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        """Reset; returns (human observation, robot observation, shared info dict)."""
         # Draw into a copy of the RNG so that a refused condition leaves the env exactly as it was.
         if seed is not None:
             rng, rng_seed = seeding.np_random(seed)
         else:
             rng, rng_seed = copy.deepcopy(self._np_random), self._np_random_seed
-        condition = resolve_condition(self.condition_schema, given, rng)
+        resolved = resolve_condition(self.condition_schema, condition, rng)
         self._np_random, self._np_random_seed = rng, rng_seed
-        self.condition = condition
-        self.task = np.asarray(self._scene_task_vector(condition), dtype=np.float32)
-        self._scene_reset(condition, self._np_random)
+        self.condition = resolved
+        self.task = np.asarray(self._scene_task_vector(resolved), dtype=np.float32)
+        self._scene_reset(resolved, self._np_random)
         self.step_count = 0
         self.agents = list(AGENTS)
         zero = {f"reward_{t}": 0.0 for t in (*self.task_terms, "human_action", "robot_action")}
         zero["task_reward"] = 0.0
-        return self._observations(), self._infos(zero)
+        return (*self._observations(), self._info(zero))
 
-    def step(self, actions: Mapping[str, Any]):
+    def step_arrays(
+        self, human_action: np.ndarray, robot_action: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, float, bool, dict[str, Any]]:
+        """Step with actions already checked and clipped to [-1, 1] (float64 arrays of the right shapes).
+
+        Returns (human observation, robot observation, reward, truncated, shared info dict).
+        """
         if not self.agents:
             raise RuntimeError("the episode is over (or reset() was never called): call reset() first")
-        human_action, robot_action = self._check_actions(actions)
         self._scene_step(human_action, robot_action)
         self.step_count += 1
 
@@ -216,21 +238,16 @@ class AssistiveEnv(ParallelEnv):
         task_reward = sum(terms.values())
         penalty = float(self.condition["human_action_penalty"])
         terms["reward_human_action"] = -penalty * self.action_cost_scale * norm(human_action)
-        terms["reward_robot_action"] = (
-            -self.robot_action_penalty * self.action_cost_scale * norm(robot_action)
-        )
+        terms["reward_robot_action"] = -self.robot_action_penalty * self.action_cost_scale * norm(robot_action)
         reward = task_reward + terms["reward_human_action"] + terms["reward_robot_action"]
         terms["task_reward"] = task_reward
 
         truncated = self.step_count >= self.max_steps
-        observations = self._observations()
-        infos = self._infos(terms)
-        rewards = {HUMAN: reward, ROBOT: reward}
-        terminations = {HUMAN: False, ROBOT: False}
-        truncations = {HUMAN: truncated, ROBOT: truncated}
+        human_obs, robot_obs = self._observations()
+        info = self._info(terms)
         if truncated:
             self.agents = []
-        return observations, rewards, terminations, truncations, infos
+        return human_obs, robot_obs, reward, truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -292,15 +309,18 @@ class AssistiveEnv(ParallelEnv):
             checked.append(clip(action, -1.0, 1.0))
         return checked[0], checked[1]
 
-    def _observations(self) -> dict[str, np.ndarray]:
+    def _observations(self) -> tuple[np.ndarray, np.ndarray]:
         human_core, robot_core, task_obs = self._scene_observe()
         human = np.concatenate((human_core, task_obs)).astype(np.float32, copy=False)
         robot = np.concatenate((robot_core, task_obs)) if self.robot_observes_task else robot_core
-        return {HUMAN: human, ROBOT: robot.astype(np.float32, copy=False)}
+        return human, robot.astype(np.float32, copy=False)
 
-    def _infos(self, terms: dict[str, float]) -> dict[str, dict[str, Any]]:
-        info: dict[str, Any] = {"task": self.task.copy(), **terms, **self._scene_infos()}
-        return {HUMAN: info, ROBOT: dict(info, task=self.task.copy())}
+    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+        return {"task": self.task, **terms, **self._scene_infos()}
+
+    def _agent_infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
+        # each agent gets its own dict and task array, so a consumer writing into one leaves the other
+        return {HUMAN: dict(info, task=self.task.copy()), ROBOT: dict(info, task=self.task.copy())}
 
 
 def env_functions(cls: type[AssistiveEnv]):

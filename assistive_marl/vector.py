@@ -1,0 +1,178 @@
+"""Batched stepping: B scenes of one env id per call, arrays shaped [B, ...], for training.
+
+Each scene is its own env instance (its own PyBullet client), so scene ``i`` of
+``VectorEnv(id, B).reset(seed=s)`` behaves exactly like ``make(id).reset(seed=s + i)`` followed by
+the same actions (tested). Actions are checked once for the whole batch (shape [B, dim], finite),
+then clipped to [-1, 1].
+
+Auto-reset (``autoreset=True``, the default) is Gymnasium's *same-step* mode: when a scene's
+episode ends, ``step`` returns the first observation of its next episode, and the last
+observations of the ended episode under ``infos["final_observation"]`` (keyed by agent; rows of
+scenes that did not end are zeros), with ``infos["_final"]`` the [B] mask of ended scenes.
+Learners that reset scenes themselves (the TorchRL env in ``learners``) use ``autoreset=False``
+and :meth:`VectorEnv.reset` with a ``mask``.
+
+Conditions: ``reset(options={"condition": {...}})`` gives every scene that condition;
+``options={"conditions": [c_0, ..., c_{B-1}]}`` one per scene (``None`` entries are drawn).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from assistive_marl.core import AGENTS, HUMAN, ROBOT, AssistiveEnv
+from assistive_marl.registration import make
+
+__all__ = ["VectorEnv"]
+
+
+class VectorEnv:
+    """B scenes of ``env_id`` stepped together; keyword arguments go to every scene's constructor."""
+
+    def __init__(self, env_id: str, num_envs: int, *, autoreset: bool = True, **env_kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs > 0):
+            raise ValueError(f"num_envs: expected a positive int, got {num_envs!r}")
+        self.env_id = env_id
+        self.num_envs = num_envs
+        self.autoreset = bool(autoreset)
+        self.envs: list[AssistiveEnv] = []
+        try:
+            for _ in range(num_envs):
+                self.envs.append(make(env_id, **env_kwargs))
+        except BaseException:
+            self.close()
+            raise
+        first = self.envs[0]
+        self.possible_agents = list(AGENTS)
+        self.max_steps = first.max_steps
+        self.single_observation_spaces = {a: first.observation_space(a) for a in AGENTS}
+        self.single_action_spaces = {a: first.action_space(a) for a in AGENTS}
+        self._action_dims = {a: first.action_space(a).shape[0] for a in AGENTS}
+        self.info_keys: tuple[str, ...] = ()
+        self._obs = {a: np.zeros((num_envs, *first.observation_space(a).shape), np.float32) for a in AGENTS}
+        self._info: dict[str, np.ndarray] = {}
+        self._started = False
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self,
+        seed: int | None = None,
+        options: Mapping[str, Any] | None = None,
+        mask: Sequence[bool] | np.ndarray | None = None,
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Reset every scene, or those where ``mask`` is true; scene ``i`` is seeded ``seed + i``."""
+        conditions = self._conditions(options)
+        which = self._mask(mask)
+        if not self._started and not which.all():
+            raise ValueError("mask: the first reset must reset every scene")
+        for i in np.flatnonzero(which):
+            scene_seed = None if seed is None else int(seed) + int(i)
+            human_obs, robot_obs, info = self.envs[i].reset_arrays(scene_seed, conditions[i])
+            self._store(i, human_obs, robot_obs, info)
+        self._started = True
+        return self._observations(), self._infos()
+
+    def step(
+        self, actions: Mapping[str, Any]
+    ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step all scenes. Returns (observations, rewards [B], terminations [B], truncations [B], infos)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        human_actions, robot_actions = self._check(actions)
+        rewards = np.empty(self.num_envs)
+        truncations = np.zeros(self.num_envs, dtype=bool)
+        for i, scene in enumerate(self.envs):
+            human_obs, robot_obs, reward, truncated, info = scene.step_arrays(human_actions[i], robot_actions[i])
+            self._store(i, human_obs, robot_obs, info)
+            rewards[i] = reward
+            truncations[i] = truncated
+        observations = self._observations()
+        infos = self._infos()
+        if self.autoreset and truncations.any():
+            infos["final_observation"] = {a: np.where(truncations[:, None], o, 0.0) for a, o in observations.items()}
+            infos["_final"] = truncations.copy()
+            for i in np.flatnonzero(truncations):
+                self._store(i, *self.envs[i].reset_arrays())
+            observations = self._observations()
+        return observations, rewards, np.zeros(self.num_envs, dtype=bool), truncations, infos
+
+    def close(self) -> None:
+        for scene in self.envs:
+            scene.close()
+        self.envs = []
+
+    def __enter__(self) -> "VectorEnv":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    @property
+    def conditions(self) -> list[dict[str, Any]]:
+        """The current condition of each scene."""
+        return [scene.condition for scene in self.envs]
+
+    # ------------------------------------------------------------------ helpers
+    def _conditions(self, options: Mapping[str, Any] | None) -> list[Any]:
+        if options is None:
+            return [None] * self.num_envs
+        if not isinstance(options, Mapping):
+            raise ValueError(f"options: expected a dict with 'condition' or 'conditions', got {options!r}")
+        if "conditions" in options:
+            conditions = list(options["conditions"])
+            if len(conditions) != self.num_envs:
+                raise ValueError(f"options['conditions']: expected {self.num_envs} conditions, got {len(conditions)}")
+            return conditions
+        return [options.get("condition")] * self.num_envs
+
+    def _mask(self, mask: Sequence[bool] | np.ndarray | None) -> np.ndarray:
+        if mask is None:
+            return np.ones(self.num_envs, dtype=bool)
+        which = np.asarray(mask, dtype=bool).reshape(-1)
+        if which.shape != (self.num_envs,):
+            raise ValueError(f"mask: expected shape ({self.num_envs},), got {np.shape(mask)}")
+        return which
+
+    def _check(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions: expected a dict {{agent: array [B, dim]}} for agents {list(AGENTS)}")
+        for agent in actions:
+            if agent not in self._action_dims:
+                raise ValueError(f"unknown agent {agent!r} in actions: expected agents {list(AGENTS)}")
+        out = []
+        for agent in AGENTS:
+            if agent not in actions:
+                raise ValueError(f"missing action for agent {agent!r}: expected actions for {list(AGENTS)}")
+            expected = (self.num_envs, self._action_dims[agent])
+            try:
+                batch = np.asarray(actions[agent], dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"actions for agent {agent!r}: expected numbers of shape {expected}") from err
+            if batch.shape != expected:
+                raise ValueError(f"actions for agent {agent!r}: expected shape {expected}, got {batch.shape}")
+            if not np.isfinite(batch).all():
+                bad = sorted({int(i) for i in np.argwhere(~np.isfinite(batch))[:, 0]})
+                raise ValueError(f"actions for agent {agent!r}: NaN or inf in scenes {bad}; expected finite values")
+            out.append(np.clip(batch, -1.0, 1.0))
+        return out[0], out[1]
+
+    def _store(self, i: int, human_obs: np.ndarray, robot_obs: np.ndarray, info: dict[str, Any]) -> None:
+        self._obs[HUMAN][i] = human_obs
+        self._obs[ROBOT][i] = robot_obs
+        if not self._info:
+            self.info_keys = tuple(info)
+            self._info = {
+                k: np.zeros((self.num_envs, *np.shape(v)), np.float32 if np.ndim(v) else np.float64)
+                for k, v in info.items()
+            }
+        for key, value in info.items():
+            self._info[key][i] = value
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        return {a: o.copy() for a, o in self._obs.items()}
+
+    def _infos(self) -> dict[str, Any]:
+        """One dict of [B, ...] arrays; the agents share it, as the per-agent infos of a scene are equal."""
+        return {k: v.copy() for k, v in self._info.items()}

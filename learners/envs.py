@@ -1,0 +1,156 @@
+"""TorchRL view of :class:`assistive_marl.vector.VectorEnv`: B scenes as one env with batch size [B].
+
+Keys, specs and shapes are exactly those ``torchrl.envs.PettingZooWrapper`` gives a single env of
+the same id, with a leading batch dimension (tested): groups ``human`` and ``robot``, each with a
+singleton agent dimension, ``(group, "observation")`` [B, 1, obs], ``(group, "action")`` [B, 1, act]
+in [-1, 1], ``(group, "reward")`` [B, 1, 1], ``(group, "done" | "terminated" | "truncated")``
+[B, 1, 1], ``(group, "info", key)`` [B, 1, ...] (float32), and root ``done`` / ``terminated`` /
+``truncated`` [B, 1]. So a learner written against ``PettingZooWrapper`` runs on this env unchanged,
+one policy call per B env steps.
+
+Episodes end by truncation; the collector resets the ended scenes through ``"_reset"``. Each reset
+scene's condition comes from ``condition_sampler(rng)`` when one is given (a run's list of
+conditions, for example), else from the env's default distribution.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from assistive_marl.core import HUMAN, ROBOT
+from assistive_marl.vector import VectorEnv
+
+__all__ = ["AssistiveTorchEnv", "GROUPS"]
+
+GROUPS = {"human": HUMAN, "robot": ROBOT}
+ConditionSampler = Callable[[np.random.Generator], dict[str, Any]]
+
+
+class AssistiveTorchEnv(EnvBase):
+    """``num_envs`` scenes of ``env_id`` with batch size [num_envs]; ``env_kwargs`` go to each scene."""
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        env_id: str,
+        num_envs: int = 1,
+        *,
+        seed: int | None = None,
+        condition_sampler: ConditionSampler | None = None,
+        device: str | torch.device | None = None,
+        **env_kwargs: Any,
+    ) -> None:
+        self.vector = VectorEnv(env_id, num_envs, autoreset=False, **env_kwargs)
+        super().__init__(batch_size=torch.Size([num_envs]), device=device)
+        self.env_id = env_id
+        self.num_envs = num_envs
+        self.condition_sampler = condition_sampler
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        # One reset to learn the info keys and shapes (TorchRL's wrapper also builds them from reset).
+        _, info = self.vector.reset(seed=seed)
+        self._info_shapes = {k: tuple(np.shape(v)[1:]) for k, v in info.items()}
+        self._make_specs()
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        b = self.batch_size
+        # Leaves live on a device; the containers carry none, as in PettingZooWrapper's specs.
+        self._leaf_device = self.device if self.device is not None else torch.device("cpu")
+        obs, act, rew, done = {}, {}, {}, {}
+        for group, agent in GROUPS.items():
+            space = self.vector.single_observation_spaces[agent]
+            n_obs = space.shape[0]
+            info = Composite(
+                {k: Unbounded(shape=(*b, 1, *shape), dtype=torch.float32, device=self._leaf_device)
+                 for k, shape in self._info_shapes.items()},
+                shape=(*b, 1),
+            )
+            obs[group] = Composite(
+                observation=Bounded(
+                    low=torch.as_tensor(space.low).expand(*b, 1, n_obs).clone(),
+                    high=torch.as_tensor(space.high).expand(*b, 1, n_obs).clone(),
+                    shape=(*b, 1, n_obs), dtype=torch.float32, device=self._leaf_device,
+                ),
+                info=info,
+                shape=(*b, 1),
+            )
+            n_act = self.vector.single_action_spaces[agent].shape[0]
+            act[group] = Composite(
+                action=Bounded(low=-1.0, high=1.0, shape=(*b, 1, n_act), dtype=torch.float32, device=self._leaf_device),
+                shape=(*b, 1),
+            )
+            rew[group] = Composite(reward=Unbounded(shape=(*b, 1, 1), dtype=torch.float32, device=self._leaf_device), shape=(*b, 1))
+            done[group] = Composite(
+                {k: Categorical(2, shape=(*b, 1, 1), dtype=torch.bool, device=self._leaf_device)
+                 for k in ("done", "terminated", "truncated")},
+                shape=(*b, 1),
+            )
+        for k in ("done", "terminated", "truncated"):
+            done[k] = Categorical(2, shape=(*b, 1), dtype=torch.bool, device=self._leaf_device)
+        self.observation_spec = Composite(obs, shape=b)
+        self.action_spec = Composite(act, shape=b)
+        self.reward_spec = Composite(rew, shape=b)
+        self.done_spec = Composite(done, shape=b)
+
+    # ------------------------------------------------------------------ EnvBase
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(self.num_envs).cpu().numpy()
+        which = np.ones(self.num_envs, bool) if mask is None else mask
+        options = None
+        if self.condition_sampler is not None:
+            options = {"conditions": [self.condition_sampler(self._rng) if w else None for w in which]}
+        seed, self._seed = self._seed, None  # a seed applies to the next reset only
+        obs, info = self.vector.reset(seed=seed, options=options, mask=mask)
+        false = np.zeros(self.num_envs, dtype=bool)
+        return self._output(obs, None, false, info)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = {
+            agent: tensordict.get((group, "action")).reshape(self.num_envs, -1).detach().cpu().numpy()
+            for group, agent in GROUPS.items()
+        }
+        obs, rewards, _, truncations, info = self.vector.step(actions)
+        return self._output(obs, rewards, truncations, info)
+
+    def _output(
+        self, obs: dict[str, np.ndarray], rewards: np.ndarray | None, truncations: np.ndarray, info: dict[str, np.ndarray]
+    ) -> TensorDictBase:
+        b = self.num_envs
+        truncated = torch.from_numpy(truncations).reshape(b, 1)
+        terminated = torch.zeros_like(truncated)
+        info_values = {k: torch.as_tensor(v, dtype=torch.float32).reshape(b, 1, *self._info_shapes[k]) for k, v in info.items()}
+        out: dict[str, Any] = {"done": truncated, "terminated": terminated, "truncated": truncated}
+        for group, agent in GROUPS.items():
+            entry: dict[str, Any] = {
+                "observation": torch.from_numpy(obs[agent]).reshape(b, 1, -1),
+                "done": truncated.reshape(b, 1, 1),
+                "terminated": terminated.reshape(b, 1, 1),
+                "truncated": truncated.reshape(b, 1, 1),
+                "info": TensorDict(info_values, batch_size=(b, 1)),
+            }
+            if rewards is not None:
+                entry["reward"] = torch.as_tensor(rewards, dtype=torch.float32).reshape(b, 1, 1)
+            out[group] = TensorDict(entry, batch_size=(b, 1))
+        return TensorDict(out, batch_size=self.batch_size, device=self._leaf_device)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.vector.close()
+        super().close(raise_if_closed=raise_if_closed)
+
+    @property
+    def conditions(self) -> list[dict[str, Any]]:
+        return self.vector.conditions

@@ -1,0 +1,96 @@
+"""Batched stepping: the numpy VectorEnv and its TorchRL view."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import assistive_marl
+from assistive_marl.vector import VectorEnv
+
+
+def test_batched_scenes_equal_single_envs_seeded_alike(env_id):
+    B = 3
+    vec = VectorEnv(env_id, B)
+    obs, _ = vec.reset(seed=10)
+    singles = [assistive_marl.make(env_id) for _ in range(B)]
+    for i, single in enumerate(singles):
+        first, _ = single.reset(seed=10 + i)
+        np.testing.assert_array_equal(first["robot_0"], obs["robot_0"][i])
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(singles[0].max_steps + 20):  # across an auto-reset
+        actions = {a: rng.uniform(-1, 1, (B, vec.single_action_spaces[a].shape[0])) for a in vec.possible_agents}
+        obs, rewards, _, truncations, infos = vec.step(actions)
+        for i, single in enumerate(singles):
+            o, r, _, trunc, info = single.step({a: actions[a][i] for a in actions})
+            assert r["robot_0"] == rewards[i]
+            assert infos["task_reward"][i] == pytest.approx(info["robot_0"]["task_reward"])
+            if trunc["robot_0"]:
+                ended += 1
+                np.testing.assert_array_equal(infos["final_observation"]["human_0"][i], o["human_0"])
+                o, _ = single.reset()
+            for agent in vec.possible_agents:
+                np.testing.assert_array_equal(o[agent], obs[agent][i])
+    assert ended == B
+    vec.close()
+    for single in singles:
+        single.close()
+
+
+def test_vector_bad_actions_and_masked_reset():
+    vec = VectorEnv("AssistiveReacher-v0", 2)
+    vec.reset(seed=0, options={"conditions": [{"goal_angle": 0.5}, None]})
+    assert vec.conditions[0]["goal_angle"] == 0.5
+    with pytest.raises(ValueError, match=r"robot_0.*expected shape \(2, 2\)"):
+        vec.step({"human_0": np.zeros((2, 2)), "robot_0": np.zeros((3, 2))})
+    with pytest.raises(ValueError, match=r"human_0.*scenes \[1\]"):
+        vec.step({"human_0": np.array([[0, 0], [np.nan, 0]]), "robot_0": np.zeros((2, 2))})
+    before = vec.conditions[1]
+    vec.reset(mask=[True, False], options={"condition": {"goal_angle": 1.0}})
+    assert vec.conditions[0]["goal_angle"] == 1.0 and vec.conditions[1] == before
+    with pytest.raises(ValueError, match="mask"):
+        vec.reset(mask=[True])
+    vec.close()
+
+
+def test_torch_env_matches_pettingzoo_wrapper_specs(env_id):
+    pytest.importorskip("torchrl")
+    from torchrl.envs import PettingZooWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    from learners.envs import AssistiveTorchEnv
+
+    B = 4
+    env = AssistiveTorchEnv(env_id, B, seed=0)
+    check_env_specs(env)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = PettingZooWrapper(assistive_marl.make(env_id), use_mask=False, seed=0)
+    for name in ("full_observation_spec", "full_action_spec", "full_reward_spec", "full_done_spec"):
+        ours, theirs = getattr(env, name), getattr(ref, name)
+        assert ours == theirs.expand(B, *theirs.shape), name
+    rollout = env.rollout(3)
+    single = ref.rollout(3)
+    assert set(rollout.keys(True, True)) == set(single.keys(True, True))
+    for key in single.keys(True, True):
+        assert rollout.get(key).shape[2:] == single.get(key).shape[1:], key
+    env.close()
+    ref.close()
+
+
+def test_torch_env_resets_only_done_scenes():
+    pytest.importorskip("torchrl")
+    import torch
+
+    from learners.envs import AssistiveTorchEnv
+
+    env = AssistiveTorchEnv("AssistiveReacher-v0", 2, seed=0, condition_sampler=lambda rng: {"goal_angle": float(rng.uniform(0, 1))})
+    td = env.reset()
+    angles = [c["goal_angle"] for c in env.conditions]
+    assert all(0 <= a <= 1 for a in angles)
+    td.set("_reset", torch.tensor([[True], [False]]))
+    env.reset(td)
+    after = [c["goal_angle"] for c in env.conditions]
+    assert after[1] == angles[1] and after[0] != angles[0]
+    env.close()
