@@ -64,6 +64,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     env_ids = args.env or list_envs()
     for env_id in env_ids:
         spec(env_id)
+    if args.torchrl:
+        return _bench_torchrl(args, env_ids)
     results = []
     for env_id in env_ids:
         with tqdm(total=args.steps // 1000 * 1000 + args.resets // 100 * 100, desc=f"bench {env_id}", leave=False) as bar:
@@ -80,6 +82,23 @@ def _cmd_docs(args: argparse.Namespace) -> int:
 
     for path in write_env_pages(args.out):
         print(f"wrote {path}")
+    return 0
+
+
+def _bench_torchrl(args: argparse.Namespace, env_ids: list[str]) -> int:
+    try:
+        from learners.bench_torchrl import bench_collector, format_collector_table
+    except ImportError as err:
+        raise ValueError(f"--torchrl needs the train extra (pip install 'assistive-marl[train]'): {err}") from err
+    results = []
+    for env_id in env_ids:
+        for num_envs in args.batch:
+            with tqdm(total=args.frames // (num_envs * 50) * num_envs * 50, desc=f"collector {env_id} B={num_envs}", leave=False) as bar:
+                results.append(bench_collector(env_id, num_envs, frames=args.frames, progress=bar.update))
+    if args.json:
+        print(json.dumps([r.as_dict() for r in results], indent=2))
+    else:
+        print(format_collector_table(results))
     return 0
 
 
@@ -109,6 +128,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=20_000, help="random-action steps per pass")
     bench.add_argument("--resets", type=int, default=2_000, help="resets timed (and memory growth over them)")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
+    bench.add_argument("--torchrl", action="store_true",
+                       help="raw batched steps/s against TorchRL collector frames/s (needs the train extra)")
+    bench.add_argument("--batch", type=int, nargs="+", default=[1, 8, 32, 64], help="with --torchrl: scene counts B")
+    bench.add_argument("--frames", type=int, default=8_000, help="with --torchrl: frames timed per B")
     bench.set_defaults(func=_cmd_bench)
 
     docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")

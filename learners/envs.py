@@ -140,7 +140,7 @@ class AssistiveTorchEnv(EnvBase):
                 "done": truncated.reshape(b, 1, 1),
                 "terminated": terminated.reshape(b, 1, 1),
                 "truncated": truncated.reshape(b, 1, 1),
-                "info": TensorDict(info_values, batch_size=(b, 1)),
+                "info": TensorDict._new_unsafe(info_values, batch_size=(b, 1)),
             }
             if rewards is not None:
                 entry["reward"] = torch.as_tensor(rewards, dtype=torch.float32).reshape(b, 1, 1)

@@ -1,0 +1,133 @@
+"""Networks for PPO on the assistive envs: MLP actors (tanh-squashed Gaussian) and critics per group.
+
+A network is described by an :class:`MLPConfig` (sizes and activation), so a checkpoint or archive
+stores the config beside the weights and rebuilds the network without the training code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModuleBase
+from torch import nn
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+
+__all__ = ["MLPConfig", "build_mlp", "make_actor", "make_critic", "ACTIVATIONS", "SamplingPolicy"]
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+
+
+@dataclass(frozen=True)
+class MLPConfig:
+    """An MLP: ``in_dim`` -> hidden layers -> ``out_dim``."""
+
+    in_dim: int
+    out_dim: int
+    hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "MLPConfig":
+        unknown = set(data) - {"in_dim", "out_dim", "hidden", "activation"}
+        if unknown:
+            raise ValueError(f"MLPConfig: unknown keys {sorted(unknown)}")
+        if data.get("activation", "tanh") not in ACTIVATIONS:
+            raise ValueError(f"MLPConfig.activation: expected one of {sorted(ACTIVATIONS)}, got {data['activation']!r}")
+        return cls(int(data["in_dim"]), int(data["out_dim"]), tuple(int(h) for h in data.get("hidden", (64, 64))),
+                   data.get("activation", "tanh"))
+
+
+def build_mlp(config: MLPConfig) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    width = config.in_dim
+    for hidden in config.hidden:
+        layers += [nn.Linear(width, hidden), ACTIVATIONS[config.activation]()]
+        width = hidden
+    layers.append(nn.Linear(width, config.out_dim))
+    return nn.Sequential(*layers)
+
+
+@dataclass(frozen=True)
+class ActorCriticConfig:
+    """Sizes of one group's actor and critic."""
+
+    obs_dim: int
+    act_dim: int
+    hidden: tuple[int, ...] = field(default=(64, 64))
+
+    def actor(self) -> MLPConfig:
+        return MLPConfig(self.obs_dim, 2 * self.act_dim, self.hidden)
+
+    def critic(self) -> MLPConfig:
+        return MLPConfig(self.obs_dim, 1, self.hidden)
+
+
+def make_actor(group: str, config: MLPConfig) -> ProbabilisticActor:
+    """A stochastic actor for ``group``: (group, observation) -> (group, action) in [-1, 1]."""
+    net = nn.Sequential(build_mlp(config), NormalParamExtractor())
+    module = TensorDictModule(net, in_keys=[(group, "observation")], out_keys=[(group, "loc"), (group, "scale")])
+    return ProbabilisticActor(
+        module,
+        in_keys=[(group, "loc"), (group, "scale")],
+        out_keys=[(group, "action")],
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": -1.0, "high": 1.0},
+        return_log_prob=True,
+        log_prob_key=(group, "action_log_prob"),
+    )
+
+
+def make_critic(group: str, config: MLPConfig) -> ValueOperator:
+    """A state-value critic for ``group``: (group, observation) -> (group, state_value)."""
+    return ValueOperator(build_mlp(config), in_keys=[(group, "observation")], out_keys=[(group, "state_value")])
+
+
+def actor_mlp(actor: ProbabilisticActor) -> nn.Sequential:
+    """The plain MLP inside an actor made by :func:`make_actor` (what an archive stores)."""
+    return actor.module[0].module[0]
+
+
+@torch.no_grad()
+def deterministic_action(mlp: nn.Sequential, observation: torch.Tensor) -> torch.Tensor:
+    """The actor's mode-like action: tanh of the Gaussian's mean (what a frozen human plays)."""
+    loc, _ = mlp(observation).chunk(2, dim=-1)
+    return torch.tanh(loc)
+
+
+class SamplingPolicy(TensorDictModuleBase):
+    """Both groups' actors in one plain module, for collectors: same parameters, same distribution.
+
+    It writes ``(group, "action")`` and ``(group, "action_log_prob")`` as the ProbabilisticActors
+    would, without tensordict.nn's per-output bookkeeping (about 1 ms a call for two actors here,
+    most of the fixed cost of a collector step). Deterministic mode (``deterministic=True``) plays
+    tanh(loc), as :func:`deterministic_action`.
+    """
+
+    def __init__(self, actors: dict[str, ProbabilisticActor], deterministic: bool = False) -> None:
+        super().__init__()
+        self.groups = list(actors)
+        self.mlps = nn.ModuleList([actor_mlp(actors[g]) for g in self.groups])
+        self.extractor = NormalParamExtractor()
+        self.deterministic = deterministic
+        self.in_keys = [(g, "observation") for g in self.groups]
+        self.out_keys = [(g, k) for g in self.groups for k in ("action", "action_log_prob")]
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        for group, mlp in zip(self.groups, self.mlps):
+            loc, scale = self.extractor(mlp(tensordict.get((group, "observation"))))
+            if self.deterministic:
+                action = torch.tanh(loc)
+                log_prob = torch.zeros(loc.shape[:-1])
+            else:
+                dist = TanhNormal(loc, scale, low=-1.0, high=1.0)
+                action = dist.rsample()
+                log_prob = dist.log_prob(action)
+            tensordict.set((group, "action"), action)
+            tensordict.set((group, "action_log_prob"), log_prob)
+        return tensordict
