@@ -6,7 +6,7 @@ stores the config beside the weights and rebuilds the network without the traini
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import torch
 from tensordict import TensorDictBase
@@ -14,42 +14,12 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModu
 from torch import nn
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
-__all__ = ["MLPConfig", "build_mlp", "make_actor", "make_critic", "ACTIVATIONS", "SamplingPolicy"]
+from learners.mlp import ACTIVATIONS, MLPConfig, build_mlp, deterministic_action
 
-ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
-
-
-@dataclass(frozen=True)
-class MLPConfig:
-    """An MLP: ``in_dim`` -> hidden layers -> ``out_dim``."""
-
-    in_dim: int
-    out_dim: int
-    hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "MLPConfig":
-        unknown = set(data) - {"in_dim", "out_dim", "hidden", "activation"}
-        if unknown:
-            raise ValueError(f"MLPConfig: unknown keys {sorted(unknown)}")
-        if data.get("activation", "tanh") not in ACTIVATIONS:
-            raise ValueError(f"MLPConfig.activation: expected one of {sorted(ACTIVATIONS)}, got {data['activation']!r}")
-        return cls(int(data["in_dim"]), int(data["out_dim"]), tuple(int(h) for h in data.get("hidden", (64, 64))),
-                   data.get("activation", "tanh"))
-
-
-def build_mlp(config: MLPConfig) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    width = config.in_dim
-    for hidden in config.hidden:
-        layers += [nn.Linear(width, hidden), ACTIVATIONS[config.activation]()]
-        width = hidden
-    layers.append(nn.Linear(width, config.out_dim))
-    return nn.Sequential(*layers)
+__all__ = [
+    "ACTIVATIONS", "ActorCriticConfig", "MLPConfig", "SamplingPolicy", "actor_mlp", "build_mlp",
+    "deterministic_action", "make_actor", "make_critic",
+]
 
 
 @dataclass(frozen=True)
@@ -90,13 +60,6 @@ def make_critic(group: str, config: MLPConfig) -> ValueOperator:
 def actor_mlp(actor: ProbabilisticActor) -> nn.Sequential:
     """The plain MLP inside an actor made by :func:`make_actor` (what an archive stores)."""
     return actor.module[0].module[0]
-
-
-@torch.no_grad()
-def deterministic_action(mlp: nn.Sequential, observation: torch.Tensor) -> torch.Tensor:
-    """The actor's mode-like action: tanh of the Gaussian's mean (what a frozen human plays)."""
-    loc, _ = mlp(observation).chunk(2, dim=-1)
-    return torch.tanh(loc)
 
 
 class SamplingPolicy(TensorDictModuleBase):
