@@ -1,0 +1,115 @@
+"""Checkpoints that resume a killed run: weights, optimizer state, counters and RNG states.
+
+A checkpoint is two files, ``ckpt-<step>.safetensors`` (every tensor: module weights, optimizer
+moments, torch's RNG state) and ``ckpt-<step>.json`` (everything else: optimizer hyper-parameters,
+counters, numpy RNG states, the config), then ``latest.json`` is replaced atomically to point at
+them. A crash mid-write leaves ``latest.json`` on the previous whole checkpoint. No pickle anywhere.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from typing import Any, Mapping
+
+import torch
+from safetensors.torch import load_file, save_file
+
+__all__ = ["save_checkpoint", "load_checkpoint", "latest_step"]
+
+LATEST = "latest.json"
+
+
+def _flatten_optimizer(prefix: str, optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) -> dict:
+    state = optimizer.state_dict()
+    meta: dict[str, Any] = {"param_groups": state["param_groups"], "state": {}}
+    for index, values in state["state"].items():
+        meta["state"][str(index)] = {}
+        for key, value in values.items():
+            if torch.is_tensor(value):
+                tensors[f"{prefix}.{index}.{key}"] = value.detach().cpu().contiguous()
+                meta["state"][str(index)][key] = "tensor"
+            else:
+                meta["state"][str(index)][key] = value
+    return meta
+
+
+def _restore_optimizer(prefix: str, optimizer: torch.optim.Optimizer, meta: dict, tensors: dict[str, torch.Tensor]) -> None:
+    state: dict[int, dict[str, Any]] = {}
+    for index, values in meta["state"].items():
+        state[int(index)] = {
+            key: tensors[f"{prefix}.{index}.{key}"] if value == "tensor" else value for key, value in values.items()
+        }
+    optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+
+
+def save_checkpoint(
+    directory: str,
+    step: int,
+    modules: Mapping[str, torch.nn.Module],
+    optimizers: Mapping[str, torch.optim.Optimizer],
+    extra: Mapping[str, Any],
+    keep: int = 2,
+) -> str:
+    """Write checkpoint ``step`` and point ``latest.json`` at it; keeps the newest ``keep``."""
+    os.makedirs(directory, exist_ok=True)
+    tensors: dict[str, torch.Tensor] = {"rng.torch": torch.get_rng_state()}
+    for name, module in modules.items():
+        for key, value in module.state_dict().items():
+            tensors[f"module.{name}.{key}"] = value.detach().cpu().contiguous()
+    optim_meta = {name: _flatten_optimizer(f"optim.{name}", opt, tensors) for name, opt in optimizers.items()}
+    base = os.path.join(directory, f"ckpt-{step:08d}")
+    save_file(tensors, base + ".safetensors.partial")
+    os.replace(base + ".safetensors.partial", base + ".safetensors")
+    _write_json(base + ".json", {"step": step, "optimizers": optim_meta, "extra": dict(extra)})
+    _write_json(os.path.join(directory, LATEST), {"step": step, "name": os.path.basename(base)})
+    old = sorted(f for f in os.listdir(directory) if f.startswith("ckpt-") and f.endswith(".json"))[:-keep]
+    for name in old:
+        for suffix in (".json", ".safetensors"):
+            path = os.path.join(directory, name[: -len(".json")] + suffix)
+            if os.path.exists(path):
+                os.remove(path)
+    return base
+
+
+def latest_step(directory: str) -> int | None:
+    path = os.path.join(directory, LATEST)
+    if not os.path.isfile(path):
+        return None
+    with open(path, encoding="utf-8") as handle:
+        return int(json.load(handle)["step"])
+
+
+def load_checkpoint(
+    directory: str, modules: Mapping[str, torch.nn.Module], optimizers: Mapping[str, torch.optim.Optimizer]
+) -> tuple[int, dict[str, Any]] | None:
+    """Restore the latest checkpoint in place; returns (step, extra), or None if there is none."""
+    pointer = os.path.join(directory, LATEST)
+    if not os.path.isfile(pointer):
+        return None
+    with open(pointer, encoding="utf-8") as handle:
+        name = json.load(handle)["name"]
+    base = os.path.join(directory, name)
+    try:
+        tensors = load_file(base + ".safetensors")
+        with open(base + ".json", encoding="utf-8") as handle:
+            meta = json.load(handle)
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{base}: checkpoint unreadable ({err})") from None
+    for module_name, module in modules.items():
+        prefix = f"module.{module_name}."
+        module.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
+    for optim_name, optimizer in optimizers.items():
+        _restore_optimizer(f"optim.{optim_name}", optimizer, meta["optimizers"][optim_name], tensors)
+    torch.set_rng_state(tensors["rng.torch"])
+    return int(meta["step"]), meta["extra"]
+
+
+def _write_json(path: str, data: Any) -> None:
+    fd, partial = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".partial")
+    with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        json.dump(data, handle)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(partial, path)

@@ -1,0 +1,281 @@
+"""Population archives on disk: safe to share, verified on load, written atomically.
+
+Layout of an archive directory::
+
+    manifest.json                     format version, env id and version, package version, the spec,
+                                      runs (penalty, seed, training statistics, files), members
+                                      (id, run, split, condition), and the sha256 of every file
+    runs/<run_id>/human.safetensors   the run's human actor (a plain MLP; its config is in the
+    runs/<run_id>/robot.safetensors   file's metadata and in the manifest), and its robot: the expert
+
+Loading reads only JSON and safetensors: nothing is unpickled, so an archive from someone else can
+never run code. Every file's hash is checked; a missing, corrupt or tampered file, an unknown or
+newer format, or an env that this install does not have raises :class:`ArchiveError` naming the
+file and the problem. Writing goes to a sibling temporary directory that is renamed into place
+after the manifest is written, so an interrupted write never leaves a directory that loads.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+import assistive_marl
+from learners.mlp import MLPConfig, build_mlp, deterministic_action
+from populations.specs import PopulationSpec
+
+__all__ = [
+    "ArchiveError", "FORMAT_VERSION", "Member", "FrozenPolicy", "Population", "RunResult",
+    "write_archive", "save_policy", "load_policy", "sha256_file",
+]
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+
+
+class ArchiveError(ValueError):
+    """A population archive that cannot be trusted or read; the message names the file."""
+
+
+def sha256_file(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------- policies
+class FrozenPolicy:
+    """A frozen actor: numpy observations [..., obs] in, deterministic actions [..., act] in [-1, 1] out."""
+
+    def __init__(self, mlp: torch.nn.Sequential, config: MLPConfig) -> None:
+        self.mlp = mlp.eval()
+        for parameter in self.mlp.parameters():
+            parameter.requires_grad_(False)
+        self.config = config
+
+    @property
+    def obs_dim(self) -> int:
+        return self.config.in_dim
+
+    @property
+    def act_dim(self) -> int:
+        return self.config.out_dim // 2
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.shape[-1] != self.obs_dim:
+            raise ValueError(f"FrozenPolicy: expected observations with last dim {self.obs_dim}, got shape {obs.shape}")
+        return deterministic_action(self.mlp, torch.from_numpy(obs)).numpy()
+
+    def torch_action(self, observation: torch.Tensor) -> torch.Tensor:
+        return deterministic_action(self.mlp, observation)
+
+
+def save_policy(mlp: torch.nn.Sequential, config: MLPConfig, path: str) -> None:
+    """Weights as safetensors, with the network's config in the file's metadata."""
+    tensors = {name: tensor.detach().cpu().contiguous() for name, tensor in mlp.state_dict().items()}
+    save_file(tensors, path, metadata={"config": json.dumps(config.as_dict()), "kind": "mlp-actor"})
+
+
+def load_policy(path: str, expected_config: Mapping[str, Any] | None = None) -> FrozenPolicy:
+    try:
+        from safetensors import safe_open
+
+        with safe_open(path, framework="pt") as handle:
+            metadata = handle.metadata() or {}
+        tensors = load_file(path)
+    except (SafetensorError, OSError, ValueError) as err:
+        raise ArchiveError(f"{path}: not a readable safetensors file ({err})") from None
+    try:
+        config = MLPConfig.from_dict(json.loads(metadata["config"]))
+    except (KeyError, ValueError, TypeError) as err:
+        raise ArchiveError(f"{path}: no valid network config in its metadata ({err})") from None
+    if expected_config is not None and config.as_dict() != MLPConfig.from_dict(dict(expected_config)).as_dict():
+        raise ArchiveError(f"{path}: network config {config.as_dict()} differs from the manifest's {dict(expected_config)}")
+    mlp = build_mlp(config)
+    try:
+        mlp.load_state_dict(tensors, strict=True)
+    except RuntimeError as err:
+        raise ArchiveError(f"{path}: weights do not fit the config {config.as_dict()}: {err}") from None
+    return FrozenPolicy(mlp, config)
+
+
+# ---------------------------------------------------------------------------------------------- writing
+@dataclass
+class RunResult:
+    """What a finished co-optimization run hands to the archive."""
+
+    run_id: str
+    human_action_penalty: float
+    seed: int
+    human_file: str  #: path of the human actor's safetensors
+    robot_file: str  #: path of the robot (expert) actor's safetensors
+    human_config: dict[str, Any]
+    robot_config: dict[str, Any]
+    stats: dict[str, Any]
+
+
+def write_archive(directory: str, spec: PopulationSpec, runs: Iterable[RunResult], overwrite: bool = False) -> str:
+    """Assemble the archive at ``directory`` atomically; returns its path."""
+    directory = os.path.abspath(directory)
+    if os.path.exists(directory) and not overwrite:
+        raise ArchiveError(f"{directory}: already exists (pass overwrite=True to replace it)")
+    parent = os.path.dirname(directory)
+    os.makedirs(parent, exist_ok=True)
+    staging = tempfile.mkdtemp(prefix=os.path.basename(directory) + ".writing-", dir=parent)
+    try:
+        files: dict[str, str] = {}
+        run_entries, members = [], []
+        for run in runs:
+            run_dir = os.path.join(staging, "runs", run.run_id)
+            os.makedirs(run_dir)
+            entry_files = {}
+            for role, source in (("human", run.human_file), ("robot", run.robot_file)):
+                relative = f"runs/{run.run_id}/{role}.safetensors"
+                shutil.copyfile(source, os.path.join(staging, relative))
+                files[relative] = sha256_file(os.path.join(staging, relative))
+                entry_files[role] = relative
+            run_entries.append({
+                "id": run.run_id, "human_action_penalty": run.human_action_penalty, "seed": run.seed,
+                "files": entry_files, "networks": {"human": run.human_config, "robot": run.robot_config},
+                "stats": run.stats,
+            })
+            for index, (condition, split) in enumerate(zip(spec.conditions, spec.splits)):
+                members.append({
+                    "id": f"{run.run_id}/c{index:03d}", "run": run.run_id, "split": split,
+                    "condition": {**condition, "human_action_penalty": run.human_action_penalty},
+                })
+        env_id = spec.env_id
+        manifest = {
+            "format_version": FORMAT_VERSION,
+            "env_id": env_id,
+            "env_version": env_id.rsplit("-", 1)[-1],
+            "package_version": assistive_marl.__version__,
+            "spec": spec.to_dict(),
+            "runs": run_entries,
+            "members": members,
+            "files": files,
+        }
+        _write_json_atomic(os.path.join(staging, MANIFEST), manifest)
+        if os.path.exists(directory):
+            shutil.rmtree(directory)
+        os.replace(staging, directory)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return directory
+
+
+def _write_json_atomic(path: str, data: Any) -> None:
+    fd, partial = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".partial")
+    with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        json.dump(data, handle, indent=2, sort_keys=True)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(partial, path)
+
+
+# ---------------------------------------------------------------------------------------------- reading
+@dataclass(frozen=True)
+class Member:
+    id: str
+    run: str
+    split: str
+    condition: dict[str, Any]
+
+
+class Population:
+    """A loaded, verified archive: members by split, their frozen humans and experts."""
+
+    def __init__(self, directory: str, manifest: dict[str, Any], policies: dict[tuple[str, str], FrozenPolicy]) -> None:
+        self.directory = directory
+        self.manifest = manifest
+        self.env_id: str = manifest["env_id"]
+        self.spec = PopulationSpec.from_dict(manifest["spec"])
+        self._policies = policies
+        self._members = [Member(m["id"], m["run"], m["split"], dict(m["condition"])) for m in manifest["members"]]
+
+    @classmethod
+    def load(cls, directory: str) -> "Population":
+        directory = os.path.abspath(directory)
+        manifest_path = os.path.join(directory, MANIFEST)
+        if not os.path.isfile(manifest_path):
+            raise ArchiveError(f"{manifest_path}: missing: not a population archive, or its writing was interrupted")
+        try:
+            with open(manifest_path, encoding="utf-8") as handle:
+                manifest = json.load(handle)
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ArchiveError(f"{manifest_path}: corrupt (not valid JSON: {err})") from None
+        if not isinstance(manifest, dict):
+            raise ArchiveError(f"{manifest_path}: corrupt (expected a JSON object)")
+        version = manifest.get("format_version")
+        if not isinstance(version, int):
+            raise ArchiveError(f"{manifest_path}: no format_version")
+        if version > FORMAT_VERSION:
+            raise ArchiveError(
+                f"{manifest_path}: format version {version} is newer than this install reads ({FORMAT_VERSION}); "
+                "upgrade assistive-marl"
+            )
+        for key in ("env_id", "env_version", "spec", "runs", "members", "files"):
+            if key not in manifest:
+                raise ArchiveError(f"{manifest_path}: corrupt (missing {key!r})")
+        env_id = manifest["env_id"]
+        if env_id not in assistive_marl.list_envs():
+            raise ArchiveError(f"{manifest_path}: env {env_id!r} is not available here (have {assistive_marl.list_envs()})")
+        if env_id.rsplit("-", 1)[-1] != manifest["env_version"]:
+            raise ArchiveError(f"{manifest_path}: env_version {manifest['env_version']!r} does not match {env_id!r}")
+        for relative, expected in manifest["files"].items():
+            path = os.path.join(directory, relative)
+            if os.path.isabs(relative) or os.path.normpath(relative).startswith(".."):
+                raise ArchiveError(f"{manifest_path}: file path {relative!r} points outside the archive")
+            if not os.path.isfile(path):
+                raise ArchiveError(f"{path}: missing from the archive")
+            actual = sha256_file(path)
+            if actual != expected:
+                raise ArchiveError(f"{path}: sha256 {actual[:12]}... does not match the manifest's {expected[:12]}...: corrupt or tampered")
+        policies: dict[tuple[str, str], FrozenPolicy] = {}
+        for run in manifest["runs"]:
+            for role in ("human", "robot"):
+                relative = run["files"][role]
+                if relative not in manifest["files"]:
+                    raise ArchiveError(f"{manifest_path}: run {run['id']!r} names {relative!r}, which has no hash")
+                policies[(run["id"], role)] = load_policy(os.path.join(directory, relative), run["networks"][role])
+        try:
+            return cls(directory, manifest, policies)
+        except (KeyError, TypeError, ValueError) as err:
+            raise ArchiveError(f"{manifest_path}: corrupt ({err})") from None
+
+    def members(self, split: str | None = None) -> list[Member]:
+        if split not in (None, "train", "test"):
+            raise ValueError(f"split: expected 'train', 'test' or None, got {split!r}")
+        return [m for m in self._members if split is None or m.split == split]
+
+    def human(self, member: Member) -> FrozenPolicy:
+        return self._policies[(member.run, "human")]
+
+    def expert(self, member: Member) -> FrozenPolicy:
+        """The member's co-optimized robot; it observes the task (``robot_observes_task=True``)."""
+        return self._policies[(member.run, "robot")]
+
+    def sample(self, split: str, rng: np.random.Generator) -> tuple[Member, FrozenPolicy, FrozenPolicy]:
+        """A member of ``split`` drawn uniformly, with its frozen human and its expert."""
+        pool = self.members(split)
+        if not pool:
+            raise ValueError(f"population {self.spec.name!r} has no {split!r} members")
+        member = pool[int(rng.integers(len(pool)))]
+        return member, self.human(member), self.expert(member)
+
+    def run_stats(self) -> dict[str, dict[str, Any]]:
+        return {run["id"]: run["stats"] for run in self.manifest["runs"]}

@@ -1,0 +1,178 @@
+"""Co-optimization of one run: a human and a robot trained by PPO in alternation, on TorchRL.
+
+One run is (spec, penalty C_H, seed). Both agents observe the task (the robot through
+``robot_observes_task=True``), both are rewarded with the env's cooperative reward
+r_task - C_H |a_H| - C_R |a_R|, and each scene's condition is drawn from the spec's conditions at
+every reset. Iterations alternate in phases of ``phase_iterations``: the robot trains while the
+human is frozen, then the other way round (the robot first, so the human learns against a robot that
+already helps). The collector gathers one episode of every scene per iteration with both policies
+sampling. The run's robot is kept as the members' expert (and oracle).
+
+Checkpoints every ``checkpoint_every`` iterations (weights, optimizers, iteration, RNG states); a
+killed run started again with the same ``run_dir`` resumes from its last checkpoint. Metrics go to
+CSV and TensorBoard through TorchRL's loggers, under ``run_dir/logs``. A resumed run continues the
+same schedule and RNG streams, but not the interrupted episodes (the collector starts new ones).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torchrl.collectors import Collector
+from torchrl.record.loggers import CSVLogger, TensorboardLogger
+from tqdm import tqdm
+
+from learners.checkpoint import load_checkpoint, save_checkpoint
+from learners.envs import AssistiveTorchEnv
+from learners.networks import SamplingPolicy, actor_mlp
+from learners.ppo import GroupPPO, PPOConfig
+from learners.rollout import evaluate_pair, zero_policy
+from populations.archive import FrozenPolicy, RunResult, save_policy
+from populations.specs import PopulationSpec, RunSpec
+
+__all__ = ["run_coopt", "evaluate_run", "DONE_FILE"]
+
+logger = logging.getLogger(__name__)
+DONE_FILE = "result.json"
+GROUPS = ("human", "robot")
+
+
+@dataclass
+class _Sampler:
+    """Draws a scene's condition from the run's conditions; its RNG is checkpointed."""
+
+    conditions: tuple[dict[str, Any], ...]
+    penalty: float
+
+    def __call__(self, rng: np.random.Generator) -> dict[str, Any]:
+        return {**self.conditions[int(rng.integers(len(self.conditions)))], "human_action_penalty": self.penalty}
+
+
+def _batch_metrics(batch, env_id: str, num_envs: int) -> dict[str, float]:
+    info = batch["next", "robot", "info"]
+    last = info[:, -1]
+    metrics = {
+        "episode_return": float(batch["next", "robot", "reward"].sum()) / num_envs,
+        "task_return": float(info["task_reward"].sum()) / num_envs,
+        "human_action_abs": float(batch["human", "action"].abs().mean()),
+        "robot_action_abs": float(batch["robot", "action"].abs().mean()),
+    }
+    if env_id.startswith("AssistiveReacher"):
+        metrics["success"] = float(last["at_goal"].float().mean())
+        metrics["final_goal_distance"] = float(last["goal_distance"].mean())
+    elif env_id.startswith("ItchScratching"):
+        metrics["scratches"] = float(last["scratches"].mean())
+        metrics["final_tool_itch_distance"] = float(last["tool_itch_distance"].mean())
+    return metrics
+
+
+def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: bool = True) -> RunResult:
+    """Train (or resume) one run in ``run_dir``; returns its result once finished."""
+    os.makedirs(run_dir, exist_ok=True)
+    done_path = os.path.join(run_dir, DONE_FILE)
+    if os.path.isfile(done_path):
+        with open(done_path, encoding="utf-8") as handle:
+            return RunResult(**json.load(handle))
+    budget = spec.coopt
+    torch.manual_seed(run.seed)
+    torch.set_num_threads(1)
+    sampler = _Sampler(spec.conditions, run.human_action_penalty)
+    env = AssistiveTorchEnv(
+        spec.env_id, budget.num_envs, seed=run.seed, condition_sampler=sampler, robot_observes_task=True, **spec.env_kwargs
+    )
+    ppo_config = PPOConfig(lr=budget.lr, hidden=tuple(budget.hidden))
+    agents = {
+        g: GroupPPO(g, env.observation_spec[g, "observation"].shape[-1], env.action_spec[g, "action"].shape[-1], ppo_config)
+        for g in GROUPS
+    }
+    modules = {f"{g}.{k}": m for g, a in agents.items() for k, m in a.modules().items()}
+    optimizers = {g: a.optimizer for g, a in agents.items()}
+    generator = torch.Generator().manual_seed(run.seed)
+
+    checkpoint_dir = os.path.join(run_dir, "checkpoints")
+    start = 0
+    restored = load_checkpoint(checkpoint_dir, modules, optimizers)
+    if restored is not None:
+        start, extra = restored
+        env._rng.bit_generator.state = extra["sampler_rng"]
+        generator.set_state(torch.tensor(extra["generator"], dtype=torch.uint8))
+        logger.info("resuming %s from iteration %d", run.run_id, start)
+    elapsed_before = 0.0 if restored is None else float(restored[1].get("elapsed_s", 0.0))
+
+    frames_per_batch = budget.num_envs * env.vector.max_steps
+    remaining = budget.iterations - start
+    log_dir = os.path.join(run_dir, "logs")
+    loggers = [CSVLogger(run.run_id, log_dir=log_dir), TensorboardLogger(run.run_id, log_dir=log_dir)]
+    policy = SamplingPolicy({g: agents[g].actor for g in GROUPS})
+    t0 = time.perf_counter()
+    if remaining > 0:
+        collector = Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=remaining * frames_per_batch)
+        bar = tqdm(total=budget.iterations, initial=start, desc=f"coopt {spec.name}/{run.run_id}", disable=not progress, unit="it")
+        for iteration, batch in enumerate(collector, start=start):
+            phase = GROUPS[1] if (iteration // budget.phase_iterations) % 2 == 0 else GROUPS[0]
+            losses = agents[phase].update(batch, generator=generator)
+            collector.update_policy_weights_()
+            metrics = {**_batch_metrics(batch, spec.env_id, budget.num_envs), **{f"{phase}_{k}": v for k, v in losses.items()}}
+            metrics["training_human"] = float(phase == "human")
+            for lg in loggers:
+                for key, value in metrics.items():
+                    lg.log_scalar(key, value, step=iteration)
+            bar.update(1)
+            bar.set_postfix(ret=f"{metrics['episode_return']:.1f}", phase=phase)
+            done = iteration + 1
+            if done % budget.checkpoint_every == 0 or done == budget.iterations:
+                extra = {
+                    "sampler_rng": env._rng.bit_generator.state,
+                    "generator": generator.get_state().tolist(),
+                    "elapsed_s": elapsed_before + time.perf_counter() - t0,
+                    "run": run.run_id,
+                }
+                save_checkpoint(checkpoint_dir, done, modules, optimizers, extra)
+        bar.close()
+        collector.shutdown()
+    env.close()
+    train_seconds = elapsed_before + time.perf_counter() - t0
+
+    files = {}
+    configs = {}
+    for g in GROUPS:
+        mlp = actor_mlp(agents[g].actor)
+        config = agents[g].net_config.actor()
+        path = os.path.join(run_dir, f"{g}.safetensors")
+        save_policy(mlp, config, path)
+        files[g], configs[g] = path, config.as_dict()
+    stats = evaluate_run(
+        spec, run, FrozenPolicy(actor_mlp(agents["human"].actor), agents["human"].net_config.actor()),
+        FrozenPolicy(actor_mlp(agents["robot"].actor), agents["robot"].net_config.actor()),
+    )
+    stats.update({"train_seconds": train_seconds, "iterations": budget.iterations,
+                  "frames": budget.iterations * frames_per_batch})
+    result = RunResult(run.run_id, run.human_action_penalty, run.seed, files["human"], files["robot"],
+                       configs["human"], configs["robot"], stats)
+    with open(done_path + ".partial", "w", encoding="utf-8") as handle:
+        json.dump(result.__dict__, handle, indent=2)
+    os.replace(done_path + ".partial", done_path)
+    return result
+
+
+def evaluate_run(spec: PopulationSpec, run: RunSpec, human: FrozenPolicy, robot: FrozenPolicy, episodes: int = 2) -> dict[str, Any]:
+    """The deterministic pair on each split's conditions, and the same human with a robot that does nothing."""
+    summed = ("scratched",) if spec.env_id.startswith("ItchScratching") else ("at_goal",)
+    kwargs = dict(episodes_per_condition=episodes, seed=run.seed + 10_000, summed_keys=summed, robot_observes_task=True, **spec.env_kwargs)
+    stats: dict[str, Any] = {}
+    for split in ("train", "test"):
+        conditions = [{**spec.conditions[i], "human_action_penalty": run.human_action_penalty} for i in spec.split_indices(split)]
+        if not conditions:
+            continue
+        stats[split] = {
+            "pair": evaluate_pair(spec.env_id, human, robot, conditions, **kwargs).summary(),
+            "zero_robot": evaluate_pair(spec.env_id, human, zero_policy(robot.act_dim), conditions, **kwargs).summary(),
+        }
+    return stats
