@@ -102,6 +102,24 @@ def _bench_torchrl(args: argparse.Namespace, env_ids: list[str]) -> int:
     return 0
 
 
+def _cmd_populate(args: argparse.Namespace) -> int:
+    try:
+        from populations.build import build_population
+        from populations.specs import load_spec
+    except ImportError as err:
+        raise ValueError(f"populate needs the train extra (pip install 'assistive-marl[train]'): {err}") from err
+    spec = load_spec(args.spec)
+    runs = spec.runs()
+    print(f"population {spec.name!r} on {spec.env_id}: {len(runs)} co-optimization runs x {len(spec.conditions)} "
+          f"conditions ({len(spec.split_indices('train')) * len(runs)} train / {len(spec.split_indices('test')) * len(runs)} test members), "
+          f"backend {args.backend}")
+    with tqdm(total=len(runs), desc="runs", unit="run", disable=len(runs) == 1) as bar:
+        path = build_population(spec, args.out, backend=args.backend, workers=args.workers, address=args.address,
+                                overwrite=args.overwrite, on_run_done=lambda r: bar.update(1))
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="assistive-marl", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -133,6 +151,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--batch", type=int, nargs="+", default=[1, 8, 32, 64], help="with --torchrl: scene counts B")
     bench.add_argument("--frames", type=int, default=8_000, help="with --torchrl: frames timed per B")
     bench.set_defaults(func=_cmd_bench)
+
+    populate = sub.add_parser("populate", help="build a human population archive by co-optimization")
+    populate.add_argument("spec", help="built-in spec (reacher, itch-d1, itch-d2, itch-d3, itch-mini) or a .json spec file")
+    populate.add_argument("--out", required=True, help="archive directory to create")
+    populate.add_argument("--backend", choices=("local", "ray"), default="local",
+                          help="run jobs as local processes, or as Ray tasks (needs the distributed extra)")
+    populate.add_argument("--workers", type=int, default=None, help="parallel jobs (default: one per core, at most one per run)")
+    populate.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster")
+    populate.add_argument("--overwrite", action="store_true", help="replace an existing archive at --out")
+    populate.set_defaults(func=_cmd_populate)
 
     docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")
     docs.add_argument("--out", default="docs/envs", help="output directory")

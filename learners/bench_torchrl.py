@@ -61,7 +61,7 @@ def bench_collector(env_id: str, num_envs: int, frames: int = 8_000, progress: C
 
     env = AssistiveTorchEnv(env_id, num_envs, seed=0)
     frames_per_batch = num_envs * 50
-    collector = Collector(env, policy_for(env), frames_per_batch=frames_per_batch, total_frames=-1)
+    collector = Collector(env, policy_for(env), frames_per_batch=frames_per_batch, total_frames=-1, auto_register_policy_transforms=False)
     batches = iter(collector)
     next(batches)  # warm-up
     count = max(2, frames // frames_per_batch)

@@ -85,6 +85,6 @@ class GroupPPO:
                 torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.max_grad_norm)
                 self.optimizer.step()
                 for key in totals:
-                    totals[key] += float(losses[key])
+                    totals[key] += float(losses[key].detach())
                 steps += 1
         return {key: value / max(steps, 1) for key, value in totals.items()}

@@ -113,12 +113,15 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
     policy = SamplingPolicy({g: agents[g].actor for g in GROUPS})
     t0 = time.perf_counter()
     if remaining > 0:
-        collector = Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=remaining * frames_per_batch)
+        collector = Collector(
+            env, policy, frames_per_batch=frames_per_batch, total_frames=remaining * frames_per_batch,
+            auto_register_policy_transforms=False,
+        )
         bar = tqdm(total=budget.iterations, initial=start, desc=f"coopt {spec.name}/{run.run_id}", disable=not progress, unit="it")
         for iteration, batch in enumerate(collector, start=start):
             phase = GROUPS[1] if (iteration // budget.phase_iterations) % 2 == 0 else GROUPS[0]
             losses = agents[phase].update(batch, generator=generator)
-            collector.update_policy_weights_()
+            # (one process: the collector's policy shares these parameters; no weight sync needed)
             metrics = {**_batch_metrics(batch, spec.env_id, budget.num_envs), **{f"{phase}_{k}": v for k, v in losses.items()}}
             metrics["training_human"] = float(phase == "human")
             for lg in loggers:

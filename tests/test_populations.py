@@ -1,0 +1,203 @@
+"""Populations: specs, co-optimization runs that resume, archives that verify, both backends."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+import assistive_marl  # noqa: E402
+from populations.archive import ArchiveError, Population  # noqa: E402
+from populations.build import build_population  # noqa: E402
+from populations.specs import BUILTIN_SPECS, PopulationSpec, load_spec  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def mini_archive(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pop") / "itch-mini"
+    return build_population(load_spec("itch-mini"), str(out), backend="local", workers=1)
+
+
+def test_builtin_spec_sizes():
+    sizes = {}
+    for name, make in BUILTIN_SPECS.items():
+        spec = make()
+        runs = len(spec.runs())
+        sizes[name] = (len(spec.split_indices("train")) * runs, len(spec.split_indices("test")) * runs)
+        assert PopulationSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
+    assert sizes["itch-d1"] == (36, 12) and sizes["itch-d2"] == (36, 12) and sizes["itch-d3"] == (216, 72)
+    reacher = BUILTIN_SPECS["reacher"]()
+    held = [c["goal_angle"] for c, s in zip(reacher.conditions, reacher.splits) if s == "test"]
+    assert len(held) == 4 and all(np.pi <= a < 1.5 * np.pi for a in held)  # a quarter of the circle
+
+
+def test_spec_errors(tmp_path):
+    data = BUILTIN_SPECS["itch-mini"]().to_dict()
+    bad = dict(data, splits=["train", "train", "train", "val"])
+    with pytest.raises(ValueError, match=r"splits\[3\].*'train' or 'test'"):
+        PopulationSpec.from_dict(bad)
+    bad = dict(data, conditions=[{"itch": {"limb": "leg"}}] * 4)
+    with pytest.raises(ValueError, match=r"conditions\[0\].*itch\.limb"):
+        PopulationSpec.from_dict(bad)
+    with pytest.raises(ValueError, match=r"unknown keys \['colour'\]"):
+        PopulationSpec.from_dict(dict(data, colour="red"))
+    with pytest.raises(ValueError, match=r"coopt.iterations"):
+        PopulationSpec.from_dict(dict(data, coopt={"iterations": 0}))
+    with pytest.raises(ValueError, match="unknown population spec"):
+        load_spec("itch-d9")
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(data))
+    assert load_spec(str(path)) == BUILTIN_SPECS["itch-mini"]()
+
+
+def test_archive_loads_and_frozen_humans_drive_the_env(mini_archive):
+    population = Population.load(mini_archive)
+    assert population.env_id == "ItchScratching-v0"
+    assert len(population.members("train")) == 3 and len(population.members("test")) == 1
+    member, human, expert = population.sample("train", np.random.default_rng(0))
+    env = assistive_marl.make(population.env_id, robot_observes_task=True)
+    obs, _ = env.reset(seed=0, options={"condition": member.condition})
+    moved = 0.0
+    while env.agents:
+        actions = {"human_0": human(obs["human_0"]), "robot_0": expert(obs["robot_0"])}
+        assert np.all(np.abs(actions["human_0"]) <= 1) and np.all(np.isfinite(actions["robot_0"]))
+        obs, *_ = env.step(actions)
+        moved += float(np.abs(actions["human_0"]).sum())
+    assert moved > 0
+    env.close()
+    stats = population.run_stats()[member.run]
+    assert {"train", "test", "train_seconds"} <= set(stats)
+    manifest = population.manifest
+    assert manifest["format_version"] == 1 and manifest["package_version"] == assistive_marl.__version__
+    assert manifest["runs"][0]["networks"]["human"]["in_dim"] == human.obs_dim
+
+
+def copy_archive(source, tmp_path):
+    import shutil
+
+    target = tmp_path / "copy"
+    shutil.copytree(source, target)
+    return target
+
+
+def test_tampered_weights_refused(mini_archive, tmp_path):
+    archive = copy_archive(mini_archive, tmp_path)
+    weights = archive / "runs" / "p3.5-s0" / "human.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-5] ^= 0xFF
+    weights.write_bytes(bytes(data))
+    with pytest.raises(ArchiveError, match=r"human\.safetensors: sha256 .* corrupt or tampered"):
+        Population.load(str(archive))
+
+
+def test_missing_newer_and_corrupt_archives_refused(mini_archive, tmp_path):
+    archive = copy_archive(mini_archive, tmp_path)
+    (archive / "runs" / "p3.5-s0" / "robot.safetensors").unlink()
+    with pytest.raises(ArchiveError, match=r"robot\.safetensors: missing"):
+        Population.load(str(archive))
+    manifest_path = mini_archive + "/manifest.json"
+    manifest = json.loads(open(manifest_path).read())
+    for change, pattern in (
+        ({"format_version": 99}, r"format version 99 is newer"),
+        ({"env_id": "Juggling-v3"}, r"env 'Juggling-v3' is not available"),
+    ):
+        other = tmp_path / f"m{len(change)}-{pattern[:5]}"
+        other.mkdir()
+        (other / "manifest.json").write_text(json.dumps({**manifest, **change}))
+        with pytest.raises(ArchiveError, match=pattern):
+            Population.load(str(other))
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "manifest.json").write_text("{not json")
+    with pytest.raises(ArchiveError, match=r"manifest\.json: corrupt"):
+        Population.load(str(broken))
+    with pytest.raises(ArchiveError, match=r"manifest\.json: missing"):
+        Population.load(str(tmp_path / "nothing"))
+
+
+def test_interrupted_write_leaves_nothing_that_loads(tmp_path, monkeypatch):
+    import populations.archive as archive_module
+
+    population = Population.load  # noqa: F841
+    spec = load_spec("itch-mini")
+    calls = {"n": 0}
+    real = archive_module.shutil.copyfile
+
+    def crash(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt("killed mid-write")
+        return real(*args, **kwargs)
+
+    runs_dir = tmp_path / "weights"
+    runs_dir.mkdir()
+    (runs_dir / "a.safetensors").write_bytes(b"x")
+    result = archive_module.RunResult("p3.5-s0", 3.5, 0, str(runs_dir / "a.safetensors"), str(runs_dir / "a.safetensors"), {}, {}, {})
+    monkeypatch.setattr(archive_module.shutil, "copyfile", crash)
+    with pytest.raises(KeyboardInterrupt):
+        archive_module.write_archive(str(tmp_path / "pop"), spec, [result])
+    assert not (tmp_path / "pop").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["weights"]  # the staging directory is gone too
+
+
+def test_killed_run_resumes_from_checkpoint(tmp_path):
+    spec = load_spec("itch-mini").to_dict()
+    spec["coopt"] = dict(spec["coopt"], iterations=8, checkpoint_every=2)
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps(spec))
+    run_dir = tmp_path / "run"
+    code = (
+        "import sys\n"
+        "from populations.specs import load_spec\n"
+        "from populations.coopt import run_coopt\n"
+        "spec = load_spec(sys.argv[1]); run_coopt(spec, spec.runs()[0], sys.argv[2], progress=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code, str(spec_path), str(run_dir)], cwd=ROOT)
+    latest = run_dir / "checkpoints" / "latest.json"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if latest.exists() and json.loads(latest.read_text())["step"] >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    step = json.loads(latest.read_text())["step"]
+    assert 2 <= step < 8, "the run should have been killed part-way"
+    assert not (run_dir / "result.json").exists()
+
+    from populations.coopt import run_coopt
+
+    loaded = load_spec(str(spec_path))
+    result = run_coopt(loaded, loaded.runs()[0], str(run_dir), progress=False)
+    assert result.stats["iterations"] == 8
+    steps = [int(line.split(",")[0]) for line in (run_dir / "logs" / "p3.5-s0" / "scalars" / "episode_return.csv").read_text().split()]
+    assert steps[0] == 0 and steps[-1] == 7
+    assert step in steps  # the resumed part started at the checkpoint, not at 0
+    assert steps.count(0) == 1
+    assert json.loads(latest.read_text())["step"] == 8
+
+
+def test_ray_backend_builds_the_same_archive_shape(tmp_path):
+    pytest.importorskip("ray")
+    path = build_population(load_spec("itch-mini"), str(tmp_path / "ray-pop"), backend="ray", workers=1)
+    population = Population.load(path)
+    assert len(population.members()) == 4
+    member = population.members("test")[0]
+    action = population.human(member)(np.zeros((2, population.human(member).obs_dim), np.float32))
+    assert action.shape == (2, 4)
+
+
+def test_build_errors(tmp_path):
+    spec = load_spec("itch-mini")
+    with pytest.raises(ValueError, match="backend"):
+        build_population(spec, str(tmp_path / "x"), backend="slurm")
+    with pytest.raises(ValueError, match="address"):
+        build_population(spec, str(tmp_path / "x"), address="10.0.0.1:6379")
