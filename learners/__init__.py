@@ -1,5 +1,8 @@
-"""Robot learners (PALM, baselines, PPO on TorchRL), trained against frozen population humans.
+"""Robot learning on the assistive envs, on TorchRL: the batched TorchRL env, PPO, networks, checkpoints.
 
-Not built yet (issue 4): this package holds the seam. It imports torch, never the reverse:
-``assistive_marl`` <- ``learners`` <- ``populations``.
+Built so far: ``learners.envs`` (B scenes as one TorchRL env with PettingZooWrapper's specs),
+``learners.ppo`` (PPO for one agent group), ``learners.networks`` / ``learners.mlp`` (actors,
+critics, plain MLPs by config), ``learners.checkpoint`` (resumable checkpoints without pickle),
+``learners.rollout`` (evaluation of numpy policies). PALM and its baselines follow (issue 4).
+Import direction: ``assistive_marl`` <- ``learners`` <- ``populations``.
 """

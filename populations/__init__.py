@@ -1,5 +1,4 @@
-"""Synthetic human populations: specs, co-optimization, archives and sampling.
+"""Synthetic human populations: specs, co-optimization runs, archives and sampling (see docs/populations.md).
 
-Not built yet (issue 3): this package holds the seam. Import direction:
-``assistive_marl`` <- ``learners`` <- ``populations``.
+Import direction: ``assistive_marl`` <- ``learners`` <- ``populations``.
 """

@@ -54,11 +54,13 @@ robot_0 (8, or 10 with `robot_observes_task=True`):
 | info key | term | argument |
 |---|---|---|
 | `reward_distance` | -`distance_weight` * distance(human, goal) | `distance_weight=1.0` |
+| `reward_hand_distance` | -`hand_distance_weight` * distance(robot hand, goal) | `hand_distance_weight=1.0` |
 | `reward_goal` | +`goal_bonus` while human and hand are both within `goal_radius` of the goal | `goal_bonus=1.0`, `goal_radius=0.05` |
 | `reward_human_action` | -C_H * `action_cost_scale` * norm(a_H) | condition `human_action_penalty`, `action_cost_scale=0.05` |
 | `reward_robot_action` | -C_R * `action_cost_scale` * norm(a_R) | `robot_action_penalty=1.0` |
 
-`task_reward` = `reward_distance` + `reward_goal`. Other infos: `task` (cos, sin of the goal angle),
+`task_reward` = `reward_distance` + `reward_hand_distance` + `reward_goal`. The hand term shapes
+the "together" part of the goal: without it, co-optimization settles on a human that walks alone. Other infos: `task` (cos, sin of the goal angle),
 `contact`, `goal_distance` (human to goal, m), `at_goal` (0/1, the goal-bonus condition).
 
 ## Condition
@@ -120,13 +122,14 @@ class AssistiveReacherEnv(AssistiveEnv):
     task_obs_dim = 2
     human_core_obs_dim = 8
     robot_core_obs_dim = 8
-    task_terms = ("distance", "goal")
+    task_terms = ("distance", "hand_distance", "goal")
     info_extras = ("contact", "goal_distance", "at_goal")
 
     def __init__(
         self,
         *,
         distance_weight: float = 1.0,
+        hand_distance_weight: float = 1.0,
         goal_bonus: float = 1.0,
         goal_radius: float = 0.05,
         human_max_force: float = 0.25,
@@ -138,6 +141,7 @@ class AssistiveReacherEnv(AssistiveEnv):
     ) -> None:
         self._store_parameters(
             distance_weight=distance_weight,
+            hand_distance_weight=hand_distance_weight,
             goal_bonus=goal_bonus,
             goal_radius=goal_radius,
             human_max_force=human_max_force,
@@ -270,6 +274,7 @@ class AssistiveReacherEnv(AssistiveEnv):
         self._at_goal = self._goal_distance < self.goal_radius and hand_distance < self.goal_radius
         return {
             "distance": -self.distance_weight * self._goal_distance,
+            "hand_distance": -self.hand_distance_weight * hand_distance,
             "goal": self.goal_bonus * float(self._at_goal),
         }
 
