@@ -87,7 +87,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
     env = AssistiveTorchEnv(
         spec.env_id, budget.num_envs, seed=run.seed, condition_sampler=sampler, robot_observes_task=True, **spec.env_kwargs
     )
-    ppo_config = PPOConfig(lr=budget.lr, hidden=tuple(budget.hidden))
+    ppo_config = PPOConfig(lr=budget.lr, epochs=budget.epochs, entropy_coeff=budget.entropy_coeff, hidden=tuple(budget.hidden))
     agents = {
         g: GroupPPO(g, env.observation_spec[g, "observation"].shape[-1], env.action_spec[g, "action"].shape[-1], ppo_config)
         for g in GROUPS

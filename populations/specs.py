@@ -44,6 +44,8 @@ class CoOptBudget:
     phase_iterations: int = 10  #: iterations one agent trains while the other is frozen, then they swap
     checkpoint_every: int = 20  #: iterations between checkpoints
     lr: float = 3e-4  #: PPO learning rate of both agents
+    epochs: int = 10  #: PPO passes over each batch
+    entropy_coeff: float = 0.0  #: PPO entropy bonus
     hidden: tuple[int, ...] = (64, 64)  #: hidden sizes of actors and critics
 
     @classmethod
@@ -56,12 +58,14 @@ class CoOptBudget:
         if "hidden" in values:
             values["hidden"] = tuple(int(h) for h in values["hidden"])
         budget = cls(**values)
-        for name in ("iterations", "num_envs", "phase_iterations", "checkpoint_every"):
+        for name in ("iterations", "num_envs", "phase_iterations", "checkpoint_every", "epochs"):
             value = getattr(budget, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ValueError(f"spec coopt.{name}: expected a positive int, got {value!r}")
         if not (isinstance(budget.lr, (int, float)) and math.isfinite(budget.lr) and budget.lr > 0):
             raise ValueError(f"spec coopt.lr: expected a positive number, got {budget.lr!r}")
+        if not (isinstance(budget.entropy_coeff, (int, float)) and math.isfinite(budget.entropy_coeff) and budget.entropy_coeff >= 0):
+            raise ValueError(f"spec coopt.entropy_coeff: expected a number >= 0, got {budget.entropy_coeff!r}")
         return budget
 
 
@@ -163,7 +167,7 @@ def _reacher() -> PopulationSpec:
         splits=tuple("test" if h else "train" for h in held_out),
         human_action_penalties=(0.5, 3.0),
         seeds=(0,),
-        coopt=CoOptBudget(iterations=400, num_envs=64, phase_iterations=10),
+        coopt=CoOptBudget(iterations=250, num_envs=64, phase_iterations=10, lr=2e-4, epochs=6),
     )
 
 

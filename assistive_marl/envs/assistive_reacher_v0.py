@@ -54,13 +54,14 @@ robot_0 (8, or 10 with `robot_observes_task=True`):
 | info key | term | argument |
 |---|---|---|
 | `reward_distance` | -`distance_weight` * distance(human, goal) | `distance_weight=1.0` |
-| `reward_hand_distance` | -`hand_distance_weight` * distance(robot hand, goal) | `hand_distance_weight=1.0` |
+| `reward_hand_distance` | -`hand_distance_weight` * distance(robot hand, human) | `hand_distance_weight=1.0` |
 | `reward_goal` | +`goal_bonus` while human and hand are both within `goal_radius` of the goal | `goal_bonus=1.0`, `goal_radius=0.05` |
 | `reward_human_action` | -C_H * `action_cost_scale` * norm(a_H) | condition `human_action_penalty`, `action_cost_scale=0.05` |
 | `reward_robot_action` | -C_R * `action_cost_scale` * norm(a_R) | `robot_action_penalty=1.0` |
 
 `task_reward` = `reward_distance` + `reward_hand_distance` + `reward_goal`. The hand term shapes
-the "together" part of the goal: without it, co-optimization settles on a human that walks alone. Other infos: `task` (cos, sin of the goal angle),
+the "together" part of the goal (stay with the human): without it, co-optimization settles on a
+human that walks alone; with a hand-to-goal term instead, on a robot that waits at the goal. Other infos: `task` (cos, sin of the goal angle),
 `contact`, `goal_distance` (human to goal, m), `at_goal` (0/1, the goal-bonus condition).
 
 ## Condition
@@ -270,8 +271,9 @@ class AssistiveReacherEnv(AssistiveEnv):
 
     def _scene_rewards(self) -> dict[str, float]:
         self._goal_distance = norm(self._human_pos - self._goal)
-        hand_distance = norm(self._hand_pos - self._goal)
-        self._at_goal = self._goal_distance < self.goal_radius and hand_distance < self.goal_radius
+        hand_goal = norm(self._hand_pos - self._goal)
+        self._at_goal = self._goal_distance < self.goal_radius and hand_goal < self.goal_radius
+        hand_distance = norm(self._hand_pos - self._human_pos)
         return {
             "distance": -self.distance_weight * self._goal_distance,
             "hand_distance": -self.hand_distance_weight * hand_distance,
