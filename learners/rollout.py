@@ -42,6 +42,7 @@ class EpisodeStats:
             out[f"final_{key}"] = float(np.mean([i[key] for i in self.final_infos]))
         for key in self.sums[0] if self.sums else ():
             out[f"sum_{key}"] = float(np.mean([s[key] for s in self.sums]))
+            out[f"any_{key}"] = float(np.mean([s[key] > 0 for s in self.sums]))  # share of episodes where it happened
         return out
 
 
