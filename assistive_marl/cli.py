@@ -149,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--torchrl", action="store_true",
                        help="raw batched steps/s against TorchRL collector frames/s (needs the train extra)")
     bench.add_argument("--batch", type=int, nargs="+", default=[1, 8, 32, 64], help="with --torchrl: scene counts B")
-    bench.add_argument("--frames", type=int, default=8_000, help="with --torchrl: frames timed per B")
+    bench.add_argument("--frames", type=int, default=20_000, help="with --torchrl: frames timed per B")
     bench.set_defaults(func=_cmd_bench)
 
     populate = sub.add_parser("populate", help="build a human population archive by co-optimization")
