@@ -33,7 +33,7 @@ from pettingzoo import ParallelEnv
 from assistive_marl.conditions import Schema, resolve_condition
 from assistive_marl.physics import clip, norm
 
-__all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS", "env_functions"]
+__all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS", "check_actions", "env_functions"]
 
 logger = logging.getLogger(__name__)
 
@@ -288,26 +288,7 @@ class AssistiveEnv(ParallelEnv):
         return agent
 
     def _check_actions(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        if not isinstance(actions, Mapping):
-            raise ValueError(f"actions: expected a dict {{agent: array}} for agents {list(AGENTS)}, got {type(actions).__name__}")
-        for agent in actions:
-            if agent not in self._action_dims:
-                raise ValueError(f"unknown agent {agent!r} in actions: expected agents {list(AGENTS)}")
-        checked = []
-        for agent in AGENTS:
-            if agent not in actions:
-                raise ValueError(f"missing action for agent {agent!r}: expected actions for {list(AGENTS)}")
-            dim = self._action_dims[agent]
-            try:
-                action = np.asarray(actions[agent], dtype=np.float64)
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"action for agent {agent!r}: expected {dim} numbers, got {actions[agent]!r}") from err
-            if action.shape != (dim,):
-                raise ValueError(f"action for agent {agent!r}: expected shape ({dim},), got {action.shape}")
-            if not np.isfinite(action).all():
-                raise ValueError(f"action for agent {agent!r}: expected finite values in [-1, 1], got {action.tolist()}")
-            checked.append(clip(action, -1.0, 1.0))
-        return checked[0], checked[1]
+        return check_actions(actions, self._action_dims)
 
     def _observations(self) -> tuple[np.ndarray, np.ndarray]:
         human_core, robot_core, task_obs = self._scene_observe()
@@ -321,6 +302,39 @@ class AssistiveEnv(ParallelEnv):
     def _agent_infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
         # each agent gets its own dict and task array, so a consumer writing into one leaves the other
         return {HUMAN: dict(info, task=self.task.copy()), ROBOT: dict(info, task=self.task.copy())}
+
+
+def check_actions(
+    actions: Mapping[str, Any], dims: Mapping[str, int], batch: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Check ``{agent: action}`` for both agents and clip to [-1, 1]; returns (human, robot) float64.
+
+    Each action must have shape ``(dim,)``, or ``(batch, dim)`` when ``batch`` is given (the
+    vector env). Anything else raises a ``ValueError`` naming the agent and what was expected.
+    """
+    if not isinstance(actions, Mapping):
+        raise ValueError(f"actions: expected a dict {{agent: array}} for agents {list(AGENTS)}, got {type(actions).__name__}")
+    for agent in actions:
+        if agent not in dims:
+            raise ValueError(f"unknown agent {agent!r} in actions: expected agents {list(AGENTS)}")
+    checked = []
+    for agent in AGENTS:
+        if agent not in actions:
+            raise ValueError(f"missing action for agent {agent!r}: expected actions for {list(AGENTS)}")
+        expected = (dims[agent],) if batch is None else (batch, dims[agent])
+        try:
+            action = np.asarray(actions[agent], dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"action for agent {agent!r}: expected numbers of shape {expected}, got {actions[agent]!r}") from err
+        if action.shape != expected:
+            raise ValueError(f"action for agent {agent!r}: expected shape {expected}, got {action.shape}")
+        if not np.isfinite(action).all():
+            if batch is None:
+                raise ValueError(f"action for agent {agent!r}: expected finite values in [-1, 1], got {action.tolist()}")
+            scenes = sorted({int(i) for i in np.argwhere(~np.isfinite(action))[:, 0]})
+            raise ValueError(f"action for agent {agent!r}: NaN or inf in scenes {scenes}; expected finite values")
+        checked.append(clip(action, -1.0, 1.0))
+    return checked[0], checked[1]
 
 
 def env_functions(cls: type[AssistiveEnv]):

@@ -22,7 +22,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from assistive_marl.core import AGENTS, HUMAN, ROBOT, AssistiveEnv
+from assistive_marl.core import AGENTS, HUMAN, ROBOT, AssistiveEnv, check_actions
 from assistive_marl.registration import make
 
 __all__ = ["VectorEnv"]
@@ -80,7 +80,7 @@ class VectorEnv:
         """Step all scenes. Returns (observations, rewards [B], terminations [B], truncations [B], infos)."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        human_actions, robot_actions = self._check(actions)
+        human_actions, robot_actions = check_actions(actions, self._action_dims, batch=self.num_envs)
         rewards = np.empty(self.num_envs)
         truncations = np.zeros(self.num_envs, dtype=bool)
         for i, scene in enumerate(self.envs):
@@ -135,28 +135,6 @@ class VectorEnv:
             raise ValueError(f"mask: expected shape ({self.num_envs},), got {np.shape(mask)}")
         return which
 
-    def _check(self, actions: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        if not isinstance(actions, Mapping):
-            raise ValueError(f"actions: expected a dict {{agent: array [B, dim]}} for agents {list(AGENTS)}")
-        for agent in actions:
-            if agent not in self._action_dims:
-                raise ValueError(f"unknown agent {agent!r} in actions: expected agents {list(AGENTS)}")
-        out = []
-        for agent in AGENTS:
-            if agent not in actions:
-                raise ValueError(f"missing action for agent {agent!r}: expected actions for {list(AGENTS)}")
-            expected = (self.num_envs, self._action_dims[agent])
-            try:
-                batch = np.asarray(actions[agent], dtype=np.float64)
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"actions for agent {agent!r}: expected numbers of shape {expected}") from err
-            if batch.shape != expected:
-                raise ValueError(f"actions for agent {agent!r}: expected shape {expected}, got {batch.shape}")
-            if not np.isfinite(batch).all():
-                bad = sorted({int(i) for i in np.argwhere(~np.isfinite(batch))[:, 0]})
-                raise ValueError(f"actions for agent {agent!r}: NaN or inf in scenes {bad}; expected finite values")
-            out.append(np.clip(batch, -1.0, 1.0))
-        return out[0], out[1]
 
     def _store(self, i: int, human_obs: np.ndarray, robot_obs: np.ndarray, info: dict[str, Any]) -> None:
         self._obs[HUMAN][i] = human_obs
