@@ -93,7 +93,7 @@ def _bench_torchrl(args: argparse.Namespace, env_ids: list[str]) -> int:
     results = []
     for env_id in env_ids:
         for num_envs in args.batch:
-            with tqdm(total=args.frames // (num_envs * 50) * num_envs * 50, desc=f"collector {env_id} B={num_envs}", leave=False) as bar:
+            with tqdm(total=3 * max(2, args.frames // (num_envs * 50)) * num_envs * 50, desc=f"collector {env_id} B={num_envs}", leave=False) as bar:
                 results.append(bench_collector(env_id, num_envs, frames=args.frames, progress=bar.update))
     if args.json:
         print(json.dumps([r.as_dict() for r in results], indent=2))

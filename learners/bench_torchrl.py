@@ -2,7 +2,8 @@
 
 For each B: (1) ``VectorEnv`` stepped with random numpy actions (no torch); (2) a TorchRL
 ``Collector`` over :class:`~learners.envs.AssistiveTorchEnv` with both groups' MLP actors
-sampling (a :class:`~learners.networks.SamplingPolicy`), one process, one torch thread.
+sampling (a :class:`~learners.networks.SamplingPolicy`), one process, one torch thread. The two
+are measured in alternation, three rounds each, and the medians reported.
 """
 
 from __future__ import annotations
@@ -46,34 +47,46 @@ def policy_for(env: AssistiveTorchEnv) -> SamplingPolicy:
     return SamplingPolicy(actors)
 
 
-def bench_collector(env_id: str, num_envs: int, frames: int = 8_000, progress: Callable[[int], None] | None = None) -> CollectorBench:
-    torch.set_num_threads(1)
-    rng = np.random.default_rng(0)
-    vector = VectorEnv(env_id, num_envs)
-    vector.reset(seed=0)
-    pool = [{a: rng.uniform(-1, 1, (num_envs, s.shape[0])) for a, s in vector.single_action_spaces.items()} for _ in range(16)]
-    steps = max(20, frames // num_envs)
+def _raw_rate(vector: VectorEnv, pool: list, frames: int) -> float:
+    steps = max(20, frames // vector.num_envs)
     start = time.perf_counter()
     for i in range(steps):
         vector.step(pool[i % len(pool)])
-    raw = steps * num_envs / (time.perf_counter() - start)
-    vector.close()
+    return steps * vector.num_envs / (time.perf_counter() - start)
 
-    env = AssistiveTorchEnv(env_id, num_envs, seed=0)
-    frames_per_batch = num_envs * 50
-    collector = Collector(env, policy_for(env), frames_per_batch=frames_per_batch, total_frames=-1, auto_register_policy_transforms=False)
-    batches = iter(collector)
-    next(batches)  # warm-up
+
+def _collector_rate(batches, frames_per_batch: int, frames: int, progress: Callable[[int], None] | None) -> float:
     count = max(2, frames // frames_per_batch)
     start = time.perf_counter()
     for _ in range(count):
         next(batches)
         if progress:
             progress(frames_per_batch)
-    collected = count * frames_per_batch / (time.perf_counter() - start)
+    return count * frames_per_batch / (time.perf_counter() - start)
+
+
+def bench_collector(
+    env_id: str, num_envs: int, frames: int = 20_000, rounds: int = 3, progress: Callable[[int], None] | None = None
+) -> CollectorBench:
+    """Medians over ``rounds`` of alternating raw and collector passes (this machine's speed drifts)."""
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    vector = VectorEnv(env_id, num_envs)
+    vector.reset(seed=0)
+    pool = [{a: rng.uniform(-1, 1, (num_envs, s.shape[0])) for a, s in vector.single_action_spaces.items()} for _ in range(16)]
+    env = AssistiveTorchEnv(env_id, num_envs, seed=0)
+    frames_per_batch = num_envs * 50
+    collector = Collector(env, policy_for(env), frames_per_batch=frames_per_batch, total_frames=-1, auto_register_policy_transforms=False)
+    batches = iter(collector)
+    next(batches)  # warm-up
+    raw, collected = [], []
+    for _ in range(rounds):
+        raw.append(_raw_rate(vector, pool, frames))
+        collected.append(_collector_rate(batches, frames_per_batch, frames, progress))
     collector.shutdown()
     env.close()
-    return CollectorBench(env_id, num_envs, raw, collected)
+    vector.close()
+    return CollectorBench(env_id, num_envs, float(np.median(raw)), float(np.median(collected)))
 
 
 def format_collector_table(results: Iterable[CollectorBench]) -> str:

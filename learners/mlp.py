@@ -6,12 +6,13 @@ without the training code.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import torch
 from torch import nn
 
-__all__ = ["ACTIVATIONS", "MLPConfig", "build_mlp", "deterministic_action"]
+__all__ = ["ACTIVATIONS", "MLPConfig", "build_mlp", "deterministic_action", "safe_tanh", "sample_tanh_normal"]
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 
@@ -50,8 +51,32 @@ def build_mlp(config: MLPConfig) -> nn.Sequential:
 
 
 
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+_LOG_2 = math.log(2.0)
+
+
+def safe_tanh(x: torch.Tensor) -> torch.Tensor:
+    """tanh kept strictly inside (-1, 1), as TorchRL's safe tanh, so atanh of an action is finite."""
+    limit = 1.0 - torch.finfo(x.dtype).resolution
+    return torch.tanh(x).clamp(-limit, limit)
+
+
+def sample_tanh_normal(loc: torch.Tensor, scale: torch.Tensor, generator: torch.Generator | None = None):
+    """An action of TorchRL's ``TanhNormal(loc, scale, low=-1, high=1)`` and its log-probability.
+
+    The same distribution as the ProbabilisticActor's, scored on the pre-tanh value as its
+    ``rsample_and_log_prob`` does, in a few tensor ops (the distribution objects cost ~0.3 ms a call).
+    """
+    noise = torch.randn(loc.shape, generator=generator, dtype=loc.dtype)
+    pre_tanh = loc + scale * noise
+    action = safe_tanh(pre_tanh)
+    normal_log_prob = -0.5 * noise.pow(2) - scale.log() - _HALF_LOG_2PI
+    log_det_jacobian = 2.0 * (_LOG_2 - pre_tanh - torch.nn.functional.softplus(-2.0 * pre_tanh))
+    return action, (normal_log_prob - log_det_jacobian).sum(-1)
+
+
 @torch.no_grad()
 def deterministic_action(mlp: nn.Sequential, observation: torch.Tensor) -> torch.Tensor:
-    """An actor MLP's mode-like action: tanh of the Gaussian's mean (the first half of its output)."""
+    """An actor MLP's deterministic action: TanhNormal's deterministic sample, tanh of the Gaussian's mean."""
     loc, _ = mlp(observation).chunk(2, dim=-1)
-    return torch.tanh(loc)
+    return safe_tanh(loc)

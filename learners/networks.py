@@ -14,7 +14,7 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModu
 from torch import nn
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
-from learners.mlp import ACTIVATIONS, MLPConfig, build_mlp, deterministic_action
+from learners.mlp import ACTIVATIONS, MLPConfig, build_mlp, deterministic_action, safe_tanh, sample_tanh_normal
 
 __all__ = [
     "ACTIVATIONS", "ActorCriticConfig", "MLPConfig", "SamplingPolicy", "actor_mlp", "build_mlp",
@@ -66,9 +66,9 @@ class SamplingPolicy(TensorDictModuleBase):
     """Both groups' actors in one plain module, for collectors: same parameters, same distribution.
 
     It writes ``(group, "action")`` and ``(group, "action_log_prob")`` as the ProbabilisticActors
-    would, without tensordict.nn's per-output bookkeeping (about 1 ms a call for two actors here,
-    most of the fixed cost of a collector step). Deterministic mode (``deterministic=True``) plays
-    tanh(loc), as :func:`deterministic_action`.
+    would (same TanhNormal, same log-probability: tested), without tensordict.nn's per-output
+    bookkeeping and the distribution objects (together about 1 ms a call for two actors, most of
+    the fixed cost of a collector step). ``deterministic=True`` plays :func:`deterministic_action`.
     """
 
     def __init__(self, actors: dict[str, ProbabilisticActor], deterministic: bool = False) -> None:
@@ -85,12 +85,10 @@ class SamplingPolicy(TensorDictModuleBase):
         for group, mlp in zip(self.groups, self.mlps):
             loc, scale = self.extractor(mlp(tensordict.get((group, "observation"))))
             if self.deterministic:
-                action = torch.tanh(loc)
+                action = safe_tanh(loc)
                 log_prob = torch.zeros(loc.shape[:-1])
             else:
-                dist = TanhNormal(loc, scale, low=-1.0, high=1.0)
-                action = dist.rsample()
-                log_prob = dist.log_prob(action)
+                action, log_prob = sample_tanh_normal(loc, scale)
             tensordict.set((group, "action"), action)
             tensordict.set((group, "action_log_prob"), log_prob)
         return tensordict
