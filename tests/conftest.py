@@ -24,3 +24,14 @@ def zero_actions(env) -> dict:
 
 def random_actions(env, rng: np.random.Generator) -> dict:
     return {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.possible_agents}
+
+
+@pytest.fixture(scope="session")
+def mini_archive(tmp_path_factory):
+    """The small itch population, built once per test session (local backend, a few seconds)."""
+    pytest.importorskip("torchrl")
+    from populations.build import build_population
+    from populations.specs import load_spec
+
+    out = tmp_path_factory.mktemp("pop") / "itch-mini"
+    return build_population(load_spec("itch-mini"), str(out), backend="local", workers=1)

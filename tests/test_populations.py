@@ -20,12 +20,6 @@ from populations.specs import BUILTIN_SPECS, PopulationSpec, load_spec  # noqa: 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-@pytest.fixture(scope="module")
-def mini_archive(tmp_path_factory):
-    out = tmp_path_factory.mktemp("pop") / "itch-mini"
-    return build_population(load_spec("itch-mini"), str(out), backend="local", workers=1)
-
-
 def test_builtin_spec_sizes():
     sizes = {}
     for name, make in BUILTIN_SPECS.items():

@@ -1,0 +1,143 @@
+"""Robot-only views of an env whose human is a frozen population member.
+
+:class:`FrozenHumanVectorEnv` steps B scenes; at every episode start each scene draws a member of
+the chosen split (uniformly, with the env's own RNG), resets with that member's condition, and the
+member's frozen human acts inside ``step``. Only the robot's side shows: its observation (without
+the task, as a deployed robot would see), the shared reward, dones, and infos with the privileged
+extras a learner may use in training: the task vector, the member index, and the member's expert
+action on the current state (``infos["expert_action"]``, the DAgger label, computed from the
+task-observing observation that only the expert gets).
+
+:class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
+(``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
+
+The population is duck-typed (``env_id``, ``members(split)``, ``human(member)``, ``expert(member)``,
+``spec.env_kwargs``), so this module does not import ``populations`` (which imports ``learners``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from assistive_marl.core import HUMAN, ROBOT
+from assistive_marl.vector import VectorEnv
+
+__all__ = ["FrozenHumanVectorEnv", "RobotGymEnv"]
+
+
+class FrozenHumanVectorEnv:
+    """B scenes driven by frozen humans of ``population``'s ``split``; the robot acts from outside."""
+
+    def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
+                 members: Sequence[Any] | None = None) -> None:
+        self.population = population
+        self.members = list(members) if members is not None else population.members(split)
+        if not self.members:
+            raise ValueError(f"population has no {split!r} members")
+        env_kwargs = dict(getattr(population.spec, "env_kwargs", {}) or {})
+        # The scenes run with the task in the robot's observation, for the expert; the robot's view drops it.
+        self.vector = VectorEnv(population.env_id, num_envs, autoreset=False, robot_observes_task=True, **env_kwargs)
+        first = self.vector.envs[0]
+        self.num_envs = num_envs
+        self.max_steps = self.vector.max_steps
+        self.robot_obs_dim = first.robot_core_obs_dim
+        self.robot_action_dim = first.robot_action_dim
+        self.human_action_dim = first.human_action_dim
+        self._rng = np.random.default_rng(seed)
+        self._seed = seed
+        self._assigned = np.zeros(num_envs, dtype=np.int64)
+        self._obs: dict[str, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, mask: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            self._seed = seed
+        which = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
+        draws = self._rng.integers(len(self.members), size=self.num_envs)
+        self._assigned = np.where(which, draws, self._assigned)
+        conditions = [self.members[i].condition if w else None for i, w in zip(self._assigned, which)]
+        scene_seed = None if seed is None else int(self._rng.integers(2**31))
+        obs, info = self.vector.reset(seed=scene_seed, options={"conditions": conditions}, mask=None if mask is None else which)
+        self._obs = obs
+        return self._robot_view(obs), self._infos(info)
+
+    def step(self, robot_action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        robot_action = np.asarray(robot_action, dtype=np.float64)
+        expected = (self.num_envs, self.robot_action_dim)
+        if robot_action.shape != expected:
+            raise ValueError(f"robot action: expected shape {expected}, got {robot_action.shape}")
+        human_action = self._human_actions(self._obs[HUMAN])
+        obs, rewards, terminations, truncations, info = self.vector.step({HUMAN: human_action, ROBOT: robot_action})
+        self._obs = obs
+        infos = self._infos(info)
+        infos["human_action"] = human_action
+        return self._robot_view(obs), rewards, terminations, truncations, infos
+
+    def expert_actions(self) -> np.ndarray:
+        """Each scene's member expert on the current state (it sees the task)."""
+        return self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)
+
+    def close(self) -> None:
+        self.vector.close()
+
+    # ------------------------------------------------------------------ helpers
+    def _robot_view(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return obs[ROBOT][:, : self.robot_obs_dim].copy()
+
+    def _infos(self, info: dict[str, Any]) -> dict[str, Any]:
+        out = dict(info)
+        out["member"] = self._assigned.copy()
+        out["expert_action"] = self.expert_actions()
+        return out
+
+    def _human_actions(self, human_obs: np.ndarray) -> np.ndarray:
+        return self._by_member(lambda m: self.population.human(m), human_obs, self.human_action_dim)
+
+    def _by_member(self, policy_of, obs: np.ndarray, act_dim: int) -> np.ndarray:
+        """One policy call per distinct policy among the scenes (members of one run share theirs)."""
+        actions = np.zeros((self.num_envs, act_dim))
+        groups: dict[int, tuple[Any, list[int]]] = {}
+        for scene, member_index in enumerate(self._assigned):
+            policy = policy_of(self.members[member_index])
+            groups.setdefault(id(policy), (policy, []))[1].append(scene)
+        for policy, scenes in groups.values():
+            actions[scenes] = policy(obs[scenes])
+        return actions
+
+
+class RobotGymEnv(gymnasium.Env):
+    """Single-agent Gymnasium env: the robot, against one frozen member per episode."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, population: Any, split: str = "train", members: Sequence[Any] | None = None) -> None:
+        self._inner = FrozenHumanVectorEnv(population, split, 1, members=members)
+        bound = np.float32(10.0)
+        self.observation_space = spaces.Box(-bound, bound, shape=(self._inner.robot_obs_dim,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self._inner.robot_action_dim,), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is None and self._inner._seed is None:
+            seed = int(self.np_random.integers(2**31))
+        obs, info = self._inner.reset(seed=seed)
+        return obs[0].astype(np.float32), _first(info)
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        if not np.isfinite(action).all():
+            raise ValueError(f"robot action: expected finite values, got {action.tolist()}")
+        obs, rewards, terminations, truncations, info = self._inner.step(np.clip(action, -1.0, 1.0))
+        return obs[0].astype(np.float32), float(rewards[0]), bool(terminations[0]), bool(truncations[0]), _first(info)
+
+    def close(self) -> None:
+        self._inner.close()
+
+
+def _first(info: dict[str, Any]) -> dict[str, Any]:
+    return {k: v[0] for k, v in info.items()}

@@ -1,0 +1,118 @@
+"""The learner interface, its registry with third-party entry points, and the frozen-human views."""
+
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+from learners.base import Learner, LearnerConfig, get_learner, list_learners, make_config, register_learner  # noqa: E402
+from learners.frozen import FrozenHumanVectorEnv, RobotGymEnv  # noqa: E402
+from populations.archive import Population  # noqa: E402
+
+
+@pytest.fixture
+def third_party(tmp_path, monkeypatch):
+    """A package installed beside ours that declares a learner in the entry-point group."""
+    package = tmp_path / "acme_learners"
+    package.mkdir()
+    (package / "__init__.py").write_text(textwrap.dedent('''
+        import dataclasses
+        import numpy as np
+        from learners.base import Learner, LearnerConfig
+
+        @dataclasses.dataclass
+        class AcmeConfig(LearnerConfig):
+            gain: float = 0.5
+
+        class StillPolicy:
+            def __init__(self, act_dim):
+                self.act_dim = act_dim
+            def reset(self, num_envs):
+                pass
+            def act(self, observation, done=None):
+                return np.zeros((observation.shape[0], self.act_dim))
+
+        class AcmeLearner(Learner):
+            name = "acme"
+            config_class = AcmeConfig
+            def train(self, population, run_dir):
+                return StillPolicy(7)
+    '''))
+    dist = tmp_path / "acme_learners-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: acme-learners\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[assistive_marl.learners]\nacme = acme_learners:AcmeLearner\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield
+    sys.modules.pop("acme_learners", None)
+
+
+def test_third_party_learner_found_by_entry_point(third_party, mini_archive):
+    assert "acme" in list_learners()
+    cls = get_learner("acme")
+    config = make_config("acme", {"gain": 2.0, "seed": 3})
+    assert config.gain == 2.0 and config.seed == 3
+    policy = cls(config).train(Population.load(mini_archive), run_dir="unused")
+    policy.reset(2)
+    assert policy.act(np.zeros((2, 25))).shape == (2, 7)
+
+
+def test_registry_errors(third_party):
+    with pytest.raises(ValueError, match=r"unknown learner 'palm-9'.*acme"):
+        get_learner("palm-9")
+    with pytest.raises(ValueError, match=r"unknown config key 'gian'.*gain"):
+        make_config("acme", {"gian": 1.0})
+    with pytest.raises(ValueError, match=r"'gain' expected float"):
+        make_config("acme", {"gain": "high"})
+    with pytest.raises(ValueError, match="expected a AcmeConfig"):
+        get_learner("acme")(LearnerConfig())
+
+    class Nameless(Learner):
+        def train(self, population, run_dir):
+            raise NotImplementedError
+
+    with pytest.raises(ValueError, match="non-empty name"):
+        register_learner(Nameless)
+
+
+def test_frozen_human_vector_env(mini_archive):
+    population = Population.load(mini_archive)
+    env = FrozenHumanVectorEnv(population, "train", num_envs=3, seed=0)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (3, env.robot_obs_dim) == (3, 25)  # the robot's view: no task block
+    assert info["expert_action"].shape == (3, 7)
+    assert set(info["member"]) <= {0, 1, 2}
+    steps = 0
+    while True:
+        obs, rewards, _, truncations, info = env.step(np.zeros((3, 7)))
+        steps += 1
+        assert np.all(np.abs(info["human_action"]) <= 1)
+        if truncations.all():
+            break
+    assert steps == env.max_steps
+    # the human in each scene is its member's frozen policy
+    human = population.human(env.members[env._assigned[0]])
+    obs_h = env._obs["human_0"]
+    np.testing.assert_allclose(env._human_actions(obs_h)[0], human(obs_h[:1])[0], atol=1e-6)
+    with pytest.raises(ValueError, match=r"robot action: expected shape \(3, 7\)"):
+        env.step(np.zeros((3, 6)))
+    env.close()
+
+
+def test_robot_gym_env_passes_gymnasium_check(mini_archive):
+    from gymnasium.utils.env_checker import check_env
+
+    env = RobotGymEnv(Population.load(mini_archive), "train")
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=1)
+    again, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(obs, again)
+    _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert isinstance(reward, float) and not terminated and not truncated
+    assert info["expert_action"].shape == (7,)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full(7, np.nan))
+    env.close()
