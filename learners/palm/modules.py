@@ -1,0 +1,70 @@
+"""PALM's networks: a recurrent VAE encoder over the history window, a decoder that predicts the
+human's next action from the latent, and the robot policy on concat(o_t, z_t).
+
+Sizes follow the seed (section D): window w = 4, latent size 4, decoder a 3-layer MLP with hidden
+size 12, base policy hidden size 100. The encoder is a GRU whose final hidden state feeds two
+linear heads, mu and log sigma (a sentence-VAE-style encoder, Bowman et al. 2016).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+__all__ = ["PALMNetConfig", "HistoryEncoder", "ActionDecoder"]
+
+
+@dataclass(frozen=True)
+class PALMNetConfig:
+    """Sizes of PALM's networks."""
+
+    obs_dim: int  #: robot observation size
+    human_act_dim: int  #: human action size (the decoder's output)
+    robot_act_dim: int  #: robot action size
+    window: int = 4  #: steps of history the encoder reads
+    latent_dim: int = 4  #: size of z
+    encoder_hidden: int = 64  #: GRU hidden size
+    encoder_layers: int = 1  #: GRU layers
+    decoder_hidden: int = 12  #: decoder hidden size (3 layers)
+    policy_hidden: int = 100  #: hidden size of the robot policy and critic
+
+    @property
+    def entry_dim(self) -> int:
+        return self.obs_dim + self.human_act_dim + self.robot_act_dim
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class HistoryEncoder(nn.Module):
+    """Window [N, w, entry] -> (mu, log_sigma, z), each [N, latent]; z is sampled in training mode."""
+
+    def __init__(self, config: PALMNetConfig) -> None:
+        super().__init__()
+        self.gru = nn.GRU(config.entry_dim, config.encoder_hidden, num_layers=config.encoder_layers, batch_first=True)
+        self.mu = nn.Linear(config.encoder_hidden, config.latent_dim)
+        self.log_sigma = nn.Linear(config.encoder_hidden, config.latent_dim)
+
+    def forward(self, window: torch.Tensor, sample: bool | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        _, hidden = self.gru(window)
+        final = hidden[-1]
+        mu, log_sigma = self.mu(final), self.log_sigma(final).clamp(-10.0, 2.0)
+        sample = self.training if sample is None else sample
+        z = mu + log_sigma.exp() * torch.randn_like(mu) if sample else mu
+        return mu, log_sigma, z
+
+
+class ActionDecoder(nn.Module):
+    """z [N, latent] -> the predicted next human action [N, act_H] (a 3-layer MLP)."""
+
+    def __init__(self, config: PALMNetConfig) -> None:
+        super().__init__()
+        h = config.decoder_hidden
+        self.net = nn.Sequential(
+            nn.Linear(config.latent_dim, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(), nn.Linear(h, config.human_act_dim)
+        )
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z)

@@ -1,0 +1,95 @@
+"""PALM's parts against values worked out by hand: KL, prediction, behaviour cloning, history window."""
+
+import math
+
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
+from tensordict import TensorDict  # noqa: E402
+
+from learners.palm.history import HistoryWindow  # noqa: E402
+from learners.palm.losses import BehaviourCloningLoss, PredictionLoss, gaussian_kl  # noqa: E402
+from learners.palm.modules import ActionDecoder, HistoryEncoder, PALMNetConfig  # noqa: E402
+
+
+def test_kl_of_a_known_gaussian():
+    # mu = (1, 0), sigma = (1, 2): 0.5 * [(1 + 1 - 1 - 0) + (0 + 4 - 1 - ln 4)] = 2 - ln 2
+    kl = gaussian_kl(torch.tensor([[1.0, 0.0]]), torch.tensor([[0.0, math.log(2.0)]]))
+    assert kl.item() == pytest.approx(2.0 - math.log(2.0), abs=1e-6)
+    assert gaussian_kl(torch.zeros(3, 4), torch.zeros(3, 4)).abs().max().item() == 0.0
+
+
+def fixed_encoder_decoder(config):
+    """Encoder whose heads ignore the history: mu = (1, 0, 0, 0), sigma = (1, 2, 1, 1); decoder outputs (0.2, -0.1)."""
+    encoder, decoder = HistoryEncoder(config), ActionDecoder(config)
+    with torch.no_grad():
+        for head, bias in ((encoder.mu, [1.0, 0, 0, 0]), (encoder.log_sigma, [0.0, math.log(2.0), 0, 0])):
+            head.weight.zero_()
+            head.bias.copy_(torch.tensor(bias))
+        last = decoder.net[-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([0.2, -0.1]))
+    return encoder.eval(), decoder
+
+
+def test_prediction_loss_by_hand():
+    config = PALMNetConfig(obs_dim=3, human_act_dim=2, robot_act_dim=1, latent_dim=4)
+    encoder, decoder = fixed_encoder_decoder(config)
+    batch = TensorDict(
+        {"robot": {"history": torch.randn(2, 4, config.entry_dim)}, "human": {"action": torch.tensor([[0.5, 0.3], [0.2, -0.1]])}},
+        batch_size=[2],
+    )
+    out = PredictionLoss(encoder, decoder, kl_coeff=0.1)(batch)
+    # errors: (0.3^2 + 0.4^2) = 0.25 and 0 -> mean 0.125; KL = 2 - ln 2 for each sample, times 0.1
+    assert out["loss_pred"].item() == pytest.approx(0.125, abs=1e-6)
+    assert out["loss_kl"].item() == pytest.approx(0.1 * (2.0 - math.log(2.0)), abs=1e-6)
+
+
+def test_behaviour_cloning_loss_by_hand():
+    loc = torch.atanh(torch.tensor([[0.5, -0.5], [0.0, 0.0]]))
+    batch = TensorDict({"robot": {"loc": loc, "expert_action": torch.tensor([[1.0, 0.0], [0.0, 0.0]])}}, batch_size=[2])
+    # (0.5^2 + 0.5^2) = 0.5 and 0 -> mean 0.25
+    assert BehaviourCloningLoss()(batch)["loss_bc"].item() == pytest.approx(0.25, abs=1e-6)
+
+
+def test_prediction_loss_trains_the_encoder_and_decoder():
+    torch.manual_seed(0)
+    config = PALMNetConfig(obs_dim=3, human_act_dim=2, robot_act_dim=1)
+    encoder, decoder = HistoryEncoder(config), ActionDecoder(config)
+    loss = PredictionLoss(encoder, decoder, kl_coeff=0.01)
+    history = torch.randn(256, 4, config.entry_dim)
+    target = torch.tanh(history[:, -1, :2])  # the next action is a function of the current observation
+    batch = TensorDict({"robot": {"history": history}, "human": {"action": target}}, batch_size=[256])
+    optimizer = torch.optim.Adam(loss.parameters(), lr=3e-3)
+    first = loss(batch)["loss_pred"].item()
+    for _ in range(200):
+        out = loss(batch)
+        optimizer.zero_grad()
+        (out["loss_pred"] + out["loss_kl"]).backward()
+        optimizer.step()
+    assert loss(batch)["loss_pred"].item() < 0.5 * first
+
+
+def test_history_window_current_zeros_padding_and_reset():
+    window = HistoryWindow(num_envs=2, window=4, obs_dim=2, human_act_dim=1, robot_act_dim=1)
+    first = window.push(torch.tensor([[1.0, 1.0], [2.0, 2.0]]))
+    # episode start: three padding rows of zeros, then (o_0, 0, 0)
+    assert first[:, :3].abs().sum() == 0
+    assert first[0, 3].tolist() == [1.0, 1.0, 0.0, 0.0]
+    window.record(torch.tensor([[0.5], [0.6]]), torch.tensor([[-0.5], [-0.6]]))
+    second = window.push(torch.tensor([[3.0, 3.0], [4.0, 4.0]]))
+    assert second[0, 2].tolist() == [1.0, 1.0, 0.5, -0.5]  # the past step carries its actions
+    assert second[0, 3].tolist() == [3.0, 3.0, 0.0, 0.0]  # the current step's actions are zeros
+    assert second[0, :2].abs().sum() == 0
+    for t in range(5):  # the window slides: only the last 4 steps remain
+        window.record(torch.full((2, 1), float(t)), torch.zeros(2, 1))
+        latest = window.push(torch.full((2, 2), 10.0 + t))
+    assert latest[0, :, 0].tolist() == [11.0, 12.0, 13.0, 14.0]
+    window.reset(torch.tensor([True, False]))  # a new episode in scene 0 only
+    assert window.buffer[0].abs().sum() == 0 and window.buffer[1].abs().sum() > 0
+    after = window.push(torch.tensor([[7.0, 7.0], [8.0, 8.0]]))
+    assert after[0, :3].abs().sum() == 0 and after[0, 3].tolist() == [7.0, 7.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="observation: expected shape"):
+        window.push(torch.zeros(3, 2))
