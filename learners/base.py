@@ -62,8 +62,9 @@ class Learner(abc.ABC):
     def train(self, population: Any, run_dir: str) -> RobotPolicy:
         """Train against humans sampled from ``population``'s train split; checkpoints go in ``run_dir``."""
 
-    def adapt(self, policy: RobotPolicy, env: Any, episodes: int) -> RobotPolicy:
-        """Adapt ``policy`` to the one human driving ``env`` within ``episodes``; by default, no change."""
+    def adapt(self, policy: RobotPolicy, population: Any, member: Any) -> RobotPolicy:
+        """Adapt ``policy`` to one new human (a population member) from a budget of episodes with it;
+        by default, no change."""
         return policy
 
 
@@ -84,12 +85,18 @@ def _entry_point_learners() -> dict[str, Callable[[], type[Learner]]]:
     return {ep.name: ep.load for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
+def _load_builtins() -> None:
+    import learners.builtin  # noqa: F401  (registers palm, rnn, mlp, oracle)
+
+
 def list_learners() -> list[str]:
     """Names of the built-in learners and of those that installed packages declare."""
+    _load_builtins()
     return sorted(set(_BUILTINS) | set(_entry_point_learners()))
 
 
 def get_learner(name: str) -> type[Learner]:
+    _load_builtins()
     if name in _BUILTINS:
         return _BUILTINS[name]
     plugins = _entry_point_learners()

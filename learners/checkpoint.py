@@ -82,9 +82,14 @@ def latest_step(directory: str) -> int | None:
 
 
 def load_checkpoint(
-    directory: str, modules: Mapping[str, torch.nn.Module], optimizers: Mapping[str, torch.optim.Optimizer]
+    directory: str,
+    modules: Mapping[str, torch.nn.Module],
+    optimizers: Mapping[str, torch.optim.Optimizer],
+    restore_rng: bool = True,
 ) -> tuple[int, dict[str, Any]] | None:
-    """Restore the latest checkpoint in place; returns (step, extra), or None if there is none."""
+    """Restore the latest checkpoint in place; returns (step, extra), or None if there is none.
+
+    ``restore_rng=False`` leaves torch's global RNG alone (loading a model to use, not to resume)."""
     pointer = os.path.join(directory, LATEST)
     if not os.path.isfile(pointer):
         return None
@@ -102,7 +107,8 @@ def load_checkpoint(
         module.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)
     for optim_name, optimizer in optimizers.items():
         _restore_optimizer(f"optim.{optim_name}", optimizer, meta["optimizers"][optim_name], tensors)
-    torch.set_rng_state(tensors["rng.torch"])
+    if restore_rng:
+        torch.set_rng_state(tensors["rng.torch"])
     return int(meta["step"]), meta["extra"]
 
 

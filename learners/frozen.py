@@ -53,12 +53,19 @@ class FrozenHumanVectorEnv:
         self._obs: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ API
-    def reset(self, seed: int | None = None, mask: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, seed: int | None = None, mask: np.ndarray | None = None, assign: Sequence[int] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """New episodes (all scenes, or where ``mask``); ``assign`` fixes each scene's member index."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
             self._seed = seed
         which = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
         draws = self._rng.integers(len(self.members), size=self.num_envs)
+        if assign is not None:
+            draws = np.asarray(assign, dtype=np.int64)
+            if draws.shape != (self.num_envs,) or draws.min() < 0 or draws.max() >= len(self.members):
+                raise ValueError(f"assign: expected {self.num_envs} member indices in [0, {len(self.members)})")
         self._assigned = np.where(which, draws, self._assigned)
         conditions = [self.members[i].condition if w else None for i, w in zip(self._assigned, which)]
         scene_seed = None if seed is None else int(self._rng.integers(2**31))
