@@ -120,6 +120,66 @@ def _cmd_populate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_overrides(pairs: list[str]) -> dict:
+    overrides = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value
+    return overrides
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from learners.base import get_learner, make_config
+    from populations.archive import Population
+
+    population = Population.load(args.population)
+    config = make_config(args.learner, {**_parse_overrides(args.set), "seed": args.seed})
+    out = args.out or f"runs/{population.spec.name}/{args.learner}-s{args.seed}"
+    get_learner(args.learner)(config).train(population, out)
+    print(f"trained {args.learner} in {out}")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from learners.base import get_learner, make_config
+    from learners.builtin import load_trained
+    from learners.evaluation import EXPERT, ZERO, member_returns, normalized_rewards
+    from populations.archive import Population
+
+    population = Population.load(args.population)
+    with open(f"{args.run}/learner.json", encoding="utf-8") as handle:
+        info = json.load(handle)
+    policy = load_trained(args.run)
+    learner = get_learner(info["learner"])(make_config(info["learner"], info["config"]))
+    for split, label in (("train", "IND"), ("test", "OOD")):
+        members = population.members(split)
+        zero = member_returns(population, members, ZERO, args.episodes)
+        expert = member_returns(population, members, EXPERT, args.episodes)
+        learned = member_returns(population, members, policy, args.episodes)
+        score, skipped = normalized_rewards(learned, zero, expert)
+        print(f"{label}: normalized reward {score:.3f} over {len(members) - skipped} members")
+        if args.adapt and split == "test":
+            adapted = np.array([member_returns(population, [m], learner.adapt(policy, population, m), args.episodes)[0] for m in members])
+            print(f"{label} with test-time adaptation: {normalized_rewards(adapted, zero, expert)[0]:.3f}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from populations.reproduce import run_preset
+
+    report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers)
+    with open(f"{args.out}/results.md", encoding="utf-8") as handle:
+        print(handle.read())
+    return 0 if report["rows"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="assistive-marl", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -161,6 +221,29 @@ def build_parser() -> argparse.ArgumentParser:
     populate.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster")
     populate.add_argument("--overwrite", action="store_true", help="replace an existing archive at --out")
     populate.set_defaults(func=_cmd_populate)
+
+    train = sub.add_parser("train", help="train a robot learner against a population's train humans")
+    train.add_argument("learner", help="learner name (palm, rnn, mlp, oracle, or a plug-in's)")
+    train.add_argument("--population", required=True, help="population archive directory")
+    train.add_argument("--out", default=None, help="run directory (default runs/<spec>/<learner>-s<seed>)")
+    train.add_argument("--seed", type=int, default=0, help="training seed")
+    train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    train.set_defaults(func=_cmd_train)
+
+    evaluate = sub.add_parser("eval", help="normalized reward of a trained run, IND and OOD")
+    evaluate.add_argument("run", help="run directory written by train")
+    evaluate.add_argument("--population", required=True, help="population archive directory")
+    evaluate.add_argument("--adapt", action="store_true", help="also adapt to each OOD human first (PALM)")
+    evaluate.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
+    evaluate.set_defaults(func=_cmd_eval)
+
+    reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
+    reproduce.add_argument("--preset", choices=("quick", "smoke", "paper"), default="quick",
+                           help="scale: quick (README default, ~25 min), smoke (seconds, for tests), paper (the seed's)")
+    reproduce.add_argument("--out", default="results/quick", help="results directory")
+    reproduce.add_argument("--backend", choices=("local", "ray"), default="local", help="where co-optimization runs go")
+    reproduce.add_argument("--workers", type=int, default=None, help="parallel co-optimization jobs")
+    reproduce.set_defaults(func=_cmd_reproduce)
 
     docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")
     docs.add_argument("--out", default="docs/envs", help="output directory")

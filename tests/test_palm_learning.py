@@ -1,0 +1,115 @@
+"""PALM and its baselines end to end on the tiny population: train, resume, encode, adapt, evaluate."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
+from learners.base import get_learner, list_learners, make_config  # noqa: E402
+from learners.builtin import adapt_encoder, load_trained  # noqa: E402
+from learners.evaluation import EXPERT, ZERO, member_returns, normalized_rewards  # noqa: E402
+from populations.archive import Population  # noqa: E402
+
+TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1}
+
+
+@pytest.fixture(scope="module")
+def trained_palm(mini_archive, tmp_path_factory):
+    run_dir = str(tmp_path_factory.mktemp("palm") / "run")
+    population = Population.load(mini_archive)
+    learner = get_learner("palm")(make_config("palm", {**TINY, "adapt_episodes": 3}))
+    learner.train(population, run_dir)
+    return population, learner, run_dir
+
+
+def test_builtins_registered():
+    assert {"palm", "rnn", "mlp", "oracle"} <= set(list_learners())
+
+
+def test_training_writes_log_checkpoint_and_resumes(trained_palm):
+    population, learner, run_dir = trained_palm
+    rows = open(os.path.join(run_dir, "log.csv")).read().splitlines()
+    assert rows[0].startswith("iteration,return") and "loss_pred" in rows[0] and len(rows) == 3
+    assert json.load(open(os.path.join(run_dir, "checkpoints", "latest.json")))["step"] == 2
+    # asking for more iterations resumes from the checkpoint instead of starting again
+    more = get_learner("palm")(make_config("palm", {**TINY, "iterations": 3}))
+    more.train(population, run_dir)
+    rows = open(os.path.join(run_dir, "log.csv")).read().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["0", "1", "2"]
+
+
+def test_loaded_policy_acts_and_matches(trained_palm):
+    population, _, run_dir = trained_palm
+    policy = load_trained(run_dir)
+    members = population.members("train")
+    returns = member_returns(population, members, policy, episodes=1)
+    again = member_returns(population, members, load_trained(run_dir), episodes=1)
+    np.testing.assert_allclose(returns, again)  # deterministic policy, seeded scenes
+    zero = member_returns(population, members, ZERO, episodes=1)
+    expert = member_returns(population, members, EXPERT, episodes=1)
+    score, _ = normalized_rewards(expert, zero, expert)
+    assert score == pytest.approx(1.0)
+
+
+def test_encoder_separates_humans_that_behave_differently(trained_palm):
+    """Windows of a human that moves and one that holds still give different latents."""
+    _, _, run_dir = trained_palm
+    policy = load_trained(run_dir)
+    c = policy.net_config
+    obs = torch.zeros(1, c.obs_dim)
+    moving = torch.zeros(1, c.window, c.entry_dim)
+    moving[:, :, c.obs_dim : c.obs_dim + c.human_act_dim] = 0.9  # big human actions in the past steps
+    moving[:, -1, c.obs_dim :] = 0.0
+    still = torch.zeros(1, c.window, c.entry_dim)
+    encoder = policy.nets["net"].encoder
+    with torch.no_grad():
+        z_moving = encoder(moving, sample=False)[2]
+        z_still = encoder(still, sample=False)[2]
+    assert (z_moving - z_still).abs().max() > 1e-3
+    del obs
+
+
+def test_adaptation_lowers_prediction_loss_and_leaves_the_original(trained_palm):
+    population, learner, run_dir = trained_palm
+    policy = load_trained(run_dir)
+    before = {k: v.clone() for k, v in policy.nets["net"].encoder.state_dict().items()}
+    member = population.members("test")[0]
+    config = make_config("palm", {**TINY, "adapt_episodes": 3, "adapt_lr": 1e-3})
+    adapted = adapt_encoder(policy, population, member, config)
+    assert adapted.adaptation["loss_after"] < adapted.adaptation["loss_before"]
+    assert 1 <= adapted.adaptation["steps"] <= 5
+    for key, value in policy.nets["net"].encoder.state_dict().items():
+        assert torch.equal(value, before[key])  # the trained policy is untouched
+    assert member_returns(population, [member], adapted, episodes=1).shape == (1,)
+
+
+@pytest.mark.parametrize("name", ["rnn", "mlp"])
+def test_baselines_train(name, mini_archive, tmp_path):
+    population = Population.load(mini_archive)
+    get_learner(name)(make_config(name, TINY)).train(population, str(tmp_path / name))
+    policy = load_trained(str(tmp_path / name))
+    assert policy.mode == name
+    assert member_returns(population, population.members("test"), policy, episodes=1).shape == (1,)
+
+
+def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
+    import shutil
+
+    from populations.reproduce import run_preset
+
+    out = tmp_path / "results"
+    (out / "populations").mkdir(parents=True)
+    shutil.copytree(mini_archive, out / "populations" / "itch-mini")  # reuse the session's population
+    report = run_preset("smoke", str(out))
+    learners = {(r["learner"], r["split"]) for r in report["rows"]}
+    assert {("palm", "IND"), ("palm", "OOD"), ("palm+adapt", "OOD"), ("rnn", "OOD"), ("mlp", "IND"), ("oracle", "OOD")} <= learners
+    oracle = [r for r in report["rows"] if r["learner"] == "oracle"]
+    assert all(r["mean"] == pytest.approx(1.0) for r in oracle)
+    for name in ("results.md", "results.csv", "results.png", "timing.json"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "runs" / "itch-mini" / "palm-s0" / "learning_curve.png").exists()
+    assert "| itch-mini | palm |" in (out / "results.md").read_text()
