@@ -51,7 +51,7 @@ class Preset:
 PRESETS = {
     "quick": Preset(
         specs=("reacher",),
-        learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
+        learner_config={"iterations": 100, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
     ),
     "smoke": Preset(  # for tests: the tiny itch population, a few iterations, one seed
         specs=("itch-mini",),
