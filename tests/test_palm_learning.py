@@ -55,22 +55,42 @@ def test_loaded_policy_acts_and_matches(trained_palm):
     assert score == pytest.approx(1.0)
 
 
-def test_encoder_separates_humans_that_behave_differently(trained_palm):
-    """Windows of a human that moves and one that holds still give different latents."""
+def latents_with(policy, population, member, episodes=2):
+    """Mean encoder latent over an episode with one member's human."""
+    from learners.frozen import FrozenHumanVectorEnv
+
+    env = FrozenHumanVectorEnv(population, members=[member], num_envs=episodes, seed=0)
+    obs, _ = env.reset(seed=0, assign=[0] * episodes)
+    policy.reset(episodes)
+    latents, human_moves = [], []
+    for _ in range(env.max_steps):
+        action = policy.act(obs)
+        with torch.no_grad():
+            latents.append(policy.nets["net"].encoder(policy.window.buffer.clone(), sample=False)[0])
+        obs, _, _, _, info = env.step(action)
+        policy.record(info["human_action"], action)
+        human_moves.append(np.abs(info["human_action"]).mean())
+    env.close()
+    return torch.cat(latents).mean(0), float(np.mean(human_moves))
+
+
+def test_encoder_separates_humans_that_behave_differently(trained_palm, tmp_path):
+    """Humans of two co-optimization runs (seeds 0 and 1) behave differently; PALM's latents differ."""
+    import dataclasses
+
+    from populations.build import build_population
+    from populations.specs import load_spec
+
     _, _, run_dir = trained_palm
+    spec = load_spec("itch-mini")
+    spec = dataclasses.replace(spec, seeds=(0, 1), coopt=dataclasses.replace(spec.coopt, iterations=2))
+    population = Population.load(build_population(spec, str(tmp_path / "two"), workers=1))
     policy = load_trained(run_dir)
-    c = policy.net_config
-    obs = torch.zeros(1, c.obs_dim)
-    moving = torch.zeros(1, c.window, c.entry_dim)
-    moving[:, :, c.obs_dim : c.obs_dim + c.human_act_dim] = 0.9  # big human actions in the past steps
-    moving[:, -1, c.obs_dim :] = 0.0
-    still = torch.zeros(1, c.window, c.entry_dim)
-    encoder = policy.nets["net"].encoder
-    with torch.no_grad():
-        z_moving = encoder(moving, sample=False)[2]
-        z_still = encoder(still, sample=False)[2]
-    assert (z_moving - z_still).abs().max() > 1e-3
-    del obs
+    first, second = (next(m for m in population.members("train") if m.run == run.run_id) for run in spec.runs())
+    latent_a, moves_a = latents_with(policy, population, first)
+    latent_b, moves_b = latents_with(policy, population, second)
+    assert abs(moves_a - moves_b) > 1e-3  # the two humans do behave differently
+    assert (latent_a - latent_b).abs().max() > 1e-3
 
 
 def test_adaptation_lowers_prediction_loss_and_leaves_the_original(trained_palm):
