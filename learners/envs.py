@@ -26,10 +26,72 @@ from torchrl.envs import EnvBase
 from assistive_marl.core import HUMAN, ROBOT
 from assistive_marl.vector import VectorEnv
 
-__all__ = ["AssistiveTorchEnv", "GROUPS"]
+__all__ = ["AssistiveTorchEnv", "GROUPS", "group_specs", "group_output"]
 
 GROUPS = {"human": HUMAN, "robot": ROBOT}
 ConditionSampler = Callable[[np.random.Generator], dict[str, Any]]
+
+
+def group_specs(
+    batch: torch.Size, groups: dict[str, tuple[Any, int]], info_shapes: dict[str, tuple[int, ...]], device: Any
+) -> tuple[Composite, Composite, Composite, Composite]:
+    """Observation, action, reward and done specs, PettingZooWrapper-style, for ``groups``
+    {name: (observation Box, action size)}, each group with a singleton agent dimension."""
+    b = tuple(batch)
+    # Leaves live on a device; the containers carry none, as in PettingZooWrapper's specs.
+    leaf = device if device is not None else torch.device("cpu")
+    obs, act, rew, done = {}, {}, {}, {}
+    for group, (space, n_act) in groups.items():
+        n_obs = space.shape[0]
+        info = Composite(
+            {k: Unbounded(shape=(*b, 1, *shape), dtype=torch.float32, device=leaf) for k, shape in info_shapes.items()},
+            shape=(*b, 1),
+        )
+        obs[group] = Composite(
+            observation=Bounded(
+                low=torch.as_tensor(space.low).expand(*b, 1, n_obs).clone(),
+                high=torch.as_tensor(space.high).expand(*b, 1, n_obs).clone(),
+                shape=(*b, 1, n_obs), dtype=torch.float32, device=leaf,
+            ),
+            info=info,
+            shape=(*b, 1),
+        )
+        act[group] = Composite(
+            action=Bounded(low=-1.0, high=1.0, shape=(*b, 1, n_act), dtype=torch.float32, device=leaf), shape=(*b, 1)
+        )
+        rew[group] = Composite(reward=Unbounded(shape=(*b, 1, 1), dtype=torch.float32, device=leaf), shape=(*b, 1))
+        done[group] = Composite(
+            {k: Categorical(2, shape=(*b, 1, 1), dtype=torch.bool, device=leaf) for k in ("done", "terminated", "truncated")},
+            shape=(*b, 1),
+        )
+    for k in ("done", "terminated", "truncated"):
+        done[k] = Categorical(2, shape=(*b, 1), dtype=torch.bool, device=leaf)
+    return Composite(obs, shape=b), Composite(act, shape=b), Composite(rew, shape=b), Composite(done, shape=b)
+
+
+def group_output(
+    batch: torch.Size, group_obs: dict[str, np.ndarray], rewards: np.ndarray | None, truncations: np.ndarray,
+    info: dict[str, np.ndarray], info_shapes: dict[str, tuple[int, ...]], device: Any,
+) -> TensorDictBase:
+    """The TensorDict a step (or, without rewards, a reset) returns, for the specs of :func:`group_specs`."""
+    b = batch[0]
+    truncated = torch.from_numpy(np.asarray(truncations, dtype=bool)).reshape(b, 1)
+    terminated = torch.zeros_like(truncated)
+    info_values = {k: torch.as_tensor(info[k], dtype=torch.float32).reshape(b, 1, *shape) for k, shape in info_shapes.items()}
+    out: dict[str, Any] = {"done": truncated, "terminated": terminated, "truncated": truncated}
+    for group, observation in group_obs.items():
+        entry: dict[str, Any] = {
+            "observation": torch.as_tensor(observation, dtype=torch.float32).reshape(b, 1, -1),
+            "done": truncated.reshape(b, 1, 1),
+            "terminated": terminated.reshape(b, 1, 1),
+            "truncated": truncated.reshape(b, 1, 1),
+            "info": TensorDict._new_unsafe(info_values, batch_size=(b, 1)),
+        }
+        if rewards is not None:
+            entry["reward"] = torch.as_tensor(rewards, dtype=torch.float32).reshape(b, 1, 1)
+        out[group] = TensorDict._new_unsafe(entry, batch_size=(b, 1))
+    # _new_unsafe skips TensorDict's per-key validation (~1 ms a step here); shapes are built right above.
+    return TensorDict._new_unsafe(out, batch_size=batch, device=device)
 
 
 class AssistiveTorchEnv(EnvBase):
@@ -61,44 +123,12 @@ class AssistiveTorchEnv(EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        b = self.batch_size
-        # Leaves live on a device; the containers carry none, as in PettingZooWrapper's specs.
-        self._leaf_device = self.device if self.device is not None else torch.device("cpu")
-        obs, act, rew, done = {}, {}, {}, {}
-        for group, agent in GROUPS.items():
-            space = self.vector.single_observation_spaces[agent]
-            n_obs = space.shape[0]
-            info = Composite(
-                {k: Unbounded(shape=(*b, 1, *shape), dtype=torch.float32, device=self._leaf_device)
-                 for k, shape in self._info_shapes.items()},
-                shape=(*b, 1),
-            )
-            obs[group] = Composite(
-                observation=Bounded(
-                    low=torch.as_tensor(space.low).expand(*b, 1, n_obs).clone(),
-                    high=torch.as_tensor(space.high).expand(*b, 1, n_obs).clone(),
-                    shape=(*b, 1, n_obs), dtype=torch.float32, device=self._leaf_device,
-                ),
-                info=info,
-                shape=(*b, 1),
-            )
-            n_act = self.vector.single_action_spaces[agent].shape[0]
-            act[group] = Composite(
-                action=Bounded(low=-1.0, high=1.0, shape=(*b, 1, n_act), dtype=torch.float32, device=self._leaf_device),
-                shape=(*b, 1),
-            )
-            rew[group] = Composite(reward=Unbounded(shape=(*b, 1, 1), dtype=torch.float32, device=self._leaf_device), shape=(*b, 1))
-            done[group] = Composite(
-                {k: Categorical(2, shape=(*b, 1, 1), dtype=torch.bool, device=self._leaf_device)
-                 for k in ("done", "terminated", "truncated")},
-                shape=(*b, 1),
-            )
-        for k in ("done", "terminated", "truncated"):
-            done[k] = Categorical(2, shape=(*b, 1), dtype=torch.bool, device=self._leaf_device)
-        self.observation_spec = Composite(obs, shape=b)
-        self.action_spec = Composite(act, shape=b)
-        self.reward_spec = Composite(rew, shape=b)
-        self.done_spec = Composite(done, shape=b)
+        groups = {
+            group: (self.vector.single_observation_spaces[agent], self.vector.single_action_spaces[agent].shape[0])
+            for group, agent in GROUPS.items()
+        }
+        specs = group_specs(self.batch_size, groups, self._info_shapes, self.device)
+        self.observation_spec, self.action_spec, self.reward_spec, self.done_spec = specs
 
     # ------------------------------------------------------------------ EnvBase
     def _set_seed(self, seed: int | None) -> None:
@@ -129,23 +159,8 @@ class AssistiveTorchEnv(EnvBase):
     def _output(
         self, obs: dict[str, np.ndarray], rewards: np.ndarray | None, truncations: np.ndarray, info: dict[str, np.ndarray]
     ) -> TensorDictBase:
-        b = self.num_envs
-        truncated = torch.from_numpy(truncations).reshape(b, 1)
-        terminated = torch.zeros_like(truncated)
-        info_values = {k: torch.as_tensor(v, dtype=torch.float32).reshape(b, 1, *self._info_shapes[k]) for k, v in info.items()}
-        out: dict[str, Any] = {"done": truncated, "terminated": terminated, "truncated": truncated}
-        for group, agent in GROUPS.items():
-            entry: dict[str, Any] = {
-                "observation": torch.from_numpy(obs[agent]).reshape(b, 1, -1),
-                "done": truncated.reshape(b, 1, 1),
-                "terminated": terminated.reshape(b, 1, 1),
-                "truncated": truncated.reshape(b, 1, 1),
-                "info": TensorDict._new_unsafe(info_values, batch_size=(b, 1)),
-            }
-            if rewards is not None:
-                entry["reward"] = torch.as_tensor(rewards, dtype=torch.float32).reshape(b, 1, 1)
-            out[group] = TensorDict(entry, batch_size=(b, 1))
-        return TensorDict(out, batch_size=self.batch_size, device=self._leaf_device)
+        group_obs = {group: obs[agent] for group, agent in GROUPS.items()}
+        return group_output(self.batch_size, group_obs, rewards, truncations, info, self._info_shapes, self.device)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.vector.close()
@@ -154,3 +169,54 @@ class AssistiveTorchEnv(EnvBase):
     @property
     def conditions(self) -> list[dict[str, Any]]:
         return self.vector.conditions
+
+
+class FrozenHumanTorchEnv(EnvBase):
+    """The robot's side of :class:`~learners.frozen.FrozenHumanVectorEnv` as a TorchRL env, batch [B].
+
+    The human group is driven inside the env by frozen population members (one drawn per episode,
+    per scene), so only the ``robot`` group shows, with the keys and shapes it has in
+    :class:`AssistiveTorchEnv`. ``(robot, info)`` adds the privileged extras of the frozen-human
+    view: ``expert_action`` (the member expert's action, for DAgger), ``human_action`` and ``member``.
+    """
+
+    batch_locked = True
+
+    def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
+                 device: str | torch.device | None = None) -> None:
+        from learners.frozen import FrozenHumanVectorEnv
+
+        self.frozen = FrozenHumanVectorEnv(population, split, num_envs, seed=seed)
+        super().__init__(batch_size=torch.Size([num_envs]), device=device)
+        self.num_envs = num_envs
+        self._seed = seed
+        obs, info = self.frozen.reset(seed=seed)
+        info = {**info, "human_action": np.zeros((num_envs, self.frozen.human_action_dim))}
+        self._info_shapes = {k: tuple(np.shape(v)[1:]) for k, v in info.items()}
+        box = self.frozen.vector.single_observation_spaces[ROBOT]
+        from gymnasium import spaces
+
+        robot_box = spaces.Box(box.low[: self.frozen.robot_obs_dim], box.high[: self.frozen.robot_obs_dim], dtype=np.float32)
+        specs = group_specs(self.batch_size, {"robot": (robot_box, self.frozen.robot_action_dim)}, self._info_shapes, self.device)
+        self.observation_spec, self.action_spec, self.reward_spec, self.done_spec = specs
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed = seed
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(self.num_envs).cpu().numpy()
+        seed, self._seed = self._seed, None
+        obs, info = self.frozen.reset(seed=seed, mask=mask)
+        info = {**info, "human_action": np.zeros((self.num_envs, self.frozen.human_action_dim))}
+        return group_output(self.batch_size, {"robot": obs}, None, np.zeros(self.num_envs, bool), info, self._info_shapes, self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(("robot", "action")).reshape(self.num_envs, -1).detach().cpu().numpy()
+        obs, rewards, _, truncations, info = self.frozen.step(action)
+        return group_output(self.batch_size, {"robot": obs}, rewards, truncations, info, self._info_shapes, self.device)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.frozen.close()
+        super().close(raise_if_closed=raise_if_closed)

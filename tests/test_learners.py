@@ -116,3 +116,24 @@ def test_robot_gym_env_passes_gymnasium_check(mini_archive):
     with pytest.raises(ValueError, match="finite"):
         env.step(np.full(7, np.nan))
     env.close()
+
+
+def test_frozen_human_torchrl_env(mini_archive):
+    from torchrl.collectors import Collector
+    from torchrl.envs.utils import check_env_specs
+
+    from learners.envs import FrozenHumanTorchEnv
+    from learners.networks import MLPConfig, SamplingPolicy, make_actor
+
+    env = FrozenHumanTorchEnv(Population.load(mini_archive), "train", num_envs=3, seed=0)
+    check_env_specs(env)
+    assert set(env.action_spec.keys()) == {"robot"}  # the human acts inside the env
+    assert env.observation_spec["robot", "observation"].shape == (3, 1, 25)
+    policy = SamplingPolicy({"robot": make_actor("robot", MLPConfig(25, 14, (16,)))})
+    collector = Collector(env, policy, frames_per_batch=3 * 100, total_frames=3 * 100, auto_register_policy_transforms=False)
+    batch = next(iter(collector))
+    collector.shutdown()
+    assert batch["next", "robot", "info", "expert_action"].shape == (3, 100, 1, 7)
+    assert batch["next", "robot", "info", "human_action"].abs().sum() > 0
+    assert batch["next", "done"][:, -1].all()
+    env.close()
