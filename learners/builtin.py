@@ -7,7 +7,9 @@ which observes the task; its normalized reward is 1 by construction.
 Test-time adaptation (Algorithm 2, :func:`adapt_encoder`): roll out the trained robot with the new
 human for ``adapt_episodes`` episodes (25, i.e. 2,500 steps), then take 1 to ``adapt_steps`` (5)
 full-batch Adam steps on L_pred (with its KL) at ``adapt_lr`` (1e-4) on the encoder alone, and keep
-the encoder after the step with the lowest L_pred on that data (evaluated with z = mu).
+the encoder after the step with the lowest L_pred on that data (evaluated with z = mu). The learning
+rate is chosen on D_train humans only (:func:`select_adaptation_lr`: mini train and mini eval sets
+of 25 episodes each), never on D_test; ``reproduce`` does so before adapting to the OOD humans.
 """
 
 from __future__ import annotations
@@ -30,7 +32,10 @@ from learners.palm.modules import PALMNetConfig
 from learners.robot_learning import RobotLearnerConfig, RobotPolicyModel, train_robot
 from learners.robot_nets import build_robot_nets
 
-__all__ = ["PALMConfig", "PALMLearner", "RNNLearner", "MLPLearner", "OracleLearner", "adapt_encoder", "load_trained"]
+__all__ = [
+    "PALMConfig", "PALMLearner", "RNNLearner", "MLPLearner", "OracleLearner", "adapt_encoder", "load_trained",
+    "select_adaptation_lr", "collect_prediction_data",
+]
 
 
 @dataclasses.dataclass
@@ -86,52 +91,81 @@ class OracleLearner(Learner):
         return ExpertPolicy()
 
 
-def adapt_encoder(policy: RobotPolicyModel, population: Any, member: Any, config: PALMConfig) -> RobotPolicyModel:
-    """Algorithm 2 on a copy of ``policy``: the original is left as it was."""
-    adapted = RobotPolicyModel(copy.deepcopy(policy.nets), policy.net_config, policy.mode)
-    # the copied actor net holds the copied encoder; point the dict's entry at the same module
-    encoder = adapted.nets["net"].encoder
-    decoder = adapted.nets["decoder"]
-    episodes = config.adapt_episodes
-    env = FrozenHumanVectorEnv(population, members=[member], num_envs=episodes, seed=config.seed + 7)
+def collect_prediction_data(policy: RobotPolicyModel, population: Any, member: Any, episodes: int, seed: int) -> TensorDict:
+    """Windows and the human's actions from ``episodes`` episodes of ``policy`` with one member."""
+    env = FrozenHumanVectorEnv(population, members=[member], num_envs=episodes, seed=seed)
     windows, targets = [], []
     try:
-        obs, info = env.reset(seed=config.seed + 7, assign=[0] * episodes)
-        adapted.reset(episodes)
+        obs, info = env.reset(seed=seed, assign=[0] * episodes)
+        policy.reset(episodes)
         for _ in range(env.max_steps):
-            action = adapted.act(obs)
-            windows.append(adapted.window.buffer.clone())
+            action = policy.act(obs)
+            windows.append(policy.window.buffer.clone())
             obs, _, _, _, info = env.step(action)
             targets.append(torch.as_tensor(info["human_action"], dtype=torch.float32))
-            adapted.record(info["human_action"], action)
+            policy.record(info["human_action"], action)
     finally:
         env.close()
-    data = TensorDict({"history": torch.cat(windows), "human_action": torch.cat(targets)}, batch_size=[len(windows) * episodes])
-    loss = PredictionLoss(encoder, decoder, config.kl_coeff, history_key="history", target_key="human_action")
-    optimizer = torch.optim.Adam(encoder.parameters(), lr=config.adapt_lr)
+    return TensorDict({"history": torch.cat(windows), "human_action": torch.cat(targets)}, batch_size=[len(windows) * episodes])
 
-    def evaluate() -> float:
-        encoder.eval()
-        with torch.no_grad():
-            out = loss(data)
-        encoder.train()
-        return float(out["loss_pred"] + out["loss_kl"])
 
-    before = evaluate()
+def _prediction_value(loss: PredictionLoss, data: TensorDict) -> float:
+    encoder = loss.encoder
+    encoder.eval()
+    with torch.no_grad():
+        out = loss(data)
+    encoder.train()
+    return float(out["loss_pred"] + out["loss_kl"])
+
+
+def _optimize_encoder(policy: RobotPolicyModel, data: TensorDict, lr: float, steps: int, kl_coeff: float) -> RobotPolicyModel:
+    """A copy of ``policy`` whose encoder took 1..steps Adam steps on L_pred; the lowest-loss one is kept."""
+    adapted = RobotPolicyModel(copy.deepcopy(policy.nets), policy.net_config, policy.mode)
+    encoder = adapted.nets["net"].encoder  # the copied actor's encoder
+    loss = PredictionLoss(encoder, adapted.nets["decoder"], kl_coeff, history_key="history", target_key="human_action")
+    optimizer = torch.optim.Adam(encoder.parameters(), lr=lr)
+    before = _prediction_value(loss, data)
     best, best_state, best_step = None, None, 0
-    for step in range(1, config.adapt_steps + 1):
+    for step in range(1, steps + 1):
         out = loss(data)
         optimizer.zero_grad()
         (out["loss_pred"] + out["loss_kl"]).backward()
         optimizer.step()
-        value = evaluate()
+        value = _prediction_value(loss, data)
         if best is None or value < best:
             best, best_state, best_step = value, copy.deepcopy(encoder.state_dict()), step
     encoder.load_state_dict(best_state)
     encoder.eval()
-    adapted.adaptation = {"loss_before": before, "loss_after": best, "steps": best_step}
+    adapted.adaptation = {"loss_before": before, "loss_after": best, "steps": best_step, "lr": lr}
     adapted.reset(1)
     return adapted
+
+
+def adapt_encoder(policy: RobotPolicyModel, population: Any, member: Any, config: PALMConfig) -> RobotPolicyModel:
+    """Algorithm 2 on a copy of ``policy``: the original is left as it was."""
+    data = collect_prediction_data(policy, population, member, config.adapt_episodes, config.seed + 7)
+    return _optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff)
+
+
+def select_adaptation_lr(
+    policy: RobotPolicyModel, population: Any, config: PALMConfig, candidates: tuple[float, ...] = (1e-4, 3e-4, 1e-3),
+    members: int = 3,
+) -> dict[str, Any]:
+    """Choose the adaptation learning rate on D_train humans only (never D_test), as the seed does:
+    for a few train members, adapt on a mini train set of ``adapt_episodes`` episodes and score
+    L_pred on a separate mini eval set of as many; the rate with the lowest mean eval loss wins."""
+    chosen = population.members("train")[:members]
+    scores = {lr: [] for lr in candidates}
+    for index, member in enumerate(chosen):
+        mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, 1_000 + index)
+        mini_eval = collect_prediction_data(policy, population, member, config.adapt_episodes, 2_000 + index)
+        for lr in candidates:
+            adapted = _optimize_encoder(policy, mini_train, lr, config.adapt_steps, config.kl_coeff)
+            loss = PredictionLoss(adapted.nets["net"].encoder, adapted.nets["decoder"], config.kl_coeff,
+                                  history_key="history", target_key="human_action")
+            scores[lr].append(_prediction_value(loss, mini_eval))
+    means = {lr: float(np.mean(v)) for lr, v in scores.items()}
+    return {"lr": min(means, key=means.get), "eval_loss": means}
 
 
 def load_trained(run_dir: str) -> RobotPolicyModel:

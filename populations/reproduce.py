@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from learners.base import get_learner, make_config
-from learners.builtin import load_trained
+from learners.builtin import load_trained, select_adaptation_lr
 from learners.evaluation import EXPERT, ZERO, member_returns, normalized_rewards
 
 __all__ = ["Preset", "PRESETS", "run_preset"]
@@ -81,6 +81,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     preset = PRESETS[preset_name]
     os.makedirs(out, exist_ok=True)
     timing: dict[str, float] = {}
+    selections: dict[str, Any] = {}
     rows: list[dict[str, Any]] = []
     for spec_name in preset.specs:
         t0 = time.perf_counter()
@@ -114,6 +115,10 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
                     learned = member_returns(population, members, policy, preset.eval_episodes, seed=seed)
                     results.setdefault((name, split), []).append(normalized_rewards(learned, zero, expert)[0])
                 if name == "palm":
+                    # the adaptation learning rate is chosen on train humans only, then used on the test ones
+                    choice = select_adaptation_lr(policy, population, learner.config, members=2)
+                    learner.config = dataclasses.replace(learner.config, adapt_lr=choice["lr"])
+                    selections[f"{spec_name} palm seed {seed}"] = choice
                     members = splits["test"][: preset.adapt_members] if preset.adapt_members else splits["test"]
                     adapted = np.array([member_returns(population, [m], learner.adapt(policy, population, m),
                                                        preset.eval_episodes, seed=seed)[0] for m in members])
@@ -126,7 +131,9 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             rows.append({"spec": spec_name, "learner": name, "split": "IND" if split == "train" else "OOD",
                          "mean": float(np.mean(values)), "std": float(np.std(values)), "seeds": len(values)})
     write_results(out, rows, timing, preset_name)
-    return {"rows": rows, "timing": timing}
+    with open(os.path.join(out, "adaptation.json"), "w", encoding="utf-8") as handle:
+        json.dump(selections, handle, indent=2)
+    return {"rows": rows, "timing": timing, "adaptation": selections}
 
 
 def write_results(out: str, rows: list[dict[str, Any]], timing: dict[str, float], preset_name: str) -> None:

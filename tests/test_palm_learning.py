@@ -133,3 +133,21 @@ def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
         assert (out / name).stat().st_size > 0
     assert (out / "runs" / "itch-mini" / "palm-s0" / "learning_curve.png").exists()
     assert "| itch-mini | palm |" in (out / "results.md").read_text()
+
+
+def test_adaptation_rate_chosen_on_train_humans_only(trained_palm, monkeypatch):
+    from learners import builtin
+
+    population, learner, run_dir = trained_palm
+    seen = []
+    real = builtin.collect_prediction_data
+
+    def spy(policy, population, member, episodes, seed):
+        seen.append(member.split)
+        return real(policy, population, member, episodes, seed)
+
+    monkeypatch.setattr(builtin, "collect_prediction_data", spy)
+    config = make_config("palm", {**TINY, "adapt_episodes": 2})
+    choice = builtin.select_adaptation_lr(load_trained(run_dir), population, config, candidates=(1e-4, 1e-2), members=2)
+    assert choice["lr"] in (1e-4, 1e-2) and set(choice["eval_loss"]) == {1e-4, 1e-2}
+    assert seen and set(seen) == {"train"}
