@@ -151,3 +151,36 @@ def test_adaptation_rate_chosen_on_train_humans_only(trained_palm, monkeypatch):
     choice = builtin.select_adaptation_lr(load_trained(run_dir), population, config, candidates=(1e-4, 1e-2), members=2)
     assert choice["lr"] in (1e-4, 1e-2) and set(choice["eval_loss"]) == {1e-4, 1e-2}
     assert seen and set(seen) == {"train"}
+
+
+def test_killed_training_resumes(mini_archive, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run_dir = tmp_path / "run"
+    code = (
+        "import sys\n"
+        "from learners.base import get_learner, make_config\n"
+        "from populations.archive import Population\n"
+        "cfg = make_config('mlp', {'iterations': 40, 'num_envs': 4, 'epochs': 1, 'minibatches': 2, 'checkpoint_every': 1})\n"
+        "get_learner('mlp')(cfg).train(Population.load(sys.argv[1]), sys.argv[2])\n"
+    )
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.Popen([sys.executable, "-c", code, mini_archive, str(run_dir)], cwd=root)
+    latest = run_dir / "checkpoints" / "latest.json"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if latest.exists() and json.loads(latest.read_text())["step"] >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    step = json.loads(latest.read_text())["step"]
+    assert 2 <= step < 40
+    config = make_config("mlp", {"iterations": step + 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1})
+    get_learner("mlp")(config).train(Population.load(mini_archive), str(run_dir))
+    iterations = [int(r.split(",")[0]) for r in (run_dir / "log.csv").read_text().splitlines()[1:]]
+    assert iterations[-2:] == [step, step + 1]  # continued after the checkpoint, not from 0
+    assert json.loads(latest.read_text())["step"] == step + 2
