@@ -35,3 +35,25 @@ def mini_archive(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("pop") / "itch-mini"
     return build_population(load_spec("itch-mini"), str(out), backend="local", workers=1)
+
+
+def kill_after_checkpoint(code: str, args: list[str], run_dir, min_step: int = 2, timeout: float = 120.0) -> int:
+    """Run ``python -c code *args`` until its checkpoint reaches ``min_step``, SIGKILL it, return the step."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.Popen([sys.executable, "-c", code, *args], cwd=root)
+    latest = run_dir / "checkpoints" / "latest.json"
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if latest.exists() and json.loads(latest.read_text())["step"] >= min_step:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    return json.loads(latest.read_text())["step"]

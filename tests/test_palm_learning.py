@@ -154,10 +154,7 @@ def test_adaptation_rate_chosen_on_train_humans_only(trained_palm, monkeypatch):
 
 
 def test_killed_training_resumes(mini_archive, tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
+    from conftest import kill_after_checkpoint
 
     run_dir = tmp_path / "run"
     code = (
@@ -167,17 +164,8 @@ def test_killed_training_resumes(mini_archive, tmp_path):
         "cfg = make_config('mlp', {'iterations': 40, 'num_envs': 4, 'epochs': 1, 'minibatches': 2, 'checkpoint_every': 1})\n"
         "get_learner('mlp')(cfg).train(Population.load(sys.argv[1]), sys.argv[2])\n"
     )
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    proc = subprocess.Popen([sys.executable, "-c", code, mini_archive, str(run_dir)], cwd=root)
+    step = kill_after_checkpoint(code, [mini_archive, str(run_dir)], run_dir)
     latest = run_dir / "checkpoints" / "latest.json"
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if latest.exists() and json.loads(latest.read_text())["step"] >= 2:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    step = json.loads(latest.read_text())["step"]
     assert 2 <= step < 40
     config = make_config("mlp", {"iterations": step + 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1})
     get_learner("mlp")(config).train(Population.load(mini_archive), str(run_dir))

@@ -1,11 +1,6 @@
 """Populations: specs, co-optimization runs that resume, archives that verify, both backends."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -13,11 +8,11 @@ import pytest
 pytest.importorskip("torchrl")
 
 import assistive_marl  # noqa: E402
+from conftest import kill_after_checkpoint  # noqa: E402
 from populations.archive import ArchiveError, Population  # noqa: E402
 from populations.build import build_population  # noqa: E402
 from populations.specs import BUILTIN_SPECS, PopulationSpec, load_spec  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_builtin_spec_sizes():
@@ -154,16 +149,8 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
         "from populations.coopt import run_coopt\n"
         "spec = load_spec(sys.argv[1]); run_coopt(spec, spec.runs()[0], sys.argv[2], progress=False)\n"
     )
-    proc = subprocess.Popen([sys.executable, "-c", code, str(spec_path), str(run_dir)], cwd=ROOT)
+    step = kill_after_checkpoint(code, [str(spec_path), str(run_dir)], run_dir)
     latest = run_dir / "checkpoints" / "latest.json"
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if latest.exists() and json.loads(latest.read_text())["step"] >= 2:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    step = json.loads(latest.read_text())["step"]
     assert 2 <= step < 8, "the run should have been killed part-way"
     assert not (run_dir / "result.json").exists()
 
