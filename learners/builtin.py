@@ -184,12 +184,3 @@ def load_trained(run_dir: str) -> RobotPolicyModel:
     for module in modules.values():
         module.eval()
     return RobotPolicyModel(nets, net_config, extra["mode"])
-
-
-def as_numpy_policy(policy: Any) -> Any:
-    """What evaluation calls: the trained model, or the string marker for the expert."""
-    return "expert" if isinstance(policy, ExpertPolicy) else policy
-
-
-def mean_over(values: list[float]) -> tuple[float, float]:
-    return float(np.mean(values)), float(np.std(values))
