@@ -147,6 +147,8 @@ def train_robot(
     start = 0 if restored is None else restored[0]
     window = HistoryWindow(config.num_envs, config.window, net_config.obs_dim, net_config.human_act_dim, net_config.robot_act_dim)
     generator = torch.Generator().manual_seed(config.seed)
+    if restored is not None and "generator" in restored[1]:
+        generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log_path = os.path.join(run_dir, "log.csv")
     os.makedirs(run_dir, exist_ok=True)
     bar = tqdm(total=config.iterations, initial=start, desc=f"train {mode}", disable=not progress, unit="it")
@@ -182,7 +184,8 @@ def train_robot(
         bar.set_postfix(ret=f"{episode_return:.1f}", bc=f"{totals.get('loss_bc', 0):.3f}")
         if (iteration + 1) % config.checkpoint_every == 0 or iteration + 1 == config.iterations:
             save_checkpoint(checkpoints, iteration + 1, modules, {"adam": optimizer},
-                            {"mode": mode, "net_config": net_config.as_dict(), "config": dataclasses.asdict(config)})
+                            {"mode": mode, "net_config": net_config.as_dict(), "config": dataclasses.asdict(config),
+                             "generator": generator.get_state().tolist()})
     bar.close()
     env.close()
     return RobotPolicyModel(nets, net_config, mode)

@@ -172,3 +172,18 @@ def test_killed_training_resumes(mini_archive, tmp_path):
     iterations = [int(r.split(",")[0]) for r in (run_dir / "log.csv").read_text().splitlines()[1:]]
     assert iterations[-2:] == [step, step + 1]  # continued after the checkpoint, not from 0
     assert json.loads(latest.read_text())["step"] == step + 2
+
+
+def test_resumed_training_equals_uninterrupted(mini_archive, tmp_path):
+    """Rollout seeds come from the iteration and the RNGs are checkpointed: a resumed run ends where
+    an uninterrupted one does."""
+    population = Population.load(mini_archive)
+    straight = tmp_path / "straight"
+    get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 3})).train(population, str(straight))
+    stopped = tmp_path / "stopped"
+    get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 2})).train(population, str(stopped))
+    get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 3})).train(population, str(stopped))
+    a = load_trained(str(straight)).nets["actor"].state_dict()
+    b = load_trained(str(stopped)).nets["actor"].state_dict()
+    for key in a:
+        torch.testing.assert_close(a[key], b[key])
