@@ -95,9 +95,10 @@ import numpy as np
 import pybullet as p
 
 from assistive_marl.conditions import Choice, Interval
-from assistive_marl.core import AssistiveEnv, env_functions
+from assistive_marl.core import env_functions
+from assistive_marl.envs.arm_care import ARM_LINKS, ArmCareEnv
 from assistive_marl.envs.bodies import build_human_arm, load_tool_arm, surface_point
-from assistive_marl.physics import clip, configure_world, joint_positions, norm, rotate, static_body, visual_body
+from assistive_marl.physics import configure_world, norm, rotate, static_body, visual_body
 
 __all__ = ["ItchScratchingEnv", "parallel_env", "env"]
 
@@ -108,13 +109,11 @@ HUMAN_REST = np.array((-0.1, -0.6, 0.0, -1.2))
 ROBOT_BASE = np.array((0.45, -0.8, 0.5))
 ROBOT_BASE_YAW = np.pi / 2
 ROBOT_REST = np.array((0.185, 0.005, 0.284, -2.095, 0.048, 0.678, 0.604))  # tool tip at (0.25, -0.42, 0.86)
-ARM_LINKS = [2, 3, 4]  # upper arm (frame at the shoulder), forearm (at the elbow), hand (at the wrist)
 FAR = np.full(3, 1e3)
-MOTOR_GAIN = 0.5
 
 
-class ItchScratchingEnv(AssistiveEnv):
-    metadata = {**AssistiveEnv.metadata, "name": "itch_scratching_v0", "render_fps": int(1 / ENV_DT)}
+class ItchScratchingEnv(ArmCareEnv):
+    metadata = {**ArmCareEnv.metadata, "name": "itch_scratching_v0", "render_fps": int(1 / ENV_DT)}
     env_id = "ItchScratching-v0"
     condition_schema = {
         "itch": {
@@ -124,12 +123,10 @@ class ItchScratchingEnv(AssistiveEnv):
         },
         "human_action_penalty": Interval(0.0, 100.0, 3.0, 4.0, doc="C_H, weight of the human's action cost"),
     }
-    human_action_dim = 4
-    robot_action_dim = 7
     task_dim = 4
     task_obs_dim = 7
-    human_core_obs_dim = 9
-    robot_core_obs_dim = 25
+    human_rest = HUMAN_REST
+    robot_rest = ROBOT_REST
     task_terms = ("distance", "scratch")
     info_extras = ("contact", "contact_force", "tool_itch_distance", "scratched", "scratches")
 
@@ -171,9 +168,6 @@ class ItchScratchingEnv(AssistiveEnv):
             for link in range(-1, 5):
                 p.setCollisionFilterPair(self._arm.body, static, link, -1, 0, physicsClientId=cid)
         self._robot = load_tool_arm(cid, ROBOT_BASE, ROBOT_BASE_YAW)
-        self._tool = self._robot.tool_link
-        self._arm_joints = self._arm.joints
-        self._robot_joints = self._robot.joints
         self._itch_marker = visual_body(cid, p.GEOM_SPHERE, (0.9, 0.1, 0.1, 1), (0, 0, -1), radius=0.012)
         self._itch_local = np.zeros(3)
         self._itch_link = 3
@@ -187,57 +181,21 @@ class ItchScratchingEnv(AssistiveEnv):
         return np.array((fore, itch["along"], np.cos(itch["around"]), np.sin(itch["around"])), dtype=np.float32)
 
     def _scene_reset(self, condition: dict[str, Any], rng: np.random.Generator) -> None:
-        cid = self._client
         itch = condition["itch"]
         link, length, radius = self._arm.limbs[itch["limb"]]
         self._itch_link = link
         self._itch_local = surface_point(length, radius, itch["along"], itch["around"])
-        q_human = clip(HUMAN_REST + rng.uniform(-0.05, 0.05, 4), self._arm.limits[:, 0], self._arm.limits[:, 1])
-        q_robot = ROBOT_REST + rng.uniform(-0.02, 0.02, 7)
-        p.resetJointStatesMultiDof(self._arm.body, self._arm_joints, [[q] for q in q_human], physicsClientId=cid)
-        p.resetJointStatesMultiDof(self._robot.body, self._robot_joints, [[q] for q in q_robot], physicsClientId=cid)
-        self._human_target = q_human
-        self._robot_target = q_robot
-        self._hold(self._arm.body, self._arm_joints, q_human, 100.0)
-        self._hold(self._robot.body, self._robot_joints, q_robot, 300.0)
         self._last_scratch = FAR.copy()
         self._scratches = 0
         self._scratched = False
-        p.performCollisionDetection(physicsClientId=cid)
-        self._read_state()
+        self._reset_bodies(rng)
 
-    def _hold(self, body: int, joints: list[int], target: np.ndarray, force: float) -> None:
-        # Gain 0.5 tracks ~92 % of a commanded delta within the step (Bullet's 0.1 default: ~35 %).
-        p.setJointMotorControlArray(
-            body, joints, p.POSITION_CONTROL, targetPositions=target, forces=[force] * len(joints),
-            positionGains=[MOTOR_GAIN] * len(joints), physicsClientId=self._client,
-        )
-
-    def _read_state(self) -> None:
-        cid = self._client
-        self._q_human = joint_positions(cid, self._arm.body, self._arm_joints)
-        self._q_robot = joint_positions(cid, self._robot.body, self._robot_joints)
-        links = p.getLinkStates(self._arm.body, ARM_LINKS, physicsClientId=cid)
-        self._elbow = np.array(links[1][4])
-        self._wrist = np.array(links[2][4])
+    def _read_target(self, links) -> None:
         origin, orientation = links[self._itch_link - ARM_LINKS[0]][4:6]
         self._itch = np.asarray(origin) + rotate(orientation, self._itch_local)
-        tool = p.getLinkState(self._robot.body, self._tool, physicsClientId=cid)
-        self._tool_tip = np.array(tool[4])
-        self._tool_axis = rotate(tool[5], (0.0, 0.0, 1.0))
         self._tool_itch_distance = norm(self._tool_tip - self._itch)
-        contacts = p.getContactPoints(self._robot.body, self._arm.body, self._tool, physicsClientId=cid)
-        self._contact_force = float(sum(c[9] for c in contacts))
-        self._contacts = contacts
 
-    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        limits_h, limits_r = self._arm.limits, self._robot.limits
-        self._human_target = clip(self._q_human + self.human_max_delta * human_action, limits_h[:, 0], limits_h[:, 1])
-        self._robot_target = clip(self._q_robot + self.robot_max_delta * robot_action, limits_r[:, 0], limits_r[:, 1])
-        self._hold(self._arm.body, self._arm_joints, self._human_target, 100.0)
-        self._hold(self._robot.body, self._robot_joints, self._robot_target, 300.0)
-        p.stepSimulation(physicsClientId=self._client)
-        self._read_state()
+    def _after_step(self) -> None:
         self._scratched = self._scratch()
 
     def _scratch(self) -> bool:
@@ -253,14 +211,8 @@ class ItchScratchingEnv(AssistiveEnv):
                     return True
         return False
 
-    def _scene_observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        time = self.step_count / self.max_steps
-        contact = 1.0 if self._contacts else 0.0
-        human = np.concatenate((self._q_human, self._tool_tip, (contact, time)))
-        robot = np.concatenate(
-            (self._q_robot, self._tool_tip, self._tool_axis, self._q_human, self._elbow, self._wrist, (contact, time))
-        )
-        return human, robot, np.concatenate((self._itch, self.task))
+    def _task_obs(self) -> np.ndarray:
+        return np.concatenate((self._itch, self.task))
 
     def _scene_rewards(self) -> dict[str, float]:
         return {"distance": -self.distance_weight * self._tool_itch_distance, "scratch": self.scratch_bonus * float(self._scratched)}
