@@ -74,3 +74,8 @@ register(
     "assistive_marl.envs.itch_scratching_v0:ItchScratchingEnv",
     "7-DoF iiwa with a scratcher scratches an itch on a seated human's right arm",
 )
+register(
+    "BedBathing-v0",
+    "assistive_marl.envs.bed_bathing_v0:BedBathingEnv",
+    "7-DoF iiwa with a washcloth washes a patch on a lying human's forearm that only the human knows",
+)

@@ -14,7 +14,7 @@ import pybullet as p
 from assistive_marl.core import HUMAN, ROBOT, AssistiveEnv
 from assistive_marl.physics import rotate
 
-__all__ = ["reacher_human", "reacher_robot", "itch_robot", "demo_controller"]
+__all__ = ["reacher_human", "reacher_robot", "itch_robot", "bathing_robot", "demo_controller"]
 
 Controller = Callable[[AssistiveEnv], dict[str, np.ndarray]]
 
@@ -59,10 +59,30 @@ def itch_robot(env: AssistiveEnv, approach_steps: int = 30) -> np.ndarray:
     return np.clip((np.asarray(q[:7]) - env._q_robot) / env.robot_max_delta, -1.0, 1.0)
 
 
+def bathing_robot(env: AssistiveEnv, approach_steps: int = 25, offset: float = 0.0) -> np.ndarray:
+    """Lower the washcloth onto the patch centre (shifted ``offset`` m along the forearm), then wipe along it."""
+    cid = env._client
+    frame = env._fore_orientation
+    up = rotate(frame, (1.0, 0.0, 0.0))  # around = 0: the top of the forearm
+    axis = rotate(frame, (0.0, 0.0, 1.0))
+    centre = env._centre - axis * offset
+    radius = 0.025  # the washcloth's
+    if env.step_count < approach_steps:
+        target = centre + up * (radius + 0.06)
+    else:
+        target = centre + up * (radius - 0.008) + axis * 0.045 * np.sin(0.5 * (env.step_count - approach_steps))
+    q = p.calculateInverseKinematics(
+        env._robot.body, env._robot.tool_link, list(target), maxNumIterations=50, physicsClientId=cid
+    )
+    return np.clip((np.asarray(q[:7]) - env._q_robot) / env.robot_max_delta, -1.0, 1.0)
+
+
 def demo_controller(env: AssistiveEnv) -> Controller:
     """A controller for both agents that shows the task being done, for rendering."""
     if env.env_id == "AssistiveReacher-v0":
         return lambda e: {HUMAN: reacher_human(e), ROBOT: reacher_robot(e)}
     if env.env_id == "ItchScratching-v0":
         return lambda e: {HUMAN: np.zeros(e.human_action_dim), ROBOT: itch_robot(e)}
+    if env.env_id == "BedBathing-v0":
+        return lambda e: {HUMAN: np.zeros(e.human_action_dim), ROBOT: bathing_robot(e)}
     raise ValueError(f"no demo controller for {env.env_id!r}")

@@ -92,6 +92,7 @@ def test_human_moving_arm_changes_robot_observation():
             {"itch": {"limb": "upper", "along": 0.9, "around": 3.0}, "human_action_penalty": 3.5},
         ),
         ("AssistiveReacher-v0", {"goal_angle": 0.0, "human_action_penalty": 1.0}, {"goal_angle": 3.0, "human_action_penalty": 1.0}),
+        ("BedBathing-v0", {"patch": {"along": 0.25}, "human_action_penalty": 3.5}, {"patch": {"along": 0.75}, "human_action_penalty": 3.5}),
     ],
 )
 def test_robot_observation_carries_nothing_of_the_task(env_id, first, second):

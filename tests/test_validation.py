@@ -75,6 +75,8 @@ def test_out_of_range_actions_are_clipped(env_id):
         (REACHER, {"goal_angle": 7.0}, r"goal_angle"),
         (REACHER, {"goal_angle": "north"}, r"goal_angle.*number"),
         (REACHER, {"goal": 1.0}, r"unknown condition key 'goal'"),
+        ("BedBathing-v0", {"patch": {"along": 0.95}}, r"patch\.along.*\[0.2, 0.8\]"),
+        ("BedBathing-v0", {"patch": {"centre": 0.5}}, r"unknown condition key 'patch\.centre'"),
     ],
 )
 def test_bad_conditions_refused(env_id, condition, pattern):
@@ -92,6 +94,8 @@ def test_condition_given_and_partial(env_id):
     env = assistive_marl.make(env_id)
     if env_id == ITCH:
         given = {"itch": {"limb": "upper", "along": 0.25, "around": 1.0}, "human_action_penalty": 0.5}
+    elif env_id == "BedBathing-v0":
+        given = {"patch": {"along": 0.4}, "human_action_penalty": 0.5}
     else:
         given = {"goal_angle": 1.0, "human_action_penalty": 0.5}
     _, info = env.reset(seed=0, options={"condition": given})
