@@ -70,6 +70,8 @@ def _batch_metrics(batch, env_id: str, num_envs: int) -> dict[str, float]:
     elif env_id.startswith("ItchScratching"):
         metrics["scratches"] = float(last["scratches"].mean())
         metrics["final_tool_itch_distance"] = float(last["tool_itch_distance"].mean())
+    elif env_id.startswith("BedBathing"):
+        metrics["cleaned_fraction"] = float(last["cleaned_fraction"].mean())
     return metrics
 
 
@@ -167,7 +169,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
 
 def evaluate_run(spec: PopulationSpec, run: RunSpec, human: FrozenPolicy, robot: FrozenPolicy, episodes: int = 2) -> dict[str, Any]:
     """The deterministic pair on each split's conditions, and the same human with a robot that does nothing."""
-    summed = ("scratched",) if spec.env_id.startswith("ItchScratching") else ("at_goal",)
+    summed = {"ItchScratching": ("scratched",), "BedBathing": ("newly_cleaned",)}.get(spec.env_id.split("-")[0], ("at_goal",))
     kwargs = dict(episodes_per_condition=episodes, seed=run.seed + 10_000, summed_keys=summed, robot_observes_task=True, **spec.env_kwargs)
     stats: dict[str, Any] = {}
     for split in ("train", "test"):

@@ -17,6 +17,8 @@ Built in (:data:`BUILTIN_SPECS`), after PALM (seed section A, REFERENCE.md):
 - ``itch-d2``: 48 positions over the arm's surface (6 along x 4 around per limb); the test part is
   the band of the upper arm just above the elbow (its last 3 rows along, all around): 36 / 12.
 - ``itch-d3``: D2's positions x penalties 3, 3.5, 4 x 2 seeds: 216 / 72.
+- ``bathing``: 24 patch centres along the forearm; the 6 in its last quarter (along 0.55-0.8 of the
+  length, the band no train human has) held out: 18 train / 6 test (seed section F).
 - ``itch-mini``: 4 forearm itches (3 train / 1 test), 1 run, a small budget: for tests and demos.
 """
 
@@ -220,11 +222,23 @@ def _itch_mini() -> PopulationSpec:
     )
 
 
+def _bathing() -> PopulationSpec:
+    train = [0.2 + (0.53 - 0.2) * i / 17 for i in range(18)]
+    test = [0.57 + (0.8 - 0.57) * i / 5 for i in range(6)]
+    return PopulationSpec(
+        "bathing", "BedBathing-v0",
+        conditions=tuple({"patch": {"along": round(a, 4)}} for a in train + test),
+        splits=("train",) * 18 + ("test",) * 6,
+        coopt=CoOptBudget(iterations=200, num_envs=32, lr=2e-4, epochs=6),
+    )
+
+
 BUILTIN_SPECS = {
     "reacher": _reacher,
     "itch-d1": _itch_d1,
     "itch-d2": _itch_d2,
     "itch-d3": _itch_d3,
+    "bathing": _bathing,
     "itch-mini": _itch_mini,
 }
 

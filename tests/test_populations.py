@@ -23,6 +23,11 @@ def test_builtin_spec_sizes():
         sizes[name] = (len(spec.split_indices("train")) * runs, len(spec.split_indices("test")) * runs)
         assert PopulationSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
     assert sizes["itch-d1"] == (36, 12) and sizes["itch-d2"] == (36, 12) and sizes["itch-d3"] == (216, 72)
+    assert sizes["bathing"] == (18, 6)
+    bathing = BUILTIN_SPECS["bathing"]()
+    train = [c["patch"]["along"] for c, s in zip(bathing.conditions, bathing.splits) if s == "train"]
+    test = [c["patch"]["along"] for c, s in zip(bathing.conditions, bathing.splits) if s == "test"]
+    assert max(train) < 0.55 <= min(test) and max(test) - 0.55 <= 0.25  # a quarter of the forearm no train human has
     reacher = BUILTIN_SPECS["reacher"]()
     held = [c["goal_angle"] for c, s in zip(reacher.conditions, reacher.splits) if s == "test"]
     assert len(held) == 4 and all(np.pi <= a < 1.5 * np.pi for a in held)  # a quarter of the circle

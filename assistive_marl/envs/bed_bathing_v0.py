@@ -10,7 +10,10 @@ is cleaned when the washcloth touches the skin within ``clean_radius`` of it wit
 force. The cleaned set lives in numpy arrays, computed from the contacts: no physics body per point
 (Assistive Gym's bathing re-poses one body per point every substep and runs at about 92 steps/s).
 Each env step is 0.1 s of physics in 4 substeps; the horizon is 100 steps, as for itch scratching
-(a wipe across the patch takes about 10 steps; 100 leaves room to find it).
+(a wipe across the patch takes about 10 steps; 100 leaves room to find it). The arm rests on the
+mattress held by its motors and collides only with the robot, not with the bed or the body (a
+resting contact every substep would cost a quarter of the step; the joint limits keep the arm
+beside the body).
 
 ## Agents
 
@@ -154,16 +157,18 @@ class BedBathingEnv(ArmCareEnv):
         cid = self._client
         configure_world(cid, gravity=9.81, env_dt=ENV_DT, substeps=SUBSTEPS)
         sheet, gown, skin = (0.85, 0.88, 0.92, 1), (0.45, 0.6, 0.75, 1), (0.92, 0.72, 0.6, 1)
-        static_body(cid, p.GEOM_BOX, sheet, (0.45, 0.0, 0.45), halfExtents=[0.85, 0.45, 0.1])
+        mattress = static_body(cid, p.GEOM_BOX, sheet, (0.45, 0.0, 0.45), halfExtents=[0.85, 0.45, 0.1])
         tilt = p.getQuaternionFromEuler((0.0, -np.deg2rad(30.0), 0.0))
-        static_body(cid, p.GEOM_BOX, sheet, (-0.55, 0.0, 0.62), tilt, halfExtents=[0.25, 0.45, 0.05])
+        backrest = static_body(cid, p.GEOM_BOX, sheet, (-0.55, 0.0, 0.62), tilt, halfExtents=[0.25, 0.45, 0.05])
         torso = static_body(cid, p.GEOM_BOX, gown, (0.08, 0.0, 0.64), halfExtents=[0.28, 0.17, 0.09])
         head = static_body(cid, p.GEOM_SPHERE, skin, (-0.36, 0.0, 0.8), radius=0.1)
         legs = static_body(cid, p.GEOM_BOX, gown, (0.85, 0.0, 0.62), halfExtents=[0.45, 0.15, 0.07])
         static_body(cid, p.GEOM_BOX, (0.55, 0.4, 0.3, 1), (*ROBOT_BASE[:2], ROBOT_BASE[2] / 2),
                     halfExtents=[0.2, 0.2, float(ROBOT_BASE[2]) / 2])
         self._arm = build_human_arm(cid, SHOULDER, ARM_ORIENTATION)
-        for static in (torso, head, legs):  # the arm lies beside the body; its limits keep it off
+        # The arm rests on the mattress beside the body, held by its motors: it collides with neither
+        # (a resting contact every substep would cost a quarter of the step), only with the robot.
+        for static in (torso, head, legs, mattress, backrest):
             for link in range(-1, 5):
                 p.setCollisionFilterPair(self._arm.body, static, link, -1, 0, physicsClientId=cid)
         self._robot = load_tool_arm(cid, ROBOT_BASE, ROBOT_BASE_YAW, tool_length=0.06, tool_radius=0.025,
