@@ -1,8 +1,11 @@
-"""Robot learning on the assistive envs, on TorchRL: the batched TorchRL env, PPO, networks, checkpoints.
+"""Robot learning on the assistive envs, on TorchRL.
 
-Built so far: ``learners.envs`` (B scenes as one TorchRL env with PettingZooWrapper's specs),
-``learners.ppo`` (PPO for one agent group), ``learners.networks`` / ``learners.mlp`` (actors,
-critics, plain MLPs by config), ``learners.checkpoint`` (resumable checkpoints without pickle),
-``learners.rollout`` (evaluation of numpy policies). PALM and its baselines follow (issue 4).
+``learners.envs`` (B scenes as one TorchRL env with PettingZooWrapper's specs; the frozen-human
+robot view), ``learners.ppo`` (PPO for one agent group), ``learners.networks`` / ``learners.mlp``
+(actors, critics, plain MLPs by config), ``learners.checkpoint`` (resumable checkpoints without
+pickle), ``learners.rollout`` and ``learners.evaluation`` (returns, normalized reward),
+``learners.frozen`` (robot-only views against frozen population humans, Gymnasium included),
+``learners.base`` (the Learner interface and registry), ``learners.palm`` / ``learners.robot_nets``
+/ ``learners.robot_learning`` / ``learners.builtin`` (PALM, RNN, MLP, oracle, test-time adaptation).
 Import direction: ``assistive_marl`` <- ``learners`` <- ``populations``.
 """

@@ -10,7 +10,7 @@
   of the paper's figure; ``timing.json``: wall time of each stage.
 
 Presets (:data:`PRESETS`): ``quick`` (the README's default; the reacher population and short
-training, about 25 minutes on 2 cores), ``smoke`` (seconds; for tests) and ``paper`` (the seed's scale: itch D1/D2/D3 and the
+training, about 12 minutes on 2 cores, measured), ``smoke`` (seconds; for tests) and ``paper`` (the seed's scale: itch D1/D2/D3 and the
 reacher, 200 iterations of 19,200 transitions, 30 passes, lr 5e-5; days on one machine, see
 docs/reproduction.md; ``--backend ray`` spreads the co-optimization runs).
 """

@@ -14,17 +14,20 @@ from typing import ClassVar, Sequence
 import numpy as np
 import pybullet as p
 
+from assistive_marl.conditions import Interval
 from assistive_marl.core import AssistiveEnv
 from assistive_marl.envs.bodies import HumanArm, ToolArm
 from assistive_marl.physics import clip, joint_positions, rotate
 
-__all__ = ["ArmCareEnv", "ARM_LINKS", "MOTOR_GAIN"]
+__all__ = ["ArmCareEnv", "ARM_LINKS", "MOTOR_GAIN", "HUMAN_ACTION_PENALTY"]
 
 #: Link frames read every step: upper arm (at the shoulder), forearm (at the elbow), hand (at the wrist).
 ARM_LINKS = [2, 3, 4]
 #: Gain 0.5 tracks ~92 % of a commanded delta within the step (Bullet's 0.1 default: ~35 %).
 MOTOR_GAIN = 0.5
 HUMAN_FORCE, ROBOT_FORCE = 100.0, 300.0
+#: The arm-care envs' penalty field: valid in [0, 100], drawn from PALM's D3 span U[3, 4] by default.
+HUMAN_ACTION_PENALTY = Interval(0.0, 100.0, 3.0, 4.0, doc="C_H, weight of the human's action cost")
 
 
 class ArmCareEnv(AssistiveEnv):
@@ -99,6 +102,10 @@ class ArmCareEnv(AssistiveEnv):
         p.stepSimulation(physicsClientId=self._client)
         self._read_state()
         self._after_step()
+
+    def _contact_infos(self) -> dict[str, float]:
+        """The contact infos both arm-care envs report."""
+        return {"contact": 1.0 if self._contacts else 0.0, "contact_force": self._contact_force}
 
     def _scene_observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         time = self.step_count / self.max_steps

@@ -89,7 +89,7 @@ import pybullet as p
 
 from assistive_marl.conditions import Interval
 from assistive_marl.core import env_functions
-from assistive_marl.envs.arm_care import ARM_LINKS, ArmCareEnv
+from assistive_marl.envs.arm_care import ARM_LINKS, HUMAN_ACTION_PENALTY, ArmCareEnv
 from assistive_marl.envs.bodies import FOREARM, build_human_arm, load_tool_arm, surface_point
 from assistive_marl.physics import configure_world, norm, rotate, static_body, visual_body
 
@@ -124,7 +124,7 @@ class BedBathingEnv(ArmCareEnv):
     env_id = "BedBathing-v0"
     condition_schema = {
         "patch": {"along": Interval(0.2, 0.8, doc="patch centre, fraction of the forearm's length from the elbow")},
-        "human_action_penalty": Interval(0.0, 100.0, 3.0, 4.0, doc="C_H, weight of the human's action cost"),
+        "human_action_penalty": HUMAN_ACTION_PENALTY,
     }
     task_dim = 1
     task_obs_dim = 4
@@ -217,8 +217,7 @@ class BedBathingEnv(ArmCareEnv):
 
     def _scene_infos(self) -> dict[str, float]:
         return {
-            "contact": 1.0 if self._contacts else 0.0,
-            "contact_force": self._contact_force,
+            **self._contact_infos(),
             "tool_patch_distance": self._tool_patch_distance,
             "newly_cleaned": float(self._newly),
             "cleaned_fraction": float(self._cleaned.mean()),

@@ -96,7 +96,7 @@ import pybullet as p
 
 from assistive_marl.conditions import Choice, Interval
 from assistive_marl.core import env_functions
-from assistive_marl.envs.arm_care import ARM_LINKS, ArmCareEnv
+from assistive_marl.envs.arm_care import ARM_LINKS, HUMAN_ACTION_PENALTY, ArmCareEnv
 from assistive_marl.envs.bodies import build_human_arm, load_tool_arm, surface_point
 from assistive_marl.physics import configure_world, norm, rotate, static_body, visual_body
 
@@ -121,7 +121,7 @@ class ItchScratchingEnv(ArmCareEnv):
             "along": Interval(0.0, 1.0, doc="fraction of the limb's length from its proximal joint"),
             "around": Interval(0.0, 2 * np.pi, doc="angle about the limb's axis, rad"),
         },
-        "human_action_penalty": Interval(0.0, 100.0, 3.0, 4.0, doc="C_H, weight of the human's action cost"),
+        "human_action_penalty": HUMAN_ACTION_PENALTY,
     }
     task_dim = 4
     task_obs_dim = 7
@@ -219,8 +219,7 @@ class ItchScratchingEnv(ArmCareEnv):
 
     def _scene_infos(self) -> dict[str, float]:
         return {
-            "contact": 1.0 if self._contacts else 0.0,
-            "contact_force": self._contact_force,
+            **self._contact_infos(),
             "tool_itch_distance": self._tool_itch_distance,
             "scratched": float(self._scratched),
             "scratches": float(self._scratches),
