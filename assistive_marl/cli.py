@@ -120,6 +120,21 @@ def _cmd_populate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_probe(args: argparse.Namespace) -> int:
+    from populations.archive import Population
+    from populations.probe import probe_population, probe_table
+
+    population = Population.load(args.population)
+    report = probe_population(population, episodes=args.episodes, window=args.window)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"population {report['population']!r} on {report['env_id']}: humans rolled with their experts, "
+              f"{args.episodes} episodes per member; decoding from the first {args.window} human actions")
+        print(probe_table(report))
+    return 0
+
+
 def _parse_overrides(pairs: list[str]) -> dict:
     overrides = {}
     for pair in pairs:
@@ -174,7 +189,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from populations.reproduce import run_preset
 
-    report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers)
+    learners = tuple(args.learners.split(",")) if args.learners else None
+    report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners)
     with open(f"{args.out}/results.md", encoding="utf-8") as handle:
         print(handle.read())
     return 0 if report["rows"] else 1
@@ -222,6 +238,13 @@ def build_parser() -> argparse.ArgumentParser:
     populate.add_argument("--overwrite", action="store_true", help="replace an existing archive at --out")
     populate.set_defaults(func=_cmd_populate)
 
+    probe = sub.add_parser("probe", help="how informative a population's humans are, and how good its experts")
+    probe.add_argument("population", help="population archive directory")
+    probe.add_argument("--episodes", type=int, default=2, help="episodes per member")
+    probe.add_argument("--window", type=int, default=20, help="human actions the task is decoded from")
+    probe.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
+    probe.set_defaults(func=_cmd_probe)
+
     train = sub.add_parser("train", help="train a robot learner against a population's train humans")
     train.add_argument("learner", help="learner name (palm, rnn, mlp, oracle, or a plug-in's)")
     train.add_argument("--population", required=True, help="population archive directory")
@@ -239,10 +262,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
     reproduce.add_argument("--preset", choices=("quick", "smoke", "paper"), default="quick",
-                           help="scale: quick (README default, ~25 min), smoke (seconds, for tests), paper (the seed's)")
+                           help="scale: quick (README default: reacher v1 and itch D1, 3 seeds), smoke (seconds, for tests), paper (the seed's)")
+    reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
     reproduce.add_argument("--out", default="results/quick", help="results directory")
-    reproduce.add_argument("--backend", choices=("local", "ray"), default="local", help="where co-optimization runs go")
-    reproduce.add_argument("--workers", type=int, default=None, help="parallel co-optimization jobs")
+    reproduce.add_argument("--backend", choices=("local", "ray"), default="local",
+                           help="where co-optimization runs go (training jobs use local processes)")
+    reproduce.add_argument("--workers", type=int, default=None,
+                           help="parallel jobs, co-optimization and training alike (default: one per core)")
     reproduce.set_defaults(func=_cmd_reproduce)
 
     docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")

@@ -78,6 +78,23 @@ class AssistiveEnv(ParallelEnv):
     task_terms: ClassVar[tuple[str, ...]] = ()
     #: Extra scalar infos the subclass reports every step (and at reset).
     info_extras: ClassVar[tuple[str, ...]] = ()
+    #: The task's own metric, beside the reward: (name, info key, how an episode reduces it:
+    #: "final" = the value at the last step, "any" = 1 if it was ever non-zero, "sum" = summed).
+    task_metric: ClassVar[tuple[str, str, str] | None] = None
+
+    #: What the env's goal-blind scripted robot does ("" for none); see :meth:`goal_blind_robot`.
+    goal_blind_reference: ClassVar[str] = ""
+
+    def goal_blind_robot(self) -> np.ndarray:
+        """The action of a scripted robot that reads only what the robot observes (never the task): a
+        floor that a learner must beat to show it reads the human. Envs with one set ``goal_blind_reference``."""
+        raise NotImplementedError(f"{self.env_id} has no goal-blind scripted robot")
+
+    @classmethod
+    def human_task_direction(cls, human_observation: np.ndarray) -> np.ndarray | None:
+        """Where the task lies from the human, in the human's action frame ([..., human_action_dim]),
+        or None for envs without one (a joint-space human). Used to judge how informative humans are."""
+        return None
 
     def __init__(
         self,

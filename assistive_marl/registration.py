@@ -70,6 +70,11 @@ register(
     "planar 2-link arm carries a human puck to a goal only the human knows",
 )
 register(
+    "AssistiveReacher-v1",
+    "assistive_marl.envs.assistive_reacher_v1:AssistiveReacherV1Env",
+    "v0 with a compliant grip and hand: the human's push moves the held pair toward its goal",
+)
+register(
     "ItchScratching-v0",
     "assistive_marl.envs.itch_scratching_v0:ItchScratchingEnv",
     "7-DoF iiwa with a scratcher scratches an itch on a seated human's right arm",

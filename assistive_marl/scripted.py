@@ -1,7 +1,12 @@
-"""Scripted, privileged controllers: demos for ``assistive-marl render`` and physics checks in tests.
+"""Scripted controllers: privileged demos, and goal-blind references for evaluation.
 
-They read the env's true state (the goal, the itch), so they are not policies a learner could use;
-they show that the tasks can be solved by the physics as built.
+The privileged ones (``reacher_human``, ``reacher_robot``, ``itch_robot``, ``bathing_robot``) read
+the env's true state (the goal, the itch), so they are not policies a learner could use; they show
+that the tasks can be solved by the physics as built (``assistive-marl render``, physics tests).
+
+The goal-blind references (``reacher_grab_and_hold``, ``arm_touch_nearest``; each env's
+``goal_blind_robot``) read only what the robot observes, plus the fixed body geometry: the floor a
+learner must beat to show that it reads the human, reported beside every results table.
 """
 
 from __future__ import annotations
@@ -14,7 +19,8 @@ import pybullet as p
 from assistive_marl.core import HUMAN, ROBOT, AssistiveEnv
 from assistive_marl.physics import rotate
 
-__all__ = ["reacher_human", "reacher_robot", "itch_robot", "bathing_robot", "demo_controller"]
+__all__ = ["reacher_human", "reacher_robot", "itch_robot", "bathing_robot", "demo_controller", "reacher_grab_and_hold",
+           "arm_touch_nearest"]
 
 Controller = Callable[[AssistiveEnv], dict[str, np.ndarray]]
 
@@ -40,6 +46,51 @@ def reacher_robot(env: AssistiveEnv) -> np.ndarray:
     target = env._goal if env._contact else env._human_pos
     q = _planar_ik(float(target[0]), float(target[1]), LINK_LENGTH)
     return np.clip((q - env._q) / env.robot_max_delta, -1.0, 1.0)
+
+
+def reacher_grab_and_hold(env: AssistiveEnv) -> np.ndarray:
+    """Goal-blind: reach for the human's observed position; once holding it, hold still (zero action)."""
+    from assistive_marl.envs.assistive_reacher_v0 import LINK_LENGTH
+
+    if env._contact:
+        return np.zeros(2)
+    q = _planar_ik(float(env._human_pos[0]), float(env._human_pos[1]), LINK_LENGTH)
+    return np.clip((q - env._q) / env.robot_max_delta, -1.0, 1.0)
+
+
+def _nearest_on_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    axis = end - start
+    t = float(np.clip(np.dot(point - start, axis) / max(float(np.dot(axis, axis)), 1e-12), 0.0, 1.0))
+    return start + t * axis
+
+
+def arm_touch_nearest(env: AssistiveEnv, approach: float = 0.05) -> np.ndarray:
+    """Goal-blind: bring the scratcher to the arm's surface point nearest to it (upper arm or forearm,
+    from the observed elbow and wrist and the fixed shoulder), press there and stroke along the limb."""
+    from assistive_marl.envs.arm_care import ARM_LINKS
+    from assistive_marl.envs.bodies import FOREARM, UPPER_ARM
+
+    cid = env._client
+    shoulder = np.array(p.getLinkState(env._arm.body, ARM_LINKS[0], physicsClientId=cid)[4])
+    tip = env._tool_tip
+    best = None
+    for start, end, radius in ((shoulder, env._elbow, UPPER_ARM["radius"]), (env._elbow, env._wrist, FOREARM["radius"])):
+        on_axis = _nearest_on_segment(tip, start, end)
+        gap = float(np.linalg.norm(tip - on_axis)) - radius
+        if best is None or gap < best[0]:
+            best = (gap, on_axis, radius, (end - start) / max(float(np.linalg.norm(end - start)), 1e-9))
+    gap, on_axis, radius, axis = best
+    outward = tip - on_axis
+    outward = outward - np.dot(outward, axis) * axis
+    outward = outward / max(float(np.linalg.norm(outward)), 1e-9)
+    if gap > approach:
+        target = on_axis + outward * (radius + 0.8 * approach)
+    else:
+        target = on_axis + outward * (radius + 0.004) + axis * 0.012 * np.sin(1.3 * env.step_count)
+    q = p.calculateInverseKinematics(
+        env._robot.body, env._robot.tool_link, list(target), maxNumIterations=50, physicsClientId=cid
+    )
+    return np.clip((np.asarray(q[:7]) - env._q_robot) / env.robot_max_delta, -1.0, 1.0)
 
 
 def itch_robot(env: AssistiveEnv, approach_steps: int = 30) -> np.ndarray:
@@ -79,7 +130,7 @@ def bathing_robot(env: AssistiveEnv, approach_steps: int = 25, offset: float = 0
 
 def demo_controller(env: AssistiveEnv) -> Controller:
     """A controller for both agents that shows the task being done, for rendering."""
-    if env.env_id == "AssistiveReacher-v0":
+    if env.env_id.startswith("AssistiveReacher-"):
         return lambda e: {HUMAN: reacher_human(e), ROBOT: reacher_robot(e)}
     if env.env_id == "ItchScratching-v0":
         return lambda e: {HUMAN: np.zeros(e.human_action_dim), ROBOT: itch_robot(e)}

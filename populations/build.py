@@ -11,15 +11,16 @@ has finished (atomically, see :mod:`populations.archive`).
 from __future__ import annotations
 
 import concurrent.futures
+import json
 import logging
 import multiprocessing
 import os
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from populations.archive import RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec
 
-__all__ = ["build_population", "BACKENDS"]
+__all__ = ["build_population", "build_populations", "write_build_report", "BACKENDS"]
 
 logger = logging.getLogger(__name__)
 BACKENDS = ("local", "ray")
@@ -51,25 +52,46 @@ def build_population(
     on_run_done: Callable[[RunResult], None] | None = None,
 ) -> str:
     """Run the spec's jobs on ``backend`` and write the archive at ``out``; returns its path."""
+    return build_populations([(spec, out)], backend=backend, workers=workers, address=address, overwrite=overwrite,
+                             on_run_done=on_run_done)[0]
+
+
+def build_populations(
+    targets: Sequence[tuple[PopulationSpec, str]],
+    *,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    overwrite: bool = False,
+    on_run_done: Callable[[RunResult], None] | None = None,
+) -> list[str]:
+    """Several archives at once: every co-optimization run of every spec is one job of one pool, so
+    a spec with one run does not leave the other workers idle. Returns the archives' paths."""
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers: expected a positive int, got {workers!r}")
     if address is not None and backend != "ray":
         raise ValueError("address: only with backend='ray'")
-    out = os.path.abspath(out)
-    if os.path.exists(out) and not overwrite:
-        raise ValueError(f"{out}: already exists (choose another --out or remove it)")
-    work = out + ".runs"
-    runs = spec.runs()
-    jobs = [(spec.to_dict(), run.__dict__, os.path.join(work, run.run_id)) for run in runs]
-    count = workers or min(len(runs), os.cpu_count() or 1)
-    progress = len(runs) == 1  # one job: its own progress bar; several: one line per finished job
-    results: list[RunResult] = []
+    outs = [os.path.abspath(out) for _, out in targets]
+    for out in outs:
+        if os.path.exists(out) and not overwrite:
+            raise ValueError(f"{out}: already exists (choose another --out or remove it)")
+    jobs, owner = [], []
+    for index, ((spec, _), out) in enumerate(zip(targets, outs)):
+        for run in spec.runs():
+            jobs.append((spec.to_dict(), run.__dict__, os.path.join(out + ".runs", run.run_id)))
+            owner.append(index)
+    # Longest first (frames per run), so the pool's tail is short.
+    frames = [targets[i][0].coopt.iterations * targets[i][0].coopt.num_envs for i in owner]
+    order = sorted(range(len(jobs)), key=lambda j: -frames[j])
+    count = workers or min(len(jobs), os.cpu_count() or 1)
+    progress = len(jobs) == 1  # one job: its own progress bar; several: one line per finished job
+    results: list[list[RunResult]] = [[] for _ in targets]
 
-    def done(data: dict[str, Any]) -> None:
+    def done(job: int, data: dict[str, Any]) -> None:
         blobs = data.pop("blobs")
-        local_dir = os.path.join(work, data["run_id"])
+        local_dir = jobs[job][2]
         os.makedirs(local_dir, exist_ok=True)
         for role, blob in blobs.items():
             path = os.path.join(local_dir, f"{role}.safetensors")
@@ -79,17 +101,17 @@ def build_population(
                 os.replace(path + ".partial", path)
             data[f"{role}_file"] = path
         result = RunResult(**data)
-        results.append(result)
-        logger.info("run %s finished (%d/%d)", result.run_id, len(results), len(runs))
+        results[owner[job]].append(result)
+        logger.info("run %s of %s finished", result.run_id, targets[owner[job]][0].name)
         if on_run_done:
             on_run_done(result)
 
     if backend == "local":
         context = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(max_workers=count, mp_context=context) as pool:
-            futures = [pool.submit(_job, *job, progress) for job in jobs]
+            futures = {pool.submit(_job, *jobs[j], progress): j for j in order}
             for future in concurrent.futures.as_completed(futures):
-                done(future.result())
+                done(futures[future], future.result())
     else:
         try:
             import ray
@@ -103,13 +125,34 @@ def build_population(
                 ray.init(num_cpus=count, include_dashboard=False, logging_level=logging.WARNING)
         try:
             remote = ray.remote(num_cpus=1)(_job)
-            pending = [remote.remote(*job, False) for job in jobs]
+            pending = {remote.remote(*jobs[j], False): j for j in order}
             while pending:
-                finished, pending = ray.wait(pending, num_returns=1)
-                done(ray.get(finished[0]))
+                finished, _ = ray.wait(list(pending), num_returns=1)
+                done(pending.pop(finished[0]), ray.get(finished[0]))
         finally:
             if started_here:
                 ray.shutdown()
-    order = {run.run_id: i for i, run in enumerate(runs)}
-    results.sort(key=lambda r: order[r.run_id])
-    return write_archive(out, spec, results, overwrite=overwrite)
+    paths = []
+    for (spec, _), out, runs in zip(targets, outs, results):
+        position = {run.run_id: i for i, run in enumerate(spec.runs())}
+        runs.sort(key=lambda r: position[r.run_id])
+        path = write_archive(out, spec, runs, overwrite=overwrite)
+        write_build_report(path)
+        paths.append(path)
+    return paths
+
+
+def write_build_report(archive: str) -> dict[str, Any]:
+    """``report.json`` and ``report.md`` beside the manifest: the probe's figures (how informative the
+    humans are, the experts' and the zero robot's return per split). Derived data, not hashed: the
+    archive loads without it, and ``assistive-marl probe`` recomputes it."""
+    from populations.archive import Population
+    from populations.probe import probe_population, probe_table
+
+    report = probe_population(Population.load(archive))
+    for name, text in (("report.json", json.dumps(report, indent=2)),
+                       ("report.md", f"# Build report: {report['population']} ({report['env_id']})\n\n{probe_table(report)}\n")):
+        with open(os.path.join(archive, name + ".partial"), "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(os.path.join(archive, name + ".partial"), os.path.join(archive, name))
+    return report

@@ -35,7 +35,7 @@ from learners.networks import SamplingPolicy, actor_mlp
 from learners.ppo import GroupPPO, PPOConfig
 from learners.rollout import evaluate_pair, zero_policy
 from populations.archive import FrozenPolicy, RunResult, save_policy
-from populations.specs import PopulationSpec, RunSpec
+from populations.specs import PopulationSpec, RunSpec, draw_condition
 
 __all__ = ["run_coopt", "evaluate_run", "DONE_FILE"]
 
@@ -46,13 +46,19 @@ GROUPS = ("human", "robot")
 
 @dataclass
 class _Sampler:
-    """Draws a scene's condition from the run's conditions; its RNG is checkpointed."""
+    """Draws a scene's condition from the spec's co-optimization range (or its list of conditions);
+    its RNG is checkpointed."""
 
     conditions: tuple[dict[str, Any], ...]
     penalty: float
+    ranges: dict[str, Any] | None = None
 
     def __call__(self, rng: np.random.Generator) -> dict[str, Any]:
-        return {**self.conditions[int(rng.integers(len(self.conditions)))], "human_action_penalty": self.penalty}
+        if self.ranges is not None:
+            task = draw_condition(self.ranges, rng)
+        else:
+            task = self.conditions[int(rng.integers(len(self.conditions)))]
+        return {**task, "human_action_penalty": self.penalty}
 
 
 def _batch_metrics(batch, env_id: str, num_envs: int) -> dict[str, float]:
@@ -85,7 +91,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
     budget = spec.coopt
     torch.manual_seed(run.seed)
     torch.set_num_threads(1)
-    sampler = _Sampler(spec.conditions, run.human_action_penalty)
+    sampler = _Sampler(spec.conditions, run.human_action_penalty, spec.coopt_conditions)
     env = AssistiveTorchEnv(
         spec.env_id, budget.num_envs, seed=run.seed, condition_sampler=sampler, robot_observes_task=True, **spec.env_kwargs
     )

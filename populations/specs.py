@@ -29,12 +29,30 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+import numpy as np
+
 import assistive_marl
 from assistive_marl.conditions import resolve_condition
 
 __all__ = ["CoOptBudget", "PopulationSpec", "RunSpec", "BUILTIN_SPECS", "load_spec"]
 
 SPLITS = ("train", "test")
+
+
+def draw_condition(ranges: Any, rng: np.random.Generator) -> Any:
+    """One draw from a co-optimization range: ``[low, high]`` is uniform, a list of strings a uniform
+    choice, a dict is drawn key by key (sorted, so the stream does not depend on key order), anything
+    else is fixed."""
+    if isinstance(ranges, dict):
+        return {key: draw_condition(ranges[key], rng) for key in sorted(ranges)}
+    if isinstance(ranges, (list, tuple)):
+        if len(ranges) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in ranges):
+            low, high = float(ranges[0]), float(ranges[1])
+            return float(rng.uniform(low, high))
+        if ranges and all(isinstance(v, str) for v in ranges):
+            return ranges[int(rng.integers(len(ranges)))]
+        raise ValueError(f"co-optimization range {ranges!r}: expected [low, high] or a list of choices")
+    return ranges
 
 
 @dataclass(frozen=True)
@@ -93,6 +111,10 @@ class PopulationSpec:
     coopt: CoOptBudget = field(default_factory=CoOptBudget)
     #: Extra keyword arguments for the env (the same for every run).
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    #: Where co-optimization draws each episode's task: a range over the whole task space (held-out
+    #: region included, as the paper co-optimizes), e.g. ``{"goal_angle": [0, 6.2832]}`` (see
+    #: :func:`draw_condition`); None draws from ``conditions`` (the members' list) only.
+    coopt_conditions: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         assistive_marl.spec(self.env_id)  # a clear error for an unknown env
@@ -105,8 +127,15 @@ class PopulationSpec:
             if split not in SPLITS:
                 raise ValueError(f"spec {self.name!r}: splits[{i}]: expected 'train' or 'test', got {split!r}")
         schema = assistive_marl.spec(self.env_id).load().condition_schema
-        import numpy as np
-
+        if self.coopt_conditions is not None:
+            if not isinstance(self.coopt_conditions, dict) or "human_action_penalty" in self.coopt_conditions:
+                raise ValueError(f"spec {self.name!r}: coopt_conditions: expected a dict of task ranges (no penalty)")
+            rng = np.random.default_rng(0)
+            for _ in range(8):  # a few draws must be valid conditions
+                try:
+                    resolve_condition(schema, draw_condition(self.coopt_conditions, rng), rng)
+                except ValueError as err:
+                    raise ValueError(f"spec {self.name!r}: coopt_conditions: {err}") from None
         for i, condition in enumerate(self.conditions):
             if "human_action_penalty" in condition:
                 raise ValueError(f"spec {self.name!r}: conditions[{i}]: the penalty belongs in human_action_penalties")
@@ -156,14 +185,33 @@ class PopulationSpec:
             seeds=tuple(int(s) for s in data.get("seeds", (0,))),
             coopt=CoOptBudget.from_dict(data.get("coopt", {})),
             env_kwargs=dict(data.get("env_kwargs", {})),
+            coopt_conditions=data.get("coopt_conditions"),
         )
 
 
 def _reacher() -> PopulationSpec:
+    """Reacher v1, dense: 48 train goals spread over three quarters of the circle, 16 test goals in
+    the held-out quarter [pi, 3 pi / 2); co-optimization draws goals from the whole circle."""
+    test = [math.pi + (i + 0.5) * (math.pi / 2) / 16 for i in range(16)]
+    train = [(1.5 * math.pi + (i + 0.5) * (1.5 * math.pi) / 48) % (2 * math.pi) for i in range(48)]
+    return PopulationSpec(
+        name="reacher",
+        env_id="AssistiveReacher-v1",
+        conditions=tuple({"goal_angle": round(a, 5)} for a in train + test),
+        splits=("train",) * 48 + ("test",) * 16,
+        human_action_penalties=(0.5, 3.0),
+        seeds=(0, 1),
+        coopt=CoOptBudget(iterations=250, num_envs=64, phase_iterations=10, lr=2e-4, epochs=6),
+        coopt_conditions={"goal_angle": [0.0, 2 * math.pi]},
+    )
+
+
+def _reacher_v0() -> PopulationSpec:
+    """The first reacher population (v0 env, 16 goals, co-optimized on the members' goals only)."""
     angles = [2 * math.pi * i / 16 for i in range(16)]
     held_out = [math.pi <= a < 1.5 * math.pi for a in angles]
     return PopulationSpec(
-        name="reacher",
+        name="reacher-v0",
         env_id="AssistiveReacher-v0",
         conditions=tuple({"goal_angle": a} for a in angles),
         splits=tuple("test" if h else "train" for h in held_out),
@@ -184,7 +232,8 @@ def _itch_d1() -> PopulationSpec:
             conditions.append({"itch": {"limb": limb, "along": round(along, 4), "around": 0.0}})
             held = limb == "upper" and 8 <= i <= 19  # along 0.38 .. 0.76
             splits.append("test" if held else "train")
-    return PopulationSpec("itch-d1", "ItchScratching-v0", tuple(conditions), tuple(splits))
+    return PopulationSpec("itch-d1", "ItchScratching-v0", tuple(conditions), tuple(splits),
+                          coopt_conditions={"itch": {"limb": ["fore", "upper"], "along": [0.1, 0.9], "around": 0.0}})
 
 
 def _d2_grid() -> tuple[list[dict[str, Any]], list[str]]:
@@ -199,16 +248,20 @@ def _d2_grid() -> tuple[list[dict[str, Any]], list[str]]:
     return conditions, splits
 
 
+#: D2 / D3 co-optimize over the whole grid's span: both limbs, along 0.1-0.9, all around.
+_D2_RANGE = {"itch": {"limb": ["fore", "upper"], "along": [0.1, 0.9], "around": [0.0, 2 * math.pi]}}
+
+
 def _itch_d2() -> PopulationSpec:
     conditions, splits = _d2_grid()
-    return PopulationSpec("itch-d2", "ItchScratching-v0", tuple(conditions), tuple(splits))
+    return PopulationSpec("itch-d2", "ItchScratching-v0", tuple(conditions), tuple(splits), coopt_conditions=_D2_RANGE)
 
 
 def _itch_d3() -> PopulationSpec:
     conditions, splits = _d2_grid()
     return PopulationSpec(
         "itch-d3", "ItchScratching-v0", tuple(conditions), tuple(splits),
-        human_action_penalties=(3.0, 3.5, 4.0), seeds=(0, 1),
+        human_action_penalties=(3.0, 3.5, 4.0), seeds=(0, 1), coopt_conditions=_D2_RANGE,
     )
 
 
@@ -230,11 +283,13 @@ def _bathing() -> PopulationSpec:
         conditions=tuple({"patch": {"along": round(a, 4)}} for a in train + test),
         splits=("train",) * 18 + ("test",) * 6,
         coopt=CoOptBudget(iterations=200, num_envs=32, lr=2e-4, epochs=6),
+        coopt_conditions={"patch": {"along": [0.2, 0.8]}},
     )
 
 
 BUILTIN_SPECS = {
     "reacher": _reacher,
+    "reacher-v0": _reacher_v0,
     "itch-d1": _itch_d1,
     "itch-d2": _itch_d2,
     "itch-d3": _itch_d3,

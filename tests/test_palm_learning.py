@@ -124,15 +124,29 @@ def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
     out = tmp_path / "results"
     (out / "populations").mkdir(parents=True)
     shutil.copytree(mini_archive, out / "populations" / "itch-mini")  # reuse the session's population
-    report = run_preset("smoke", str(out))
-    learners = {(r["learner"], r["split"]) for r in report["rows"]}
-    assert {("palm", "IND"), ("palm", "OOD"), ("palm+adapt", "OOD"), ("rnn", "OOD"), ("mlp", "IND"), ("oracle", "OOD")} <= learners
-    oracle = [r for r in report["rows"] if r["learner"] == "oracle"]
-    assert all(r["mean"] == pytest.approx(1.0) for r in oracle)
-    for name in ("results.md", "results.csv", "results.png", "timing.json"):
+    report = run_preset("smoke", str(out), workers=1)
+    robots = {(r["robot"], r["split"]) for r in report["rows"]}
+    assert {("palm", "IND"), ("palm", "OOD"), ("palm+adapt", "OOD"), ("rnn", "OOD"), ("mlp", "IND"), ("expert", "OOD"),
+            ("zero", "IND"), ("scripted", "OOD")} <= robots
+    by_robot = {(r["robot"], r["split"]): r for r in report["rows"]}
+    for split in ("IND", "OOD"):
+        assert by_robot[("expert", split)]["mean"] == pytest.approx(1.0)
+        assert by_robot[("zero", split)]["mean"] == pytest.approx(0.0)
+        assert by_robot[("palm", split)]["metric"] == "scratches"
+    pairs = {(d["better"], d["worse"], d["split"]) for d in report["differences"]}
+    assert any({b, w} == {"palm", "mlp"} and s == "OOD" for b, w, s in pairs)
+    for d in report["differences"]:
+        assert d["difference"] >= 0
+    for name in ("results.md", "results.csv", "results.png", "timing.json", "differences.json"):
         assert (out / name).stat().st_size > 0
     assert (out / "runs" / "itch-mini" / "palm-s0" / "learning_curve.png").exists()
-    assert "| itch-mini | palm |" in (out / "results.md").read_text()
+    assert (out / "runs" / "itch-mini" / "palm-s0" / "evaluation.json").exists()
+    text = (out / "results.md").read_text()
+    assert "## itch-mini" in text and "| palm |" in text and "goal-blind scripted" in text
+
+    # a second run finds every job done and gives the same table
+    again = run_preset("smoke", str(out), workers=1)
+    assert again["rows"] == report["rows"]
 
 
 def test_adaptation_rate_chosen_on_train_humans_only(trained_palm, monkeypatch):

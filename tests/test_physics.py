@@ -113,8 +113,8 @@ def park_hand(env):
     return np.clip((_planar_ik(0.5, 0.05, LINK_LENGTH) - env._q) / env.robot_max_delta, -1, 1)
 
 
-def reacher_steps_to_goal(angle, helped):
-    env = assistive_marl.make("AssistiveReacher-v0")
+def reacher_steps_to_goal(angle, helped, env_id="AssistiveReacher-v0"):
+    env = assistive_marl.make(env_id)
     env.reset(seed=0, options={"condition": {"goal_angle": angle, "human_action_penalty": 0.0}})
     for step in range(1, env.max_steps + 1):
         robot = reacher_robot(env) if helped else park_hand(env)
@@ -171,3 +171,77 @@ def test_human_action_cost_scales_with_penalty():
     env.close()
     assert costs[0] == pytest.approx(-1.0 * 0.05 * 1.0)  # C_H * scale * |a|, |a| = 1
     assert costs[1] == pytest.approx(4 * costs[0])
+
+
+def _grab(env, steps=30):
+    from assistive_marl.envs.assistive_reacher_v0 import LINK_LENGTH
+    from assistive_marl.scripted import _planar_ik
+
+    for _ in range(steps):
+        q = _planar_ik(*env._human_pos, LINK_LENGTH)
+        env.step({"human_0": np.zeros(2), "robot_0": np.clip((q - env._q) / env.robot_max_delta, -1, 1)})
+    assert env._contact
+
+
+@pytest.mark.parametrize("push", [(1.0, 0.0), (0.0, 1.0), (-0.7, -0.7), (0.6, -0.8)])
+def test_reacher_v1_human_force_moves_the_held_pair(push):
+    """v1: held by a still robot, the human's push moves both the human and the hand where it pushes."""
+    push = np.array(push)
+    env = assistive_marl.make("AssistiveReacher-v1")
+    env.reset(seed=0, options={"condition": {"goal_angle": 0.0, "human_action_penalty": 0.0}})
+    _grab(env)
+    human0, hand0 = env._human_pos.copy(), env._hand_pos.copy()
+    for _ in range(15):
+        env.step({"human_0": push, "robot_0": np.zeros(2)})
+    assert env._contact
+    moved_human, moved_hand = env._human_pos - human0, env._hand_pos - hand0
+    for moved in (moved_human, moved_hand):
+        assert np.dot(moved, push) / np.linalg.norm(push) > 0.02  # > 2 cm along the push
+        assert np.dot(moved, push) / (np.linalg.norm(moved) * np.linalg.norm(push)) > 0.9  # and in its direction
+    offset = env._human_pos - env._hand_pos  # the grip stretches toward the push: a robot can read it
+    assert np.dot(offset, push) / np.linalg.norm(offset) > 0.9 * np.linalg.norm(push)
+    env.close()
+
+
+def test_reacher_v0_pair_barely_moves_under_the_human():
+    """The v0 defect that v1 fixes: the stiff grip holds a pushing human within millimetres."""
+    env = assistive_marl.make("AssistiveReacher-v0")
+    env.reset(seed=0, options={"condition": {"goal_angle": 0.0, "human_action_penalty": 0.0}})
+    _grab(env)
+    hand0 = env._hand_pos.copy()
+    for _ in range(15):
+        env.step({"human_0": np.array([1.0, 0.0]), "robot_0": np.zeros(2)})
+    assert np.linalg.norm(env._hand_pos - hand0) < 0.005
+    assert np.linalg.norm(env._human_pos - env._hand_pos) < 0.005
+    env.close()
+
+
+@pytest.mark.parametrize("angle", [0.0, 1.57, 3.14, 4.5])
+def test_reacher_v1_human_alone_reaches_slowly_robot_helps(angle):
+    alone = reacher_steps_to_goal(angle, helped=False, env_id="AssistiveReacher-v1")
+    helped = reacher_steps_to_goal(angle, helped=True, env_id="AssistiveReacher-v1")
+    assert alone is not None and 20 <= alone <= 40  # ~0.3 m at ~0.1 m/s
+    assert helped is not None and helped < alone
+
+
+@pytest.mark.parametrize("env_id", ["AssistiveReacher-v1", "ItchScratching-v0"])
+def test_goal_blind_robot_ignores_the_task(env_id):
+    """The goal-blind reference acts the same for two conditions that differ only in the task."""
+    conditions = {
+        "AssistiveReacher-v1": ({"goal_angle": 0.5}, {"goal_angle": 3.5}),
+        "ItchScratching-v0": ({"itch": {"limb": "fore", "along": 0.3, "around": 0.0}},
+                              {"itch": {"limb": "upper", "along": 0.7, "around": 2.0}}),
+    }[env_id]
+    traces = []
+    for task in conditions:
+        env = assistive_marl.make(env_id)
+        env.reset(seed=3, options={"condition": {**task, "human_action_penalty": 3.0}})
+        actions = []
+        for _ in range(20):
+            action = env.goal_blind_robot()
+            actions.append(action)
+            env.step({"human_0": np.zeros(env.human_action_dim), "robot_0": action})
+        env.close()
+        traces.append(np.array(actions))
+    np.testing.assert_allclose(traces[0], traces[1], atol=1e-9)
+    assert np.abs(traces[0]).max() > 0.1  # and it does act

@@ -29,8 +29,40 @@ def test_builtin_spec_sizes():
     test = [c["patch"]["along"] for c, s in zip(bathing.conditions, bathing.splits) if s == "test"]
     assert max(train) < 0.55 <= min(test) and max(test) - 0.55 <= 0.25  # a quarter of the forearm no train human has
     reacher = BUILTIN_SPECS["reacher"]()
+    assert reacher.env_id == "AssistiveReacher-v1"
     held = [c["goal_angle"] for c, s in zip(reacher.conditions, reacher.splits) if s == "test"]
-    assert len(held) == 4 and all(np.pi <= a < 1.5 * np.pi for a in held)  # a quarter of the circle
+    kept = [c["goal_angle"] for c, s in zip(reacher.conditions, reacher.splits) if s == "train"]
+    assert len(held) == 16 and all(np.pi <= a < 1.5 * np.pi for a in held)  # a quarter of the circle
+    assert len(kept) == 48 and not any(np.pi <= a < 1.5 * np.pi for a in kept)
+    assert sizes["reacher"] == (48 * 4, 16 * 4)  # 2 penalties x 2 co-optimization seeds
+    old = BUILTIN_SPECS["reacher-v0"]()
+    assert old.env_id == "AssistiveReacher-v0" and old.coopt_conditions is None
+    for name in ("reacher", "itch-d1", "itch-d2", "itch-d3", "bathing"):  # co-optimized over the whole task range
+        assert BUILTIN_SPECS[name]().coopt_conditions is not None
+
+
+def test_coopt_draws_from_the_whole_continuous_range():
+    from populations.coopt import _Sampler
+    from populations.specs import draw_condition
+
+    rng = np.random.default_rng(0)
+    ranges = {"itch": {"limb": ["fore", "upper"], "along": [0.1, 0.9], "around": 0.0}}
+    draws = [draw_condition(ranges, rng) for _ in range(400)]
+    alongs = np.array([d["itch"]["along"] for d in draws])
+    assert alongs.min() >= 0.1 and alongs.max() <= 0.9 and len(set(alongs)) == 400  # continuous
+    assert {d["itch"]["limb"] for d in draws} == {"fore", "upper"} and {d["itch"]["around"] for d in draws} == {0.0}
+    spec = BUILTIN_SPECS["reacher"]()
+    sampler = _Sampler(spec.conditions, 0.5, spec.coopt_conditions)
+    angles = np.array([sampler(rng)["goal_angle"] for _ in range(2000)])
+    member_angles = {c["goal_angle"] for c in spec.conditions}
+    assert not member_angles & set(angles)  # not the members' list ...
+    held = (angles >= np.pi) & (angles < 1.5 * np.pi)
+    assert 0.2 < held.mean() < 0.3  # ... but the whole circle, held-out quarter included
+    assert all(sampler(rng)["human_action_penalty"] == 0.5 for _ in range(3))
+    with pytest.raises(ValueError, match="coopt_conditions"):
+        PopulationSpec.from_dict(dict(spec.to_dict(), coopt_conditions={"goal_angle": [0, 99]}))
+    with pytest.raises(ValueError, match=r"\[low, high\]"):
+        draw_condition({"goal_angle": [0, 1, 2]}, rng)
 
 
 def test_spec_errors(tmp_path):

@@ -125,6 +125,18 @@ class AssistiveReacherEnv(AssistiveEnv):
     robot_core_obs_dim = 8
     task_terms = ("distance", "hand_distance", "goal")
     info_extras = ("contact", "goal_distance", "at_goal")
+    task_metric = ("together_at_goal", "at_goal", "any")
+    goal_blind_reference = "grab and hold: reach for the human's observed position, hold still once holding it"
+
+    def goal_blind_robot(self) -> np.ndarray:
+        from assistive_marl.scripted import reacher_grab_and_hold
+
+        return reacher_grab_and_hold(self)
+
+    @classmethod
+    def human_task_direction(cls, human_observation: np.ndarray) -> np.ndarray:
+        """Human to goal: the task block (8-9) minus the human's position (0-1)."""
+        return human_observation[..., 8:10] - human_observation[..., 0:2]
 
     def __init__(
         self,

@@ -132,6 +132,7 @@ class BedBathingEnv(ArmCareEnv):
     robot_rest = ROBOT_REST
     task_terms = ("clean", "distance")
     info_extras = ("contact", "contact_force", "tool_patch_distance", "newly_cleaned", "cleaned_fraction")
+    task_metric = ("cleaned_fraction", "cleaned_fraction", "final")
 
     def __init__(
         self,

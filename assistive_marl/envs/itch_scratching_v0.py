@@ -129,6 +129,13 @@ class ItchScratchingEnv(ArmCareEnv):
     robot_rest = ROBOT_REST
     task_terms = ("distance", "scratch")
     info_extras = ("contact", "contact_force", "tool_itch_distance", "scratched", "scratches")
+    task_metric = ("scratches", "scratches", "final")
+    goal_blind_reference = "touch the nearest point: press the scratcher onto the arm's nearest surface point and stroke there"
+
+    def goal_blind_robot(self) -> np.ndarray:
+        from assistive_marl.scripted import arm_touch_nearest
+
+        return arm_touch_nearest(self)
 
     def __init__(
         self,
