@@ -7,7 +7,8 @@ expert (deterministic policies, ``episodes`` episodes each) and reports, per run
 - ``human_action_norm``: the mean norm of the human's action per step (how active the human is);
 - ``task_cosine``: for envs with a task direction in the human's action frame
   (``human_task_direction``, e.g. the reacher's human-to-goal vector), the mean cosine between the
-  action and that direction over the steps where both are non-zero (1: always pushes toward it);
+  action and that direction over the steps where both are non-zero (1: always pushes toward it; the
+  reacher's direction is zero once the human is on the goal disc, where nothing is left to signal);
 - ``decoding_r2``: how well the task vector can be decoded from the human's first ``window``
   actions by a ridge regression (standardized features, ``ridge`` penalty) fitted on the
   run's train members and scored on its test members: R^2 per task component that varies among

@@ -57,7 +57,7 @@ def test_different_seeds_differ(env_id):
 def test_module_functions_and_metadata(env_id):
     module = __import__(spec(env_id).load().__module__, fromlist=["parallel_env"])
     par = module.parallel_env()
-    assert par.metadata["name"].endswith("_v0")
+    assert par.metadata["name"].endswith("_v" + env_id.rsplit("-v", 1)[1])  # the id's version
     assert set(par.metadata["render_modes"]) == {"human", "rgb_array"}
     assert par.metadata["render_fps"] > 0
     assert par.possible_agents == ["human_0", "robot_0"]

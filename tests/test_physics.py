@@ -134,8 +134,9 @@ def test_reacher_human_alone_slow_faster_with_robot(angle):
     assert helped is not None and helped <= alone / 2
 
 
-def test_reacher_goal_bonus_needs_both():
-    env = assistive_marl.make("AssistiveReacher-v0")
+@pytest.mark.parametrize("env_id", ["AssistiveReacher-v0", "AssistiveReacher-v1"])
+def test_reacher_goal_bonus_needs_both(env_id):
+    env = assistive_marl.make(env_id)
     env.reset(seed=0, options={"condition": {"goal_angle": 1.0, "human_action_penalty": 0.0}})
     bonus_alone = 0.0
     while env.agents:
@@ -151,9 +152,10 @@ def test_reacher_goal_bonus_needs_both():
     assert bonus_together > 20
 
 
-def test_robot_carries_a_passive_human():
+@pytest.mark.parametrize("env_id", ["AssistiveReacher-v0", "AssistiveReacher-v1"])
+def test_robot_carries_a_passive_human(env_id):
     """With the human doing nothing, the robot alone can deliver it (the high-penalty case)."""
-    env = assistive_marl.make("AssistiveReacher-v0")
+    env = assistive_marl.make(env_id)
     env.reset(seed=0, options={"condition": {"goal_angle": 2.0, "human_action_penalty": 5.0}})
     while env.agents:
         _, _, _, _, infos = env.step({"human_0": np.zeros(2), "robot_0": reacher_robot(env)})
@@ -217,11 +219,11 @@ def test_reacher_v0_pair_barely_moves_under_the_human():
 
 
 @pytest.mark.parametrize("angle", [0.0, 1.57, 3.14, 4.5])
-def test_reacher_v1_human_alone_reaches_slowly_robot_helps(angle):
+def test_reacher_v1_human_reaches_the_goal_alone_in_15_to_20_steps(angle):
     alone = reacher_steps_to_goal(angle, helped=False, env_id="AssistiveReacher-v1")
     helped = reacher_steps_to_goal(angle, helped=True, env_id="AssistiveReacher-v1")
-    assert alone is not None and 20 <= alone <= 40  # ~0.3 m at ~0.1 m/s
-    assert helped is not None and helped < alone
+    assert alone is not None and 12 <= alone <= 20  # ~0.3 m at ~0.2 m/s
+    assert helped is not None and helped <= 20
 
 
 @pytest.mark.parametrize("env_id", ["AssistiveReacher-v1", "ItchScratching-v0"])

@@ -135,8 +135,11 @@ class AssistiveReacherEnv(AssistiveEnv):
 
     @classmethod
     def human_task_direction(cls, human_observation: np.ndarray) -> np.ndarray:
-        """Human to goal: the task block (8-9) minus the human's position (0-1)."""
-        return human_observation[..., 8:10] - human_observation[..., 0:2]
+        """Human to goal (the task block, 8-9, minus the human's position, 0-1); zero on the goal disc
+        (within 5 cm, the default ``goal_radius``), where the task is reached and no direction is left."""
+        offset = human_observation[..., 8:10] - human_observation[..., 0:2]
+        reached = np.linalg.norm(offset, axis=-1, keepdims=True) < 0.05
+        return np.where(reached, 0.0, offset)
 
     def __init__(
         self,

@@ -7,10 +7,10 @@ around the human's start point (0, 0.5) m; only the human knows where. While the
 touches the human (centres closer than 0.09 m) the human holds on: a soft spring-damper
 (`grip_stiffness`, 15 N/m) between hand and human, and the hand is admittance-controlled, so the
 grip's pull on the hand moves the arm too (`hand_compliance` m per N each step, through the arm's
-Jacobian). So a pushing human visibly leads: at full force it stretches the grip by about 3 cm in
-the direction of its goal and drags the hand along, and a robot that reads the offset can carry it
-there. Alone the human is slow (0.1 m/s, about 35 steps to the goal); carried it can be three
-times faster, and the goal bonus needs the hand there too. A low action penalty gives a human that
+Jacobian). So a pushing human visibly leads: at full force it stretches the grip by several
+centimetres in the direction of its goal and drags the hand along, and a robot that reads the
+offset can carry it there. Alone the human needs 15-20 steps to the goal (0.2 m/s); the goal
+bonus needs the hand there too, and a robot that does not follow loses the hand-distance term. A low action penalty gives a human that
 leads; a high one a human that lets itself be carried (and whose goal the robot cannot read).
 No body collides (the scene is a plane without obstacles), so one ``stepSimulation`` of two
 substeps does each 0.1 s env step.
@@ -26,7 +26,7 @@ substeps does each 0.1 s env step.
 
 | agent | index | meaning | scale |
 |---|---|---|---|
-| human_0 | 0-1 | force on the human, x and y, against a drag of `human_damping` (5 N s/m) | `human_max_force` N (default 0.5) |
+| human_0 | 0-1 | force on the human, x and y, against a drag of `human_damping` (5 N s/m) | `human_max_force` N (default 1.0) |
 | robot_0 | 0-1 | joint position deltas of shoulder and elbow (added to the admittance's yield) | `robot_max_delta` rad per step (default 0.1) |
 
 ## Observation spaces (Box, float32)
@@ -86,8 +86,11 @@ noise from the env's RNG, the arm with up to 0.02 rad); truncated after `max_ste
   (0.25 N): held, the human's push moved it by at most a few millimetres, so its action bought
   nothing but its cost and co-optimization settled on humans whose actions were an arbitrary code
   for the training goals (goal decoding R^2 -0.03 on held-out goals). v1 has a soft grip (15 N/m,
-  damping 3), an admittance-controlled hand (`hand_compliance` 0.01 m/N per step) and a human of
-  0.5 N, so pushing toward the goal pays. Scene, observations, rewards and condition as in v0.
+  damping 3), an admittance-controlled hand (`hand_compliance` 0.02 m/N per step) and a human of
+  1 N, so pushing toward the goal pays. Chosen by co-optimizing one C_H = 0.5 run each (250
+  iterations x 64 scenes, goals from the whole circle): with 0.5 N and 0.01 m/N the humans' actions
+  decoded the held-out goals (R^2 0.99) but pointed toward them with a cosine of only 0.32 / 0.53
+  (train / test goals); 1 N and 0.02 m/N gave 0.88 / 0.92 (and 1 N with a drag of 8 N s/m 0.72 / 0.65). Scene, observations, rewards and condition as in v0.
 - v0: first release (kept registered and unchanged).
 """
 
@@ -116,11 +119,11 @@ class AssistiveReacherV1Env(_ReacherV0):
         hand_distance_weight: float = 1.0,
         goal_bonus: float = 1.0,
         goal_radius: float = 0.05,
-        human_max_force: float = 0.5,
+        human_max_force: float = 1.0,
         human_damping: float = 5.0,
         grip_stiffness: float = 15.0,
         grip_damping: float = 3.0,
-        hand_compliance: float = 0.01,
+        hand_compliance: float = 0.02,
         robot_max_delta: float = 0.1,
         **common: Any,
     ) -> None:
