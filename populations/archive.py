@@ -84,9 +84,12 @@ class FrozenPolicy:
 
 
 def save_policy(mlp: torch.nn.Sequential, config: MLPConfig, path: str) -> None:
-    """Weights as safetensors, with the network's config in the file's metadata."""
+    """Weights as safetensors, with the network's config in the file's metadata.
+
+    One metadata key only: safetensors writes its metadata map in a per-process random order, so a
+    second key made the same weights hash differently from one build to the next."""
     tensors = {name: tensor.detach().cpu().contiguous() for name, tensor in mlp.state_dict().items()}
-    save_file(tensors, path, metadata={"config": json.dumps(config.as_dict()), "kind": "mlp-actor"})
+    save_file(tensors, path, metadata={"config": json.dumps(config.as_dict(), sort_keys=True)})
 
 
 def load_policy(path: str, expected_config: Mapping[str, Any] | None = None) -> FrozenPolicy:
@@ -138,6 +141,7 @@ def write_archive(directory: str, spec: PopulationSpec, runs: Iterable[RunResult
     try:
         files: dict[str, str] = {}
         run_entries, members = [], []
+        planned = {r.run_id: r for r in spec.runs()}
         for run in runs:
             run_dir = os.path.join(staging, "runs", run.run_id)
             os.makedirs(run_dir)
@@ -152,7 +156,8 @@ def write_archive(directory: str, spec: PopulationSpec, runs: Iterable[RunResult
                 "files": entry_files, "networks": {"human": run.human_config, "robot": run.robot_config},
                 "stats": run.stats,
             })
-            for index, (condition, split) in enumerate(zip(spec.conditions, spec.splits)):
+            for index in spec.run_condition_indices(planned[run.run_id]):
+                condition, split = spec.conditions[index], spec.splits[index]
                 members.append({
                     "id": f"{run.run_id}/c{index:03d}", "run": run.run_id, "split": split,
                     "condition": {**condition, "human_action_penalty": run.human_action_penalty},

@@ -91,7 +91,8 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
     budget = spec.coopt
     torch.manual_seed(run.seed)
     torch.set_num_threads(1)
-    sampler = _Sampler(spec.conditions, run.human_action_penalty, spec.coopt_conditions)
+    sampler = _Sampler(tuple(spec.conditions[i] for i in spec.run_condition_indices(run)), run.human_action_penalty,
+                       spec.run_ranges(run))
     env = AssistiveTorchEnv(
         spec.env_id, budget.num_envs, seed=run.seed, condition_sampler=sampler, robot_observes_task=True, **spec.env_kwargs
     )
@@ -179,7 +180,8 @@ def evaluate_run(spec: PopulationSpec, run: RunSpec, human: FrozenPolicy, robot:
     kwargs = dict(episodes_per_condition=episodes, seed=run.seed + 10_000, summed_keys=summed, robot_observes_task=True, **spec.env_kwargs)
     stats: dict[str, Any] = {}
     for split in ("train", "test"):
-        conditions = [{**spec.conditions[i], "human_action_penalty": run.human_action_penalty} for i in spec.split_indices(split)]
+        conditions = [{**spec.conditions[i], "human_action_penalty": run.human_action_penalty}
+                      for i in spec.run_condition_indices(run, split)]
         if not conditions:
             continue
         stats[split] = {

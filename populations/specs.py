@@ -34,7 +34,7 @@ import numpy as np
 import assistive_marl
 from assistive_marl.conditions import resolve_condition
 
-__all__ = ["CoOptBudget", "PopulationSpec", "RunSpec", "BUILTIN_SPECS", "load_spec"]
+__all__ = ["CoOptBudget", "PopulationSpec", "RunSpec", "BUILTIN_SPECS", "load_spec", "draw_condition", "in_range"]
 
 SPLITS = ("train", "test")
 
@@ -53,6 +53,19 @@ def draw_condition(ranges: Any, rng: np.random.Generator) -> Any:
             return ranges[int(rng.integers(len(ranges)))]
         raise ValueError(f"co-optimization range {ranges!r}: expected [low, high] or a list of choices")
     return ranges
+
+
+def in_range(condition: Any, ranges: Any) -> bool:
+    """Whether a (task) condition lies in a co-optimization range (the inverse of :func:`draw_condition`)."""
+    if isinstance(ranges, dict):
+        return isinstance(condition, dict) and all(key in condition and in_range(condition[key], value) for key, value in ranges.items())
+    if isinstance(ranges, (list, tuple)):
+        if ranges and all(isinstance(v, str) for v in ranges):
+            return condition in ranges
+        return isinstance(condition, (int, float)) and float(ranges[0]) - 1e-9 <= float(condition) <= float(ranges[1]) + 1e-9
+    if isinstance(ranges, (int, float)) and not isinstance(ranges, bool):
+        return isinstance(condition, (int, float)) and abs(float(condition) - float(ranges)) <= 1e-9
+    return condition == ranges
 
 
 @dataclass(frozen=True)
@@ -96,6 +109,8 @@ class RunSpec:
     run_id: str
     human_action_penalty: float
     seed: int
+    #: Index into the spec's list of co-optimization ranges (None: one range, or the members' list).
+    region: int | None = None
 
 
 @dataclass(frozen=True)
@@ -113,8 +128,9 @@ class PopulationSpec:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     #: Where co-optimization draws each episode's task: a range over the whole task space (held-out
     #: region included, as the paper co-optimizes), e.g. ``{"goal_angle": [0, 6.2832]}`` (see
-    #: :func:`draw_condition`); None draws from ``conditions`` (the members' list) only.
-    coopt_conditions: dict[str, Any] | None = None
+    #: :func:`draw_condition`); None draws from ``conditions`` (the members' list) only. A list of
+    #: ranges makes one run per range (and penalty and seed), each the expert of the members in it.
+    coopt_conditions: dict[str, Any] | list[dict[str, Any]] | None = None
 
     def __post_init__(self) -> None:
         assistive_marl.spec(self.env_id)  # a clear error for an unknown env
@@ -127,15 +143,21 @@ class PopulationSpec:
             if split not in SPLITS:
                 raise ValueError(f"spec {self.name!r}: splits[{i}]: expected 'train' or 'test', got {split!r}")
         schema = assistive_marl.spec(self.env_id).load().condition_schema
-        if self.coopt_conditions is not None:
-            if not isinstance(self.coopt_conditions, dict) or "human_action_penalty" in self.coopt_conditions:
-                raise ValueError(f"spec {self.name!r}: coopt_conditions: expected a dict of task ranges (no penalty)")
+        for ranges in self.coopt_ranges() or ():
+            if not isinstance(ranges, dict) or "human_action_penalty" in ranges:
+                raise ValueError(f"spec {self.name!r}: coopt_conditions: expected a dict of task ranges (no penalty), or a list of them")
             rng = np.random.default_rng(0)
             for _ in range(8):  # a few draws must be valid conditions
                 try:
-                    resolve_condition(schema, draw_condition(self.coopt_conditions, rng), rng)
+                    resolve_condition(schema, draw_condition(ranges, rng), rng)
                 except ValueError as err:
                     raise ValueError(f"spec {self.name!r}: coopt_conditions: {err}") from None
+        if isinstance(self.coopt_conditions, (list, tuple)):
+            for i, condition in enumerate(self.conditions):
+                count = sum(in_range(condition, r) for r in self.coopt_conditions)
+                if count != 1:
+                    raise ValueError(f"spec {self.name!r}: conditions[{i}] {condition} lies in {count} of the co-optimization "
+                                     "ranges; expected exactly one (each member needs one run)")
         for i, condition in enumerate(self.conditions):
             if "human_action_penalty" in condition:
                 raise ValueError(f"spec {self.name!r}: conditions[{i}]: the penalty belongs in human_action_penalties")
@@ -148,12 +170,30 @@ class PopulationSpec:
         if len(set(self.seeds)) != len(self.seeds) or len(set(self.human_action_penalties)) != len(self.human_action_penalties):
             raise ValueError(f"spec {self.name!r}: seeds and human_action_penalties must not repeat")
 
+    def coopt_ranges(self) -> list[dict[str, Any]] | None:
+        """The co-optimization ranges as a list (None: draw from the members' conditions)."""
+        if self.coopt_conditions is None:
+            return None
+        return list(self.coopt_conditions) if isinstance(self.coopt_conditions, (list, tuple)) else [self.coopt_conditions]
+
     def runs(self) -> list[RunSpec]:
+        regions = [None] if not isinstance(self.coopt_conditions, (list, tuple)) else list(range(len(self.coopt_conditions)))
         return [
-            RunSpec(f"p{penalty:g}-s{seed}", float(penalty), int(seed))
+            RunSpec(f"p{penalty:g}-s{seed}" + ("" if region is None else f"-r{region}"), float(penalty), int(seed), region)
             for penalty in self.human_action_penalties
             for seed in self.seeds
+            for region in regions
         ]
+
+    def run_ranges(self, run: RunSpec) -> dict[str, Any] | None:
+        """The range that ``run`` co-optimizes over (None: the members' conditions)."""
+        ranges = self.coopt_ranges()
+        return None if ranges is None else ranges[run.region or 0]
+
+    def run_condition_indices(self, run: RunSpec, split: str | None = None) -> list[int]:
+        """Indices of the conditions whose members ``run`` makes (all of them unless the spec has regions)."""
+        return [i for i, (c, s) in enumerate(zip(self.conditions, self.splits))
+                if (split is None or s == split) and (run.region is None or in_range(c, self.coopt_conditions[run.region]))]
 
     def split_indices(self, split: str) -> list[int]:
         return [i for i, s in enumerate(self.splits) if s == split]
@@ -165,6 +205,8 @@ class PopulationSpec:
         data["human_action_penalties"] = list(self.human_action_penalties)
         data["seeds"] = list(self.seeds)
         data["coopt"]["hidden"] = list(self.coopt.hidden)
+        if isinstance(self.coopt_conditions, tuple):
+            data["coopt_conditions"] = list(self.coopt_conditions)
         return data
 
     @classmethod
@@ -232,8 +274,10 @@ def _itch_d1() -> PopulationSpec:
             conditions.append({"itch": {"limb": limb, "along": round(along, 4), "around": 0.0}})
             held = limb == "upper" and 8 <= i <= 19  # along 0.38 .. 0.76
             splits.append("test" if held else "train")
+    # One co-optimization run per limb, each over the whole line on it: a single run over both limbs
+    # settled on the forearm and left the upper arm to weak experts (measured: docs/results.md).
     return PopulationSpec("itch-d1", "ItchScratching-v0", tuple(conditions), tuple(splits),
-                          coopt_conditions={"itch": {"limb": ["fore", "upper"], "along": [0.1, 0.9], "around": 0.0}})
+                          coopt_conditions=[{"itch": {"limb": limb, "along": [0.1, 0.9], "around": 0.0}} for limb in ("fore", "upper")])
 
 
 def _d2_grid() -> tuple[list[dict[str, Any]], list[str]]:

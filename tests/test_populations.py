@@ -19,8 +19,7 @@ def test_builtin_spec_sizes():
     sizes = {}
     for name, make in BUILTIN_SPECS.items():
         spec = make()
-        runs = len(spec.runs())
-        sizes[name] = (len(spec.split_indices("train")) * runs, len(spec.split_indices("test")) * runs)
+        sizes[name] = tuple(sum(len(spec.run_condition_indices(r, split)) for r in spec.runs()) for split in ("train", "test"))
         assert PopulationSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
     assert sizes["itch-d1"] == (36, 12) and sizes["itch-d2"] == (36, 12) and sizes["itch-d3"] == (216, 72)
     assert sizes["bathing"] == (18, 6)
@@ -39,6 +38,11 @@ def test_builtin_spec_sizes():
     assert old.env_id == "AssistiveReacher-v0" and old.coopt_conditions is None
     for name in ("reacher", "itch-d1", "itch-d2", "itch-d3", "bathing"):  # co-optimized over the whole task range
         assert BUILTIN_SPECS[name]().coopt_conditions is not None
+    d1 = BUILTIN_SPECS["itch-d1"]()  # one run per limb, each the expert of its limb's members
+    assert [r.run_id for r in d1.runs()] == ["p3.5-s0-r0", "p3.5-s0-r1"]
+    fore, upper = d1.runs()
+    assert {d1.conditions[i]["itch"]["limb"] for i in d1.run_condition_indices(fore)} == {"fore"}
+    assert len(d1.run_condition_indices(upper, "test")) == 12 and not d1.run_condition_indices(fore, "test")
 
 
 def test_coopt_draws_from_the_whole_continuous_range():
@@ -63,6 +67,10 @@ def test_coopt_draws_from_the_whole_continuous_range():
         PopulationSpec.from_dict(dict(spec.to_dict(), coopt_conditions={"goal_angle": [0, 99]}))
     with pytest.raises(ValueError, match=r"\[low, high\]"):
         draw_condition({"goal_angle": [0, 1, 2]}, rng)
+    d1 = BUILTIN_SPECS["itch-d1"]().to_dict()
+    overlapping = [{"itch": {"limb": ["fore", "upper"], "along": [0.1, 0.9], "around": 0.0}}] * 2
+    with pytest.raises(ValueError, match=r"conditions\[0\].*lies in 2 of the co-optimization ranges"):
+        PopulationSpec.from_dict(dict(d1, coopt_conditions=overlapping))
 
 
 def test_spec_errors(tmp_path):
@@ -219,3 +227,35 @@ def test_build_errors(tmp_path):
         build_population(spec, str(tmp_path / "x"), backend="slurm")
     with pytest.raises(ValueError, match="address"):
         build_population(spec, str(tmp_path / "x"), address="10.0.0.1:6379")
+
+
+def test_several_populations_share_one_pool_and_equal_separate_builds(tmp_path, mini_archive):
+    """build_populations runs every run of every spec in one pool; seeded, each archive equals its
+    own build (the session's itch-mini, built alone)."""
+    import dataclasses
+
+    from populations.build import build_populations
+
+    mini = load_spec("itch-mini")
+    other = dataclasses.replace(mini, name="itch-mini-2", seeds=(1,))
+    paths = build_populations([(mini, str(tmp_path / "a")), (other, str(tmp_path / "b"))], workers=2)
+    first, second = (Population.load(p) for p in paths)
+    assert [r["id"] for r in second.manifest["runs"]] == ["p3.5-s1"]
+    assert first.manifest["files"] == Population.load(mini_archive).manifest["files"]  # same weights, same hashes
+    assert (tmp_path / "a" / "report.md").exists() and (tmp_path / "b" / "report.json").exists()
+
+
+def test_one_run_per_region_makes_the_members_of_its_region(tmp_path):
+    import dataclasses
+
+    mini = load_spec("itch-mini")  # forearm itches along 0.3, 0.5, 0.7 (train) and 0.9 (test)
+    regions = [{"itch": {"limb": "fore", "along": [0.0, 0.6], "around": 0.0}},
+               {"itch": {"limb": "fore", "along": [0.6, 1.0], "around": 0.0}}]
+    spec = dataclasses.replace(mini, name="itch-mini-regions", coopt_conditions=regions)
+    population = Population.load(build_population(spec, str(tmp_path / "regions"), workers=2))
+    by_run = {}
+    for member in population.members():
+        by_run.setdefault(member.run, []).append((member.condition["itch"]["along"], member.split))
+    assert by_run == {"p3.5-s0-r0": [(0.3, "train"), (0.5, "train")], "p3.5-s0-r1": [(0.7, "train"), (0.9, "test")]}
+    stats = population.run_stats()
+    assert "test" not in stats["p3.5-s0-r0"] and "test" in stats["p3.5-s0-r1"]
