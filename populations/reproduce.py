@@ -64,9 +64,9 @@ class Preset:
 
 
 PRESETS = {
-    "quick": Preset(
+    "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
         specs=("reacher", "itch-d1"),
-        learner_config={"iterations": 100, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
+        learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
         spec_overrides={"reacher": {"seeds": (0,)}},
     ),
     "smoke": Preset(  # for tests: the tiny itch population, a few iterations, one seed
@@ -251,24 +251,29 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
                     continue
                 learned = np.array(value[source]["returns"])
                 n = len(learned)
-                score, _ = normalized_rewards(learned, np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n]))
-                per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"]))))
+                floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
+                score, _ = normalized_rewards(learned, floor, top)
+                pooled = float((learned.mean() - floor.mean()) / (top.mean() - floor.mean()))
+                per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"])), pooled))
                 metric_names[spec] = value[source]["metric_name"]
     rows = []
     for (spec, robot, split), values in per_seed.items():
-        scores, metrics = [v[0] for v in values], [v[1] for v in values]
+        scores, metrics, pooled = ([v[k] for v in values] for k in range(3))
         rows.append({"spec": spec, "robot": robot, "kind": "reference" if robot in REFERENCES else "learner",
                      "split": "IND" if split == "train" else "OOD", "mean": float(np.mean(scores)), "std": _std(scores),
                      "seeds": len(scores), "metric": metric_names[spec], "metric_mean": float(np.mean(metrics)),
-                     "metric_std": _std(metrics), "per_seed": [round(s, 4) for s in scores]})
+                     "metric_std": _std(metrics), "pooled_mean": float(np.mean(pooled)), "pooled_std": _std(pooled),
+                     "per_seed": [round(s, 4) for s in scores]})
     differences = []
     learners = [r for r in rows if r["kind"] == "learner"]
-    for a, b in itertools.permutations(learners, 2):
-        if a["spec"] == b["spec"] and a["split"] == b["split"] and a["mean"] >= b["mean"]:
-            pooled = float(np.sqrt((a["std"] ** 2 + b["std"] ** 2) / 2))
-            differences.append({"spec": a["spec"], "split": a["split"], "better": a["robot"], "worse": b["robot"],
-                                "difference": a["mean"] - b["mean"], "pooled_std": pooled,
-                                "in_pooled_stds": (a["mean"] - b["mean"]) / pooled if pooled > 0 else float("inf")})
+    for measure, key in (("normalized reward", ""), ("normalized mean return", "pooled_")):
+        for a, b in itertools.permutations(learners, 2):
+            if a["spec"] == b["spec"] and a["split"] == b["split"] and (a[key + "mean"], a["robot"]) > (b[key + "mean"], b["robot"]):
+                spread = float(np.sqrt((a[key + "std"] ** 2 + b[key + "std"] ** 2) / 2))
+                gap = a[key + "mean"] - b[key + "mean"]
+                differences.append({"spec": a["spec"], "split": a["split"], "measure": measure, "better": a["robot"],
+                                    "worse": b["robot"], "difference": gap, "pooled_std": spread,
+                                    "in_pooled_stds": gap / spread if spread > 0 else float("inf")})
     return rows, differences
 
 
@@ -283,17 +288,21 @@ def _ordered(names: set[str]) -> list[str]:
 def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[str, Any]], timing: dict[str, float],
                   preset_name: str, reports: dict[str, str], workers: int) -> None:
     with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
-        fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std", "per_seed"]
+        fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
+                  "pooled_mean", "pooled_std", "per_seed"]
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
     label = {EXPERT: "oracle (expert)", SCRIPTED: "goal-blind scripted", ZERO: "zero robot"}
     lines = [f"# Results: preset {preset_name}", "",
-             "Normalized reward and the task's own metric, mean +- sample std over seeds (references: one "
-             "deterministic evaluation).", ""]
+             "Per population: the normalized reward (mean over members of (R - R_zero) / (R_expert - R_zero)), "
+             "the normalized mean return ((mean R - mean R_zero) / (mean R_expert - mean R_zero) over the split's "
+             "members: not swayed by members whose expert barely beats the zero robot) and the task's own metric; "
+             "mean +- sample std over seeds (references: one deterministic evaluation).", ""]
     for spec in sorted({r["spec"] for r in rows}):
         metric = next(r["metric"] for r in rows if r["spec"] == spec)
-        lines += [f"## {spec}", "", f"| robot | IND normalized | OOD normalized | IND {metric} | OOD {metric} |", "|---|---|---|---|---|"]
+        lines += [f"## {spec}", "", f"| robot | IND normalized | OOD normalized | IND norm. mean return | OOD norm. mean return "
+                  f"| IND {metric} | OOD {metric} |", "|---|---|---|---|---|---|---|"]
         for robot in _ordered({r["robot"] for r in rows if r["spec"] == spec}):
             cells = {r["split"]: r for r in rows if r["spec"] == spec and r["robot"] == robot}
             def show(split: str, key: str) -> str:
@@ -301,11 +310,13 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                 if r is None:
                     return "-"
                 return f"{r[key + 'mean']:.2f} +- {r[key + 'std']:.2f}" if r["seeds"] > 1 else f"{r[key + 'mean']:.2f}"
-            lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
-        lines += ["", "Differences of learners' normalized reward (better - worse), with the pooled std of the two:", "",
-                  "| split | better | worse | difference | pooled std | in pooled stds |", "|---|---|---|---|---|---|"]
-        for d in sorted((d for d in differences if d["spec"] == spec), key=lambda d: (d["split"], -d["difference"])):
-            lines.append(f"| {d['split']} | {d['better']} | {d['worse']} | {d['difference']:.3f} | {d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} |")
+            lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'pooled_')} | "
+                         f"{show('OOD', 'pooled_')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
+        lines += ["", "Differences between learners (better - worse), with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2):", "",
+                  "| measure | split | better | worse | difference | pooled std | in pooled stds |", "|---|---|---|---|---|---|---|"]
+        for d in sorted((d for d in differences if d["spec"] == spec), key=lambda d: (d["measure"], d["split"], -d["difference"])):
+            lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {d['difference']:.3f} | "
+                         f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} |")
         if spec in reports:
             lines += ["", "Population (build report): " + reports[spec].split("\n", 2)[-1].strip()]
         lines.append("")

@@ -1,0 +1,42 @@
+"""The results table's arithmetic on hand-made evaluations (no training): normalized reward per
+member, normalized mean return per split, sample std over seeds, and the pairwise differences."""
+
+import pytest
+
+pytest.importorskip("torchrl")
+
+from populations.reproduce import summarize  # noqa: E402
+
+
+def _scores(returns, metric):
+    return {"returns": returns, "metric": metric, "metric_name": "scratches"}
+
+
+def test_summarize_by_hand():
+    results = {
+        "s|zero|-": {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
+        "s|expert|-": {"train": _scores([10.0, 30.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
+        # seed 0: test per member (5 - 0) / 10 = 0.5 and (11 - 10) / 2 = 0.5 -> 0.5; pooled (8 - 5) / (11 - 5) = 0.5
+        "s|palm|0": {"train": _scores([10.0, 30.0], [5, 5]), "test": _scores([5.0, 11.0], [2, 3])},
+        # seed 1: test per member 1.0 and (10 - 10) / 2 = 0 -> 0.5; pooled (10 - 5) / 6 = 0.8333
+        "s|palm|1": {"train": _scores([5.0, 20.0], [1, 3]), "test": _scores([10.0, 10.0], [4, 0])},
+        # one seed: test per member 0 and -1 -> -0.5; pooled (4 - 5) / 6 = -0.1667
+        "s|mlp|0": {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 8.0], [0, 1])},
+    }
+    rows, differences = summarize(results)
+    by = {(r["robot"], r["split"]): r for r in rows}
+    palm = by[("palm", "OOD")]
+    assert palm["mean"] == pytest.approx(0.5) and palm["std"] == pytest.approx(0.0)
+    assert palm["pooled_mean"] == pytest.approx((0.5 + 5 / 6) / 2)
+    assert palm["pooled_std"] == pytest.approx(abs(5 / 6 - 0.5) / 2 ** 0.5)  # sample std of two values
+    assert palm["metric_mean"] == pytest.approx((2.5 + 2.0) / 2) and palm["seeds"] == 2
+    # IND: seed 0 = 1.0 per member; seed 1 = (0.5 + 0.5) / 2 = 0.5 -> mean 0.75, sample std 0.3536
+    assert by[("palm", "IND")]["mean"] == pytest.approx(0.75) and by[("palm", "IND")]["std"] == pytest.approx(0.5 / 2 ** 0.5)
+    assert by[("mlp", "OOD")]["mean"] == pytest.approx(-0.5) and by[("mlp", "OOD")]["pooled_mean"] == pytest.approx(-1 / 6)
+    assert by[("zero", "OOD")]["mean"] == 0.0 and by[("expert", "OOD")]["mean"] == pytest.approx(1.0)
+    assert by[("expert", "OOD")]["kind"] == "reference" and palm["kind"] == "learner"
+    ood = {(d["measure"], d["better"], d["worse"]): d for d in differences if d["split"] == "OOD"}
+    d = ood[("normalized reward", "palm", "mlp")]
+    assert d["difference"] == pytest.approx(1.0) and d["pooled_std"] == pytest.approx(0.0)  # mlp has one seed: std 0
+    assert ("normalized reward", "mlp", "palm") not in ood
+    assert ood[("normalized mean return", "palm", "mlp")]["difference"] == pytest.approx((0.5 + 5 / 6) / 2 + 1 / 6)
