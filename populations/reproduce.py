@@ -10,7 +10,8 @@
   task metric, mean +- sample std over seeds, with the references beside the learners (the zero
   robot, the env's goal-blind scripted robot, the oracle = each member's expert) and, for every
   pair of learners, the difference of their means with the pooled std; ``results.png``: a bar
-  chart in the style of the paper's figure; ``timing.json``: wall time of each stage.
+  chart in the style of the paper's figure; ``timing.json``: wall time of each stage, summed over
+  every invocation that worked on the directory (a rerun that only redraws the tables adds seconds).
 
 Every training job (spec, learner, seed) is independent: it trains, evaluates and, for PALM, adapts
 to each OOD human, in a worker process of its own (``workers``; ``spawn``, one torch thread each),
@@ -223,6 +224,11 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     results = _run_jobs(jobs, workers, "train + evaluate")
     timing["training and evaluation"] = time.perf_counter() - t0
     rows, differences = summarize(results)
+    timing_path = os.path.join(out, "timing.json")
+    if os.path.isfile(timing_path):  # wall time summed over every invocation that worked on this directory
+        with open(timing_path, encoding="utf-8") as handle:
+            earlier = json.load(handle)
+        timing = {k: timing.get(k, 0.0) + float(earlier.get(k, 0.0)) for k in {**earlier, **timing}}
     reports = {s: open(os.path.join(a, "report.md"), encoding="utf-8").read() for s, a in archives.items()
                if os.path.isfile(os.path.join(a, "report.md"))}
     write_results(out, rows, differences, timing, preset_name, reports, workers)
@@ -318,9 +324,9 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
             lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {d['difference']:.3f} | "
                          f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} |")
         if spec in reports:
-            lines += ["", "Population (build report): " + reports[spec].split("\n", 2)[-1].strip()]
+            lines += ["", "The population's build report:", "", reports[spec].split("\n", 2)[-1].strip()]
         lines.append("")
-    lines += [f"Wall time: {sum(timing.values()) / 60:.1f} min with {workers} workers "
+    lines += [f"Wall time, summed over the invocations that worked on this directory: {sum(timing.values()) / 60:.1f} min with {workers} workers "
               f"({', '.join(f'{k} {v / 60:.1f} min' for k, v in timing.items())}).", ""]
     with open(os.path.join(out, "results.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(lines))

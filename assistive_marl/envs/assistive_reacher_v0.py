@@ -257,18 +257,23 @@ class AssistiveReacherEnv(AssistiveEnv):
         self._hand_vel = np.array(hand[6][:2])
         self._contact = bool(norm(self._hand_pos - self._human_pos) < CONTACT_DISTANCE)
 
-    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        cid = self._client
+    def _grip(self, human_action: np.ndarray, robot_action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The force on the human and the arm's joint deltas this step."""
         # The human's own force against viscous drag (explicit: Bullet's body damping is negligible here).
         force = self.human_max_force * human_action - self.human_damping * self._human_vel
         if self._contact:  # the human holds the robot's hand: a spring-damper between the two
             force = force + self.grip_stiffness * (self._hand_pos - self._human_pos)
             force = force + self.grip_damping * (self._hand_vel - self._human_vel)
+        return force, self.robot_max_delta * robot_action
+
+    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        cid = self._client
+        force, delta = self._grip(human_action, robot_action)
         p.applyExternalForce(
             self._human, -1, [force[0], force[1], 0.0], [self._human_pos[0], self._human_pos[1], HEIGHT],
             p.WORLD_FRAME, physicsClientId=cid,
         )
-        target = clip(self._q + self.robot_max_delta * robot_action, self._limits[:, 0], self._limits[:, 1])
+        target = clip(self._q + delta, self._limits[:, 0], self._limits[:, 1])
         p.setJointMotorControlArray(
             self._robot, ARM_JOINTS, p.POSITION_CONTROL, targetPositions=target, forces=[50.0, 50.0], positionGains=[0.5, 0.5],
             physicsClientId=cid,

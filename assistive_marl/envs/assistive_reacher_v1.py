@@ -99,11 +99,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pybullet as p
 
-from assistive_marl.envs.assistive_reacher_v0 import ARM_JOINTS, HEIGHT, LINK_LENGTH, AssistiveReacherEnv as _ReacherV0
 from assistive_marl.core import env_functions
-from assistive_marl.physics import clip
+from assistive_marl.envs.assistive_reacher_v0 import LINK_LENGTH, AssistiveReacherEnv as _ReacherV0
 
 __all__ = ["AssistiveReacherV1Env", "parallel_env", "env"]
 
@@ -142,25 +140,15 @@ class AssistiveReacherV1Env(_ReacherV0):
         target = self.hand_compliance * pull
         return jac.T @ np.linalg.solve(jac @ jac.T + 1e-3 * np.eye(2), target)
 
-    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        cid = self._client
+    def _grip(self, human_action: np.ndarray, robot_action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """v0's forces, and the hand yields to the grip's pull (the grip is felt by both sides)."""
         force = self.human_max_force * human_action - self.human_damping * self._human_vel
         delta = self.robot_max_delta * robot_action
-        if self._contact:  # the grip: a soft spring-damper, felt by both the human and the hand
+        if self._contact:
             grip = self.grip_stiffness * (self._hand_pos - self._human_pos) + self.grip_damping * (self._hand_vel - self._human_vel)
             force = force + grip
             delta = delta + self._arm_yield(-grip)
-        p.applyExternalForce(
-            self._human, -1, [force[0], force[1], 0.0], [self._human_pos[0], self._human_pos[1], HEIGHT],
-            p.WORLD_FRAME, physicsClientId=cid,
-        )
-        target = clip(self._q + delta, self._limits[:, 0], self._limits[:, 1])
-        p.setJointMotorControlArray(
-            self._robot, ARM_JOINTS, p.POSITION_CONTROL, targetPositions=target, forces=[50.0, 50.0], positionGains=[0.5, 0.5],
-            physicsClientId=cid,
-        )
-        p.stepSimulation(physicsClientId=cid)
-        self._read_state()
+        return force, delta
 
 
 parallel_env, env = env_functions(AssistiveReacherV1Env)
