@@ -41,20 +41,16 @@ def _planar_ik(x: float, y: float, link: float) -> np.ndarray:
 
 def reacher_robot(env: AssistiveEnv) -> np.ndarray:
     """Fetch the human, then carry it to the goal (knows the goal: an oracle)."""
-    from assistive_marl.envs.assistive_reacher_v0 import LINK_LENGTH
-
     target = env._goal if env._contact else env._human_pos
-    q = _planar_ik(float(target[0]), float(target[1]), LINK_LENGTH)
+    q = _planar_ik(float(target[0]), float(target[1]), env.link_length)
     return np.clip((q - env._q) / env.robot_max_delta, -1.0, 1.0)
 
 
 def reacher_grab_and_hold(env: AssistiveEnv) -> np.ndarray:
     """Goal-blind: reach for the human's observed position; once holding it, hold still (zero action)."""
-    from assistive_marl.envs.assistive_reacher_v0 import LINK_LENGTH
-
     if env._contact:
         return np.zeros(2)
-    q = _planar_ik(float(env._human_pos[0]), float(env._human_pos[1]), LINK_LENGTH)
+    q = _planar_ik(float(env._human_pos[0]), float(env._human_pos[1]), env.link_length)
     return np.clip((q - env._q) / env.robot_max_delta, -1.0, 1.0)
 
 
