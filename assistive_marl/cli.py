@@ -110,9 +110,10 @@ def _cmd_populate(args: argparse.Namespace) -> int:
         raise ValueError(f"populate needs the train extra (pip install 'assistive-marl[train]'): {err}") from err
     spec = load_spec(args.spec)
     runs = spec.runs()
-    print(f"population {spec.name!r} on {spec.env_id}: {len(runs)} co-optimization runs x {len(spec.conditions)} "
-          f"conditions ({len(spec.split_indices('train')) * len(runs)} train / {len(spec.split_indices('test')) * len(runs)} test members), "
-          f"backend {args.backend}")
+    counts = [sum(len(spec.run_condition_indices(run, split)) for run in runs) for split in ("train", "test")]
+    print(f"population {spec.name!r} on {spec.env_id}: {len(runs)} co-optimization runs, {len(spec.conditions)} "
+          f"conditions ({counts[0]} train / {counts[1]} test members), backend {args.backend}; the build report "
+          "(how informative the humans are) is written beside the manifest")
     with tqdm(total=len(runs), desc="runs", unit="run", disable=len(runs) == 1) as bar:
         path = build_population(spec, args.out, backend=args.backend, workers=args.workers, address=args.address,
                                 overwrite=args.overwrite, on_run_done=lambda r: bar.update(1))
@@ -229,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=_cmd_bench)
 
     populate = sub.add_parser("populate", help="build a human population archive by co-optimization")
-    populate.add_argument("spec", help="built-in spec (reacher, itch-d1, itch-d2, itch-d3, itch-mini) or a .json spec file")
+    populate.add_argument("spec", help="built-in spec (reacher, reacher-v0, itch-d1, itch-d2, itch-d3, bathing, itch-mini) or a .json spec file")
     populate.add_argument("--out", required=True, help="archive directory to create")
     populate.add_argument("--backend", choices=("local", "ray"), default="local",
                           help="run jobs as local processes, or as Ray tasks (needs the distributed extra)")
