@@ -49,3 +49,17 @@ def test_probe_of_a_real_population(mini_archive):
 
     written = json.load(open(os.path.join(mini_archive, "report.json")))
     assert written["runs"].keys() == report["runs"].keys()
+
+
+def test_probe_command(mini_archive, capsys, tmp_path):
+    import json
+
+    from assistive_marl.cli import main
+
+    assert main(["probe", mini_archive, "--episodes", "1", "--window", "5", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["population"] == "itch-mini" and report["window"] == 5 and "p3.5-s0" in report["runs"]
+    assert main(["probe", mini_archive, "--episodes", "1"]) == 0
+    assert "| p3.5-s0 | test |" in capsys.readouterr().out
+    assert main(["probe", str(tmp_path)]) == 2  # not an archive: one clear error line
+    assert "manifest.json" in capsys.readouterr().err
