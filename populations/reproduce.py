@@ -229,8 +229,11 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         with open(timing_path, encoding="utf-8") as handle:
             earlier = json.load(handle)
         timing = {k: timing.get(k, 0.0) + float(earlier.get(k, 0.0)) for k in {**earlier, **timing}}
-    reports = {s: open(os.path.join(a, "report.md"), encoding="utf-8").read() for s, a in archives.items()
-               if os.path.isfile(os.path.join(a, "report.md"))}
+    reports = {}
+    for spec_name, archive in archives.items():
+        if os.path.isfile(os.path.join(archive, "report.md")):
+            with open(os.path.join(archive, "report.md"), encoding="utf-8") as handle:
+                reports[spec_name] = handle.read()
     write_results(out, rows, differences, timing, preset_name, reports, workers)
     return {"rows": rows, "differences": differences, "timing": timing}
 
