@@ -1,4 +1,10 @@
-"""The ``assistive-marl`` command: list envs, render an episode to GIF, benchmark the envs, write docs."""
+"""The ``assistive-marl`` command: envs, render, bench and docs here; the layers above add theirs.
+
+The env library's own sub-commands list the envs, render an episode to a GIF, benchmark the envs
+and write the env doc pages. Learning (``train``, ``eval``, ``bench --torchrl``), populations
+(``populate``, ``probe``) and the pipeline (``reproduce``) come from the packages above through the
+entry-point group ``assistive_marl.commands``, so this module never imports them.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +12,17 @@ import argparse
 import json
 import logging
 import sys
-from typing import Sequence
+from importlib.metadata import entry_points
+from typing import Callable, Sequence
 
 from tqdm import tqdm
 
 from assistive_marl.core import AGENTS
 from assistive_marl.registration import list_envs, make, spec
 
-__all__ = ["main", "build_parser"]
+__all__ = ["COMMANDS_GROUP", "main", "build_parser"]
+
+COMMANDS_GROUP = "assistive_marl.commands"
 
 
 def _cmd_envs(args: argparse.Namespace) -> int:
@@ -64,8 +73,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     env_ids = args.env or list_envs()
     for env_id in env_ids:
         spec(env_id)
-    if args.torchrl:
-        return _bench_torchrl(args, env_ids)
     results = []
     for env_id in env_ids:
         with tqdm(total=args.steps // 1000 * 1000 + args.resets // 100 * 100, desc=f"bench {env_id}", leave=False) as bar:
@@ -83,118 +90,6 @@ def _cmd_docs(args: argparse.Namespace) -> int:
     for path in write_env_pages(args.out):
         print(f"wrote {path}")
     return 0
-
-
-def _bench_torchrl(args: argparse.Namespace, env_ids: list[str]) -> int:
-    try:
-        from learners.bench_torchrl import bench_collector, format_collector_table
-    except ImportError as err:
-        raise ValueError(f"--torchrl needs the train extra (pip install 'assistive-marl[train]'): {err}") from err
-    results = []
-    for env_id in env_ids:
-        for num_envs in args.batch:
-            with tqdm(total=3 * max(2, args.frames // (num_envs * 50)) * num_envs * 50, desc=f"collector {env_id} B={num_envs}", leave=False) as bar:
-                results.append(bench_collector(env_id, num_envs, frames=args.frames, progress=bar.update))
-    if args.json:
-        print(json.dumps([r.as_dict() for r in results], indent=2))
-    else:
-        print(format_collector_table(results))
-    return 0
-
-
-def _cmd_populate(args: argparse.Namespace) -> int:
-    try:
-        from populations.build import build_population
-        from populations.specs import load_spec
-    except ImportError as err:
-        raise ValueError(f"populate needs the train extra (pip install 'assistive-marl[train]'): {err}") from err
-    spec = load_spec(args.spec)
-    runs = spec.runs()
-    counts = [sum(len(spec.run_condition_indices(run, split)) for run in runs) for split in ("train", "test")]
-    print(f"population {spec.name!r} on {spec.env_id}: {len(runs)} co-optimization runs, {len(spec.conditions)} "
-          f"conditions ({counts[0]} train / {counts[1]} test members), backend {args.backend}; the build report "
-          "(how informative the humans are) is written beside the manifest")
-    with tqdm(total=len(runs), desc="runs", unit="run", disable=len(runs) == 1) as bar:
-        path = build_population(spec, args.out, backend=args.backend, workers=args.workers, address=args.address,
-                                overwrite=args.overwrite, on_run_done=lambda r: bar.update(1))
-    print(f"wrote {path}")
-    return 0
-
-
-def _cmd_probe(args: argparse.Namespace) -> int:
-    from populations.archive import Population
-    from populations.probe import probe_population, probe_table
-
-    population = Population.load(args.population)
-    report = probe_population(population, episodes=args.episodes, window=args.window)
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        print(f"population {report['population']!r} on {report['env_id']}: humans rolled with their experts, "
-              f"{args.episodes} episodes per member; decoding from the first {args.window} human actions")
-        print(probe_table(report))
-    return 0
-
-
-def _parse_overrides(pairs: list[str]) -> dict:
-    overrides = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep:
-            raise ValueError(f"--set {pair!r}: expected KEY=VALUE")
-        try:
-            overrides[key] = json.loads(value)
-        except json.JSONDecodeError:
-            overrides[key] = value
-    return overrides
-
-
-def _cmd_train(args: argparse.Namespace) -> int:
-    from learners.base import get_learner, make_config
-    from populations.archive import Population
-
-    population = Population.load(args.population)
-    config = make_config(args.learner, {**_parse_overrides(args.set), "seed": args.seed})
-    out = args.out or f"runs/{population.spec.name}/{args.learner}-s{args.seed}"
-    get_learner(args.learner)(config).train(population, out)
-    print(f"trained {args.learner} in {out}")
-    return 0
-
-
-def _cmd_eval(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from learners.base import get_learner, make_config
-    from learners.builtin import load_trained
-    from learners.evaluation import EXPERT, ZERO, member_returns, normalized_rewards
-    from populations.archive import Population
-
-    population = Population.load(args.population)
-    with open(f"{args.run}/learner.json", encoding="utf-8") as handle:
-        info = json.load(handle)
-    policy = load_trained(args.run)
-    learner = get_learner(info["learner"])(make_config(info["learner"], info["config"]))
-    for split, label in (("train", "IND"), ("test", "OOD")):
-        members = population.members(split)
-        zero = member_returns(population, members, ZERO, args.episodes)
-        expert = member_returns(population, members, EXPERT, args.episodes)
-        learned = member_returns(population, members, policy, args.episodes)
-        score, skipped = normalized_rewards(learned, zero, expert)
-        print(f"{label}: normalized reward {score:.3f} over {len(members) - skipped} members")
-        if args.adapt and split == "test":
-            adapted = np.array([member_returns(population, [m], learner.adapt(policy, population, m), args.episodes)[0] for m in members])
-            print(f"{label} with test-time adaptation: {normalized_rewards(adapted, zero, expert)[0]:.3f}")
-    return 0
-
-
-def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from populations.reproduce import run_preset
-
-    learners = tuple(args.learners.split(",")) if args.learners else None
-    report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners)
-    with open(f"{args.out}/results.md", encoding="utf-8") as handle:
-        print(handle.read())
-    return 0 if report["rows"] else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -223,59 +118,21 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=20_000, help="random-action steps per pass")
     bench.add_argument("--resets", type=int, default=2_000, help="resets timed (and memory growth over them)")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
-    bench.add_argument("--torchrl", action="store_true",
-                       help="raw batched steps/s against TorchRL collector frames/s (needs the train extra)")
-    bench.add_argument("--batch", type=int, nargs="+", default=[1, 8, 32, 64], help="with --torchrl: scene counts B")
-    bench.add_argument("--frames", type=int, default=20_000, help="with --torchrl: frames timed per B")
     bench.set_defaults(func=_cmd_bench)
-
-    populate = sub.add_parser("populate", help="build a human population archive by co-optimization")
-    populate.add_argument("spec", help="built-in spec (reacher, reacher-v0, itch-d1, itch-d2, itch-d3, bathing, itch-mini) or a .json spec file")
-    populate.add_argument("--out", required=True, help="archive directory to create")
-    populate.add_argument("--backend", choices=("local", "ray"), default="local",
-                          help="run jobs as local processes, or as Ray tasks (needs the distributed extra)")
-    populate.add_argument("--workers", type=int, default=None, help="parallel jobs (default: one per core, at most one per run)")
-    populate.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster")
-    populate.add_argument("--overwrite", action="store_true", help="replace an existing archive at --out")
-    populate.set_defaults(func=_cmd_populate)
-
-    probe = sub.add_parser("probe", help="how informative a population's humans are, and how good its experts")
-    probe.add_argument("population", help="population archive directory")
-    probe.add_argument("--episodes", type=int, default=2, help="episodes per member")
-    probe.add_argument("--window", type=int, default=20, help="human actions the task is decoded from")
-    probe.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
-    probe.set_defaults(func=_cmd_probe)
-
-    train = sub.add_parser("train", help="train a robot learner against a population's train humans")
-    train.add_argument("learner", help="learner name (palm, rnn, mlp, oracle, or a plug-in's)")
-    train.add_argument("--population", required=True, help="population archive directory")
-    train.add_argument("--out", default=None, help="run directory (default runs/<spec>/<learner>-s<seed>)")
-    train.add_argument("--seed", type=int, default=0, help="training seed")
-    train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
-    train.set_defaults(func=_cmd_train)
-
-    evaluate = sub.add_parser("eval", help="normalized reward of a trained run, IND and OOD")
-    evaluate.add_argument("run", help="run directory written by train")
-    evaluate.add_argument("--population", required=True, help="population archive directory")
-    evaluate.add_argument("--adapt", action="store_true", help="also adapt to each OOD human first (PALM)")
-    evaluate.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
-    evaluate.set_defaults(func=_cmd_eval)
-
-    reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
-    reproduce.add_argument("--preset", choices=("quick", "smoke", "paper"), default="quick",
-                           help="scale: quick (README default: reacher v1 and itch D1, 3 seeds), smoke (seconds, for tests), paper (the seed's)")
-    reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
-    reproduce.add_argument("--out", default="results/quick", help="results directory")
-    reproduce.add_argument("--backend", choices=("local", "ray"), default="local",
-                           help="where co-optimization runs go (training jobs use local processes)")
-    reproduce.add_argument("--workers", type=int, default=None,
-                           help="parallel jobs, co-optimization and training alike (default: one per core)")
-    reproduce.set_defaults(func=_cmd_reproduce)
 
     docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")
     docs.add_argument("--out", default="docs/envs", help="output directory")
     docs.set_defaults(func=_cmd_docs)
+    for add_commands in _command_plugins():
+        add_commands(sub)
     return parser
+
+
+def _command_plugins() -> list[Callable[[argparse._SubParsersAction], None]]:
+    """The sub-commands of the layers above the env library (learners, populations, experiments) and of
+    other packages: functions ``add_commands(subparsers)`` declared in the entry-point group
+    ``assistive_marl.commands``, in the order of their names. The env library imports none of them."""
+    return [ep.load() for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda ep: ep.name)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -286,6 +143,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except ValueError as err:
         print(f"assistive-marl: error: {err}", file=sys.stderr)
+        return 2
+    except ImportError as err:
+        print(f"assistive-marl: error: {args.command} needs the train extra (pip install 'assistive-marl[train]'): {err}",
+              file=sys.stderr)
         return 2
 
 

@@ -33,7 +33,23 @@ from pettingzoo import ParallelEnv
 from assistive_marl.conditions import Schema, resolve_condition
 from assistive_marl.physics import clip, norm
 
-__all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS", "check_actions", "env_functions"]
+__all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS", "EPISODE_REDUCTIONS", "check_actions", "env_functions", "reduce_episode"]
+
+#: How an episode reduces a per-step info to one number per scene (``task_metric``, ``episode_metrics``).
+EPISODE_REDUCTIONS = ("final", "any", "sum")
+
+
+def reduce_episode(values: np.ndarray, how: str) -> np.ndarray:
+    """[T, scenes] per-step values -> [scenes]: the last step's ("final"), 1.0 where any step was
+    non-zero ("any"), or the sum over steps ("sum")."""
+    values = np.asarray(values)
+    if how == "final":
+        return values[-1]
+    if how == "any":
+        return (values != 0).any(axis=0).astype(float)
+    if how == "sum":
+        return values.sum(axis=0)
+    raise ValueError(f"episode reduction: expected one of {list(EPISODE_REDUCTIONS)}, got {how!r}")
 
 logger = logging.getLogger(__name__)
 
@@ -81,6 +97,9 @@ class AssistiveEnv(ParallelEnv):
     #: The task's own metric, beside the reward: (name, info key, how an episode reduces it:
     #: "final" = the value at the last step, "any" = 1 if it was ever non-zero, "sum" = summed).
     task_metric: ClassVar[tuple[str, str, str] | None] = None
+    #: What a rollout summary reports of an episode: {name: (info key, reduction)}, reductions as
+    #: ``task_metric``'s (see :func:`reduce_episode`). Co-optimization logs and pair evaluations read it.
+    episode_metrics: ClassVar[dict[str, tuple[str, str]]] = {}
 
     #: What the env's goal-blind scripted robot does ("" for none); see :meth:`goal_blind_robot`.
     goal_blind_reference: ClassVar[str] = ""

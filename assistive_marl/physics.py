@@ -15,7 +15,6 @@ __all__ = [
     "visual_body",
     "static_body",
     "joint_positions",
-    "joint_positions_velocities",
     "disable_collisions",
     "rotate",
 ]
@@ -80,13 +79,6 @@ def static_body(
 def joint_positions(client: int, body: int, joints: Sequence[int]) -> np.ndarray:
     states = p.getJointStates(body, joints, physicsClientId=client)
     return np.fromiter((s[0] for s in states), dtype=np.float64, count=len(joints))
-
-
-def joint_positions_velocities(client: int, body: int, joints: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
-    states = p.getJointStates(body, joints, physicsClientId=client)
-    q = np.fromiter((s[0] for s in states), dtype=np.float64, count=len(joints))
-    dq = np.fromiter((s[1] for s in states), dtype=np.float64, count=len(joints))
-    return q, dq
 
 
 def disable_collisions(client: int, body: int, links: Sequence[int]) -> None:

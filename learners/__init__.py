@@ -1,11 +1,16 @@
-"""Robot learning on the assistive envs, on TorchRL.
+"""Robot learning against frozen population humans, on TorchRL (see docs/architecture.md).
 
-``learners.envs`` (B scenes as one TorchRL env with PettingZooWrapper's specs; the frozen-human
-robot view), ``learners.ppo`` (PPO for one agent group), ``learners.networks`` / ``learners.mlp``
-(actors, critics, plain MLPs by config), ``learners.checkpoint`` (resumable checkpoints without
-pickle), ``learners.rollout`` and ``learners.evaluation`` (returns, normalized reward),
-``learners.frozen`` (robot-only views against frozen population humans, Gymnasium included),
-``learners.base`` (the Learner interface and registry), ``learners.palm`` / ``learners.robot_nets``
-/ ``learners.robot_learning`` / ``learners.builtin`` (PALM, RNN, MLP, oracle, test-time adaptation).
-Import direction: ``assistive_marl`` <- ``learners`` <- ``populations``.
+- ``learners.rl``: generic RL (the one PPO, MLP actors and critics, checkpoints, the metrics log, the
+  collector bench); knows nothing of populations or robot learners;
+- ``learners.api``: the :class:`~learners.api.Learner` / :class:`~learners.api.RobotPolicy`
+  interfaces, the :class:`~learners.api.HumanPopulation` protocol and the registry;
+- ``learners.frozen`` / ``learners.frozen_torch``: robot-only views of an env whose human is a frozen
+  member (numpy, Gymnasium, TorchRL); ``learners.rollout``: the one rollout loop;
+- ``learners.trainer``: the one training loop, run by every trained learner; ``learners.objectives``:
+  PPO + behaviour cloning as a loss module; ``learners.history``: the history window;
+- ``learners.evaluation`` / ``learners.references``: normalized reward, the evaluation protocol, the
+  zero / scripted / expert reference robots;
+- one folder per learner: ``palm``, ``rnn``, ``mlp``, ``oracle`` (networks, loss module, config).
+
+Import direction: ``assistive_marl`` <- ``learners`` <- ``populations`` <- ``experiments``.
 """

@@ -1,15 +1,19 @@
-"""Normalized reward of robot policies with population humans, per split (DESIGN.md, Evaluation).
+"""Evaluation of robot policies with population humans, per split (DESIGN.md, Evaluation).
 
-For a robot policy pi and a member human h: (R(pi, h) - R(zero, h)) / (R(expert_h, h) - R(zero, h)),
-R the mean episode return, zero a robot that does nothing, expert_h the co-optimized robot of h's
-run (so the oracle scores 1 by construction). Members whose expert is not better than the idle
-robot by at least ``min_gap`` are left out of the mean (their ratio is undefined) and counted.
+The normalized reward of a robot policy pi with a member human h is
+(R(pi, h) - R(zero, h)) / (R(expert_h, h) - R(zero, h)), R the mean episode return, zero a robot that
+does nothing, expert_h the co-optimized robot of h's run (so the oracle scores 1 by construction).
+Members whose expert is not better than the idle robot by at least ``min_gap`` are left out of the
+mean (their ratio is undefined) and counted.
 
 Beside the reward, every evaluation reports the env's own task metric (``task_metric`` of the env
-class: together at the goal, scratches, cleaned fraction), so that a number means something.
-A robot is a :class:`~learners.base.RobotPolicy`, or one of the references: ``"zero"`` (does
-nothing), ``"expert"`` (each member's co-optimized robot, which sees the task) and ``"scripted"``
-(the env's goal-blind scripted robot, ``goal_blind_robot``: it reads only what the robot observes).
+class: together at the goal, scratches, cleaned fraction), so that a number means something. A
+robot is any :class:`~learners.api.RobotPolicy`, or a reference by name (``zero``, ``scripted``,
+``expert``: :mod:`learners.references`).
+
+:func:`evaluate_learner` is the one evaluation protocol, of ``reproduce`` and of ``eval`` alike: the
+policy on every member of both splits, then, for a learner that adapts, the adaptation's settings
+chosen on train humans and the policy adapted to each test human and evaluated with it.
 """
 
 from __future__ import annotations
@@ -19,15 +23,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from assistive_marl.core import reduce_episode
+from learners.api import HumanPopulation, Learner, RobotPolicy
 from learners.frozen import FrozenHumanVectorEnv
+from learners.references import REFERENCES, reference_policy
+from learners.rollout import Step, play_episode
 
-__all__ = ["MemberEvaluation", "member_evaluation", "member_returns", "normalized_rewards", "ZERO", "EXPERT", "SCRIPTED",
-           "REFERENCES"]
-
-ZERO = "zero"
-EXPERT = "expert"
-SCRIPTED = "scripted"
-REFERENCES = (ZERO, SCRIPTED, EXPERT)
+__all__ = ["MemberEvaluation", "evaluate_learner", "member_evaluation", "member_returns", "normalized_rewards", "scores"]
 
 
 @dataclass
@@ -42,63 +44,42 @@ class MemberEvaluation:
     tasks: np.ndarray | None = None  #: [scenes, task_dim] privileged task vectors
 
 
-def _reduce(values: np.ndarray, how: str) -> np.ndarray:
-    """[T, scenes] -> [scenes] as the env's ``task_metric`` says."""
-    if how == "final":
-        return values[-1]
-    if how == "any":
-        return (values != 0).any(axis=0).astype(float)
-    if how == "sum":
-        return values.sum(axis=0)
-    raise ValueError(f"task_metric reduction: expected 'final', 'any' or 'sum', got {how!r}")
-
-
 def member_evaluation(
-    population: Any, members: Sequence[Any], policy: Any, episodes: int = 2, seed: int = 0, trace: bool = False,
+    population: HumanPopulation, members: Sequence[Any], policy: RobotPolicy | str, episodes: int = 2, seed: int = 0,
+    trace: bool = False,
 ) -> MemberEvaluation:
     """``episodes`` episodes of ``policy`` (a RobotPolicy or a reference name) with each member."""
-    if isinstance(policy, str) and policy not in REFERENCES:
-        raise ValueError(f"policy: expected a RobotPolicy or one of {list(REFERENCES)}, got {policy!r}")
+    if isinstance(policy, str):
+        policy = reference_policy(policy)
     scenes = [i for i in range(len(members)) for _ in range(episodes)]
     env = FrozenHumanVectorEnv(population, members=members, num_envs=len(scenes), seed=seed)
     name, key, how = env.vector.envs[0].task_metric or ("return", "", "sum")
+    total = np.zeros(len(scenes))
+    metric, actions, observations = [], [], []
+
+    def record(step: Step) -> None:
+        nonlocal total
+        total += step.reward
+        metric.append(np.asarray(step.next_info[key], dtype=float) if key else step.reward)
+        if trace:
+            actions.append(step.next_info["human_action"])
+            observations.append(step.next_info["human_observation"])
+
     try:
-        obs, info = env.reset(seed=seed, assign=scenes)
-        if not isinstance(policy, str):
-            policy.reset(len(scenes))
-        total = np.zeros(len(scenes))
-        metric, actions, observations = [], [], []
-        for _ in range(env.max_steps):
-            if policy == ZERO:
-                action = np.zeros((len(scenes), env.robot_action_dim))
-            elif policy == EXPERT:
-                action = info["expert_action"]
-            elif policy == SCRIPTED:
-                action = np.stack([e.goal_blind_robot() for e in env.vector.envs])
-            else:
-                action = policy.act(obs)
-            if trace:
-                observations.append(env.human_observation())
-            obs, rewards, _, _, info = env.step(action)
-            if not isinstance(policy, str):
-                policy.record(info["human_action"], action)
-            total += rewards
-            metric.append(np.asarray(info[key], dtype=float) if key else rewards)
-            if trace:
-                actions.append(info["human_action"])
-        tasks = np.asarray(info["task"]) if trace else None
+        last = play_episode(env, policy, seed=seed, assign=scenes, on_step=record)
     finally:
         env.close()
     per_member = lambda values: values.reshape(len(members), episodes).mean(axis=1)  # noqa: E731
-    result = MemberEvaluation(per_member(total), per_member(_reduce(np.stack(metric), how)), name)
+    result = MemberEvaluation(per_member(total), per_member(reduce_episode(np.stack(metric), how)), name)
     if trace:
         result.human_actions = np.stack(actions, axis=1)
         result.human_observations = np.stack(observations, axis=1)
-        result.tasks = tasks
+        result.tasks = np.asarray(last["task"])
     return result
 
 
-def member_returns(population: Any, members: Sequence[Any], policy: Any, episodes: int = 2, seed: int = 0) -> np.ndarray:
+def member_returns(population: HumanPopulation, members: Sequence[Any], policy: RobotPolicy | str, episodes: int = 2,
+                   seed: int = 0) -> np.ndarray:
     """Mean return per member of ``policy`` (a RobotPolicy or a reference name)."""
     return member_evaluation(population, members, policy, episodes, seed).returns
 
@@ -112,3 +93,33 @@ def normalized_rewards(
     if not keep.any():
         return float("nan"), int((~keep).sum())
     return float(np.mean((learned[keep] - zero[keep]) / gap[keep])), int((~keep).sum())
+
+
+def scores(evaluation: MemberEvaluation) -> dict[str, Any]:
+    """An evaluation as JSON: per-member returns and task metric."""
+    return {"returns": evaluation.returns.tolist(), "metric": evaluation.metric.tolist(), "metric_name": evaluation.metric_name}
+
+
+def evaluate_reference(population: HumanPopulation, name: str, episodes: int) -> dict[str, Any]:
+    """A reference robot (``zero``, ``scripted``, ``expert``) on every member of both splits (seed 0)."""
+    if name not in REFERENCES:
+        raise ValueError(f"reference robot: expected one of {list(REFERENCES)}, got {name!r}")
+    return {split: scores(member_evaluation(population, population.members(split), name, episodes)) for split in ("train", "test")}
+
+
+def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPopulation, episodes: int, *,
+                     adapt: bool = True, adapt_members: int | None = None) -> dict[str, Any]:
+    """The evaluation protocol: ``policy`` on both splits (seeded by the learner's seed) and, for a
+    learner that adapts (unless ``adapt`` is False), its settings chosen on train humans, then one
+    adapted policy per test human (the first ``adapt_members``, or all) evaluated with that human."""
+    seed = learner.config.seed
+    out: dict[str, Any] = {split: scores(member_evaluation(population, population.members(split), policy, episodes, seed=seed))
+                           for split in ("train", "test")}
+    if adapt and learner.adapts:
+        out["adaptation"] = learner.prepare_adaptation(policy, population)
+        members = population.members("test")
+        members = members[:adapt_members] if adapt_members else members
+        adapted = [member_evaluation(population, [m], learner.adapt(policy, population, m), episodes, seed=seed) for m in members]
+        out["adapted"] = {"returns": [float(a.returns[0]) for a in adapted], "metric": [float(a.metric[0]) for a in adapted],
+                          "metric_name": adapted[0].metric_name}
+    return out

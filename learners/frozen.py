@@ -11,8 +11,9 @@ task-observing observation that only the expert gets).
 :class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
 (``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
 
-The population is duck-typed (``env_id``, ``members(split)``, ``human(member)``, ``expert(member)``,
-``spec.env_kwargs``), so this module does not import ``populations`` (which imports ``learners``).
+The population is a :class:`~learners.api.HumanPopulation` (``env_id``, ``members(split)``,
+``human(member)``, ``expert(member)``, ``spec.env_kwargs``); ``populations`` is a layer above and is
+never imported here. The TorchRL view of the same env is :mod:`learners.frozen_torch`.
 """
 
 from __future__ import annotations
@@ -78,11 +79,13 @@ class FrozenHumanVectorEnv:
         expected = (self.num_envs, self.robot_action_dim)
         if robot_action.shape != expected:
             raise ValueError(f"robot action: expected shape {expected}, got {robot_action.shape}")
-        human_action = self._human_actions(self._obs[HUMAN])
+        human_observation = self._obs[HUMAN].copy()
+        human_action = self._human_actions(human_observation)
         obs, rewards, terminations, truncations, info = self.vector.step({HUMAN: human_action, ROBOT: robot_action})
         self._obs = obs
         infos = self._infos(info)
         infos["human_action"] = human_action
+        infos["human_observation"] = human_observation  # what the human's action answered
         return self._robot_view(obs), rewards, terminations, truncations, infos
 
     def human_observation(self) -> np.ndarray:

@@ -1,93 +1,56 @@
-"""Evaluation rollouts of numpy policies on the batched env: episode returns and task statistics.
+"""The one rollout loop of the robot learners: a robot policy with frozen humans, one episode of B scenes.
 
-A policy here is any callable from a batch of observations [B, obs] to actions [B, act] (a
-:class:`~populations.archive.FrozenPolicy`, a zero robot, a scripted controller). Used to judge
-co-optimized pairs, and as the base of the learners' evaluation.
+Training, evaluation, adaptation data and the references all run :func:`play_episode`: reset the
+scenes (seeded, members assigned or drawn), reset the policy, then for each step ``act`` ->
+``env.step`` -> ``observe`` and hand the step to ``on_step``. Episodes of a
+:class:`~learners.frozen.FrozenHumanVectorEnv` all end together, by truncation at the horizon.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from assistive_marl.core import HUMAN, ROBOT
-from assistive_marl.vector import VectorEnv
+from learners.api import RobotPolicy
+from learners.frozen import FrozenHumanVectorEnv
 
-__all__ = ["EpisodeStats", "evaluate_pair", "zero_policy"]
-
-Policy = Callable[[np.ndarray], np.ndarray]
+__all__ = ["Step", "play_episode"]
 
 
 @dataclass
-class EpisodeStats:
-    """Per-episode figures of one evaluation, and their means."""
+class Step:
+    """One step of B scenes, as the robot saw it."""
 
-    returns: list[float] = field(default_factory=list)
-    task_returns: list[float] = field(default_factory=list)
-    human_action_norm: list[float] = field(default_factory=list)  #: mean |a_H| over the episode's steps
-    final_infos: list[dict[str, float]] = field(default_factory=list)  #: infos at each episode's last step
-    sums: list[dict[str, float]] = field(default_factory=list)  #: infos summed over each episode
-
-    def summary(self) -> dict[str, float]:
-        out = {
-            "episodes": len(self.returns),
-            "return": float(np.mean(self.returns)),
-            "return_std": float(np.std(self.returns)),
-            "task_return": float(np.mean(self.task_returns)),
-            "human_action_norm": float(np.mean(self.human_action_norm)),
-        }
-        for key in self.final_infos[0] if self.final_infos else ():
-            out[f"final_{key}"] = float(np.mean([i[key] for i in self.final_infos]))
-        for key in self.sums[0] if self.sums else ():
-            out[f"sum_{key}"] = float(np.mean([s[key] for s in self.sums]))
-            out[f"any_{key}"] = float(np.mean([s[key] > 0 for s in self.sums]))  # share of episodes where it happened
-        return out
+    t: int  #: step index within the episode
+    observation: np.ndarray  #: [B, obs] what the robot acted on
+    info: dict[str, Any]  #: the infos that came with ``observation`` (expert action, member, task)
+    action: np.ndarray  #: [B, act_R]
+    reward: np.ndarray  #: [B]
+    truncated: np.ndarray  #: [B]
+    next_info: dict[str, Any]  #: the step's infos (``human_action``, ``human_observation``, the env's infos)
 
 
-def zero_policy(act_dim: int) -> Policy:
-    """A robot (or human) that does nothing."""
-    return lambda obs: np.zeros((obs.shape[0], act_dim))
-
-
-def evaluate_pair(
-    env_id: str,
-    human: Policy,
-    robot: Policy,
-    conditions: Sequence[dict[str, Any]],
+def play_episode(
+    env: FrozenHumanVectorEnv,
+    policy: RobotPolicy,
     *,
-    episodes_per_condition: int = 1,
-    seed: int = 0,
-    summed_keys: Sequence[str] = (),
-    **env_kwargs: Any,
-) -> EpisodeStats:
-    """Run every condition ``episodes_per_condition`` times, all scenes in one batch."""
-    scenes = [c for c in conditions for _ in range(episodes_per_condition)]
-    vector = VectorEnv(env_id, len(scenes), autoreset=False, **env_kwargs)
-    stats = EpisodeStats()
-    try:
-        obs, _ = vector.reset(seed=seed, options={"conditions": scenes})
-        returns = np.zeros(len(scenes))
-        task_returns = np.zeros(len(scenes))
-        action_norm = np.zeros(len(scenes))
-        sums = {k: np.zeros(len(scenes)) for k in summed_keys}
-        for _ in range(vector.max_steps):
-            human_action = np.asarray(human(obs[HUMAN]), dtype=np.float64)
-            robot_action = np.asarray(robot(obs[ROBOT]), dtype=np.float64)
-            obs, rewards, _, truncations, infos = vector.step({HUMAN: human_action, ROBOT: robot_action})
-            returns += rewards
-            task_returns += infos["task_reward"]
-            action_norm += np.linalg.norm(np.clip(human_action, -1, 1), axis=-1)
-            for key in summed_keys:
-                sums[key] += infos[key]
-        assert truncations.all()
-        stats.returns = returns.tolist()
-        stats.task_returns = task_returns.tolist()
-        stats.human_action_norm = (action_norm / vector.max_steps).tolist()
-        scalar_keys = [k for k, v in infos.items() if np.ndim(v) == 1]
-        stats.final_infos = [{k: float(infos[k][i]) for k in scalar_keys} for i in range(len(scenes))]
-        stats.sums = [{k: float(sums[k][i]) for k in summed_keys} for i in range(len(scenes))]
-    finally:
-        vector.close()
-    return stats
+    seed: int | None = None,
+    assign: Sequence[int] | None = None,
+    on_step: Callable[[Step], None] | None = None,
+) -> dict[str, Any]:
+    """One episode of every scene; returns the last step's infos."""
+    obs, info = env.reset(seed=seed, assign=assign)
+    attach = getattr(policy, "attach", None)
+    if attach is not None:
+        attach(env)
+    policy.reset(env.num_envs)
+    for t in range(env.max_steps):
+        action = policy.act(obs)
+        next_obs, rewards, _, truncations, next_info = env.step(action)
+        policy.observe(next_info["human_action"], action)
+        if on_step is not None:
+            on_step(Step(t, obs, info, action, rewards, truncations, next_info))
+        obs, info = next_obs, next_info
+    return info

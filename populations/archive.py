@@ -31,7 +31,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 import assistive_marl
-from learners.mlp import MLPConfig, build_mlp, deterministic_action
+from learners.rl.mlp import MLPConfig, build_mlp, deterministic_action
 from populations.specs import PopulationSpec
 
 __all__ = [
@@ -78,9 +78,6 @@ class FrozenPolicy:
         if obs.shape[-1] != self.obs_dim:
             raise ValueError(f"FrozenPolicy: expected observations with last dim {self.obs_dim}, got shape {obs.shape}")
         return deterministic_action(self.mlp, torch.from_numpy(obs)).numpy()
-
-    def torch_action(self, observation: torch.Tensor) -> torch.Tensor:
-        return deterministic_action(self.mlp, observation)
 
 
 def save_policy(mlp: torch.nn.Sequential, config: MLPConfig, path: str) -> None:

@@ -9,9 +9,10 @@ already helps). The collector gathers one episode of every scene per iteration w
 sampling. The run's robot is kept as the members' expert (and oracle).
 
 Checkpoints every ``checkpoint_every`` iterations (weights, optimizers, iteration, RNG states); a
-killed run started again with the same ``run_dir`` resumes from its last checkpoint. Metrics go to
-CSV and TensorBoard through TorchRL's loggers, under ``run_dir/logs``. A resumed run continues the
-same schedule and RNG streams, but not the interrupted episodes (the collector starts new ones).
+killed run started again with the same ``run_dir`` resumes from its last checkpoint. Metrics (the
+env's ``episode_metrics`` and the phase's PPO losses) go to ``run_dir/log.csv`` (each iteration
+once, resumed or not) and TensorBoard under ``run_dir/logs``. A resumed run continues the same
+schedule and RNG streams, but not the interrupted episodes (the collector starts new ones).
 """
 
 from __future__ import annotations
@@ -26,15 +27,17 @@ from typing import Any
 import numpy as np
 import torch
 from torchrl.collectors import Collector
-from torchrl.record.loggers import CSVLogger, TensorboardLogger
 from tqdm import tqdm
 
-from learners.checkpoint import load_checkpoint, save_checkpoint
-from learners.envs import AssistiveTorchEnv
-from learners.networks import SamplingPolicy, actor_mlp
-from learners.ppo import GroupPPO, PPOConfig
-from learners.rollout import evaluate_pair, zero_policy
+import assistive_marl
+from assistive_marl.core import reduce_episode
+from assistive_marl.torch_env import AssistiveTorchEnv
+from learners.rl.checkpoint import load_checkpoint, save_checkpoint
+from learners.rl.logger import MetricLog
+from learners.rl.networks import SamplingPolicy, actor_mlp
+from learners.rl.ppo import GroupPPO, PPOConfig
 from populations.archive import FrozenPolicy, RunResult, save_policy
+from populations.pairs import evaluate_pair, zero_policy
 from populations.specs import PopulationSpec, RunSpec, draw_condition
 
 __all__ = ["run_coopt", "evaluate_run", "DONE_FILE"]
@@ -61,23 +64,18 @@ class _Sampler:
         return {**task, "human_action_penalty": self.penalty}
 
 
-def _batch_metrics(batch, env_id: str, num_envs: int) -> dict[str, float]:
+def _batch_metrics(batch, episode_metrics: dict[str, tuple[str, str]], num_envs: int) -> dict[str, float]:
+    """Returns, action sizes and the env's ``episode_metrics`` of one collected batch (one episode per scene)."""
     info = batch["next", "robot", "info"]
-    last = info[:, -1]
     metrics = {
         "episode_return": float(batch["next", "robot", "reward"].sum()) / num_envs,
         "task_return": float(info["task_reward"].sum()) / num_envs,
         "human_action_abs": float(batch["human", "action"].abs().mean()),
         "robot_action_abs": float(batch["robot", "action"].abs().mean()),
     }
-    if env_id.startswith("AssistiveReacher"):
-        metrics["success"] = float(last["at_goal"].float().mean())
-        metrics["final_goal_distance"] = float(last["goal_distance"].mean())
-    elif env_id.startswith("ItchScratching"):
-        metrics["scratches"] = float(last["scratches"].mean())
-        metrics["final_tool_itch_distance"] = float(last["tool_itch_distance"].mean())
-    elif env_id.startswith("BedBathing"):
-        metrics["cleaned_fraction"] = float(last["cleaned_fraction"].mean())
+    for name, (key, how) in episode_metrics.items():
+        per_step = info[key].reshape(num_envs, -1).float().numpy().T  # [T, scenes]
+        metrics[name] = float(reduce_episode(per_step, how).mean())
     return metrics
 
 
@@ -117,8 +115,8 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
 
     frames_per_batch = budget.num_envs * env.vector.max_steps
     remaining = budget.iterations - start
-    log_dir = os.path.join(run_dir, "logs")
-    loggers = [CSVLogger(run.run_id, log_dir=log_dir), TensorboardLogger(run.run_id, log_dir=log_dir)]
+    episode_metrics = assistive_marl.spec(spec.env_id).load().episode_metrics
+    log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start, tensorboard_dir=os.path.join(run_dir, "logs"))
     policy = SamplingPolicy({g: agents[g].actor for g in GROUPS})
     t0 = time.perf_counter()
     if remaining > 0:
@@ -131,11 +129,9 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
             phase = GROUPS[1] if (iteration // budget.phase_iterations) % 2 == 0 else GROUPS[0]
             losses = agents[phase].update(batch, generator=generator)
             # (one process: the collector's policy shares these parameters; no weight sync needed)
-            metrics = {**_batch_metrics(batch, spec.env_id, budget.num_envs), **{f"{phase}_{k}": v for k, v in losses.items()}}
-            metrics["training_human"] = float(phase == "human")
-            for lg in loggers:
-                for key, value in metrics.items():
-                    lg.log_scalar(key, value, step=iteration)
+            metrics = {**_batch_metrics(batch, episode_metrics, budget.num_envs), **losses,
+                       "training_human": float(phase == "human")}
+            log.log(iteration, metrics)
             bar.update(1)
             bar.set_postfix(ret=f"{metrics['episode_return']:.1f}", phase=phase)
             done = iteration + 1
@@ -149,6 +145,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
                 save_checkpoint(checkpoint_dir, done, modules, optimizers, extra)
         bar.close()
         collector.shutdown()
+    log.close()
     env.close()
     train_seconds = elapsed_before + time.perf_counter() - t0
 
@@ -176,7 +173,8 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
 
 def evaluate_run(spec: PopulationSpec, run: RunSpec, human: FrozenPolicy, robot: FrozenPolicy, episodes: int = 2) -> dict[str, Any]:
     """The deterministic pair on each split's conditions, and the same human with a robot that does nothing."""
-    summed = {"ItchScratching": ("scratched",), "BedBathing": ("newly_cleaned",)}.get(spec.env_id.split("-")[0], ("at_goal",))
+    metrics = assistive_marl.spec(spec.env_id).load().episode_metrics
+    summed = tuple(dict.fromkeys(key for key, how in metrics.values() if how != "final"))
     kwargs = dict(episodes_per_condition=episodes, seed=run.seed + 10_000, summed_keys=summed, robot_observes_task=True, **spec.env_kwargs)
     stats: dict[str, Any] = {}
     for split in ("train", "test"):

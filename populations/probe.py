@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from learners.evaluation import EXPERT, ZERO, member_evaluation
+from learners.evaluation import member_evaluation
+from learners.references import EXPERT, ZERO
 
 __all__ = ["probe_population", "decoding_r2", "probe_table"]
 

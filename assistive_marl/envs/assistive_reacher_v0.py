@@ -126,6 +126,8 @@ class AssistiveReacherEnv(AssistiveEnv):
     task_terms = ("distance", "hand_distance", "goal")
     info_extras = ("contact", "goal_distance", "at_goal")
     task_metric = ("together_at_goal", "at_goal", "any")
+    episode_metrics = {"success": ("at_goal", "final"), "final_goal_distance": ("goal_distance", "final"),
+                       "steps_at_goal": ("at_goal", "sum")}
     link_length = LINK_LENGTH  #: of both arm links, m (for scripted controllers)
     goal_blind_reference = "grab and hold: reach for the human's observed position, hold still once holding it"
 

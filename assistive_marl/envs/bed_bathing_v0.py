@@ -133,6 +133,7 @@ class BedBathingEnv(ArmCareEnv):
     task_terms = ("clean", "distance")
     info_extras = ("contact", "contact_force", "tool_patch_distance", "newly_cleaned", "cleaned_fraction")
     task_metric = ("cleaned_fraction", "cleaned_fraction", "final")
+    episode_metrics = {"cleaned_fraction": ("cleaned_fraction", "final"), "newly_cleaned": ("newly_cleaned", "sum")}
 
     def __init__(
         self,

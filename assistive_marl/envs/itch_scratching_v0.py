@@ -130,6 +130,8 @@ class ItchScratchingEnv(ArmCareEnv):
     task_terms = ("distance", "scratch")
     info_extras = ("contact", "contact_force", "tool_itch_distance", "scratched", "scratches")
     task_metric = ("scratches", "scratches", "final")
+    episode_metrics = {"scratches": ("scratches", "final"), "final_tool_itch_distance": ("tool_itch_distance", "final"),
+                       "scratched_steps": ("scratched", "sum")}
     goal_blind_reference = "touch the nearest point: press the scratcher onto the arm's nearest surface point and stroke there"
 
     def goal_blind_robot(self) -> np.ndarray:

@@ -1,7 +1,10 @@
-"""PALM (Prediction-based Assistive Latent eMbedding), He et al., CoRL 2022: its parts.
+"""PALM (Prediction-based Assistive Latent eMbedding), He et al., CoRL 2022, registered as ``palm``.
 
-The history window (``history``), the encoder / decoder networks (``modules``) and the losses as
-TorchRL-style modules (``losses``). The policy built on them is in ``learners.robot_nets``, the
-training loop in ``learners.robot_learning``, the learner and test-time adaptation in
-``learners.builtin`` (registered as ``palm``).
+``modules`` (the encoder, decoder and PALM's robot model), ``losses`` (L_pred and PALM's training
+objective as TorchRL loss modules), ``adaptation`` (test-time optimization, Algorithm 2) and
+``learner`` (its config and the learner). The training loop is the shared :mod:`learners.trainer`.
 """
+
+from learners.palm.learner import PALMConfig, PALMLearner
+
+__all__ = ["PALMConfig", "PALMLearner"]

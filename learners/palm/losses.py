@@ -1,24 +1,24 @@
-"""PALM's loss terms as TorchRL-style modules: a TensorDict in, ``loss_*`` terms out.
+"""PALM's loss terms as TorchRL loss modules: a TensorDict in, ``loss_*`` terms out.
 
+- :func:`gaussian_kl`: KL of a diagonal Gaussian from the standard normal, per sample;
 - :class:`PredictionLoss`: L_pred = E ||D(z) - a^H_t||^2 + c_KL * KL(q(z | window) || N(0, I)), with
   z from the encoder over the robot's history window (seed, Eq. 2 and section D.2);
-- :class:`BehaviourCloningLoss`: L_BC = E ||a^exp_t - a^R_t||^2, a^R_t the policy's deterministic
-  action on the on-policy state and a^exp_t the member expert's action there (DAgger labels);
-- :func:`gaussian_kl`: KL of a diagonal Gaussian from the standard normal, per sample.
-
-The PPO term is TorchRL's ``ClipPPOLoss``; PALM weighs the three as
-lambda_pred L_pred + lambda_PPO L_PPO + lambda_BC L_BC (0.1 / 0.1 / 1 in the paper).
+- :class:`PALMLoss`: the training objective, lambda_PPO L_PPO + lambda_BC L_BC (from
+  :class:`~learners.objectives.PPOBCLoss`) + lambda_pred L_pred (0.1 / 1 / 0.1 in the paper).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torch import nn
+from torchrl.objectives import LossModule
 
+from learners.objectives import PPOBCLoss
 from learners.palm.modules import ActionDecoder, HistoryEncoder
 
-__all__ = ["gaussian_kl", "PredictionLoss", "BehaviourCloningLoss"]
+__all__ = ["gaussian_kl", "PredictionLoss", "PALMLoss"]
 
 
 def gaussian_kl(mu: torch.Tensor, log_sigma: torch.Tensor) -> torch.Tensor:
@@ -26,16 +26,17 @@ def gaussian_kl(mu: torch.Tensor, log_sigma: torch.Tensor) -> torch.Tensor:
     return 0.5 * (mu.pow(2) + (2 * log_sigma).exp() - 1.0 - 2 * log_sigma).sum(-1)
 
 
-class PredictionLoss(nn.Module):
-    """Predict the human's action at step t from the window ending at o_t."""
+class PredictionLoss(LossModule):
+    """Predict the human's action at step t from the window ending at o_t (``loss_pred``: the squared
+    error; ``loss_kl``: c_KL times the KL; ``kl``: the KL, detached)."""
 
     def __init__(
         self,
         encoder: HistoryEncoder,
         decoder: ActionDecoder,
         kl_coeff: float = 0.1,
-        history_key: tuple[str, str] = ("robot", "history"),
-        target_key: tuple[str, str] = ("human", "action"),
+        history_key: Any = ("robot", "history"),
+        target_key: Any = ("human", "action"),
     ) -> None:
         super().__init__()
         self.encoder, self.decoder = encoder, decoder
@@ -52,17 +53,22 @@ class PredictionLoss(nn.Module):
         return TensorDict({"loss_pred": error, "loss_kl": self.kl_coeff * kl, "kl": kl.detach()}, batch_size=[])
 
 
-class BehaviourCloningLoss(nn.Module):
-    """Squared distance between the policy's deterministic action and the expert's."""
+class PALMLoss(PPOBCLoss):
+    """PPO + BC on the policy, and the prediction loss on the encoder and decoder (``loss_pred`` =
+    lambda_pred (L_pred + c_KL KL)); ``pred`` and ``kl`` are the unweighted parts."""
 
-    def __init__(
-        self, action_key: tuple[str, str] = ("robot", "loc"), expert_key: tuple[str, str] = ("robot", "expert_action")
-    ) -> None:
-        super().__init__()
-        self.action_key, self.expert_key = action_key, expert_key
+    loss_keys = ("loss_ppo", "loss_bc", "loss_pred")
+
+    def __init__(self, model: Any, config: Any) -> None:
+        super().__init__(model, config)
+        self.prediction = PredictionLoss(model.encoder, model.decoder, config.kl_coeff, history_key="history",
+                                         target_key="human_action")
+        self.lambda_pred = config.lambda_pred
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        # the policy's mode-like action is tanh of its Gaussian's mean (see learners.mlp)
-        action = torch.tanh(tensordict.get(self.action_key))
-        expert = tensordict.get(self.expert_key).reshape(action.shape)
-        return TensorDict({"loss_bc": (expert - action).pow(2).sum(-1).mean()}, batch_size=[])
+        out = super().forward(tensordict)
+        prediction = self.prediction(tensordict)
+        out.set("loss_pred", self.lambda_pred * (prediction["loss_pred"] + prediction["loss_kl"]))
+        out.set("pred", prediction["loss_pred"].detach())
+        out.set("kl", prediction["kl"])
+        return out

@@ -1,5 +1,5 @@
 """PALM's networks: a recurrent VAE encoder over the history window, a decoder that predicts the
-human's next action from the latent, and the robot policy on concat(o_t, z_t).
+human's next action from the latent, and the robot policy on concat(o_t, z_t) (:class:`PALMModel`).
 
 Sizes follow the seed (section D): window w = 4, latent size 4, decoder a 3-layer MLP with hidden
 size 12, base policy hidden size 100. The encoder is a GRU whose final hidden state feeds two
@@ -13,7 +13,10 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-__all__ = ["PALMNetConfig", "HistoryEncoder", "ActionDecoder"]
+from learners.rl.mlp import MLPConfig, build_mlp
+from learners.trainer import FeatureActor, RobotModel, count_parameters
+
+__all__ = ["PALMNetConfig", "HistoryEncoder", "ActionDecoder", "PALMFeatures", "PALMModel", "palm_actor_parameter_count"]
 
 
 @dataclass(frozen=True)
@@ -62,9 +65,48 @@ class ActionDecoder(nn.Module):
     def __init__(self, config: PALMNetConfig) -> None:
         super().__init__()
         h = config.decoder_hidden
-        self.net = nn.Sequential(
-            nn.Linear(config.latent_dim, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(), nn.Linear(h, config.human_act_dim)
-        )
+        self.net = build_mlp(MLPConfig(config.latent_dim, config.human_act_dim, (h, h)))
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return self.net(z)
+
+
+class PALMFeatures(nn.Module):
+    """(window, o_t) -> concat(o_t, mu_t): the policy and critic read the encoder's mean latent (z = mu,
+    so PPO's ratios are exact; the VAE's sampling lives in the prediction loss)."""
+
+    def __init__(self, encoder: HistoryEncoder) -> None:
+        super().__init__()
+        self.encoder = encoder
+
+    def forward(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+        mu, _, _ = self.encoder(history, sample=False)
+        return torch.cat((observation, mu), dim=-1)
+
+
+def _palm_actor(config: PALMNetConfig, encoder: HistoryEncoder) -> FeatureActor:
+    return FeatureActor(PALMFeatures(encoder), config.obs_dim + config.latent_dim, config.policy_hidden, config.robot_act_dim)
+
+
+class PALMModel(RobotModel):
+    """Encoder, decoder, the policy pi(o_t, z_t) and a critic on the same features (z detached, so only
+    the actor's loss and L_pred shape the encoder)."""
+
+    net_config_class = PALMNetConfig
+
+    def __init__(self, config: PALMNetConfig) -> None:
+        super().__init__(config, config.window)
+        self.encoder = HistoryEncoder(config)
+        self.decoder = ActionDecoder(config)
+        self._finish(_palm_actor(config, self.encoder), config.policy_hidden)
+
+    def latent(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+        return self.encoder(history, sample=False)[0]
+
+    def checkpoint_modules(self) -> dict[str, nn.Module]:
+        return {**super().checkpoint_modules(), "decoder": self.decoder}
+
+
+def palm_actor_parameter_count(config: PALMNetConfig) -> int:
+    """Parameters of PALM's policy with its encoder, plus its decoder (what baselines are sized to)."""
+    return count_parameters(_palm_actor(config, HistoryEncoder(config))) + count_parameters(ActionDecoder(config))

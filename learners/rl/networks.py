@@ -7,6 +7,7 @@ stores the config beside the weights and rebuilds the network without the traini
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -14,11 +15,11 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModu
 from torch import nn
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
-from learners.mlp import ACTIVATIONS, MLPConfig, build_mlp, deterministic_action, safe_tanh, sample_tanh_normal
+from learners.rl.mlp import ACTIVATIONS, MLPConfig, build_mlp, deterministic_action, safe_tanh, sample_tanh_normal
 
 __all__ = [
     "ACTIVATIONS", "ActorCriticConfig", "MLPConfig", "SamplingPolicy", "actor_mlp", "build_mlp",
-    "deterministic_action", "make_actor", "make_critic",
+    "deterministic_action", "make_actor", "make_critic", "tanh_normal_actor",
 ]
 
 
@@ -37,19 +38,27 @@ class ActorCriticConfig:
         return MLPConfig(self.obs_dim, 1, self.hidden)
 
 
-def make_actor(group: str, config: MLPConfig) -> ProbabilisticActor:
-    """A stochastic actor for ``group``: (group, observation) -> (group, action) in [-1, 1]."""
-    net = nn.Sequential(build_mlp(config), NormalParamExtractor())
-    module = TensorDictModule(net, in_keys=[(group, "observation")], out_keys=[(group, "loc"), (group, "scale")])
+def tanh_normal_actor(net: nn.Module, in_keys: Sequence[Any], prefix: tuple[str, ...] = ()) -> ProbabilisticActor:
+    """A stochastic actor: ``net`` maps ``in_keys`` to (loc, scale) of a TanhNormal on [-1, 1]; it writes
+    ``action`` and ``action_log_prob`` (under ``prefix``, e.g. a group, when given)."""
+    def key(name: str) -> Any:
+        return (*prefix, name) if prefix else name
+
+    module = TensorDictModule(net, in_keys=list(in_keys), out_keys=[key("loc"), key("scale")])
     return ProbabilisticActor(
         module,
-        in_keys=[(group, "loc"), (group, "scale")],
-        out_keys=[(group, "action")],
+        in_keys=[key("loc"), key("scale")],
+        out_keys=[key("action")],
         distribution_class=TanhNormal,
         distribution_kwargs={"low": -1.0, "high": 1.0},
         return_log_prob=True,
-        log_prob_key=(group, "action_log_prob"),
+        log_prob_key=key("action_log_prob"),
     )
+
+
+def make_actor(group: str, config: MLPConfig) -> ProbabilisticActor:
+    """A stochastic MLP actor for ``group``: (group, observation) -> (group, action) in [-1, 1]."""
+    return tanh_normal_actor(nn.Sequential(build_mlp(config), NormalParamExtractor()), [(group, "observation")], (group,))
 
 
 def make_critic(group: str, config: MLPConfig) -> ValueOperator:

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import torch
 from safetensors.torch import load_file, save_file
 
-__all__ = ["save_checkpoint", "load_checkpoint", "latest_step"]
+__all__ = ["save_checkpoint", "load_checkpoint", "latest_step", "checkpoint_extra"]
 
 LATEST = "latest.json"
 
@@ -79,6 +79,18 @@ def latest_step(directory: str) -> int | None:
         return None
     with open(path, encoding="utf-8") as handle:
         return int(json.load(handle)["step"])
+
+
+def checkpoint_extra(directory: str) -> dict[str, Any]:
+    """The ``extra`` of the latest checkpoint (configs, counters), without reading its tensors."""
+    pointer = os.path.join(directory, LATEST)
+    try:
+        with open(pointer, encoding="utf-8") as handle:
+            name = json.load(handle)["name"]
+        with open(os.path.join(directory, name + ".json"), encoding="utf-8") as handle:
+            return json.load(handle)["extra"]
+    except (OSError, ValueError, KeyError) as err:
+        raise ValueError(f"{directory}: checkpoint unreadable ({err})") from None
 
 
 def load_checkpoint(

@@ -1,4 +1,4 @@
-"""The history window PALM's encoder reads: the last ``window`` steps of (o_k, a^H_k, a^R_k).
+"""The history window the recurrent learners read (PALM's encoder, the RNN): the last ``window`` steps of (o_k, a^H_k, a^R_k).
 
 At step t the window is [e_{t-w+1}, ..., e_{t-1}, (o_t, 0, 0)]: past entries carry the actions both
 agents took at those steps; the current entry has zeros for the actions, which are not known yet

@@ -1,0 +1,59 @@
+"""Figures of the pipeline: the results bar chart (in the style of the paper's figure) and each
+training run's learning curve."""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Sequence
+
+from experiments.tables import ordered_robots
+from learners.rl.logger import read_log
+
+__all__ = ["write_bar_chart", "write_learning_curve"]
+
+
+def write_bar_chart(path: str, rows: list[dict[str, Any]], learners: Sequence[str] = ()) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    specs = sorted({r["spec"] for r in rows})
+    fig, axes = plt.subplots(1, len(specs), figsize=(6 * len(specs), 3.4), squeeze=False)
+    for ax, spec in zip(axes[0], specs):
+        order = ordered_robots({r["robot"] for r in rows if r["spec"] == spec}, learners)
+        for offset, split in ((-0.2, "IND"), (0.2, "OOD")):
+            picked = [next((r for r in rows if r["spec"] == spec and r["robot"] == n and r["split"] == split), None) for n in order]
+            xs = [i + offset for i, r in enumerate(picked) if r]
+            ax.bar(xs, [r["mean"] for r in picked if r], 0.4, yerr=[r["std"] for r in picked if r], label=split, capsize=3)
+        ax.set_xticks(range(len(order)), order, rotation=20)
+        ax.set_title(spec)
+        ax.set_ylabel("normalized reward")
+        ax.axhline(0, color="black", linewidth=0.5)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_learning_curve(run_dir: str) -> None:
+    """``learning_curve.png`` beside a training run's ``log.csv``: the episode return per iteration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_log(os.path.join(run_dir, "log.csv"))
+    its = [int(r["iteration"]) for r in rows]
+    fig, ax = plt.subplots(figsize=(5, 3))
+    ax.plot(its, [float(r["return"]) for r in rows], label="episode return")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("return")
+    if rows and "pred" in rows[0]:  # learners with a prediction loss (PALM) log its unweighted value
+        twin = ax.twinx()
+        twin.plot(its, [float(r["pred"]) for r in rows], color="tab:orange", label="L_pred")
+        twin.set_ylabel("L_pred")
+    ax.set_title(os.path.basename(run_dir))
+    fig.tight_layout()
+    fig.savefig(os.path.join(run_dir, "learning_curve.png"), dpi=100)
+    plt.close(fig)

@@ -1,0 +1,104 @@
+"""The experiment layer's sub-commands of ``assistive-marl``: ``train`` and ``eval`` (a learner with a
+population archive) and ``reproduce`` (the pipeline); entry point ``experiments`` of the group
+``assistive_marl.commands``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+__all__ = ["add_commands", "parse_overrides"]
+
+
+def parse_overrides(pairs: list[str]) -> dict:
+    """``KEY=VALUE`` pairs as a dict, values parsed as JSON where they are JSON (else kept as strings)."""
+    overrides = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value
+    return overrides
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from learners.api import get_learner, make_config
+    from populations.archive import Population
+
+    population = Population.load(args.population)
+    config = make_config(args.learner, {**parse_overrides(args.set), "seed": args.seed})
+    out = args.out or f"runs/{population.spec.name}/{args.learner}-s{args.seed}"
+    get_learner(args.learner)(config).train(population, out)
+    print(f"trained {args.learner} in {out}")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from learners.api import read_run_info
+    from learners.evaluation import evaluate_learner, evaluate_reference, normalized_rewards
+    from populations.archive import Population
+
+    learner, _ = read_run_info(args.run)  # a clear error for a directory that is not a training run
+    policy = type(learner).load(args.run)
+    population = Population.load(args.population)
+    result = evaluate_learner(learner, policy, population, args.episodes, adapt=args.adapt, adapt_members=args.adapt_members)
+    zero, expert = (evaluate_reference(population, name, args.episodes) for name in ("zero", "expert"))
+    rows = [("IND", "train", "train"), ("OOD", "test", "test")] + ([("OOD adapted", "test", "adapted")] if "adapted" in result else [])
+    for label, split, key in rows:
+        learned = np.array(result[key]["returns"])
+        n = len(learned)
+        score, skipped = normalized_rewards(learned, np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n]))
+        metric = float(np.mean(result[key]["metric"]))
+        print(f"{label}: normalized reward {score:.3f} over {n - skipped} members; {result[key]['metric_name']} {metric:.3f}")
+    if "adaptation" in result:
+        print(f"adaptation settings chosen on train humans: {json.dumps(result['adaptation'])}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from experiments.pipeline import run_preset
+
+    learners = tuple(args.learners.split(",")) if args.learners else None
+    report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners)
+    with open(f"{args.out}/results.md", encoding="utf-8") as handle:
+        print(handle.read())
+    return 0 if report["rows"] else 1
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``train``, ``eval`` and ``reproduce``."""
+    from experiments.presets import PRESETS
+
+    train = sub.add_parser("train", help="train a robot learner against a population's train humans")
+    train.add_argument("learner", help="learner name (palm, rnn, mlp, oracle, or a plug-in's)")
+    train.add_argument("--population", required=True, help="population archive directory")
+    train.add_argument("--out", default=None, help="run directory (default runs/<spec>/<learner>-s<seed>)")
+    train.add_argument("--seed", type=int, default=0, help="training seed")
+    train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    train.set_defaults(func=_cmd_train)
+
+    evaluate = sub.add_parser("eval", help="normalized reward and task metric of a trained run, IND and OOD")
+    evaluate.add_argument("run", help="run directory written by train")
+    evaluate.add_argument("--population", required=True, help="population archive directory")
+    evaluate.add_argument("--adapt", action="store_true",
+                          help="also adapt to each OOD human (learners that adapt, e.g. PALM), as reproduce does")
+    evaluate.add_argument("--adapt-members", type=int, default=None, help="with --adapt: the first N OOD humans (default all)")
+    evaluate.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
+    evaluate.set_defaults(func=_cmd_eval)
+
+    reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
+    reproduce.add_argument("--preset", choices=sorted(PRESETS), default="quick",
+                           help="scale: quick (README default: reacher v1 and itch D1, 3 seeds), smoke (seconds, for tests), "
+                                "paper (the seed's)")
+    reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
+    reproduce.add_argument("--out", default="results/quick", help="results directory")
+    reproduce.add_argument("--backend", choices=("local", "ray"), default="local",
+                           help="where co-optimization runs go (training jobs use local processes)")
+    reproduce.add_argument("--workers", type=int, default=None,
+                           help="parallel jobs, co-optimization and training alike (default: one per core)")
+    reproduce.set_defaults(func=_cmd_reproduce)

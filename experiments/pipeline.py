@@ -1,0 +1,168 @@
+"""The main job: build the populations, train every learner over seeds, evaluate IND / OOD, report.
+
+``run_preset(preset, out)`` writes into one results directory:
+
+- ``populations/<spec>/``: the population archives, each with its build report (``report.md``:
+  how informative the humans are, the experts' and the zero robot's return per split);
+- ``runs/<spec>/<learner>-s<seed>/``: training logs (``log.csv``), checkpoints,
+  ``learning_curve.png`` and ``evaluation.json`` (per-member returns and task metric);
+- ``results.csv`` and ``results.md``: per (spec, robot, split) the normalized reward and the env's
+  task metric, mean +- sample std over seeds, with the references beside the learners (the zero
+  robot, the env's goal-blind scripted robot, the oracle = each member's expert) and, for every
+  pair of learners, the difference of their means with the pooled std; ``results.png``: a bar
+  chart in the style of the paper's figure; ``timing.json``: wall time of each stage, summed over
+  every invocation that worked on the directory (a rerun that only redraws the tables adds seconds).
+
+Every training job (spec, learner, seed) is independent: it trains, evaluates and, for PALM, adapts
+to each OOD human, in a worker process of its own (``workers``; ``spawn``, one torch thread each),
+and writes its ``evaluation.json`` atomically. A killed ``reproduce`` run again skips the finished
+jobs and resumes the others from their checkpoints; seeded jobs give the same numbers whatever
+the order or the number of workers.
+
+A job runs the one evaluation protocol (:func:`learners.evaluation.evaluate_learner`, as ``eval``
+does): both splits, and for a learner that adapts (PALM) its settings chosen on train humans and one
+adapted policy per OOD human (the ``<name>+adapt`` rows). Presets are in :mod:`experiments.presets`,
+the table in :mod:`experiments.tables`, the figures in :mod:`experiments.charts`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import itertools
+import json
+import logging
+import multiprocessing
+import os
+import time
+from typing import Any
+
+from tqdm import tqdm
+
+from experiments.charts import write_bar_chart, write_learning_curve
+from experiments.presets import PRESETS, preset_learners, preset_spec
+from experiments.tables import summarize, write_json, write_results
+from learners.api import get_learner, make_config
+from learners.evaluation import evaluate_learner, evaluate_reference
+from learners.references import REFERENCES, SCRIPTED
+
+__all__ = ["run_preset"]
+
+logger = logging.getLogger(__name__)
+
+
+def _reference_job(archive: str, reference: str, episodes: int, path: str) -> dict[str, Any]:
+    """One reference robot on every member of both splits (evaluation seed 0)."""
+    from populations.archive import Population
+
+    if os.path.isfile(path):
+        with open(path, encoding="utf-8") as handle:
+            return json.load(handle)
+    out = evaluate_reference(Population.load(archive), reference, episodes)
+    write_json(path, out)
+    return out
+
+
+def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, episodes: int,
+                 adapt_members: int | None) -> dict[str, Any]:
+    """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol."""
+    import torch
+
+    from populations.archive import Population
+
+    path = os.path.join(run_dir, "evaluation.json")
+    if os.path.isfile(path):
+        with open(path, encoding="utf-8") as handle:
+            return json.load(handle)
+    torch.set_num_threads(1)
+    population = Population.load(archive)
+    learner = get_learner(name)(make_config(name, config))
+    learner.train(population, run_dir)
+    policy = type(learner).load(run_dir)
+    if os.path.isfile(os.path.join(run_dir, "log.csv")):
+        write_learning_curve(run_dir)
+    out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
+    write_json(path, out)
+    return out
+
+
+def _run_jobs(jobs: list[tuple[str, Any, tuple]], workers: int, desc: str) -> dict[str, Any]:
+    """Run (key, function, args) jobs on a spawn process pool (inline with one worker); results by key."""
+    results: dict[str, Any] = {}
+    bar = tqdm(total=len(jobs), desc=desc, unit="job")
+    start = time.perf_counter()
+
+    def finished(key: str, value: Any) -> None:
+        results[key] = value
+        bar.update(1)
+        left = len(jobs) - len(results)
+        rate = (time.perf_counter() - start) / max(1, len(results))
+        bar.set_postfix(running=min(workers, left), left=left, eta=f"{rate * left / max(1, min(workers, left or 1)) / 60:.1f}min")
+
+    if workers <= 1:
+        for key, function, args in jobs:
+            finished(key, function(*args))
+    else:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(function, *args): key for key, function, args in jobs}
+            for future in concurrent.futures.as_completed(futures):
+                finished(futures[future], future.result())
+    bar.close()
+    return results
+
+
+def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
+               learners: tuple[str, ...] | None = None) -> dict[str, Any]:
+    if preset_name not in PRESETS:
+        raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset_name!r}")
+    from populations.build import build_populations
+
+    preset = PRESETS[preset_name]
+    names = tuple(learners or preset_learners(preset))
+    for name in names:
+        get_learner(name)  # a clear error for an unknown learner before any work
+    workers = workers or os.cpu_count() or 1
+    os.makedirs(out, exist_ok=True)
+    timing: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    archives = {s: os.path.abspath(os.path.join(out, "populations", s)) for s in preset.specs}
+    missing = [(preset_spec(preset, s), archives[s]) for s in preset.specs if not os.path.isfile(os.path.join(archives[s], "manifest.json"))]
+    if missing:
+        build_populations(missing, backend=backend, workers=workers, overwrite=True)
+    timing["populations"] = time.perf_counter() - t0
+
+    import assistive_marl
+    from populations.archive import Population
+
+    jobs: list[tuple[str, Any, tuple]] = []
+    for spec_name, archive in archives.items():
+        env_class = assistive_marl.spec(Population.load(archive).env_id).load()
+        references = [r for r in REFERENCES if r != SCRIPTED or env_class.goal_blind_reference]
+        for reference in references:
+            path = os.path.join(out, "populations", f"{spec_name}.{reference}.json")
+            jobs.append((f"{spec_name}|{reference}|-", _reference_job, (archive, reference, preset.eval_episodes, path)))
+        for name, seed in itertools.product(names, preset.seeds):
+            accepted = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
+            merged = {**preset.learner_config, **preset.spec_learner_config.get(spec_name, {})}
+            config = {**{k: v for k, v in merged.items() if k in accepted}, "seed": seed}
+            run_dir = os.path.join(out, "runs", spec_name, f"{name}-s{seed}")
+            jobs.append((f"{spec_name}|{name}|{seed}", _learner_job,
+                         (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members)))
+    t0 = time.perf_counter()
+    results = _run_jobs(jobs, workers, "train + evaluate")
+    timing["training and evaluation"] = time.perf_counter() - t0
+    rows, differences = summarize(results)
+    timing_path = os.path.join(out, "timing.json")
+    if os.path.isfile(timing_path):  # wall time summed over every invocation that worked on this directory
+        with open(timing_path, encoding="utf-8") as handle:
+            earlier = json.load(handle)
+        timing = {k: timing.get(k, 0.0) + float(earlier.get(k, 0.0)) for k in {**earlier, **timing}}
+    reports = {}
+    for spec_name, archive in archives.items():
+        if os.path.isfile(os.path.join(archive, "report.md")):
+            with open(os.path.join(archive, "report.md"), encoding="utf-8") as handle:
+                reports[spec_name] = handle.read()
+    write_results(out, rows, differences, timing, preset_name, reports, workers, names)
+    write_bar_chart(os.path.join(out, "results.png"), rows, names)
+    return {"rows": rows, "differences": differences, "timing": timing}

@@ -1,0 +1,73 @@
+"""Presets of the pipeline: which populations, learners, seeds and budgets a ``reproduce`` runs.
+
+``quick`` (the README's default: reacher v1 and itch D1, PALM with and without adaptation, RNN and
+MLP, 3 seeds), ``smoke`` (seconds; for tests) and ``paper`` (the seed's scale: 200 iterations of
+19,200 transitions, 30 passes, lr 5e-5; days on one machine, see docs/reproduction.md). A preset
+names learners by their registry names; ``learners=None`` means every registered learner (built-in
+and plug-in) except the oracle, whose scores are the ``expert`` reference's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from learners.api import list_learners
+
+__all__ = ["Preset", "PRESETS", "preset_learners", "preset_spec"]
+
+
+@dataclass(frozen=True)
+class Preset:
+    specs: tuple[str, ...]  #: population specs to build and evaluate on
+    learners: tuple[str, ...] | None = ("palm", "rnn", "mlp")  #: learners trained per spec (None: all registered but the oracle)
+    seeds: tuple[int, ...] = (0, 1, 2)  #: training seeds per learner
+    learner_config: dict[str, Any] = field(default_factory=dict)  #: overrides of every learner's config
+    spec_learner_config: dict[str, dict[str, Any]] = field(default_factory=dict)  #: per-spec overrides on top
+    eval_episodes: int = 2  #: evaluation episodes per member
+    adapt_members: int | None = None  #: OOD members adapted to per seed (None: all)
+    population_overrides: dict[str, Any] = field(default_factory=dict)  #: changes to every spec's co-opt budget
+    spec_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)  #: per-spec field changes (e.g. seeds)
+
+
+PRESETS = {
+    "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
+        specs=("reacher", "itch-d1"),
+        learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
+        spec_overrides={"reacher": {"seeds": (0,)}},
+    ),
+    "smoke": Preset(  # for tests: the tiny itch population, a few iterations, one seed
+        specs=("itch-mini",),
+        seeds=(0,),
+        learner_config={"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1,
+                        "adapt_episodes": 2},
+        eval_episodes=1,
+        adapt_members=1,
+    ),
+    "paper": Preset(
+        specs=("reacher", "itch-d1", "itch-d2", "itch-d3"),
+        learner_config={"iterations": 200, "num_envs": 192, "epochs": 30, "minibatches": 20, "lr": 5e-5,
+                        "checkpoint_every": 10},
+        eval_episodes=5,
+    ),
+}
+
+
+def preset_learners(preset: Preset) -> tuple[str, ...]:
+    """The learners a preset trains, from the registry when it names none."""
+    if preset.learners is not None:
+        return tuple(preset.learners)
+    return tuple(name for name in list_learners() if name != "oracle")
+
+
+def preset_spec(preset: Preset, name: str):
+    """The spec ``name`` as the preset changes it."""
+    from populations.specs import load_spec
+
+    spec = load_spec(name)
+    if preset.population_overrides:
+        spec = dataclasses.replace(spec, coopt=dataclasses.replace(spec.coopt, **preset.population_overrides))
+    if name in preset.spec_overrides:
+        spec = dataclasses.replace(spec, **preset.spec_overrides[name])
+    return spec

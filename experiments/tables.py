@@ -1,0 +1,131 @@
+"""The results table: normalized reward, normalized mean return and task metric per (spec, robot,
+split), mean +- sample std over seeds, the references beside the learners, and the difference of
+every pair of learners' means with their pooled std; written as results.csv / results.md.
+
+Rows follow the evaluations given, not a list of names: a learner from the registry or a plug-in
+shows like the built-ins. The Markdown lists learners in the order given (a learner's adapted row,
+``<name>+adapt``, right after it), then the references.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import os
+from typing import Any, Sequence
+
+import numpy as np
+
+from learners.evaluation import normalized_rewards
+from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
+
+__all__ = ["ADAPTED_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+
+ADAPTED_SUFFIX = "+adapt"
+
+
+def write_json(path: str, data: Any) -> None:
+    """JSON written whole or not at all (a partial file, then a rename)."""
+    with open(path + ".partial", "w", encoding="utf-8") as handle:
+        json.dump(data, handle, indent=2)
+    os.replace(path + ".partial", path)
+
+
+def _std(values: list[float]) -> float:
+    return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+
+
+def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Rows per (spec, robot, split) with normalized reward and task metric over seeds; and the
+    difference of every pair of learners' means with the pooled std, per spec and split."""
+    per_seed: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
+    metric_names: dict[str, str] = {}
+    by_spec: dict[str, dict[str, Any]] = {}
+    for key, value in results.items():
+        spec, robot, _ = key.split("|")
+        by_spec.setdefault(spec, {})[key] = value
+    for spec, entries in by_spec.items():
+        zero, expert = entries[f"{spec}|{ZERO}|-"], entries[f"{spec}|{EXPERT}|-"]
+        for key, value in sorted(entries.items()):
+            _, robot, _ = key.split("|")
+            for split, source, label in (("train", "train", robot), ("test", "test", robot), ("test", "adapted", robot + ADAPTED_SUFFIX)):
+                if source not in value:
+                    continue
+                learned = np.array(value[source]["returns"])
+                n = len(learned)
+                floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
+                score, _ = normalized_rewards(learned, floor, top)
+                pooled = float((learned.mean() - floor.mean()) / (top.mean() - floor.mean()))
+                per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"])), pooled))
+                metric_names[spec] = value[source]["metric_name"]
+    rows = []
+    for (spec, robot, split), values in per_seed.items():
+        scores, metrics, pooled = ([v[k] for v in values] for k in range(3))
+        rows.append({"spec": spec, "robot": robot, "kind": "reference" if robot in REFERENCES else "learner",
+                     "split": "IND" if split == "train" else "OOD", "mean": float(np.mean(scores)), "std": _std(scores),
+                     "seeds": len(scores), "metric": metric_names[spec], "metric_mean": float(np.mean(metrics)),
+                     "metric_std": _std(metrics), "pooled_mean": float(np.mean(pooled)), "pooled_std": _std(pooled),
+                     "per_seed": [round(s, 4) for s in scores]})
+    differences = []
+    learners = [r for r in rows if r["kind"] == "learner"]
+    for measure, key in (("normalized reward", ""), ("normalized mean return", "pooled_")):
+        for a, b in itertools.permutations(learners, 2):
+            if a["spec"] == b["spec"] and a["split"] == b["split"] and (a[key + "mean"], a["robot"]) > (b[key + "mean"], b["robot"]):
+                spread = float(np.sqrt((a[key + "std"] ** 2 + b[key + "std"] ** 2) / 2))
+                gap = a[key + "mean"] - b[key + "mean"]
+                differences.append({"spec": a["spec"], "split": a["split"], "measure": measure, "better": a["robot"],
+                                    "worse": b["robot"], "difference": gap, "pooled_std": spread,
+                                    "in_pooled_stds": gap / spread if spread > 0 else float("inf")})
+    return rows, differences
+
+
+def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
+    """Learners in the order given (each followed by its adapted row), the others by name, then the references."""
+    order = [x for name in learners for x in (name, name + ADAPTED_SUFFIX)]
+    rest = sorted((n for n in names if n not in REFERENCES), key=lambda n: (order.index(n) if n in order else len(order), n))
+    return rest + [r for r in (ZERO, SCRIPTED, EXPERT) if r in names]
+
+
+def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[str, Any]], timing: dict[str, float],
+                  preset_name: str, reports: dict[str, str], workers: int, learners: Sequence[str] = ()) -> None:
+    """results.csv, results.md, timing.json and differences.json in ``out``."""
+    with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
+        fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
+                  "pooled_mean", "pooled_std", "per_seed"]
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    label = {EXPERT: "oracle (expert)", SCRIPTED: "goal-blind scripted", ZERO: "zero robot"}
+    lines = [f"# Results: preset {preset_name}", "",
+             "Per population: the normalized reward (mean over members of (R - R_zero) / (R_expert - R_zero)), "
+             "the normalized mean return ((mean R - mean R_zero) / (mean R_expert - mean R_zero) over the split's "
+             "members: not swayed by members whose expert barely beats the zero robot) and the task's own metric; "
+             "mean +- sample std over seeds (references: one deterministic evaluation).", ""]
+    for spec in sorted({r["spec"] for r in rows}):
+        metric = next(r["metric"] for r in rows if r["spec"] == spec)
+        lines += [f"## {spec}", "", f"| robot | IND normalized | OOD normalized | IND norm. mean return | OOD norm. mean return "
+                  f"| IND {metric} | OOD {metric} |", "|---|---|---|---|---|---|---|"]
+        for robot in ordered_robots({r["robot"] for r in rows if r["spec"] == spec}, learners):
+            cells = {r["split"]: r for r in rows if r["spec"] == spec and r["robot"] == robot}
+            def show(split: str, key: str) -> str:
+                r = cells.get(split)
+                if r is None:
+                    return "-"
+                return f"{r[key + 'mean']:.2f} +- {r[key + 'std']:.2f}" if r["seeds"] > 1 else f"{r[key + 'mean']:.2f}"
+            lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'pooled_')} | "
+                         f"{show('OOD', 'pooled_')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
+        lines += ["", "Differences between learners (better - worse), with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2):", "",
+                  "| measure | split | better | worse | difference | pooled std | in pooled stds |", "|---|---|---|---|---|---|---|"]
+        for d in sorted((d for d in differences if d["spec"] == spec), key=lambda d: (d["measure"], d["split"], -d["difference"])):
+            lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {d['difference']:.3f} | "
+                         f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} |")
+        if spec in reports:
+            lines += ["", "The population's build report:", "", reports[spec].split("\n", 2)[-1].strip()]
+        lines.append("")
+    lines += [f"Wall time, summed over the invocations that worked on this directory: {sum(timing.values()) / 60:.1f} min with {workers} workers "
+              f"({', '.join(f'{k} {v / 60:.1f} min' for k, v in timing.items())}).", ""]
+    with open(os.path.join(out, "results.md"), "w", encoding="utf-8") as handle:
+        handle.write("\n".join(lines))
+    write_json(os.path.join(out, "timing.json"), timing)
+    write_json(os.path.join(out, "differences.json"), differences)

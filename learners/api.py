@@ -1,0 +1,213 @@
+"""The learner interface and registry: how PALM, its baselines and third-party learners plug in.
+
+A learner has a ``name`` and a typed config dataclass (``config_class``). ``train`` fits a robot
+policy against humans sampled from a population's train split and leaves a run directory;
+``load`` rebuilds the trained policy from that directory alone (the checkpoint carries the network
+config); ``adapt`` may adapt the policy to one new human from a budget of episodes with it (PALM's
+test-time optimization), after ``prepare_adaptation`` chose its settings on train humans. The
+default is no adaptation (``adapts`` is False).
+
+A :class:`RobotPolicy` acts for B scenes at once from the robot's observations, keeping its own
+history per scene: ``reset(B)`` starts B episodes, ``act`` gives actions, ``observe`` tells it what
+both agents did, ``latent`` shows its current latent (None for policies without one). A policy that
+needs privileged access to the scenes (the references: each member's expert, a scripted robot)
+defines ``attach(env)``, which the rollout calls before the first step.
+
+Learners are found by name: the built-in ones are the subpackages of ``learners`` other than
+``rl`` (each registers its classes with :func:`register_learner` when imported, so adding a
+learner is adding a folder), and those of other packages come through the entry-point group
+``assistive_marl.learners`` (``name = "pkg.mod:Class"``), so a third party adds a learner without
+editing this package.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import importlib
+import json
+import os
+import pkgutil
+from importlib.metadata import entry_points
+from typing import Any, Callable, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "ENTRY_POINT_GROUP", "HumanPopulation", "Learner", "LearnerConfig", "RobotPolicy", "get_learner", "list_learners",
+    "load_policy", "make_config", "read_run_info", "register_learner", "write_run_info",
+]
+
+ENTRY_POINT_GROUP = "assistive_marl.learners"
+RUN_INFO = "learner.json"
+
+
+@runtime_checkable
+class RobotPolicy(Protocol):
+    """What a learner returns: acts for B scenes at once, keeping its own history per scene."""
+
+    def reset(self, num_envs: int) -> None:
+        """Forget all history; the next ``act`` starts ``num_envs`` new episodes."""
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        """Actions [B, act] in [-1, 1] from robot observations [B, obs]."""
+
+    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        """What both agents did at the step just taken ([B, act_H], [B, act_R])."""
+
+    def latent(self) -> np.ndarray | None:
+        """The latent of the last ``act`` [B, latent], or None for a policy without one."""
+
+
+class HumanPopulation(Protocol):
+    """What learners need of a population (``populations.archive.Population`` is one)."""
+
+    env_id: str
+    spec: Any  #: its ``env_kwargs`` go to every scene
+
+    def members(self, split: str | None = None) -> list[Any]:
+        """The members of a split ("train" or "test"), or all; each has a ``condition`` dict."""
+
+    def human(self, member: Any) -> Callable[[np.ndarray], np.ndarray]:
+        """The member's frozen human: observations [N, obs] -> actions [N, act]."""
+
+    def expert(self, member: Any) -> Callable[[np.ndarray], np.ndarray]:
+        """The member's co-optimized robot, which observes the task."""
+
+
+@dataclasses.dataclass
+class LearnerConfig:
+    """Settings every learner has."""
+
+    seed: int = 0  #: seeds the learner's networks, sampling of humans and environments
+
+
+class Learner(abc.ABC):
+    """Base of all learners; subclasses set ``name`` and ``config_class``."""
+
+    name: ClassVar[str] = ""
+    config_class: ClassVar[type[LearnerConfig]] = LearnerConfig
+    adapts: ClassVar[bool] = False  #: whether ``adapt`` changes the policy (tables add a "<name>+adapt" row)
+
+    def __init__(self, config: LearnerConfig | None = None) -> None:
+        config = config if config is not None else self.config_class()
+        if not isinstance(config, self.config_class):
+            raise ValueError(f"learner {self.name!r}: expected a {self.config_class.__name__}, got {type(config).__name__}")
+        self.config = config
+
+    @abc.abstractmethod
+    def train(self, population: HumanPopulation, run_dir: str) -> RobotPolicy:
+        """Train against humans sampled from ``population``'s train split; everything goes in ``run_dir``."""
+
+    @classmethod
+    def load(cls, run_dir: str) -> RobotPolicy:
+        """The trained policy of ``run_dir``, rebuilt from its files alone."""
+        raise NotImplementedError(f"learner {cls.name!r} does not implement load")
+
+    def prepare_adaptation(self, policy: RobotPolicy, population: HumanPopulation) -> dict[str, Any]:
+        """Choose the adaptation's settings on train humans only (never test ones); returns what was chosen."""
+        return {}
+
+    def adapt(self, policy: RobotPolicy, population: HumanPopulation, member: Any) -> RobotPolicy:
+        """Adapt ``policy`` to one new human (a population member) from a budget of episodes with it;
+        by default, no change."""
+        return policy
+
+
+_REGISTERED: dict[str, type[Learner]] = {}
+
+
+def register_learner(cls: type[Learner]) -> type[Learner]:
+    """Class decorator: register a learner under ``cls.name``."""
+    if not cls.name:
+        raise ValueError(f"{cls.__name__}: a learner needs a non-empty name")
+    if cls.name in _REGISTERED and _REGISTERED[cls.name] is not cls:
+        raise ValueError(f"a learner named {cls.name!r} is already registered")
+    _REGISTERED[cls.name] = cls
+    return cls
+
+
+def _entry_point_learners() -> dict[str, Callable[[], type[Learner]]]:
+    return {ep.name: ep.load for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+_discovered = False
+
+
+def _discover_builtins() -> None:
+    """Import every learner folder of this package once (each registers its learners)."""
+    global _discovered
+    if _discovered:
+        return
+    _discovered = True
+    package = __name__.rsplit(".", 1)[0]
+    for info in pkgutil.iter_modules([os.path.dirname(__file__)]):
+        if info.ispkg and info.name != "rl":
+            importlib.import_module(f"{package}.{info.name}")
+
+
+def list_learners() -> list[str]:
+    """Names of the built-in learners and of those that installed packages declare."""
+    _discover_builtins()
+    return sorted(set(_REGISTERED) | set(_entry_point_learners()))
+
+
+def get_learner(name: str) -> type[Learner]:
+    _discover_builtins()
+    if name in _REGISTERED:
+        return _REGISTERED[name]
+    plugins = _entry_point_learners()
+    if name not in plugins:
+        raise ValueError(f"unknown learner {name!r}: expected one of {list_learners()}")
+    cls = plugins[name]()
+    if not (isinstance(cls, type) and issubclass(cls, Learner)):
+        raise ValueError(f"entry point {name!r} of group {ENTRY_POINT_GROUP!r} is not a Learner subclass: {cls!r}")
+    return cls
+
+
+def make_config(name: str, overrides: dict[str, Any] | None = None) -> LearnerConfig:
+    """The learner's config with ``overrides`` (unknown keys and wrong types are refused by name)."""
+    cls = get_learner(name).config_class
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    overrides = dict(overrides or {})
+    for key, value in overrides.items():
+        if key not in fields:
+            raise ValueError(f"learner {name!r}: unknown config key {key!r}; expected {sorted(fields)}")
+        default = getattr(cls(), key)
+        if isinstance(default, bool) != isinstance(value, bool) or (
+            isinstance(default, (int, float)) and not isinstance(value, (int, float))
+        ) or (isinstance(default, tuple) and not isinstance(value, (tuple, list))):
+            raise ValueError(f"learner {name!r}: config key {key!r} expected {type(default).__name__}, got {value!r}")
+        if isinstance(default, tuple):
+            overrides[key] = tuple(value)
+    return cls(**overrides)
+
+
+def write_run_info(run_dir: str, learner: Learner) -> None:
+    """``learner.json`` in ``run_dir``: the learner's name and config, which ``load_policy`` reads."""
+    os.makedirs(run_dir, exist_ok=True)
+    path = os.path.join(run_dir, RUN_INFO)
+    with open(path + ".partial", "w", encoding="utf-8") as handle:
+        json.dump({"learner": learner.name, "config": dataclasses.asdict(learner.config)}, handle, indent=2)
+    os.replace(path + ".partial", path)
+
+
+def read_run_info(run_dir: str) -> tuple[Learner, dict[str, Any]]:
+    """The learner (with its config) that wrote ``run_dir``, and the raw info; a clear error otherwise."""
+    path = os.path.join(run_dir, RUN_INFO)
+    if not os.path.isfile(path):
+        raise ValueError(f"{run_dir}: not a training run (no {RUN_INFO}); expected a directory written by 'train'")
+    try:
+        with open(path, encoding="utf-8") as handle:
+            info = json.load(handle)
+        name, config = info["learner"], info["config"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{path}: unreadable run info ({err}); expected {{'learner': name, 'config': {{...}}}}") from None
+    return get_learner(name)(make_config(name, config)), info
+
+
+def load_policy(run_dir: str) -> RobotPolicy:
+    """The trained policy of any learner's run directory."""
+    learner, _ = read_run_info(run_dir)
+    return type(learner).load(run_dir)
+

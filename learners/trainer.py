@@ -1,0 +1,294 @@
+"""The one training loop of the robot learners, against frozen population humans (Algorithm 1).
+
+Each iteration rolls out B scenes for one episode (:func:`~learners.rollout.play_episode`), every
+scene with a member of the train split drawn per episode
+(:class:`~learners.frozen.FrozenHumanVectorEnv`); the robot samples from its actor and, when it
+reads a history, a :class:`~learners.history.HistoryWindow` keeps each scene's last w steps. The
+data are (o_t, window_t, a^R_t, log-prob, V(o_t), a^H_t, a^E_t, r_t); the expert action a^E_t is the
+member's co-optimized robot queried on the state the learner visited (DAgger). GAE gives the
+advantages (episodes end at the horizon; the value after the last step is taken as 0). Then
+``epochs`` passes of shuffled mini-batches minimise the learner's loss module's ``loss_*`` terms
+(:func:`~learners.rl.ppo.ppo_update`): lambda_PPO L_PPO + lambda_BC L_BC for every learner
+(:class:`~learners.objectives.PPOBCLoss`), plus a learner's own terms (PALM's L_pred).
+
+A learner that trains here is a :class:`TrainedLearner`: its config (a :class:`TrainerConfig`
+subclass), a :class:`RobotModel` (its networks, built from a net config that the checkpoint
+carries, so :meth:`TrainedLearner.load` needs nothing else) and its loss module. Checkpoints every
+``checkpoint_every`` iterations (weights, Adam, the mini-batch generator, torch's RNG); a killed run
+trained again in the same directory resumes from the last one, and its ``log.csv`` keeps each
+iteration once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import time
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import NormalParamExtractor
+from torch import nn
+from torchrl.modules import ValueOperator
+from torchrl.objectives import LossModule
+from torchrl.objectives.value.functional import generalized_advantage_estimate
+from tqdm import tqdm
+
+from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
+from learners.frozen import FrozenHumanVectorEnv
+from learners.history import HistoryWindow
+from learners.objectives import PPOBCLoss
+from learners.rl.checkpoint import checkpoint_extra, load_checkpoint, save_checkpoint
+from learners.rl.logger import MetricLog
+from learners.rl.mlp import MLPConfig, build_mlp
+from learners.rl.networks import tanh_normal_actor
+from learners.rl.ppo import ppo_update
+from learners.rollout import Step, play_episode
+
+__all__ = [
+    "DetachedCritic", "FeatureActor", "RobotDims", "RobotModel", "TrainedLearner", "TrainedPolicy", "TrainerConfig",
+    "count_parameters", "train_robot",
+]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class TrainerConfig(LearnerConfig):
+    iterations: int = 200  #: training iterations (the paper: 200)
+    num_envs: int = 32  #: scenes per rollout; transitions per iteration = num_envs * horizon
+    epochs: int = 10  #: passes over each iteration's data (the paper: 30)
+    minibatches: int = 20  #: mini-batches per pass (the paper: 20)
+    lr: float = 3e-4  #: Adam learning rate (the paper: 5e-5)
+    gamma: float = 0.99  #: discount
+    lmbda: float = 0.95  #: GAE lambda
+    clip_epsilon: float = 0.2  #: PPO ratio clip
+    entropy_coeff: float = 1e-3  #: c_H, weight of the entropy bonus inside L_PPO
+    critic_coeff: float = 0.5  #: c_V, weight of the value loss inside L_PPO
+    critic_loss: str = "smooth_l1"  #: value loss: "smooth_l1", "l2" or "l1"
+    max_grad_norm: float = 1.0  #: gradient-norm clip of each step
+    lambda_ppo: float = 0.1  #: weight of the PPO loss
+    lambda_bc: float = 1.0  #: weight of the behaviour-cloning loss
+    checkpoint_every: int = 20  #: iterations between checkpoints
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotDims:
+    """Sizes a robot model is built for, read off the env."""
+
+    obs_dim: int  #: robot observation size (without the task)
+    human_act_dim: int
+    robot_act_dim: int
+
+
+def count_parameters(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+class FeatureActor(nn.Module):
+    """(inputs) -> (loc, scale): a learner's feature module, then a two-hidden-layer tanh MLP head."""
+
+    def __init__(self, features: nn.Module, feature_dim: int, hidden: int, act_dim: int) -> None:
+        super().__init__()
+        self.features = features
+        self.body = build_mlp(MLPConfig(feature_dim, 2 * act_dim, (hidden, hidden)))
+        self.extract = NormalParamExtractor()
+
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.extract(self.body(self.features(*inputs)))
+
+
+class DetachedCritic(nn.Module):
+    """State value from the actor's features, detached: only the actor's loss (and a learner's own
+    terms) shape the features."""
+
+    def __init__(self, actor: FeatureActor, hidden: int) -> None:
+        super().__init__()
+        self.actor = [actor]  # a reference, not a submodule: the critic owns no feature weights
+        self.body = build_mlp(MLPConfig(actor.body[0].in_features, 1, (hidden, hidden)))
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            features = self.actor[0].features(*inputs)
+        return self.body(features)
+
+
+class RobotModel(nn.Module):
+    """A trained learner's networks. Subclasses build ``actor_net`` (a :class:`FeatureActor`) and may
+    override ``latent``; this base wraps it as TorchRL's actor and critic."""
+
+    net_config_class: ClassVar[type]  #: the dataclass of ``net_config`` (saved in every checkpoint)
+
+    def __init__(self, net_config: Any, window: int) -> None:
+        super().__init__()
+        self.net_config, self.window = net_config, window  #: window: history steps read (0: none)
+
+    @property
+    def in_keys(self) -> list[str]:
+        return ["history", "observation"] if self.window else ["observation"]
+
+    def _finish(self, actor_net: FeatureActor, critic_hidden: int) -> None:
+        """Wrap ``actor_net`` as the ProbabilisticActor (TanhNormal on [-1, 1]) and add the critic."""
+        self.actor_net = actor_net
+        self.actor = tanh_normal_actor(actor_net, self.in_keys)
+        self.critic = ValueOperator(DetachedCritic(actor_net, critic_hidden), in_keys=self.in_keys)
+
+    def latent(self, *inputs: torch.Tensor) -> torch.Tensor | None:
+        """The latent the policy acts on, for the inputs of one step; None without one."""
+        return None
+
+    def checkpoint_modules(self) -> dict[str, nn.Module]:
+        """What a checkpoint stores (and ``load`` restores)."""
+        return {"actor": self.actor, "critic": self.critic}
+
+
+class TrainedPolicy:
+    """A trained model as a :class:`~learners.api.RobotPolicy`: deterministic actions (tanh of the
+    Gaussian's mean) from the observations and its own history window."""
+
+    def __init__(self, model: RobotModel) -> None:
+        self.model = model
+        self.window: HistoryWindow | None = None
+        self.inputs: tuple[torch.Tensor, ...] = ()  #: the model's inputs at the last ``act`` (the window first)
+        self.num_envs = 0
+
+    def reset(self, num_envs: int) -> None:
+        c = self.model.net_config
+        self.num_envs = num_envs
+        self.window = HistoryWindow(num_envs, self.model.window, c.obs_dim, c.human_act_dim, c.robot_act_dim) if self.model.window else None
+
+    def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
+        if observation.shape[0] != self.num_envs:
+            self.reset(observation.shape[0])
+        obs = torch.as_tensor(observation, dtype=torch.float32)
+        self.inputs = (obs,) if self.window is None else (self.window.push(obs), obs)
+        return self.inputs
+
+    @torch.no_grad()
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        loc, _ = self.model.actor_net(*self._inputs(observation))
+        return torch.tanh(loc).numpy()
+
+    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        if self.window is not None:
+            self.window.record(torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32))
+
+    @torch.no_grad()
+    def latent(self) -> np.ndarray | None:
+        z = self.model.latent(*self.inputs) if self.inputs else None
+        return None if z is None else z.numpy()
+
+
+class _SamplingPolicy(TrainedPolicy):
+    """The training rollout's robot: samples from the actor and keeps each step's TensorDict."""
+
+    def reset(self, num_envs: int) -> None:
+        super().reset(num_envs)
+        self.steps: list[TensorDict] = []
+
+    @torch.no_grad()
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        inputs = self._inputs(observation)
+        td = TensorDict(dict(zip(self.model.in_keys, inputs)), batch_size=[observation.shape[0]])
+        self.model.actor(td)
+        self.model.critic(td)
+        self.steps.append(td)
+        return td["action"].numpy()
+
+    def record(self, step: Step) -> None:
+        self.steps[-1].update({
+            "expert_action": torch.as_tensor(step.info["expert_action"], dtype=torch.float32),
+            "human_action": torch.as_tensor(step.next_info["human_action"], dtype=torch.float32),
+            "reward": torch.as_tensor(step.reward, dtype=torch.float32).unsqueeze(-1),
+            "done": torch.as_tensor(step.truncated).unsqueeze(-1),
+        })
+
+
+def collect(env: FrozenHumanVectorEnv, robot: _SamplingPolicy, seed: int | None, gamma: float, lmbda: float) -> TensorDict:
+    """One episode of every scene, [B, T], with GAE advantages and value targets."""
+    play_episode(env, robot, seed=seed, on_step=robot.record)
+    batch = torch.stack(robot.steps, dim=1)
+    next_value = torch.cat((batch["state_value"][:, 1:], torch.zeros_like(batch["state_value"][:, :1])), dim=1)
+    terminated = torch.zeros_like(batch["done"])
+    advantage, value_target = generalized_advantage_estimate(
+        gamma, lmbda, batch["state_value"], next_value, batch["reward"], batch["done"], terminated, time_dim=1
+    )
+    batch.set("advantage", advantage)
+    batch.set("value_target", value_target)
+    return batch
+
+
+class TrainedLearner(Learner):
+    """A learner trained by :func:`train_robot`: subclasses set ``config_class`` (a
+    :class:`TrainerConfig`), ``model_class`` and ``loss_class``, and map their config to a net config."""
+
+    config_class: ClassVar[type[TrainerConfig]] = TrainerConfig
+    model_class: ClassVar[type[RobotModel]]
+    loss_class: ClassVar[type[LossModule]] = PPOBCLoss
+
+    def net_config(self, dims: RobotDims) -> Any:
+        """The model's net config for these sizes, from the learner's config."""
+        raise NotImplementedError
+
+    def build_model(self, dims: RobotDims) -> RobotModel:
+        return self.model_class(self.net_config(dims))
+
+    def loss_module(self, model: RobotModel) -> LossModule:
+        return self.loss_class(model, self.config)
+
+    def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
+        write_run_info(run_dir, self)
+        return train_robot(self, population, run_dir)
+
+    @classmethod
+    def load(cls, run_dir: str) -> TrainedPolicy:
+        directory = os.path.join(run_dir, "checkpoints")
+        if not os.path.isfile(os.path.join(directory, "latest.json")):
+            raise ValueError(f"{run_dir}: no checkpoints/latest.json: training has not saved a checkpoint yet")
+        extra = checkpoint_extra(directory)
+        model = cls.model_class(cls.model_class.net_config_class(**extra["net_config"]))
+        load_checkpoint(directory, model.checkpoint_modules(), {}, restore_rng=False)
+        model.eval()
+        return TrainedPolicy(model)
+
+
+def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool = True) -> TrainedPolicy:
+    """Train (or resume) ``learner`` in ``run_dir``; returns the trained policy."""
+    config = learner.config
+    torch.manual_seed(config.seed)
+    torch.set_num_threads(1)
+    env = FrozenHumanVectorEnv(population, "train", config.num_envs, seed=config.seed)
+    model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim))
+    loss = learner.loss_module(model)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=config.lr)
+    modules = model.checkpoint_modules()
+    checkpoints = os.path.join(run_dir, "checkpoints")
+    restored = load_checkpoint(checkpoints, modules, {"adam": optimizer})
+    start = 0 if restored is None else restored[0]
+    generator = torch.Generator().manual_seed(config.seed)
+    if restored is not None and "generator" in restored[1]:
+        generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
+    log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start)
+    robot = _SamplingPolicy(model)
+    bar = tqdm(total=config.iterations, initial=start, desc=f"train {learner.name}", disable=not progress, unit="it")
+    for iteration in range(start, config.iterations):
+        t0 = time.perf_counter()
+        batch = collect(env, robot, config.seed * 100_003 + iteration, config.gamma, config.lmbda).reshape(-1)
+        means = ppo_update(loss, batch, optimizer, epochs=config.epochs, minibatch_size=max(1, batch.shape[0] // config.minibatches),
+                           max_grad_norm=config.max_grad_norm, loss_keys=loss.loss_keys, generator=generator)
+        episode_return = float(batch["reward"].sum()) / config.num_envs
+        log.log(iteration, {"return": episode_return, **means, "seconds": time.perf_counter() - t0})
+        bar.update(1)
+        bar.set_postfix(ret=f"{episode_return:.1f}", bc=f"{means.get('bc', 0.0):.3f}")
+        if (iteration + 1) % config.checkpoint_every == 0 or iteration + 1 == config.iterations:
+            save_checkpoint(checkpoints, iteration + 1, modules, {"adam": optimizer},
+                            {"learner": learner.name, "net_config": dataclasses.asdict(model.net_config),
+                             "config": dataclasses.asdict(config), "generator": generator.get_state().tolist()})
+    bar.close()
+    log.close()
+    env.close()
+    model.eval()
+    return TrainedPolicy(model)
