@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("torchrl")
 
-from learners.base import Learner, LearnerConfig, get_learner, list_learners, make_config, register_learner  # noqa: E402
+from learners.api import Learner, LearnerConfig, get_learner, list_learners, make_config, register_learner  # noqa: E402
 from learners.frozen import FrozenHumanVectorEnv, RobotGymEnv  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
@@ -21,7 +21,7 @@ def third_party(tmp_path, monkeypatch):
     (package / "__init__.py").write_text(textwrap.dedent('''
         import dataclasses
         import numpy as np
-        from learners.base import Learner, LearnerConfig
+        from learners.api import Learner, LearnerConfig
 
         @dataclasses.dataclass
         class AcmeConfig(LearnerConfig):
@@ -122,8 +122,8 @@ def test_frozen_human_torchrl_env(mini_archive):
     from torchrl.collectors import Collector
     from torchrl.envs.utils import check_env_specs
 
-    from learners.envs import FrozenHumanTorchEnv
-    from learners.networks import MLPConfig, SamplingPolicy, make_actor
+    from learners.frozen_torch import FrozenHumanTorchEnv
+    from learners.rl.networks import MLPConfig, SamplingPolicy, make_actor
 
     env = FrozenHumanTorchEnv(Population.load(mini_archive), "train", num_envs=3, seed=0)
     check_env_specs(env)

@@ -8,8 +8,8 @@ pytest.importorskip("torchrl")
 from tensordict import TensorDict  # noqa: E402
 from torchrl.modules import TanhNormal  # noqa: E402
 
-from learners.mlp import deterministic_action, sample_tanh_normal  # noqa: E402
-from learners.networks import MLPConfig, SamplingPolicy, actor_mlp, make_actor  # noqa: E402
+from learners.rl.mlp import deterministic_action, sample_tanh_normal  # noqa: E402
+from learners.rl.networks import MLPConfig, SamplingPolicy, actor_mlp, make_actor  # noqa: E402
 
 
 def test_sampled_log_prob_matches_tanh_normal():

@@ -9,9 +9,10 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("torchrl")
 
-from learners.base import get_learner, list_learners, make_config  # noqa: E402
-from learners.builtin import adapt_encoder, load_trained  # noqa: E402
-from learners.evaluation import EXPERT, ZERO, member_returns, normalized_rewards  # noqa: E402
+from learners.api import get_learner, list_learners, load_policy, make_config  # noqa: E402
+from learners.evaluation import member_returns, normalized_rewards  # noqa: E402
+from learners.palm.adaptation import adapt_encoder  # noqa: E402
+from learners.references import EXPERT, ZERO  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
 TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1}
@@ -33,7 +34,7 @@ def test_builtins_registered():
 def test_training_writes_log_checkpoint_and_resumes(trained_palm):
     population, learner, run_dir = trained_palm
     rows = open(os.path.join(run_dir, "log.csv")).read().splitlines()
-    assert rows[0].startswith("iteration,return") and "loss_pred" in rows[0] and len(rows) == 3
+    assert rows[0].startswith("iteration,return") and "loss_pred" in rows[0] and "pred" in rows[0].split(",") and len(rows) == 3
     assert json.load(open(os.path.join(run_dir, "checkpoints", "latest.json")))["step"] == 2
     # asking for more iterations resumes from the checkpoint instead of starting again
     more = get_learner("palm")(make_config("palm", {**TINY, "iterations": 3}))
@@ -44,10 +45,10 @@ def test_training_writes_log_checkpoint_and_resumes(trained_palm):
 
 def test_loaded_policy_acts_and_matches(trained_palm):
     population, _, run_dir = trained_palm
-    policy = load_trained(run_dir)
+    policy = load_policy(run_dir)
     members = population.members("train")
     returns = member_returns(population, members, policy, episodes=1)
-    again = member_returns(population, members, load_trained(run_dir), episodes=1)
+    again = member_returns(population, members, load_policy(run_dir), episodes=1)
     np.testing.assert_allclose(returns, again)  # deterministic policy, seeded scenes
     zero = member_returns(population, members, ZERO, episodes=1)
     expert = member_returns(population, members, EXPERT, episodes=1)
@@ -65,10 +66,9 @@ def latents_with(policy, population, member, episodes=2):
     latents, human_moves = [], []
     for _ in range(env.max_steps):
         action = policy.act(obs)
-        with torch.no_grad():
-            latents.append(policy.nets["net"].encoder(policy.window.buffer.clone(), sample=False)[0])
+        latents.append(torch.as_tensor(policy.latent()))
         obs, _, _, _, info = env.step(action)
-        policy.record(info["human_action"], action)
+        policy.observe(info["human_action"], action)
         human_moves.append(np.abs(info["human_action"]).mean())
     env.close()
     return torch.cat(latents).mean(0), float(np.mean(human_moves))
@@ -85,7 +85,7 @@ def test_encoder_separates_humans_that_behave_differently(trained_palm, tmp_path
     spec = load_spec("itch-mini")
     spec = dataclasses.replace(spec, seeds=(0, 1), coopt=dataclasses.replace(spec.coopt, iterations=2))
     population = Population.load(build_population(spec, str(tmp_path / "two"), workers=1))
-    policy = load_trained(run_dir)
+    policy = load_policy(run_dir)
     first, second = (next(m for m in population.members("train") if m.run == run.run_id) for run in spec.runs())
     latent_a, moves_a = latents_with(policy, population, first)
     latent_b, moves_b = latents_with(policy, population, second)
@@ -95,14 +95,14 @@ def test_encoder_separates_humans_that_behave_differently(trained_palm, tmp_path
 
 def test_adaptation_lowers_prediction_loss_and_leaves_the_original(trained_palm):
     population, learner, run_dir = trained_palm
-    policy = load_trained(run_dir)
-    before = {k: v.clone() for k, v in policy.nets["net"].encoder.state_dict().items()}
+    policy = load_policy(run_dir)
+    before = {k: v.clone() for k, v in policy.model.encoder.state_dict().items()}
     member = population.members("test")[0]
     config = make_config("palm", {**TINY, "adapt_episodes": 3, "adapt_lr": 1e-3})
     adapted = adapt_encoder(policy, population, member, config)
     assert adapted.adaptation["loss_after"] < adapted.adaptation["loss_before"]
     assert 1 <= adapted.adaptation["steps"] <= 5
-    for key, value in policy.nets["net"].encoder.state_dict().items():
+    for key, value in policy.model.encoder.state_dict().items():
         assert torch.equal(value, before[key])  # the trained policy is untouched
     assert member_returns(population, [member], adapted, episodes=1).shape == (1,)
 
@@ -111,15 +111,15 @@ def test_adaptation_lowers_prediction_loss_and_leaves_the_original(trained_palm)
 def test_baselines_train(name, mini_archive, tmp_path):
     population = Population.load(mini_archive)
     get_learner(name)(make_config(name, TINY)).train(population, str(tmp_path / name))
-    policy = load_trained(str(tmp_path / name))
-    assert policy.mode == name
+    policy = load_policy(str(tmp_path / name))
+    assert type(policy.model) is get_learner(name).model_class
     assert member_returns(population, population.members("test"), policy, episodes=1).shape == (1,)
 
 
 def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
     import shutil
 
-    from populations.reproduce import run_preset
+    from experiments.pipeline import run_preset
 
     out = tmp_path / "results"
     (out / "populations").mkdir(parents=True)
@@ -150,19 +150,19 @@ def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
 
 
 def test_adaptation_rate_chosen_on_train_humans_only(trained_palm, monkeypatch):
-    from learners import builtin
+    from learners.palm import adaptation
 
     population, learner, run_dir = trained_palm
     seen = []
-    real = builtin.collect_prediction_data
+    real = adaptation.collect_prediction_data
 
     def spy(policy, population, member, episodes, seed):
         seen.append(member.split)
         return real(policy, population, member, episodes, seed)
 
-    monkeypatch.setattr(builtin, "collect_prediction_data", spy)
-    config = make_config("palm", {**TINY, "adapt_episodes": 2})
-    choice = builtin.select_adaptation_lr(load_trained(run_dir), population, config, candidates=(1e-4, 1e-2), members=2)
+    monkeypatch.setattr(adaptation, "collect_prediction_data", spy)
+    config = make_config("palm", {**TINY, "adapt_episodes": 2, "adapt_lr_candidates": [1e-4, 1e-2], "adapt_select_members": 2})
+    choice = adaptation.select_adaptation_lr(load_policy(run_dir), population, config)
     assert choice["lr"] in (1e-4, 1e-2) and set(choice["eval_loss"]) == {1e-4, 1e-2}
     assert seen and set(seen) == {"train"}
 
@@ -173,7 +173,7 @@ def test_killed_training_resumes(mini_archive, tmp_path):
     run_dir = tmp_path / "run"
     code = (
         "import sys\n"
-        "from learners.base import get_learner, make_config\n"
+        "from learners.api import get_learner, make_config\n"
         "from populations.archive import Population\n"
         "cfg = make_config('mlp', {'iterations': 40, 'num_envs': 4, 'epochs': 1, 'minibatches': 2, 'checkpoint_every': 1})\n"
         "get_learner('mlp')(cfg).train(Population.load(sys.argv[1]), sys.argv[2])\n"
@@ -184,7 +184,7 @@ def test_killed_training_resumes(mini_archive, tmp_path):
     config = make_config("mlp", {"iterations": step + 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1})
     get_learner("mlp")(config).train(Population.load(mini_archive), str(run_dir))
     iterations = [int(r.split(",")[0]) for r in (run_dir / "log.csv").read_text().splitlines()[1:]]
-    assert iterations[-2:] == [step, step + 1]  # continued after the checkpoint, not from 0
+    assert iterations == list(range(step + 2))  # continued after the checkpoint, each iteration logged once
     assert json.loads(latest.read_text())["step"] == step + 2
 
 
@@ -197,7 +197,7 @@ def test_resumed_training_equals_uninterrupted(mini_archive, tmp_path):
     stopped = tmp_path / "stopped"
     get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 2})).train(population, str(stopped))
     get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 3})).train(population, str(stopped))
-    a = load_trained(str(straight)).nets["actor"].state_dict()
-    b = load_trained(str(stopped)).nets["actor"].state_dict()
+    a = load_policy(str(straight)).model.actor.state_dict()
+    b = load_policy(str(stopped)).model.actor.state_dict()
     for key in a:
         torch.testing.assert_close(a[key], b[key])

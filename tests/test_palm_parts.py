@@ -9,8 +9,9 @@ pytest.importorskip("torchrl")
 
 from tensordict import TensorDict  # noqa: E402
 
-from learners.palm.history import HistoryWindow  # noqa: E402
-from learners.palm.losses import BehaviourCloningLoss, PredictionLoss, gaussian_kl  # noqa: E402
+from learners.history import HistoryWindow  # noqa: E402
+from learners.objectives import BehaviourCloningLoss  # noqa: E402
+from learners.palm.losses import PredictionLoss, gaussian_kl  # noqa: E402
 from learners.palm.modules import ActionDecoder, HistoryEncoder, PALMNetConfig  # noqa: E402
 
 

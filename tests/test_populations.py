@@ -204,10 +204,10 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
     loaded = load_spec(str(spec_path))
     result = run_coopt(loaded, loaded.runs()[0], str(run_dir), progress=False)
     assert result.stats["iterations"] == 8
-    steps = [int(line.split(",")[0]) for line in (run_dir / "logs" / "p3.5-s0" / "scalars" / "episode_return.csv").read_text().split()]
-    assert steps[0] == 0 and steps[-1] == 7
-    assert step in steps  # the resumed part started at the checkpoint, not at 0
-    assert steps.count(0) == 1
+    lines = (run_dir / "log.csv").read_text().splitlines()
+    assert lines[0].startswith("iteration,episode_return")
+    steps = [int(line.split(",")[0]) for line in lines[1:]]
+    assert steps == list(range(8))  # each iteration once: the rows past the checkpoint were dropped and written again
     assert json.loads(latest.read_text())["step"] == 8
 
 

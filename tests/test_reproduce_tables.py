@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("torchrl")
 
-from populations.reproduce import summarize  # noqa: E402
+from experiments.tables import summarize  # noqa: E402
 
 
 def _scores(returns, metric):
