@@ -57,3 +57,71 @@ def kill_after_checkpoint(code: str, args: list[str], run_dir, min_step: int = 2
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     return json.loads(latest.read_text())["step"]
+
+
+ACME_LEARNER = """
+import dataclasses
+
+import torch
+from torch import nn
+
+from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
+
+
+@dataclasses.dataclass
+class AcmeConfig(TrainerConfig):
+    window: int = 2  #: history steps the policy reads, flattened
+    hidden: int = 16  #: policy and critic hidden size
+
+
+@dataclasses.dataclass(frozen=True)
+class AcmeNetConfig:
+    obs_dim: int
+    human_act_dim: int
+    robot_act_dim: int
+    window: int = 2
+    hidden: int = 16
+
+
+class FlatWindow(nn.Module):
+    def forward(self, history, observation):
+        return history.flatten(1)
+
+
+class AcmeModel(RobotModel):
+    net_config_class = AcmeNetConfig
+
+    def __init__(self, config):
+        super().__init__(config, config.window)
+        entry = config.obs_dim + config.human_act_dim + config.robot_act_dim
+        self._finish(FeatureActor(FlatWindow(), config.window * entry, config.hidden, config.robot_act_dim), config.hidden)
+
+
+class AcmeLearner(TrainedLearner):
+    name = "acme"
+    config_class = AcmeConfig
+    model_class = AcmeModel
+
+    def net_config(self, dims):
+        return AcmeNetConfig(dims.obs_dim, dims.human_act_dim, dims.robot_act_dim, self.config.window, self.config.hidden)
+"""
+
+
+@pytest.fixture
+def third_party(tmp_path, monkeypatch):
+    """A package installed beside ours that declares a learner in the entry-point group: a small
+    history-reading learner on the shared trainer, written without touching this project's files."""
+    import sys
+
+    root = tmp_path / "site"
+    package = root / "acme_learners"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text(ACME_LEARNER)
+    dist = root / "acme_learners-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: acme-learners\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[assistive_marl.learners]\nacme = acme_learners:AcmeLearner\n")
+    monkeypatch.syspath_prepend(str(root))
+    monkeypatch.setenv("PYTHONPATH", str(root))  # for subprocesses
+    yield str(root)
+    sys.modules.pop("acme_learners", None)

@@ -1,8 +1,5 @@
 """The learner interface, its registry with third-party entry points, and the frozen-human views."""
 
-import sys
-import textwrap
-
 import numpy as np
 import pytest
 
@@ -13,49 +10,12 @@ from learners.frozen import FrozenHumanVectorEnv, RobotGymEnv  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
 
-@pytest.fixture
-def third_party(tmp_path, monkeypatch):
-    """A package installed beside ours that declares a learner in the entry-point group."""
-    package = tmp_path / "acme_learners"
-    package.mkdir()
-    (package / "__init__.py").write_text(textwrap.dedent('''
-        import dataclasses
-        import numpy as np
-        from learners.api import Learner, LearnerConfig
-
-        @dataclasses.dataclass
-        class AcmeConfig(LearnerConfig):
-            gain: float = 0.5
-
-        class StillPolicy:
-            def __init__(self, act_dim):
-                self.act_dim = act_dim
-            def reset(self, num_envs):
-                pass
-            def act(self, observation, done=None):
-                return np.zeros((observation.shape[0], self.act_dim))
-
-        class AcmeLearner(Learner):
-            name = "acme"
-            config_class = AcmeConfig
-            def train(self, population, run_dir):
-                return StillPolicy(7)
-    '''))
-    dist = tmp_path / "acme_learners-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: acme-learners\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[assistive_marl.learners]\nacme = acme_learners:AcmeLearner\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    yield
-    sys.modules.pop("acme_learners", None)
-
-
-def test_third_party_learner_found_by_entry_point(third_party, mini_archive):
+def test_third_party_learner_found_by_entry_point(third_party, mini_archive, tmp_path):
     assert "acme" in list_learners()
     cls = get_learner("acme")
-    config = make_config("acme", {"gain": 2.0, "seed": 3})
-    assert config.gain == 2.0 and config.seed == 3
-    policy = cls(config).train(Population.load(mini_archive), run_dir="unused")
+    config = make_config("acme", {"hidden": 8, "seed": 3, "iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 2})
+    assert config.hidden == 8 and config.seed == 3
+    policy = cls(config).train(Population.load(mini_archive), run_dir=str(tmp_path / "acme"))
     policy.reset(2)
     assert policy.act(np.zeros((2, 25))).shape == (2, 7)
 
@@ -63,10 +23,10 @@ def test_third_party_learner_found_by_entry_point(third_party, mini_archive):
 def test_registry_errors(third_party):
     with pytest.raises(ValueError, match=r"unknown learner 'palm-9'.*acme"):
         get_learner("palm-9")
-    with pytest.raises(ValueError, match=r"unknown config key 'gian'.*gain"):
-        make_config("acme", {"gian": 1.0})
-    with pytest.raises(ValueError, match=r"'gain' expected float"):
-        make_config("acme", {"gain": "high"})
+    with pytest.raises(ValueError, match=r"unknown config key 'hiden'.*hidden"):
+        make_config("acme", {"hiden": 1})
+    with pytest.raises(ValueError, match=r"'hidden' expected int"):
+        make_config("acme", {"hidden": "wide"})
     with pytest.raises(ValueError, match="expected a AcmeConfig"):
         get_learner("acme")(LearnerConfig())
 

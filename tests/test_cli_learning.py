@@ -1,0 +1,38 @@
+"""The sub-commands the layers above the env library add: train, eval (the pipeline's protocol) and
+their errors; the env library's parser gets them through the entry-point group."""
+
+import pytest
+
+pytest.importorskip("torchrl")
+
+from assistive_marl.cli import build_parser, main  # noqa: E402
+
+SMALL = ["--set", "iterations=2", "--set", "num_envs=4", "--set", "epochs=1", "--set", "minibatches=2"]
+
+
+def test_layers_add_their_commands():
+    commands = set(build_parser()._subparsers._group_actions[0].choices)
+    assert {"envs", "render", "bench", "docs", "train", "eval", "populate", "probe", "reproduce"} <= commands
+
+
+def test_train_then_eval_with_adaptation(mini_archive, tmp_path, capsys):
+    run = str(tmp_path / "palm")
+    assert main(["train", "palm", "--population", mini_archive, "--out", run, *SMALL, "--set", "adapt_episodes=2",
+                 "--set", "adapt_select_members=1"]) == 0
+    capsys.readouterr()
+    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt"]) == 0
+    out = capsys.readouterr().out
+    assert "IND: normalized reward" in out and "OOD: normalized reward" in out and "scratches" in out
+    assert "OOD adapted: normalized reward" in out  # the same protocol as reproduce: the rate chosen on train humans
+    assert "adaptation settings chosen on train humans" in out and "eval_loss" in out
+
+
+def test_eval_of_a_directory_that_is_not_a_run(mini_archive, tmp_path, capsys):
+    assert main(["eval", str(tmp_path), "--population", mini_archive]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a training run (no learner.json)" in err[0]
+
+
+def test_train_rejects_an_unknown_config_key(mini_archive, tmp_path, capsys):
+    assert main(["train", "rnn", "--population", mini_archive, "--out", str(tmp_path / "r"), "--set", "latent=3"]) == 2
+    assert "unknown config key 'latent'" in capsys.readouterr().err

@@ -1,0 +1,109 @@
+"""One conformance test over every registered learner, and over the plug-in of the entry-point test:
+train a few iterations on itch-mini, load in a fresh process, act, evaluate, adapt, read the latent,
+and forget the history between humans."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+from learners.api import RobotPolicy, get_learner, list_learners, load_policy, make_config  # noqa: E402
+from learners.evaluation import member_evaluation  # noqa: E402
+from learners.frozen import FrozenHumanVectorEnv  # noqa: E402
+from populations.archive import Population  # noqa: E402
+
+TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapt_episodes": 2,
+        "adapt_select_members": 1}
+
+FRESH_PROCESS = (
+    "import json, sys\n"
+    "from learners.api import load_policy\n"
+    "from learners.evaluation import member_evaluation\n"
+    "from populations.archive import Population\n"
+    "population = Population.load(sys.argv[1])\n"
+    "policy = load_policy(sys.argv[2])\n"
+    "print(json.dumps(member_evaluation(population, population.members(), policy, episodes=1).returns.tolist()))\n"
+)
+
+
+def _config(name: str) -> dict:
+    accepted = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
+    return {k: v for k, v in TINY.items() if k in accepted}
+
+
+def _privileged(policy) -> bool:
+    return hasattr(policy, "attach")  # the references read the scenes: they act only inside a rollout
+
+
+def conformance(name: str, archive: str, run_dir: str) -> None:
+    population = Population.load(archive)
+    learner = get_learner(name)(make_config(name, {**_config(name), "seed": 1}))
+    trained = learner.train(population, run_dir)
+    assert isinstance(trained, RobotPolicy)
+
+    # save / load: the run directory alone rebuilds the policy, in a process that never trained it
+    policy = load_policy(run_dir)
+    assert isinstance(policy, RobotPolicy)
+    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, archive, run_dir], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    fresh = np.array(json.loads(out.stdout.strip().splitlines()[-1]))
+    here = member_evaluation(population, population.members(), policy, episodes=1).returns
+    np.testing.assert_allclose(fresh, here, rtol=1e-6, atol=1e-6)
+    assert np.isfinite(here).all()
+
+    # act / observe / latent, and a reset forgets the history: the first action after reset(B) is a fresh policy's
+    if not _privileged(policy):
+        env = FrozenHumanVectorEnv(population, "train", 1)
+        obs_dim, human_dim, robot_dim = env.robot_obs_dim, env.human_action_dim, env.robot_action_dim
+        env.close()
+        rng = np.random.default_rng(0)
+        observations = rng.normal(size=(5, 3, obs_dim)).astype(np.float32)
+        policy.reset(3)
+        first = policy.act(observations[0])
+        assert first.shape == (3, robot_dim) and np.isfinite(first).all() and np.abs(first).max() <= 1.0
+        latent = policy.latent()
+        assert latent is None or (latent.shape[0] == 3 and np.isfinite(latent).all())
+        for obs in observations[1:]:
+            action = policy.act(obs)
+            policy.observe(rng.uniform(-1, 1, (3, human_dim)), action)
+        policy.reset(3)
+        np.testing.assert_array_equal(policy.act(observations[0]), first)
+
+    # evaluate, adapt (a learner that adapts gives a new policy and leaves the trained one as it was)
+    member = population.members("test")[0]
+    before = member_evaluation(population, [member], policy, episodes=1).returns
+    settings = learner.prepare_adaptation(policy, population)
+    assert isinstance(settings, dict)
+    adapted = learner.adapt(policy, population, member)
+    assert isinstance(adapted, RobotPolicy)
+    assert (adapted is not policy) == learner.adapts
+    assert np.isfinite(member_evaluation(population, [member], adapted, episodes=1).returns).all()
+    np.testing.assert_array_equal(member_evaluation(population, [member], policy, episodes=1).returns, before)
+
+
+@pytest.mark.parametrize("name", list_learners())
+def test_registered_learner_conforms(name, mini_archive, tmp_path):
+    conformance(name, mini_archive, str(tmp_path / name))
+
+
+def test_plugin_learner_conforms(third_party, mini_archive, tmp_path):
+    conformance("acme", mini_archive, str(tmp_path / "acme"))
+
+
+def test_palm_latent_is_the_encoder_mean(mini_archive, tmp_path):
+    import torch
+
+    run_dir = str(tmp_path / "palm")
+    get_learner("palm")(make_config("palm", _config("palm"))).train(Population.load(mini_archive), run_dir)
+    policy = load_policy(run_dir)
+    policy.reset(2)
+    policy.act(np.ones((2, 25), dtype=np.float32))
+    with torch.no_grad():
+        mu = policy.model.encoder(policy.inputs[0], sample=False)[0].numpy()
+    assert policy.latent().shape == (2, 4)
+    np.testing.assert_array_equal(policy.latent(), mu)

@@ -1,0 +1,32 @@
+"""The layering of the packages: imports run down assistive_marl < learners < populations < experiments,
+with no cycle (tools/check_layers.py), and the checker itself catches both faults."""
+
+import importlib.util
+import os
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _checker():
+    spec = importlib.util.spec_from_file_location("check_layers", os.path.join(ROOT, "tools", "check_layers.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_tree_has_no_upward_import_and_no_cycle():
+    upward, cycles = _checker().check(ROOT)
+    assert upward == [] and cycles == []
+
+
+def test_the_checker_finds_an_upward_lazy_import_and_a_cycle(tmp_path):
+    (tmp_path / "assistive_marl").mkdir()
+    (tmp_path / "learners").mkdir()
+    (tmp_path / "assistive_marl" / "__init__.py").write_text("")
+    (tmp_path / "assistive_marl" / "cli.py").write_text("def main():\n    from learners.train import go\n")
+    (tmp_path / "learners" / "__init__.py").write_text("")
+    (tmp_path / "learners" / "a.py").write_text("from . import b\n")
+    (tmp_path / "learners" / "b.py").write_text("import learners.a\n")
+    upward, cycles = _checker().check(str(tmp_path))
+    assert len(upward) == 1 and "assistive_marl" in upward[0] and "learners.train" in upward[0]
+    assert cycles == [["learners.a", "learners.b", "learners.a"]]

@@ -1,0 +1,43 @@
+"""The generic RL parts: the metrics log across a resume, and the PPO update's arithmetic."""
+
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
+from tensordict import TensorDict  # noqa: E402
+
+from learners.rl.logger import MetricLog, read_log  # noqa: E402
+from learners.rl.ppo import ppo_update  # noqa: E402
+
+
+def test_resumed_log_holds_each_step_once(tmp_path):
+    path = str(tmp_path / "log.csv")
+    log = MetricLog(path)
+    for step in range(5):  # the killed run got to step 4; its checkpoint was at step 3
+        log.log(step, {"return": float(step)})
+    resumed = MetricLog(path, resume_from=3)
+    for step in range(3, 6):
+        resumed.log(step, {"return": 10.0 + step})
+    rows = read_log(path)
+    assert [int(r["iteration"]) for r in rows] == [0, 1, 2, 3, 4, 5]
+    assert [float(r["return"]) for r in rows] == [0.0, 1.0, 2.0, 13.0, 14.0, 15.0]
+    with pytest.raises(ValueError, match=r"keys \['loss'\] are not among the log's columns"):
+        resumed.log(6, {"return": 1.0, "loss": 2.0})
+
+
+def test_ppo_update_steps_and_means_by_hand():
+    """w starts at 0; loss_a = (w - 1)^2 and loss_b = w^2 / 2 summed, plain SGD at lr 0.25, no clip:
+    d/dw = 2(w - 1) + w, so w: 0 -> 0.5 -> 0.625 (two mini-batches of one pass)."""
+    weight = torch.nn.Parameter(torch.zeros(()))
+    optimizer = torch.optim.SGD([weight], lr=0.25)
+
+    def loss(minibatch):
+        return TensorDict({"loss_a": (weight - 1) ** 2, "loss_b": weight ** 2 / 2, "seen": torch.tensor(float(len(minibatch)))}, [])
+
+    batch = TensorDict({"x": torch.arange(4.0)}, [4])
+    means = ppo_update(loss, batch, optimizer, epochs=1, minibatch_size=2, max_grad_norm=100.0, loss_keys=("loss_a", "loss_b"))
+    assert float(weight) == pytest.approx(0.625)
+    assert means["seen"] == 2.0
+    assert means["loss_a"] == pytest.approx((1.0 + 0.25) / 2)  # (0 - 1)^2 and (0.5 - 1)^2
+    assert means["loss_b"] == pytest.approx((0.0 + 0.125) / 2)

@@ -1,0 +1,91 @@
+"""Check the import graph of the four layers: run ``python tools/check_layers.py`` from the checkout.
+
+Every import of a module of ``assistive_marl`` < ``learners`` < ``populations`` < ``experiments``,
+module-level and lazy (inside functions) alike, must point to the same layer or one below, and no
+two modules may import each other through any chain (relative imports resolved; a package's
+``__init__`` counts as a module). Prints each upward edge and each cycle, and exits 1 if there is any.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import sys
+
+LAYERS = ("assistive_marl", "learners", "populations", "experiments")
+
+
+def modules(root: str) -> dict[str, str]:
+    """Module name -> path, for every .py file of the layers under ``root``."""
+    found = {}
+    for layer in LAYERS:
+        for folder, _, files in os.walk(os.path.join(root, layer)):
+            for name in files:
+                if name.endswith(".py"):
+                    path = os.path.join(folder, name)
+                    module = os.path.relpath(path, root)[:-3].replace(os.sep, ".")
+                    found[module.removesuffix(".__init__")] = path
+    return found
+
+
+def imports(module: str, path: str) -> set[str]:
+    """Every module name an import statement of the file names (``from a import b`` names a and a.b)."""
+    package = module if path.endswith("__init__.py") else module.rpartition(".")[0]
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(open(path, encoding="utf-8").read(), path)):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            names |= {base} | {f"{base}.{alias.name}" for alias in node.names}
+    return names
+
+
+def check(root: str) -> tuple[list[str], list[list[str]]]:
+    """(upward edges, cycles) of the layers' import graph."""
+    found = modules(root)
+    rank = {layer: i for i, layer in enumerate(LAYERS)}
+    graph: dict[str, set[str]] = {}
+    upward = []
+    for module, path in sorted(found.items()):
+        targets = imports(module, path)
+        above = {t for t in targets if t.split(".")[0] in rank and rank[t.split(".")[0]] > rank[module.split(".")[0]]}
+        for target in sorted(above):
+            if not any(target.startswith(other + ".") for other in above):  # "from a import b" once, as a
+                upward.append(f"{path}: imports {target}")
+        graph[module] = {t for t in targets if t in found and t != module}
+    cycles, state = [], {}
+
+    def visit(node: str, stack: list[str]) -> None:
+        state[node] = "open"
+        stack.append(node)
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == "open":
+                cycles.append(stack[stack.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt, stack)
+        stack.pop()
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [])
+    return upward, cycles
+
+
+def main() -> int:
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    upward, cycles = check(root)
+    for edge in upward:
+        print(f"upward import: {edge}")
+    for cycle in cycles:
+        print(f"cycle: {' -> '.join(cycle)}")
+    print(f"{len(modules(root))} modules: {len(upward)} upward imports, {len(cycles)} cycles")
+    return 1 if upward or cycles else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
