@@ -33,6 +33,9 @@ __all__ = ["FrozenHumanVectorEnv", "RobotGymEnv"]
 class FrozenHumanVectorEnv:
     """B scenes driven by frozen humans of ``population``'s ``split``; the robot acts from outside."""
 
+    #: infos this view adds to the env's own
+    extra_infos = ("member", "expert_action", "human_action", "human_observation")
+
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
                  members: Sequence[Any] | None = None) -> None:
         self.population = population

@@ -223,15 +223,18 @@ def collect(env: FrozenHumanVectorEnv, robot: _SamplingPolicy, seed: int | None,
 
 class TrainedLearner(Learner):
     """A learner trained by :func:`train_robot`: subclasses set ``config_class`` (a
-    :class:`TrainerConfig`), ``model_class`` and ``loss_class``, and map their config to a net config."""
+    :class:`TrainerConfig`), ``model_class`` and, for terms beyond PPO + BC, ``loss_class``."""
 
     config_class: ClassVar[type[TrainerConfig]] = TrainerConfig
     model_class: ClassVar[type[RobotModel]]
     loss_class: ClassVar[type[LossModule]] = PPOBCLoss
 
     def net_config(self, dims: RobotDims) -> Any:
-        """The model's net config for these sizes, from the learner's config."""
-        raise NotImplementedError
+        """The model's net config: the env's sizes, and every field of the learner's config that the net
+        config also has (the others keep the net config's defaults)."""
+        fields = {f.name for f in dataclasses.fields(self.model_class.net_config_class)}
+        values = {**dataclasses.asdict(dims), **{k: v for k, v in dataclasses.asdict(self.config).items() if k in fields}}
+        return self.model_class.net_config_class(**{k: v for k, v in values.items() if k in fields})
 
     def build_model(self, dims: RobotDims) -> RobotModel:
         return self.model_class(self.net_config(dims))

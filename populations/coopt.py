@@ -175,7 +175,7 @@ def evaluate_run(spec: PopulationSpec, run: RunSpec, human: FrozenPolicy, robot:
     """The deterministic pair on each split's conditions, and the same human with a robot that does nothing."""
     metrics = assistive_marl.spec(spec.env_id).load().episode_metrics
     summed = tuple(dict.fromkeys(key for key, how in metrics.values() if how != "final"))
-    kwargs = dict(episodes_per_condition=episodes, seed=run.seed + 10_000, summed_keys=summed, robot_observes_task=True, **spec.env_kwargs)
+    kwargs = dict(episodes_per_condition=episodes, seed=run.seed + 10_000, summed_keys=summed, **spec.env_kwargs)
     stats: dict[str, Any] = {}
     for split in ("train", "test"):
         conditions = [{**spec.conditions[i], "human_action_penalty": run.human_action_penalty}

@@ -3,19 +3,22 @@
 Both agents are numpy policies here, callables from a batch of observations [B, obs] to actions
 [B, act] (:class:`~populations.archive.FrozenPolicy`, a zero robot), and both observe the task: this
 is the co-optimization's end-of-run evaluation of a human with its own robot and with an idle one
-(``result.json``, the archive's run stats). A robot learner, which sees only the robot's side with
-frozen humans, runs :func:`learners.rollout.play_episode` instead.
+(``result.json``, the archive's run stats). It runs in the robot learners' frozen-human env and
+rollout loop (:func:`learners.rollout.play_episode`), the human as every scene's frozen human and the
+robot as every scene's expert.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from assistive_marl.core import HUMAN, ROBOT
-from assistive_marl.vector import VectorEnv
+from learners.frozen import FrozenHumanVectorEnv
+from learners.references import ExpertRobot
+from learners.rollout import Step, play_episode
 
 __all__ = ["EpisodeStats", "evaluate_pair", "zero_policy"]
 
@@ -53,6 +56,26 @@ def zero_policy(act_dim: int) -> Policy:
     return lambda obs: np.zeros((obs.shape[0], act_dim))
 
 
+@dataclass(frozen=True)
+class _Scene:
+    condition: dict[str, Any]
+
+
+class _Pair:
+    """One human and one robot as a :class:`~learners.api.HumanPopulation` of one member per condition,
+    so that the pair runs in the robot learners' frozen-human env, the robot as every member's expert."""
+
+    def __init__(self, env_id: str, human: Policy, robot: Policy, env_kwargs: dict[str, Any]) -> None:
+        self.env_id, self._human, self._robot = env_id, human, robot
+        self.spec = SimpleNamespace(env_kwargs=env_kwargs)
+
+    def human(self, member: _Scene) -> Policy:
+        return self._human
+
+    def expert(self, member: _Scene) -> Policy:
+        return self._robot
+
+
 def evaluate_pair(
     env_id: str,
     human: Policy,
@@ -64,32 +87,27 @@ def evaluate_pair(
     summed_keys: Sequence[str] = (),
     **env_kwargs: Any,
 ) -> EpisodeStats:
-    """Run every condition ``episodes_per_condition`` times, all scenes in one batch."""
-    scenes = [c for c in conditions for _ in range(episodes_per_condition)]
-    vector = VectorEnv(env_id, len(scenes), autoreset=False, **env_kwargs)
-    stats = EpisodeStats()
+    """Run every condition ``episodes_per_condition`` times, all scenes in one batch (both agents observe
+    the task: the robot acts as the scenes' expert)."""
+    members = [_Scene(dict(c)) for c in conditions]
+    scenes = [i for i in range(len(members)) for _ in range(episodes_per_condition)]
+    env = FrozenHumanVectorEnv(_Pair(env_id, human, robot, env_kwargs), members=members, num_envs=len(scenes), seed=seed)
+    returns, task_returns, action_norm = np.zeros(len(scenes)), np.zeros(len(scenes)), np.zeros(len(scenes))
+    sums = {k: np.zeros(len(scenes)) for k in summed_keys}
+
+    def record(step: Step) -> None:
+        returns[:] += step.reward
+        task_returns[:] += step.next_info["task_reward"]
+        action_norm[:] += np.linalg.norm(np.clip(step.next_info["human_action"], -1, 1), axis=-1)
+        for key in summed_keys:
+            sums[key][:] += step.next_info[key]
+
     try:
-        obs, _ = vector.reset(seed=seed, options={"conditions": scenes})
-        returns = np.zeros(len(scenes))
-        task_returns = np.zeros(len(scenes))
-        action_norm = np.zeros(len(scenes))
-        sums = {k: np.zeros(len(scenes)) for k in summed_keys}
-        for _ in range(vector.max_steps):
-            human_action = np.asarray(human(obs[HUMAN]), dtype=np.float64)
-            robot_action = np.asarray(robot(obs[ROBOT]), dtype=np.float64)
-            obs, rewards, _, truncations, infos = vector.step({HUMAN: human_action, ROBOT: robot_action})
-            returns += rewards
-            task_returns += infos["task_reward"]
-            action_norm += np.linalg.norm(np.clip(human_action, -1, 1), axis=-1)
-            for key in summed_keys:
-                sums[key] += infos[key]
-        assert truncations.all()
-        stats.returns = returns.tolist()
-        stats.task_returns = task_returns.tolist()
-        stats.human_action_norm = (action_norm / vector.max_steps).tolist()
-        scalar_keys = [k for k, v in infos.items() if np.ndim(v) == 1]
-        stats.final_infos = [{k: float(infos[k][i]) for k in scalar_keys} for i in range(len(scenes))]
-        stats.sums = [{k: float(sums[k][i]) for k in summed_keys} for i in range(len(scenes))]
+        infos = play_episode(env, ExpertRobot(), seed=seed, assign=scenes, on_step=record)
     finally:
-        vector.close()
+        env.close()
+    stats = EpisodeStats(returns.tolist(), task_returns.tolist(), (action_norm / env.max_steps).tolist())
+    scalar_keys = [k for k, v in infos.items() if np.ndim(v) == 1 and k not in FrozenHumanVectorEnv.extra_infos]
+    stats.final_infos = [{k: float(infos[k][i]) for k in scalar_keys} for i in range(len(scenes))]
+    stats.sums = [{k: float(sums[k][i]) for k in summed_keys} for i in range(len(scenes))]
     return stats

@@ -101,9 +101,6 @@ class AcmeLearner(TrainedLearner):
     name = "acme"
     config_class = AcmeConfig
     model_class = AcmeModel
-
-    def net_config(self, dims):
-        return AcmeNetConfig(dims.obs_dim, dims.human_act_dim, dims.robot_act_dim, self.config.window, self.config.hidden)
 """
 
 

@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from learners.api import register_learner
-from learners.trainer import FeatureActor, RobotDims, RobotModel, TrainedLearner, TrainerConfig
+from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
 
 __all__ = ["MLPLearner", "MLPLearnerConfig", "MLPModel", "MLPNetConfig"]
 
@@ -45,6 +45,3 @@ class MLPLearner(TrainedLearner):
     name = "mlp"
     config_class = MLPLearnerConfig
     model_class = MLPModel
-
-    def net_config(self, dims: RobotDims) -> MLPNetConfig:
-        return MLPNetConfig(dims.obs_dim, dims.human_act_dim, dims.robot_act_dim, policy_hidden=self.config.policy_hidden)

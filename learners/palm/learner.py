@@ -9,8 +9,8 @@ from typing import Any
 from learners.api import HumanPopulation, register_learner
 from learners.palm.adaptation import adapt_encoder, select_adaptation_lr
 from learners.palm.losses import PALMLoss
-from learners.palm.modules import PALMModel, PALMNetConfig
-from learners.trainer import RobotDims, TrainedLearner, TrainedPolicy, TrainerConfig
+from learners.palm.modules import PALMModel
+from learners.trainer import TrainedLearner, TrainedPolicy, TrainerConfig
 
 __all__ = ["PALMConfig", "PALMLearner"]
 
@@ -39,12 +39,6 @@ class PALMLearner(TrainedLearner):
     model_class = PALMModel
     loss_class = PALMLoss
     adapts = True
-
-    def net_config(self, dims: RobotDims) -> PALMNetConfig:
-        c = self.config
-        return PALMNetConfig(obs_dim=dims.obs_dim, human_act_dim=dims.human_act_dim, robot_act_dim=dims.robot_act_dim,
-                             window=c.window, latent_dim=c.latent_dim, encoder_hidden=c.encoder_hidden,
-                             encoder_layers=c.encoder_layers, decoder_hidden=c.decoder_hidden, policy_hidden=c.policy_hidden)
 
     def prepare_adaptation(self, policy: TrainedPolicy, population: HumanPopulation) -> dict[str, Any]:
         if not self.config.adapt_lr_candidates:

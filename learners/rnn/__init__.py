@@ -13,7 +13,7 @@ from torch import nn
 
 from learners.api import register_learner
 from learners.palm.modules import HistoryEncoder, PALMNetConfig, palm_actor_parameter_count
-from learners.trainer import FeatureActor, RobotDims, RobotModel, TrainedLearner, TrainerConfig, count_parameters
+from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig, count_parameters
 
 __all__ = ["RNNConfig", "RNNLearner", "RNNModel", "RNNNetConfig"]
 
@@ -76,8 +76,3 @@ class RNNLearner(TrainedLearner):
     name = "rnn"
     config_class = RNNConfig
     model_class = RNNModel
-
-    def net_config(self, dims: RobotDims) -> RNNNetConfig:
-        c = self.config
-        return RNNNetConfig(dims.obs_dim, dims.human_act_dim, dims.robot_act_dim, window=c.window, encoder_hidden=c.encoder_hidden,
-                            policy_hidden=c.policy_hidden, latent_dim=c.latent_dim)
