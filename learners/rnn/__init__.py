@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from learners.api import register_learner
-from learners.palm.modules import HistoryEncoder, PALMNetConfig, palm_actor_parameter_count
+from learners.palm.modules import PALMNetConfig, palm_actor_parameter_count
 from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig, count_parameters
 
 __all__ = ["RNNConfig", "RNNLearner", "RNNModel", "RNNNetConfig"]
@@ -46,12 +46,12 @@ class RNNNetConfig:
 class RNNFeatures(nn.Module):
     """(window, o_t) -> the GRU's final hidden state over the window."""
 
-    def __init__(self, encoder: HistoryEncoder) -> None:
+    def __init__(self, gru: nn.GRU) -> None:
         super().__init__()
-        self.encoder = encoder
+        self.gru = gru
 
     def forward(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
-        _, hidden = self.encoder.gru(history)
+        _, hidden = self.gru(history)
         return hidden[-1]
 
 
@@ -60,15 +60,15 @@ class RNNModel(RobotModel):
 
     def __init__(self, config: RNNNetConfig) -> None:
         super().__init__(config, config.window)
-        # PALM's encoder class; the RNN reads only its GRU (the mu / log-sigma heads stay untrained)
-        self.encoder = HistoryEncoder(config.palm())
+        entry = config.obs_dim + config.human_act_dim + config.robot_act_dim
+        self.gru = nn.GRU(entry, config.encoder_hidden, batch_first=True)
         hidden = config.actor_hidden
         if hidden <= 0:  # widen until the actor has at least PALM's parameter count
             reference, hidden = palm_actor_parameter_count(config.palm()), config.policy_hidden
-            while count_parameters(FeatureActor(RNNFeatures(self.encoder), config.encoder_hidden, hidden, config.robot_act_dim)) < reference:
+            while count_parameters(FeatureActor(RNNFeatures(self.gru), config.encoder_hidden, hidden, config.robot_act_dim)) < reference:
                 hidden += 4
             self.net_config = config = dataclasses.replace(config, actor_hidden=hidden)
-        self._finish(FeatureActor(RNNFeatures(self.encoder), config.encoder_hidden, hidden, config.robot_act_dim), config.policy_hidden)
+        self._finish(FeatureActor(RNNFeatures(self.gru), config.encoder_hidden, hidden, config.robot_act_dim), config.policy_hidden)
 
 
 @register_learner
