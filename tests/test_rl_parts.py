@@ -37,7 +37,7 @@ def test_ppo_update_steps_and_means_by_hand():
 
     batch = TensorDict({"x": torch.arange(4.0)}, [4])
     means = ppo_update(loss, batch, optimizer, epochs=1, minibatch_size=2, max_grad_norm=100.0, loss_keys=("loss_a", "loss_b"))
-    assert float(weight) == pytest.approx(0.625)
+    assert float(weight.detach()) == pytest.approx(0.625)
     assert means["seen"] == 2.0
     assert means["loss_a"] == pytest.approx((1.0 + 0.25) / 2)  # (0 - 1)^2 and (0.5 - 1)^2
     assert means["loss_b"] == pytest.approx((0.0 + 0.125) / 2)
