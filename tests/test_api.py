@@ -104,6 +104,27 @@ def test_observations_in_spaces(env):
         obs, *_ = env.step(random_actions(env, rng))
 
 
+def test_declared_metrics_are_reported(env):
+    """``task_metric`` and ``episode_metrics`` name infos the env reports, with known reductions; what
+    a rollout summary reports is read from them, never chosen by env id."""
+    from assistive_marl.core import EPISODE_REDUCTIONS, reduce_episode
+
+    _, infos = env.reset(seed=0)
+    declared = dict(env.episode_metrics)
+    assert declared, f"{env.env_id} declares no episode metrics"
+    name, key, how = env.task_metric
+    declared[name] = (key, how)
+    for metric, (key, how) in declared.items():
+        assert key in infos[env.possible_agents[0]], f"{metric}: info {key!r} not reported"
+        assert how in EPISODE_REDUCTIONS
+    per_step = np.array([[0.0, 2.0], [1.0, 0.0], [3.0, 0.0]])  # [T = 3, 2 scenes]
+    np.testing.assert_array_equal(reduce_episode(per_step, "final"), [3.0, 0.0])
+    np.testing.assert_array_equal(reduce_episode(per_step, "any"), [1.0, 1.0])
+    np.testing.assert_array_equal(reduce_episode(per_step, "sum"), [4.0, 2.0])
+    with pytest.raises(ValueError, match="episode reduction: expected one of"):
+        reduce_episode(per_step, "mean")
+
+
 def test_robot_observes_task_block(env_id):
     plain = assistive_marl.make(env_id)
     oracle = assistive_marl.make(env_id, robot_observes_task=True)
