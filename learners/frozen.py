@@ -91,10 +91,6 @@ class FrozenHumanVectorEnv:
         infos["human_observation"] = human_observation  # what the human's action answered
         return self._robot_view(obs), rewards, terminations, truncations, infos
 
-    def human_observation(self) -> np.ndarray:
-        """The humans' current observations [B, obs] (with their task block): what their next action answers."""
-        return self._obs[HUMAN].copy()
-
     def expert_actions(self) -> np.ndarray:
         """Each scene's member expert on the current state (it sees the task)."""
         return self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)

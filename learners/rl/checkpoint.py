@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import torch
 from safetensors.torch import load_file, save_file
 
-__all__ = ["save_checkpoint", "load_checkpoint", "latest_step", "checkpoint_extra"]
+__all__ = ["save_checkpoint", "load_checkpoint", "checkpoint_extra"]
 
 LATEST = "latest.json"
 
@@ -71,14 +71,6 @@ def save_checkpoint(
             if os.path.exists(path):
                 os.remove(path)
     return base
-
-
-def latest_step(directory: str) -> int | None:
-    path = os.path.join(directory, LATEST)
-    if not os.path.isfile(path):
-        return None
-    with open(path, encoding="utf-8") as handle:
-        return int(json.load(handle)["step"])
 
 
 def checkpoint_extra(directory: str) -> dict[str, Any]:
