@@ -94,3 +94,34 @@ def test_history_window_current_zeros_padding_and_reset():
     assert after[0, :3].abs().sum() == 0 and after[0, 3].tolist() == [7.0, 7.0, 0.0, 0.0]
     with pytest.raises(ValueError, match="observation: expected shape"):
         window.push(torch.zeros(3, 2))
+
+
+def test_frozen_encoder_gets_no_policy_gradient_but_still_learns_from_prediction():
+    from learners.palm.modules import PALMModel
+
+    history, observation = torch.randn(5, 4, 11), torch.randn(5, 6)
+    for policy_gradients in (True, False):
+        torch.manual_seed(0)
+        model = PALMModel(PALMNetConfig(6, 2, 3, latent_policy_gradients=policy_gradients))
+        loc, _ = model.actor_net(history, observation)
+        loc.sum().backward()
+        reached = any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.encoder.parameters())
+        assert reached == policy_gradients
+        model.zero_grad()
+        loss = PredictionLoss(model.encoder, model.decoder, history_key="history", target_key="human_action")
+        out = loss(TensorDict({"history": history, "human_action": torch.randn(5, 2)}, [5]))
+        (out["loss_pred"] + out["loss_kl"]).backward()
+        assert any(p.grad.abs().sum() > 0 for p in model.encoder.parameters())
+
+
+@pytest.mark.parametrize("name,field,value", [
+    ("palm-no-pred", "lambda_pred", 0.0), ("palm-kl0", "kl_coeff", 0.0),
+    ("palm-frozen-encoder", "latent_policy_gradients", False), ("palm-gru6", "encoder_layers", 6),
+])
+def test_each_ablation_changes_one_setting_of_palm(name, field, value):
+    import dataclasses
+
+    from learners.api import make_config
+
+    base, variant = dataclasses.asdict(make_config("palm")), dataclasses.asdict(make_config(name))
+    assert {k for k in base if base[k] != variant[k]} == {field} and variant[field] == value

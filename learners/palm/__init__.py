@@ -2,9 +2,11 @@
 
 ``modules`` (the encoder, decoder and PALM's robot model), ``losses`` (L_pred and PALM's training
 objective as TorchRL loss modules), ``adaptation`` (test-time optimization, Algorithm 2) and
-``learner`` (its config and the learner). The training loop is the shared :mod:`learners.trainer`.
+``learner`` (its config and the learner), ``ablations`` (PALM with one setting changed, registered
+as ``palm-no-pred``, ``palm-kl0``, ``palm-frozen-encoder`` and ``palm-gru6``). The training loop is the shared :mod:`learners.trainer`.
 """
 
+from learners.palm.ablations import PALMGRU6, PALMKL0, PALMFrozenEncoder, PALMNoPred
 from learners.palm.learner import PALMConfig, PALMLearner
 
-__all__ = ["PALMConfig", "PALMLearner"]
+__all__ = ["PALMConfig", "PALMFrozenEncoder", "PALMGRU6", "PALMKL0", "PALMLearner", "PALMNoPred"]

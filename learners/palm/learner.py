@@ -25,6 +25,7 @@ class PALMConfig(TrainerConfig):
     encoder_layers: int = 1  #: GRU layers
     decoder_hidden: int = 12  #: hidden size of the 3-layer decoder (the paper: 12)
     policy_hidden: int = 100  #: policy and critic hidden size (the paper: 100)
+    latent_policy_gradients: bool = True  #: whether the policy's loss trains the encoder too (False: L_pred alone)
     adapt_episodes: int = 25  #: episodes with the new human before adapting (the paper: 25)
     adapt_lr: float = 1e-4  #: learning rate of the encoder's test-time steps (the paper: 1e-4); chosen anew when candidates are given
     adapt_steps: int = 5  #: at most this many steps; the lowest-loss one is kept (the paper: 1 to 5)

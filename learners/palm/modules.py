@@ -32,6 +32,7 @@ class PALMNetConfig:
     encoder_layers: int = 1  #: GRU layers
     decoder_hidden: int = 12  #: decoder hidden size (3 layers)
     policy_hidden: int = 100  #: hidden size of the robot policy and critic
+    latent_policy_gradients: bool = True  #: whether the policy's loss trains the encoder (False: L_pred alone does)
 
     @property
     def entry_dim(self) -> int:
@@ -73,19 +74,21 @@ class ActionDecoder(nn.Module):
 
 class PALMFeatures(nn.Module):
     """(window, o_t) -> concat(o_t, mu_t): the policy and critic read the encoder's mean latent (z = mu,
-    so PPO's ratios are exact; the VAE's sampling lives in the prediction loss)."""
+    so PPO's ratios are exact; the VAE's sampling lives in the prediction loss). With
+    ``policy_gradients=False`` the latent is detached: only L_pred trains the encoder."""
 
-    def __init__(self, encoder: HistoryEncoder) -> None:
+    def __init__(self, encoder: HistoryEncoder, policy_gradients: bool = True) -> None:
         super().__init__()
-        self.encoder = encoder
+        self.encoder, self.policy_gradients = encoder, policy_gradients
 
     def forward(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
         mu, _, _ = self.encoder(history, sample=False)
-        return torch.cat((observation, mu), dim=-1)
+        return torch.cat((observation, mu if self.policy_gradients else mu.detach()), dim=-1)
 
 
 def _palm_actor(config: PALMNetConfig, encoder: HistoryEncoder) -> FeatureActor:
-    return FeatureActor(PALMFeatures(encoder), config.obs_dim + config.latent_dim, config.policy_hidden, config.robot_act_dim)
+    features = PALMFeatures(encoder, config.latent_policy_gradients)
+    return FeatureActor(features, config.obs_dim + config.latent_dim, config.policy_hidden, config.robot_act_dim)
 
 
 class PALMModel(RobotModel):

@@ -1,0 +1,66 @@
+"""PALM's ablations (seed, Table 2) as registered learners: PALM with one setting changed.
+
+| name | what changes | the paper's reacher OOD |
+|---|---|---|
+| ``palm`` | nothing (with test-time optimization: the ``palm+adapt`` rows) | 0.43 +- 0.13 (with), 0.38 +- 0.10 (without) |
+| ``palm-no-pred`` | lambda_pred = 0: no L_pred, the encoder learns from the policy's loss alone | 0.30 +- 0.05 |
+| ``palm-kl0`` | c_KL = 0: L_pred without its KL | 0.32 +- 0.08 |
+| ``palm-frozen-encoder`` | the policy's loss does not reach the encoder: L_pred alone trains it | 0.24 +- 0.04 |
+| ``palm-gru6`` | the seed's "recurrent network with six layers": a 6-layer GRU encoder | (the paper's architecture as written) |
+
+Each is a config subclass with other defaults, so ``make_config`` and ``--set`` work on them as on
+``palm``, and their run directories load alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from learners.api import register_learner
+from learners.palm.learner import PALMConfig, PALMLearner
+
+__all__ = ["PALMFrozenEncoder", "PALMGRU6", "PALMKL0", "PALMNoPred"]
+
+
+@dataclasses.dataclass
+class PALMNoPredConfig(PALMConfig):
+    lambda_pred: float = 0.0  #: no prediction loss
+
+
+@dataclasses.dataclass
+class PALMKL0Config(PALMConfig):
+    kl_coeff: float = 0.0  #: L_pred without its KL term
+
+
+@dataclasses.dataclass
+class PALMFrozenEncoderConfig(PALMConfig):
+    latent_policy_gradients: bool = False  #: the encoder learns from L_pred only
+
+
+@dataclasses.dataclass
+class PALMGRU6Config(PALMConfig):
+    encoder_layers: int = 6  #: the seed's six-layer recurrent encoder
+
+
+@register_learner
+class PALMNoPred(PALMLearner):
+    name = "palm-no-pred"
+    config_class = PALMNoPredConfig
+
+
+@register_learner
+class PALMKL0(PALMLearner):
+    name = "palm-kl0"
+    config_class = PALMKL0Config
+
+
+@register_learner
+class PALMFrozenEncoder(PALMLearner):
+    name = "palm-frozen-encoder"
+    config_class = PALMFrozenEncoderConfig
+
+
+@register_learner
+class PALMGRU6(PALMLearner):
+    name = "palm-gru6"
+    config_class = PALMGRU6Config
