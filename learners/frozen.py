@@ -91,6 +91,16 @@ class FrozenHumanVectorEnv:
         infos["human_observation"] = human_observation  # what the human's action answered
         return self._robot_view(obs), rewards, terminations, truncations, infos
 
+    def privileged(self) -> dict[str, np.ndarray]:
+        """What a deployed robot never sees, for learners that train on it (RMA's factors): each scene's
+        task vector [B, task_dim], its human's action penalty C_H [B] and its member index [B]."""
+        return {
+            "task": np.stack([scene.task for scene in self.vector.envs]).astype(np.float32),
+            "human_action_penalty": np.array([float(self.members[i].condition["human_action_penalty"]) for i in self._assigned],
+                                             dtype=np.float32),
+            "member": self._assigned.copy(),
+        }
+
     def expert_actions(self) -> np.ndarray:
         """Each scene's member expert on the current state (it sees the task)."""
         return self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)

@@ -82,6 +82,8 @@ class RobotDims:
     obs_dim: int  #: robot observation size (without the task)
     human_act_dim: int
     robot_act_dim: int
+    task_dim: int = 0  #: size of the privileged task vector
+    members: int = 0  #: train members the learner meets (for one-hot member ids)
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -140,6 +142,11 @@ class RobotModel(nn.Module):
         """The latent the policy acts on, for the inputs of one step; None without one."""
         return None
 
+    def privileged_inputs(self, privileged: dict[str, np.ndarray]) -> tuple[torch.Tensor, ...]:
+        """Training-time inputs beyond (history, observation), from the env's privileged infos, in the
+        order of ``in_keys`` after them (a model whose ``in_keys`` list more keys must override this)."""
+        raise NotImplementedError(f"{type(self).__name__} reads {self.in_keys} but defines no privileged_inputs")
+
     def checkpoint_modules(self) -> dict[str, nn.Module]:
         """What a checkpoint stores (and ``load`` restores)."""
         return {"actor": self.actor, "critic": self.critic}
@@ -183,11 +190,24 @@ class TrainedPolicy:
 
 
 class _SamplingPolicy(TrainedPolicy):
-    """The training rollout's robot: samples from the actor and keeps each step's TensorDict."""
+    """The training rollout's robot: samples from the actor and keeps each step's TensorDict. A model
+    that trains on privileged inputs (``RobotModel.privileged_inputs``) gets them from the env here."""
+
+    env: FrozenHumanVectorEnv | None = None
+
+    def attach(self, env: FrozenHumanVectorEnv) -> None:
+        self.env = env
 
     def reset(self, num_envs: int) -> None:
         super().reset(num_envs)
         self.steps: list[TensorDict] = []
+
+    def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
+        inputs = super()._inputs(observation)
+        if len(self.model.in_keys) > len(inputs):  # the rest are privileged, training-time inputs
+            inputs = inputs + tuple(self.model.privileged_inputs(self.env.privileged()))
+            self.inputs = inputs
+        return inputs
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -264,7 +284,8 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
     torch.manual_seed(config.seed)
     torch.set_num_threads(1)
     env = FrozenHumanVectorEnv(population, "train", config.num_envs, seed=config.seed)
-    model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim))
+    model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim,
+                                          env.vector.envs[0].task_dim, len(env.members)))
     loss = learner.loss_module(model)
     optimizer = torch.optim.Adam(loss.parameters(), lr=config.lr)
     modules = model.checkpoint_modules()

@@ -18,7 +18,7 @@ from learners.frozen import FrozenHumanVectorEnv  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
 TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapt_episodes": 2,
-        "adapt_select_members": 1}
+        "adapt_select_members": 1, "adapter_iterations": 2}
 
 FRESH_PROCESS = (
     "import json, sys\n"

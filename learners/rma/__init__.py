@@ -1,0 +1,222 @@
+"""RMA (Kumar et al., 2021) as the seed's comparator (section D), two variants: ``rma-param`` and
+``rma-onehot``.
+
+Phase 1 trains the policy pi(o_t, z) with z = mu(e), e the member's privileged factors: its
+condition (the task vector and the human's action penalty C_H) for ``rma-param``, a one-hot id of
+the train member for ``rma-onehot``; the shared trainer runs it with PPO + BC like every learner
+(the factors reach the rollout through ``FrozenHumanVectorEnv.privileged``). Phase 2 freezes the
+policy and the factor encoder and regresses an adaptation module phi(window) (a GRU over the same
+history window as PALM's, then a linear head) onto z = mu(e), by mean squared error on data rolled
+out with the student itself (its own z and actions: on-policy, as RMA does), ``adapter_iterations``
+times. The deployed policy, the one ``load`` returns, is pi(o_t, phi(window)); its ``latent()`` is
+phi's output. Phase 2 checkpoints in ``adapter/`` and resumes like phase 1; its losses go to
+``adapter_log.csv``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from typing import ClassVar
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torch import nn
+
+from learners.api import HumanPopulation, register_learner
+from learners.frozen import FrozenHumanVectorEnv
+from learners.rl.checkpoint import load_checkpoint, save_checkpoint
+from learners.rl.logger import MetricLog
+from learners.rl.mlp import MLPConfig, build_mlp
+from learners.rollout import Step, play_episode
+from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainedPolicy, TrainerConfig
+
+__all__ = ["RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "train_adapter"]
+
+
+@dataclasses.dataclass
+class RMAConfig(TrainerConfig):
+    window: int = 4  #: history steps the adaptation module reads (PALM's window)
+    latent_dim: int = 4  #: size of z (PALM's)
+    factor_hidden: int = 64  #: hidden size of the factor encoder mu (two layers)
+    adapter_hidden: int = 64  #: GRU hidden size of the adaptation module phi
+    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
+    adapter_iterations: int = 50  #: phase-2 iterations, each one on-policy episode of num_envs scenes
+    adapter_epochs: int = 4  #: passes over each phase-2 iteration's data
+    adapter_minibatches: int = 8  #: mini-batches per pass
+    adapter_lr: float = 1e-3  #: Adam learning rate of phi
+
+
+@dataclasses.dataclass(frozen=True)
+class RMANetConfig:
+    obs_dim: int  #: robot observation size
+    human_act_dim: int  #: human action size (history entries)
+    robot_act_dim: int  #: robot action size
+    factors: str = "param"  #: "param" (task vector and C_H) or "onehot" (train member id)
+    task_dim: int = 0  #: size of the task vector (param factors)
+    members: int = 0  #: number of train members (one-hot factors)
+    window: int = 4
+    latent_dim: int = 4
+    factor_hidden: int = 64
+    adapter_hidden: int = 64
+    policy_hidden: int = 100
+
+    @property
+    def factor_dim(self) -> int:
+        return self.task_dim + 1 if self.factors == "param" else self.members
+
+
+class WindowAdapter(nn.Module):
+    """phi: window [N, w, entry] -> z [N, latent], a GRU then a linear head."""
+
+    def __init__(self, config: RMANetConfig) -> None:
+        super().__init__()
+        self.gru = nn.GRU(config.obs_dim + config.human_act_dim + config.robot_act_dim, config.adapter_hidden, batch_first=True)
+        self.head = build_mlp(MLPConfig(config.adapter_hidden, config.latent_dim, ()))
+
+    def forward(self, window: torch.Tensor) -> torch.Tensor:
+        _, hidden = self.gru(window)
+        return self.head(hidden[-1])
+
+
+class RMAFeatures(nn.Module):
+    """concat(o_t, z): z = mu(factors) for the teacher (phase 1), phi(window) for the student."""
+
+    def __init__(self, factor_encoder: nn.Module, adapter: WindowAdapter) -> None:
+        super().__init__()
+        self.factor_encoder, self.adapter = factor_encoder, adapter
+        self.student = False
+
+    def forward(self, history: torch.Tensor, observation: torch.Tensor, factors: torch.Tensor | None = None) -> torch.Tensor:
+        z = self.adapter(history) if self.student else self.factor_encoder(factors)
+        return torch.cat((observation, z), dim=-1)
+
+
+class RMAModel(RobotModel):
+    net_config_class = RMANetConfig
+
+    def __init__(self, config: RMANetConfig) -> None:
+        super().__init__(config, config.window)
+        if config.factors not in ("param", "onehot"):
+            raise ValueError(f"RMA factors: expected 'param' or 'onehot', got {config.factors!r}")
+        if config.factor_dim <= 0:
+            raise ValueError(f"RMA factors {config.factors!r}: the factor size is 0 (task_dim {config.task_dim}, members {config.members})")
+        self.factor_encoder = build_mlp(MLPConfig(config.factor_dim, config.latent_dim, (config.factor_hidden, config.factor_hidden)))
+        self.adapter = WindowAdapter(config)
+        self.features = RMAFeatures(self.factor_encoder, self.adapter)
+        self._teacher_keys = ["history", "observation", "factors"]
+        self._finish(FeatureActor(self.features, config.obs_dim + config.latent_dim, config.policy_hidden, config.robot_act_dim),
+                     config.policy_hidden)
+
+    @property
+    def in_keys(self) -> list[str]:
+        return ["history", "observation"] if getattr(self, "features", None) is not None and self.features.student else self._teacher_keys
+
+    def set_student(self, student: bool) -> None:
+        self.features.student = student
+
+    def factors(self, privileged: dict[str, np.ndarray]) -> torch.Tensor:
+        """The privileged factors e [B, factor_dim] of the scenes."""
+        if self.net_config.factors == "param":
+            values = np.concatenate([privileged["task"], privileged["human_action_penalty"][:, None]], axis=-1)
+            return torch.as_tensor(values, dtype=torch.float32)
+        return torch.nn.functional.one_hot(torch.as_tensor(privileged["member"]), self.net_config.members).float()
+
+    def privileged_inputs(self, privileged: dict[str, np.ndarray]) -> tuple[torch.Tensor, ...]:
+        return (self.factors(privileged),)
+
+    def latent(self, history: torch.Tensor, observation: torch.Tensor, factors: torch.Tensor | None = None) -> torch.Tensor:
+        return self.adapter(history) if self.features.student else self.factor_encoder(factors)
+
+
+class _StudentRollout(TrainedPolicy):
+    """The student acting (deterministic, its own z) while phase 2 keeps (window, teacher z) pairs."""
+
+    def attach(self, env: FrozenHumanVectorEnv) -> None:
+        self.env = env
+
+    def keep(self, step: Step) -> None:
+        with torch.no_grad():
+            self.windows.append(self.inputs[0])
+            self.targets.append(self.model.factor_encoder(self.model.factors(self.env.privileged())))
+
+
+def train_adapter(learner: "RMALearner", model: RMAModel, population: HumanPopulation, run_dir: str) -> None:
+    """Phase 2: regress phi(window) onto the frozen teacher's z on the student's own rollouts (resumable)."""
+    config = learner.config
+    model.set_student(True)
+    optimizer = torch.optim.Adam(model.adapter.parameters(), lr=config.adapter_lr)
+    directory = os.path.join(run_dir, "adapter")
+    restored = load_checkpoint(directory, {"adapter": model.adapter}, {"adam": optimizer})
+    start = 0 if restored is None else restored[0]
+    generator = torch.Generator().manual_seed(config.seed + 1)
+    if restored is not None:
+        generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
+    log = MetricLog(os.path.join(run_dir, "adapter_log.csv"), resume_from=start)
+    env = FrozenHumanVectorEnv(population, "train", config.num_envs, seed=config.seed + 1)
+    student = _StudentRollout(model)
+    try:
+        for iteration in range(start, config.adapter_iterations):
+            t0 = time.perf_counter()
+            student.windows, student.targets = [], []
+            play_episode(env, student, seed=config.seed * 100_003 + 50_000 + iteration, on_step=student.keep)
+            data = TensorDict({"history": torch.cat(student.windows), "z": torch.cat(student.targets)}, [len(student.windows) * env.num_envs])
+            size = max(1, data.shape[0] // config.adapter_minibatches)
+            losses = []
+            for _ in range(config.adapter_epochs):
+                order = torch.randperm(data.shape[0], generator=generator)
+                for first in range(0, data.shape[0] - size + 1, size):
+                    batch = data[order[first : first + size]]
+                    loss = (model.adapter(batch["history"]) - batch["z"]).pow(2).sum(-1).mean()
+                    optimizer.zero_grad()
+                    loss.backward()
+                    optimizer.step()
+                    losses.append(float(loss.detach()))
+            log.log(iteration, {"loss_regression": float(np.mean(losses)), "first": losses[0], "last": losses[-1],
+                                "seconds": time.perf_counter() - t0})
+            if (iteration + 1) % config.checkpoint_every == 0 or iteration + 1 == config.adapter_iterations:
+                save_checkpoint(directory, iteration + 1, {"adapter": model.adapter}, {"adam": optimizer},
+                                {"generator": generator.get_state().tolist()})
+    finally:
+        log.close()
+        env.close()
+    model.eval()
+
+
+class RMALearner(TrainedLearner):
+    """Phase 1 by the shared trainer (teacher, privileged factors), then phase 2 (:func:`train_adapter`)."""
+
+    config_class = RMAConfig
+    model_class = RMAModel
+    factors: ClassVar[str] = "param"
+
+    def net_config(self, dims) -> RMANetConfig:
+        return dataclasses.replace(super().net_config(dims), factors=self.factors)
+
+    def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
+        teacher = super().train(population, run_dir)
+        train_adapter(self, teacher.model, population, run_dir)
+        return TrainedPolicy(teacher.model)
+
+    @classmethod
+    def load(cls, run_dir: str) -> TrainedPolicy:
+        policy = super().load(run_dir)
+        if load_checkpoint(os.path.join(run_dir, "adapter"), {"adapter": policy.model.adapter}, {}, restore_rng=False) is None:
+            raise ValueError(f"{run_dir}: RMA's phase 2 (the adaptation module, adapter/) has not saved a checkpoint yet")
+        policy.model.set_student(True)
+        policy.model.eval()
+        return policy
+
+
+@register_learner
+class RMAParam(RMALearner):
+    name = "rma-param"
+    factors = "param"
+
+
+@register_learner
+class RMAOneHot(RMALearner):
+    name = "rma-onehot"
+    factors = "onehot"
