@@ -125,3 +125,29 @@ def test_each_ablation_changes_one_setting_of_palm(name, field, value):
 
     base, variant = dataclasses.asdict(make_config("palm")), dataclasses.asdict(make_config(name))
     assert {k for k in base if base[k] != variant[k]} == {field} and variant[field] == value
+
+
+def test_gaussian_kl_between_by_hand():
+    from learners.vrnn import gaussian_kl_between
+
+    # KL(N(1, 1) || N(0, 4)) = log 2 + (1 + 1) / 8 - 0.5 = 0.4431...
+    value = gaussian_kl_between(torch.tensor([[1.0]]), torch.tensor([[0.0]]), torch.tensor([[0.0]]), torch.tensor([[math.log(2.0)]]))
+    assert float(value) == pytest.approx(math.log(2.0) + 2 / 8 - 0.5)
+    same = gaussian_kl_between(torch.zeros(3, 2), torch.zeros(3, 2), torch.zeros(3, 2), torch.zeros(3, 2))
+    assert torch.equal(same, torch.zeros(3))
+
+
+def test_vrnn_per_step_kl_is_nonzero_and_its_prior_depends_on_the_history():
+    from learners.vrnn import VRNNEncoder, VRNNNetConfig
+
+    torch.manual_seed(0)
+    encoder = VRNNEncoder(VRNNNetConfig(6, 2, 3))
+    window = torch.randn(5, 4, 11)
+    state, kl, error, last_mu, prior_means = encoder(window)
+    assert state.shape == (5, 64) and last_mu.shape == (5, 4) and prior_means.shape == (5, 4, 4)
+    assert (kl > 0).all() and (error > 0).all()
+    other = window.clone()
+    other[:, 0] += 1.0  # a different first step
+    _, _, _, _, other_priors = encoder(other)
+    torch.testing.assert_close(other_priors[:, 0], prior_means[:, 0])  # the first prior sees no history
+    assert (other_priors[:, 1:] - prior_means[:, 1:]).abs().max() > 1e-4  # the later ones do
