@@ -109,6 +109,15 @@ class AssistiveEnv(ParallelEnv):
         floor that a learner must beat to show it reads the human. Envs with one set ``goal_blind_reference``."""
         raise NotImplementedError(f"{self.env_id} has no goal-blind scripted robot")
 
+    #: The name of :meth:`task_scalar`'s value, for plot legends.
+    task_scalar_name: ClassVar[str] = "task[0]"
+
+    @classmethod
+    def task_scalar(cls, task: np.ndarray) -> np.ndarray:
+        """One number per task vector ([..., task_dim] -> [...]) that orders the tasks, for colouring
+        plots (the reacher's goal angle, the itch's place along the arm); by default the first entry."""
+        return np.asarray(task)[..., 0]
+
     @classmethod
     def human_task_direction(cls, human_observation: np.ndarray) -> np.ndarray | None:
         """Where the task lies from the human, in the human's action frame ([..., human_action_dim]),

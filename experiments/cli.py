@@ -60,6 +60,29 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_latents(args: argparse.Namespace) -> int:
+    from experiments.latents import has_latent, latent_points, latent_report, plot_latents
+    from learners.api import read_run_info
+    from learners.frozen import FrozenHumanVectorEnv
+    from populations.archive import Population
+
+    learner, _ = read_run_info(args.run)
+    policy = type(learner).load(args.run)
+    population = Population.load(args.population)
+    probe = FrozenHumanVectorEnv(population, "train", 1)
+    obs_dim = probe.robot_obs_dim
+    probe.close()
+    if not has_latent(policy, obs_dim):
+        raise ValueError(f"{args.run}: learner {learner.name!r} shows no latent (its policy's latent() is None)")
+    points = latent_points(population, policy, episodes=args.episodes)
+    report = latent_report(points)
+    title = f"{learner.name} on {population.spec.name}: test decoding R^2 {report['decoding_r2_test']:.2f}"
+    plot_latents(points, population.env_id, args.out, title)
+    print(json.dumps(report, indent=2))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from experiments.pipeline import run_preset
 
@@ -90,6 +113,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--adapt-members", type=int, default=None, help="with --adapt: the first N OOD humans (default all)")
     evaluate.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
     evaluate.set_defaults(func=_cmd_eval)
+
+    latents = sub.add_parser("latents", help="a trained run's latents with train and test humans, coloured by their task")
+    latents.add_argument("run", help="run directory written by train (a learner with a latent: palm, rma-*, vrnn, ...)")
+    latents.add_argument("--population", required=True, help="population archive directory")
+    latents.add_argument("--out", required=True, help="output .png path")
+    latents.add_argument("--episodes", type=int, default=2, help="episodes per member")
+    latents.set_defaults(func=_cmd_latents)
 
     reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
     reproduce.add_argument("--preset", choices=sorted(PRESETS), default="quick",

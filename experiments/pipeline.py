@@ -6,6 +6,9 @@
   how informative the humans are, the experts' and the zero robot's return per split);
 - ``runs/<spec>/<learner>-s<seed>/``: training logs (``log.csv``), checkpoints,
   ``learning_curve.png`` and ``evaluation.json`` (per-member returns and task metric);
+- ``runs/<spec>/<learner>-s<first seed>/latents.png`` and ``latents.json`` for learners with a latent
+  (:mod:`experiments.latents`: the latent's 2-D projection coloured by the task, and its decoding R^2
+  on test members);
 - ``results.csv`` and ``results.md``: per (spec, robot, split) the normalized reward and the env's
   task metric, mean +- sample std over seeds, with the references beside the learners (the zero
   robot, the env's goal-blind scripted robot, the oracle = each member's expert) and, for every
@@ -86,6 +89,36 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
     return out
 
 
+def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, episodes: int) -> dict[str, dict[str, Any]]:
+    """``latents.png`` and ``latents.json`` for the first seed's run of every learner with a latent."""
+    from experiments.latents import has_latent, latent_points, latent_report, plot_latents
+    from learners.frozen import FrozenHumanVectorEnv
+    from populations.archive import Population
+
+    population = Population.load(archive)
+    probe = FrozenHumanVectorEnv(population, "train", 1)
+    obs_dim = probe.robot_obs_dim
+    probe.close()
+    found = {}
+    for name in names:
+        run_dir = os.path.join(runs, f"{name}-s{seed}")
+        path = os.path.join(run_dir, "latents.json")
+        if os.path.isfile(path):
+            with open(path, encoding="utf-8") as handle:
+                found[name] = json.load(handle)
+            continue
+        policy = get_learner(name).load(run_dir)
+        if not has_latent(policy, obs_dim):
+            continue
+        points = latent_points(population, policy, episodes=episodes)
+        report = latent_report(points)
+        plot_latents(points, population.env_id, os.path.join(run_dir, "latents.png"),
+                     f"{name} on {population.spec.name}: test decoding R^2 {report['decoding_r2_test']:.2f}")
+        write_json(path, report)
+        found[name] = report
+    return found
+
+
 def _run_jobs(jobs: list[tuple[str, Any, tuple]], workers: int, desc: str) -> dict[str, Any]:
     """Run (key, function, args) jobs on a spawn process pool (inline with one worker); results by key."""
     results: dict[str, Any] = {}
@@ -163,6 +196,10 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         if os.path.isfile(os.path.join(archive, "report.md")):
             with open(os.path.join(archive, "report.md"), encoding="utf-8") as handle:
                 reports[spec_name] = handle.read()
-    write_results(out, rows, differences, timing, preset_name, reports, workers, names)
+    t0 = time.perf_counter()
+    latents = {spec_name: _latent_figures(archive, os.path.join(out, "runs", spec_name), names, preset.seeds[0], preset.eval_episodes)
+               for spec_name, archive in archives.items()}
+    timing["latent figures"] = timing.get("latent figures", 0.0) + time.perf_counter() - t0
+    write_results(out, rows, differences, timing, preset_name, reports, workers, names, latents)
     write_bar_chart(os.path.join(out, "results.png"), rows, names)
     return {"rows": rows, "differences": differences, "timing": timing}

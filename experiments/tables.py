@@ -88,7 +88,8 @@ def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
 
 
 def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[str, Any]], timing: dict[str, float],
-                  preset_name: str, reports: dict[str, str], workers: int, learners: Sequence[str] = ()) -> None:
+                  preset_name: str, reports: dict[str, str], workers: int, learners: Sequence[str] = (),
+                  latents: dict[str, dict[str, dict[str, Any]]] | None = None) -> None:
     """results.csv, results.md, timing.json and differences.json in ``out``."""
     with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
         fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
@@ -120,6 +121,12 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
         for d in sorted((d for d in differences if d["spec"] == spec), key=lambda d: (d["measure"], d["split"], -d["difference"])):
             lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {d['difference']:.3f} | "
                          f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} |")
+        if latents and latents.get(spec):
+            lines += ["", "How well each latent carries the task (decoding R^2 of the task vector from the latent, "
+                      "ridge fit on train members, scored on test members; first seed; figure in the run's latents.png):", "",
+                      "| learner | test decoding R^2 | train fit R^2 |", "|---|---|---|"]
+            for name, report in latents[spec].items():
+                lines.append(f"| {name} | {report['decoding_r2_test']:.2f} | {report['decoding_r2_train']:.2f} |")
         if spec in reports:
             lines += ["", "The population's build report:", "", reports[spec].split("\n", 2)[-1].strip()]
         lines.append("")

@@ -161,3 +161,10 @@ def test_rgb_render(env_id):
     assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
     assert frame.std() > 1.0  # something is drawn
     env.close()
+
+
+def test_task_scalar_by_hand():
+    reacher = assistive_marl.spec("AssistiveReacher-v1").load()
+    np.testing.assert_allclose(reacher.task_scalar(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])), [0, 90, 180, 270])
+    itch = assistive_marl.spec("ItchScratching-v0").load()
+    np.testing.assert_allclose(itch.task_scalar(np.array([[1.0, 0.25, 1.0, 0.0], [0.0, 0.75, 0.0, 1.0]])), [1.25, 0.75])

@@ -36,3 +36,20 @@ def test_eval_of_a_directory_that_is_not_a_run(mini_archive, tmp_path, capsys):
 def test_train_rejects_an_unknown_config_key(mini_archive, tmp_path, capsys):
     assert main(["train", "rnn", "--population", mini_archive, "--out", str(tmp_path / "r"), "--set", "latent=3"]) == 2
     assert "unknown config key 'latent'" in capsys.readouterr().err
+
+
+def test_latents_figure_and_decoding_number(mini_archive, tmp_path, capsys):
+    import json
+
+    run = str(tmp_path / "palm")
+    assert main(["train", "palm", "--population", mini_archive, "--out", run, *SMALL]) == 0
+    capsys.readouterr()
+    figure = tmp_path / "latents.png"
+    assert main(["latents", run, "--population", mini_archive, "--out", str(figure), "--episodes", "1"]) == 0
+    out = capsys.readouterr().out
+    report = json.loads(out[: out.rindex("}") + 1])
+    assert report["points_train"] == 3 and report["points_test"] == 1 and figure.stat().st_size > 0
+    mlp = str(tmp_path / "mlp")
+    assert main(["train", "mlp", "--population", mini_archive, "--out", mlp, *SMALL]) == 0
+    assert main(["latents", mlp, "--population", mini_archive, "--out", str(figure)]) == 2
+    assert "shows no latent" in capsys.readouterr().err

@@ -140,9 +140,11 @@ def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
     for name in ("results.md", "results.csv", "results.png", "timing.json", "differences.json"):
         assert (out / name).stat().st_size > 0
     assert (out / "runs" / "itch-mini" / "palm-s0" / "learning_curve.png").exists()
+    assert (out / "runs" / "itch-mini" / "palm-s0" / "latents.png").exists()  # a latent learner's figure
+    assert not (out / "runs" / "itch-mini" / "mlp-s0" / "latents.png").exists()
     assert (out / "runs" / "itch-mini" / "palm-s0" / "evaluation.json").exists()
     text = (out / "results.md").read_text()
-    assert "## itch-mini" in text and "| palm |" in text and "goal-blind scripted" in text
+    assert "## itch-mini" in text and "| palm |" in text and "goal-blind scripted" in text and "test decoding R^2" in text
 
     # a second run finds every job done and gives the same table
     again = run_preset("smoke", str(out), workers=1)

@@ -136,6 +136,14 @@ class AssistiveReacherEnv(AssistiveEnv):
 
         return reacher_grab_and_hold(self)
 
+    task_scalar_name = "goal angle (deg)"
+
+    @classmethod
+    def task_scalar(cls, task: np.ndarray) -> np.ndarray:
+        """The goal's angle on its circle, in degrees (0-360) from the task vector (cos, sin)."""
+        task = np.asarray(task)
+        return np.degrees(np.arctan2(task[..., 1], task[..., 0])) % 360.0
+
     @classmethod
     def human_task_direction(cls, human_observation: np.ndarray) -> np.ndarray:
         """Human to goal (the task block, 8-9, minus the human's position, 0-1); zero on the goal disc

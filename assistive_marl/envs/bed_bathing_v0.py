@@ -181,6 +181,8 @@ class BedBathingEnv(ArmCareEnv):
         self._cleaned = np.zeros(len(self._points_local), dtype=bool)
         self._newly = 0
 
+    task_scalar_name = "patch along the arm"
+
     def _scene_task_vector(self, condition: dict[str, Any]) -> np.ndarray:
         return np.array((condition["patch"]["along"],), dtype=np.float32)
 

@@ -184,6 +184,14 @@ class ItchScratchingEnv(ArmCareEnv):
         self._scratches = 0
         self._scratched = False
 
+    task_scalar_name = "itch: limb + along (upper arm 0-1, forearm 1-2)"
+
+    @classmethod
+    def task_scalar(cls, task: np.ndarray) -> np.ndarray:
+        """The itch's place from shoulder to hand: its fraction along its limb, plus 1 on the forearm."""
+        task = np.asarray(task)
+        return task[..., 0] + task[..., 1]
+
     def _scene_task_vector(self, condition: dict[str, Any]) -> np.ndarray:
         itch = condition["itch"]
         fore = 1.0 if itch["limb"] == "fore" else 0.0
