@@ -53,3 +53,11 @@ def test_latents_figure_and_decoding_number(mini_archive, tmp_path, capsys):
     assert main(["train", "mlp", "--population", mini_archive, "--out", mlp, *SMALL]) == 0
     assert main(["latents", mlp, "--population", mini_archive, "--out", str(figure)]) == 2
     assert "shows no latent" in capsys.readouterr().err
+
+
+def test_bench_torchrl_comes_from_the_learning_layer(capsys):
+    import json
+
+    assert main(["bench", "--torchrl", "--env", "AssistiveReacher-v0", "--batch", "2", "--frames", "200", "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["env_id"] == "AssistiveReacher-v0" and row["num_envs"] == 2 and row["collector_frames_per_s"] > 0
