@@ -63,16 +63,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_latents(args: argparse.Namespace) -> int:
     from experiments.latents import has_latent, latent_points, latent_report, plot_latents
     from learners.api import read_run_info
-    from learners.frozen import FrozenHumanVectorEnv
     from populations.archive import Population
 
     learner, _ = read_run_info(args.run)
     policy = type(learner).load(args.run)
     population = Population.load(args.population)
-    probe = FrozenHumanVectorEnv(population, "train", 1)
-    obs_dim = probe.robot_obs_dim
-    probe.close()
-    if not has_latent(policy, obs_dim):
+    if not has_latent(policy, population):
         raise ValueError(f"{args.run}: learner {learner.name!r} shows no latent (its policy's latent() is None)")
     points = latent_points(population, policy, episodes=args.episodes)
     report = latent_report(points)

@@ -27,10 +27,11 @@ from populations.probe import decoding_r2
 __all__ = ["has_latent", "latent_points", "latent_report", "plot_latents"]
 
 
-def has_latent(policy: RobotPolicy, obs_dim: int) -> bool:
-    """Whether the policy shows a latent (it acts once on zeros to find out, then forgets it)."""
+def has_latent(policy: RobotPolicy, population: Any) -> bool:
+    """Whether the policy shows a latent (it acts once on a zero observation to find out, then forgets it)."""
     if hasattr(policy, "attach"):
         return False
+    obs_dim = assistive_marl.spec(population.env_id).load().robot_core_obs_dim
     policy.reset(1)
     policy.act(np.zeros((1, obs_dim), dtype=np.float32))
     found = policy.latent() is not None

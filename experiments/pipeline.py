@@ -92,13 +92,9 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
 def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, episodes: int) -> dict[str, dict[str, Any]]:
     """``latents.png`` and ``latents.json`` for the first seed's run of every learner with a latent."""
     from experiments.latents import has_latent, latent_points, latent_report, plot_latents
-    from learners.frozen import FrozenHumanVectorEnv
     from populations.archive import Population
 
     population = Population.load(archive)
-    probe = FrozenHumanVectorEnv(population, "train", 1)
-    obs_dim = probe.robot_obs_dim
-    probe.close()
     found = {}
     for name in names:
         run_dir = os.path.join(runs, f"{name}-s{seed}")
@@ -108,7 +104,7 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
                 found[name] = json.load(handle)
             continue
         policy = get_learner(name).load(run_dir)
-        if not has_latent(policy, obs_dim):
+        if not has_latent(policy, population):
             continue
         points = latent_points(population, policy, episodes=episodes)
         report = latent_report(points)

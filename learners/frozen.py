@@ -82,7 +82,7 @@ class FrozenHumanVectorEnv:
         expected = (self.num_envs, self.robot_action_dim)
         if robot_action.shape != expected:
             raise ValueError(f"robot action: expected shape {expected}, got {robot_action.shape}")
-        human_observation = self._obs[HUMAN].copy()
+        human_observation = self._obs[HUMAN]  # VectorEnv hands out fresh arrays each step
         human_action = self._human_actions(human_observation)
         obs, rewards, terminations, truncations, info = self.vector.step({HUMAN: human_action, ROBOT: robot_action})
         self._obs = obs
@@ -102,8 +102,9 @@ class FrozenHumanVectorEnv:
         }
 
     def expert_actions(self) -> np.ndarray:
-        """Each scene's member expert on the current state (it sees the task)."""
-        return self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)
+        """Each scene's member expert on the current state (it sees the task); computed once per reset
+        and step, with the infos (a copy)."""
+        return self._expert_action.copy()
 
     def close(self) -> None:
         self.vector.close()
@@ -115,7 +116,8 @@ class FrozenHumanVectorEnv:
     def _infos(self, info: dict[str, Any]) -> dict[str, Any]:
         out = dict(info)
         out["member"] = self._assigned.copy()
-        out["expert_action"] = self.expert_actions()
+        self._expert_action = self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)
+        out["expert_action"] = self._expert_action.copy()
         return out
 
     def _human_actions(self, human_obs: np.ndarray) -> np.ndarray:

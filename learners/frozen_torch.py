@@ -1,6 +1,6 @@
 """The robot's side of :class:`~learners.frozen.FrozenHumanVectorEnv` as a TorchRL env, batch [B].
 
-The keys and specs are those of the robot group of :class:`~assistive_marl.torch_env.AssistiveTorchEnv`,
+The keys and specs are those of the robot group of :class:`~learners.rl.torch_env.AssistiveTorchEnv`,
 so a TorchRL robot learner (a collector, a loss) runs on it as on the two-agent env.
 """
 
@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from assistive_marl.core import ROBOT
-from assistive_marl.torch_env import group_output, group_specs
+from learners.rl.torch_env import group_output, group_specs
 from learners.frozen import FrozenHumanVectorEnv
 
 __all__ = ["FrozenHumanTorchEnv"]

@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 import assistive_marl
 from assistive_marl.core import reduce_episode
-from assistive_marl.torch_env import AssistiveTorchEnv
+from learners.rl.torch_env import AssistiveTorchEnv
 from learners.rl.checkpoint import load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
 from learners.rl.networks import SamplingPolicy, actor_mlp

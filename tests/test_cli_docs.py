@@ -60,5 +60,8 @@ def test_env_library_imports_without_torch():
         "import assistive_marl\n"
         "env = assistive_marl.make('ItchScratching-v0'); env.reset(seed=0)\n"
         "assert not any(m.split('.')[0] in ('torch', 'torchrl', 'tensordict') for m in sys.modules)\n"
+        "import importlib, pkgutil\n"
+        "for info in pkgutil.walk_packages(assistive_marl.__path__, 'assistive_marl.'):\n"
+        "    importlib.import_module(info.name)  # every module of the env library, not only the package\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)

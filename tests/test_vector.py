@@ -59,7 +59,7 @@ def test_torch_env_matches_pettingzoo_wrapper_specs(env_id):
     from torchrl.envs import PettingZooWrapper
     from torchrl.envs.utils import check_env_specs
 
-    from assistive_marl.torch_env import AssistiveTorchEnv
+    from learners.rl.torch_env import AssistiveTorchEnv
 
     B = 4
     env = AssistiveTorchEnv(env_id, B, seed=0)
@@ -83,7 +83,7 @@ def test_torch_env_resets_only_done_scenes():
     pytest.importorskip("torchrl")
     import torch
 
-    from assistive_marl.torch_env import AssistiveTorchEnv
+    from learners.rl.torch_env import AssistiveTorchEnv
 
     env = AssistiveTorchEnv("AssistiveReacher-v0", 2, seed=0, condition_sampler=lambda rng: {"goal_angle": float(rng.uniform(0, 1))})
     td = env.reset()

@@ -1,7 +1,7 @@
 """Raw batched env steps/s against TorchRL collector frames/s with both policies acting.
 
 For each B: (1) ``VectorEnv`` stepped with random numpy actions (no torch); (2) a TorchRL
-``Collector`` over :class:`~assistive_marl.torch_env.AssistiveTorchEnv` with both groups' MLP actors
+``Collector`` over :class:`~learners.rl.torch_env.AssistiveTorchEnv` with both groups' MLP actors
 sampling (a :class:`~learners.rl.networks.SamplingPolicy`), one process, one torch thread. The two
 are measured in alternation, three rounds each, and the medians reported.
 """
@@ -17,7 +17,7 @@ import torch
 from torchrl.collectors import Collector
 
 from assistive_marl.vector import VectorEnv
-from assistive_marl.torch_env import GROUPS, AssistiveTorchEnv
+from learners.rl.torch_env import GROUPS, AssistiveTorchEnv
 from learners.rl.networks import MLPConfig, SamplingPolicy, make_actor
 
 __all__ = ["CollectorBench", "bench_collector", "format_collector_table"]

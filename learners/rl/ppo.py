@@ -8,7 +8,7 @@ one agent group's actor-critic for co-optimization.
 - :func:`ppo_update`: ``epochs`` passes of shuffled mini-batches through any loss module, each step
   a sum of the module's named ``loss_*`` terms, a gradient-norm clip and an optimizer step;
 - :class:`GroupPPO`: GAE + the above for one group (``"human"`` or ``"robot"``) of a batch that a
-  TorchRL collector gives over :class:`~assistive_marl.torch_env.AssistiveTorchEnv` (root batch
+  TorchRL collector gives over :class:`~learners.rl.torch_env.AssistiveTorchEnv` (root batch
   [B, T], group entries [B, T, 1, ...]).
 
 Robot learners use the same loss and update through :mod:`learners.trainer`, with their own

@@ -1,6 +1,8 @@
 """TorchRL view of :class:`assistive_marl.vector.VectorEnv`: B scenes as one env with batch size [B].
 
-This module imports torch and torchrl (the ``train`` extra); ``import assistive_marl`` does not load it.
+It lives in the learning layer because it needs torch and torchrl (the ``train`` extra), which the env
+library never imports; it is generic (no population, no learner) and serves co-optimization and the
+robot learners' TorchRL view alike.
 
 Keys, specs and shapes are exactly those ``torchrl.envs.PettingZooWrapper`` gives a single env of
 the same id, with a leading batch dimension (tested): groups ``human`` and ``robot``, each with a
