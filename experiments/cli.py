@@ -89,9 +89,33 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0 if report["rows"] else 1
 
 
+def _cmd_bench_learner(args: argparse.Namespace) -> int:
+    from learners.learner_bench import bench_learner, format_learner_table
+    from populations.archive import Population
+
+    if not args.population:
+        raise ValueError("bench --learner: expected --population DIR (a population archive whose train humans it steps)")
+    population = Population.load(args.population)
+    results = [bench_learner(name, population, parse_overrides(args.set), iterations=args.iterations)
+               for name in args.learner]
+    print(json.dumps([r.as_dict() for r in results], indent=2) if args.json else format_learner_table(results))
+    return 0
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    """Add ``train``, ``eval`` and ``reproduce``."""
+    """Add ``train``, ``eval``, ``latents``, ``reproduce`` and ``bench --learner``."""
     from experiments.presets import PRESETS
+
+    bench = sub.choices["bench"]
+    bench.add_argument("--learner", action="append", default=[],
+                       help="time one training iteration of this learner (repeatable), at the paper's budget: rollout "
+                            "(physics, frozen humans, experts, the learner's forward passes) and updates; needs --population")
+    bench.add_argument("--population", default=None, help="with --learner: population archive directory")
+    bench.add_argument("--iterations", type=int, default=1, help="with --learner: iterations timed (their mean is printed)")
+    bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="with --learner: override a config field (e.g. num_envs=32)")
+    below = bench.get_default("func")
+    bench.set_defaults(func=lambda args: _cmd_bench_learner(args) if args.learner else below(args))
 
     train = sub.add_parser("train", help="train a robot learner against a population's train humans")
     train.add_argument("learner", help="learner name (palm, rnn, mlp, oracle, or a plug-in's)")
@@ -120,7 +144,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
     reproduce.add_argument("--preset", choices=sorted(PRESETS), default="quick",
                            help="scale: quick (README default: reacher v1 and itch D1, 3 seeds), smoke (seconds, for tests), "
-                                "paper (the seed's)")
+                                "standard (the five settings, every learner, 3 seeds), paper (the seed's)")
     reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
     reproduce.add_argument("--out", default="results/quick", help="results directory")
     reproduce.add_argument("--backend", choices=("local", "ray"), default="local",

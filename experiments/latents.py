@@ -2,7 +2,9 @@
 
 For a trained policy whose ``latent()`` is not None (PALM, its ablations, RMA's adapter, VRNN), roll
 it out with every member of both splits (``episodes`` each, the evaluation rollout) and keep, per
-episode, its latent averaged over the steps after the first history window has filled. The figure is
+episode, its latent averaged over the steps after the first history window has filled (for a
+policy with memory across episodes, LILI and RILI, in the last of its consecutive episodes with the
+member, when the memory holds the earlier ones). The figure is
 a 2-D projection (the first two principal components of all points) coloured by the member's task
 (the env's ``task_scalar``: the reacher's goal angle, the itch's place along the arm), circles for
 train members, crosses for test ones. The number beside it is a linear decoding R^2 of the task
@@ -21,7 +23,7 @@ import numpy as np
 import assistive_marl
 from learners.api import RobotPolicy
 from learners.frozen import FrozenHumanVectorEnv
-from learners.rollout import Step, play_episode
+from learners.rollout import Step, interactions_of, play_interactions, scene_chunks
 from populations.probe import decoding_r2
 
 __all__ = ["has_latent", "latent_points", "latent_report", "plot_latents"]
@@ -45,18 +47,23 @@ def latent_points(population: Any, policy: RobotPolicy, episodes: int = 2, seed:
     for split in ("train", "test"):
         members = population.members(split)
         scenes = [i for i in range(len(members)) for _ in range(episodes)]
-        env = FrozenHumanVectorEnv(population, members=members, num_envs=len(scenes), seed=seed)
-        kept: list[np.ndarray] = []
+        last_interaction = interactions_of(policy) - 1
+        latents, tasks = [], []
+        for chunk, part in scene_chunks(len(scenes)):
+            env = FrozenHumanVectorEnv(population, members=members, num_envs=len(scenes[part]), seed=seed)
+            kept: list[np.ndarray] = []
 
-        def keep(step: Step) -> None:
-            if step.t >= skip:
-                kept.append(policy.latent())
+            def keep(step: Step) -> None:
+                if step.t >= skip and step.interaction == last_interaction:
+                    kept.append(policy.latent())
 
-        try:
-            last = play_episode(env, policy, seed=seed, assign=scenes, on_step=keep)
-        finally:
-            env.close()
-        out[split] = {"latents": np.mean(np.stack(kept), axis=0), "tasks": np.asarray(last["task"], dtype=np.float64)}
+            try:
+                last = play_interactions(env, policy, seed=seed + 1_000_003 * chunk, assign=scenes[part], on_step=keep)
+            finally:
+                env.close()
+            latents.append(np.mean(np.stack(kept), axis=0))
+            tasks.append(np.asarray(last["task"], dtype=np.float64))
+        out[split] = {"latents": np.concatenate(latents), "tasks": np.concatenate(tasks)}
     return out
 
 

@@ -1,7 +1,9 @@
 """Presets of the pipeline: which populations, learners, seeds and budgets a ``reproduce`` runs.
 
 ``quick`` (the README's default: reacher v1 and itch D1, PALM with and without adaptation, RNN and
-MLP, 3 seeds), ``smoke`` (seconds; for tests) and ``paper`` (the seed's scale: 200 iterations of
+MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission:
+reacher v1, itch D1, D2, D3 and bathing; every registered learner and PALM ablation; 3 seeds;
+40 iterations of the quick budget, where the quick preset's learning curves had flattened) and ``paper`` (the seed's scale: 200 iterations of
 19,200 transitions, 30 passes, lr 5e-5; days on one machine, see docs/reproduction.md). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
 and plug-in) except the oracle, whose scores are the ``expert`` reference's.
@@ -44,6 +46,14 @@ PRESETS = {
                         "adapt_episodes": 2},
         eval_episodes=1,
         adapt_members=1,
+    ),
+    "standard": Preset(  # every setting, every learner and ablation, 3 seeds: see docs/reproduction.md for its time
+        specs=("reacher", "itch-d1", "itch-d2", "itch-d3", "bathing"),
+        learners=None,
+        learner_config={"iterations": 40, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 10,
+                        "adapter_iterations": 20},
+        spec_overrides={"reacher": {"seeds": (0,)}},
+        adapt_members=6,
     ),
     "paper": Preset(
         specs=("reacher", "itch-d1", "itch-d2", "itch-d3"),

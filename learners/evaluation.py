@@ -27,7 +27,7 @@ from assistive_marl.core import reduce_episode
 from learners.api import HumanPopulation, Learner, RobotPolicy
 from learners.frozen import FrozenHumanVectorEnv
 from learners.references import REFERENCES, reference_policy
-from learners.rollout import Step, play_episode
+from learners.rollout import MAX_SCENES, Step, interactions_of, play_interactions, scene_chunks
 
 __all__ = ["MemberEvaluation", "evaluate_learner", "member_evaluation", "member_returns", "normalized_rewards", "scores"]
 
@@ -42,39 +42,54 @@ class MemberEvaluation:
     human_actions: np.ndarray | None = None  #: [scenes, T, human_act] (scene = member-major, episode-minor)
     human_observations: np.ndarray | None = None  #: [scenes, T, human_obs], the observation each action answered
     tasks: np.ndarray | None = None  #: [scenes, task_dim] privileged task vectors
+    interaction_returns: np.ndarray | None = None  #: [members, K] mean return of each consecutive episode (K > 1 only)
 
 
 def member_evaluation(
     population: HumanPopulation, members: Sequence[Any], policy: RobotPolicy | str, episodes: int = 2, seed: int = 0,
-    trace: bool = False,
+    trace: bool = False, max_scenes: int = MAX_SCENES,
 ) -> MemberEvaluation:
-    """``episodes`` episodes of ``policy`` (a RobotPolicy or a reference name) with each member."""
+    """``episodes`` episodes of ``policy`` (a RobotPolicy or a reference name) with each member. A policy
+    with memory across episodes (``interactions`` K > 1: LILI, RILI) meets each member in each of those
+    scenes for K consecutive episodes, from a first meeting on, and scores their mean."""
     if isinstance(policy, str):
         policy = reference_policy(policy)
     scenes = [i for i in range(len(members)) for _ in range(episodes)]
-    env = FrozenHumanVectorEnv(population, members=members, num_envs=len(scenes), seed=seed)
-    name, key, how = env.vector.envs[0].task_metric or ("return", "", "sum")
-    total = np.zeros(len(scenes))
-    metric, actions, observations = [], [], []
+    count = interactions_of(policy)
+    totals = np.zeros((count, len(scenes)))
+    metrics = np.zeros((count, len(scenes)))
+    actions, observations, tasks = [], [], []
+    name = "return"
+    for chunk, part in scene_chunks(len(scenes), max_scenes):
+        env = FrozenHumanVectorEnv(population, members=members, num_envs=len(scenes[part]), seed=seed)
+        name, key, how = env.vector.envs[0].task_metric or ("return", "", "sum")
+        metric: list[list[np.ndarray]] = [[] for _ in range(count)]
+        chunk_actions, chunk_observations = [], []
 
-    def record(step: Step) -> None:
-        nonlocal total
-        total += step.reward
-        metric.append(np.asarray(step.next_info[key], dtype=float) if key else step.reward)
+        def record(step: Step) -> None:
+            totals[step.interaction, part] += step.reward
+            metric[step.interaction].append(np.asarray(step.next_info[key], dtype=float) if key else step.reward)
+            if trace and step.interaction == count - 1:
+                chunk_actions.append(step.next_info["human_action"])
+                chunk_observations.append(step.next_info["human_observation"])
+
+        try:
+            last = play_interactions(env, policy, seed=seed + 1_000_003 * chunk, assign=scenes[part], on_step=record)
+        finally:
+            env.close()
+        metrics[:, part] = [reduce_episode(np.stack(m), how) for m in metric]
         if trace:
-            actions.append(step.next_info["human_action"])
-            observations.append(step.next_info["human_observation"])
-
-    try:
-        last = play_episode(env, policy, seed=seed, assign=scenes, on_step=record)
-    finally:
-        env.close()
+            actions.append(np.stack(chunk_actions, axis=1))
+            observations.append(np.stack(chunk_observations, axis=1))
+            tasks.append(np.asarray(last["task"]))
     per_member = lambda values: values.reshape(len(members), episodes).mean(axis=1)  # noqa: E731
-    result = MemberEvaluation(per_member(total), per_member(reduce_episode(np.stack(metric), how)), name)
+    result = MemberEvaluation(per_member(totals.mean(axis=0)), per_member(metrics.mean(axis=0)), name)
+    if count > 1:
+        result.interaction_returns = np.stack([per_member(t) for t in totals], axis=1)
     if trace:
-        result.human_actions = np.stack(actions, axis=1)
-        result.human_observations = np.stack(observations, axis=1)
-        result.tasks = np.asarray(last["task"])
+        result.human_actions = np.concatenate(actions)
+        result.human_observations = np.concatenate(observations)
+        result.tasks = np.concatenate(tasks)
     return result
 
 
@@ -96,8 +111,12 @@ def normalized_rewards(
 
 
 def scores(evaluation: MemberEvaluation) -> dict[str, Any]:
-    """An evaluation as JSON: per-member returns and task metric."""
-    return {"returns": evaluation.returns.tolist(), "metric": evaluation.metric.tolist(), "metric_name": evaluation.metric_name}
+    """An evaluation as JSON: per-member returns and task metric (and, for a policy with memory across
+    episodes, each consecutive episode's returns)."""
+    out = {"returns": evaluation.returns.tolist(), "metric": evaluation.metric.tolist(), "metric_name": evaluation.metric_name}
+    if evaluation.interaction_returns is not None:
+        out["interaction_returns"] = evaluation.interaction_returns.tolist()
+    return out
 
 
 def evaluate_reference(population: HumanPopulation, name: str, episodes: int) -> dict[str, Any]:

@@ -8,6 +8,13 @@ extras a learner may use in training: the task vector, the member index, and the
 action on the current state (``infos["expert_action"]``, the DAgger label, computed from the
 task-observing observation that only the expert gets).
 
+With ``episodes_per_member=K`` a scene keeps its member for K consecutive episodes (an
+"interaction" is an episode, as LILI and RILI count them) before drawing again; the scenes' first
+draws are staggered (scene j keeps its first member K - j mod K episodes), so a batch mixes first and
+later interactions. ``infos["new_member"]`` [B] is true at a reset where a scene's human changed
+(drawn anew, or assigned a different member), and false on steps: a learner with memory across
+episodes clears it there.
+
 :class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
 (``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
 
@@ -34,10 +41,13 @@ class FrozenHumanVectorEnv:
     """B scenes driven by frozen humans of ``population``'s ``split``; the robot acts from outside."""
 
     #: infos this view adds to the env's own
-    extra_infos = ("member", "expert_action", "human_action", "human_observation")
+    extra_infos = ("member", "new_member", "expert_action", "human_action", "human_observation")
 
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
-                 members: Sequence[Any] | None = None) -> None:
+                 members: Sequence[Any] | None = None, episodes_per_member: int = 1) -> None:
+        if isinstance(episodes_per_member, bool) or not isinstance(episodes_per_member, int) or episodes_per_member < 1:
+            raise ValueError(f"episodes_per_member: expected a positive int, got {episodes_per_member!r}")
+        self.episodes_per_member = episodes_per_member
         self.population = population
         self.members = list(members) if members is not None else population.members(split)
         if not self.members:
@@ -54,6 +64,8 @@ class FrozenHumanVectorEnv:
         self._rng = np.random.default_rng(seed)
         self._seed = seed
         self._assigned = np.zeros(num_envs, dtype=np.int64)
+        self._episodes_left = np.full(num_envs, -1, dtype=np.int64)  # further episodes a scene keeps its member (-1: never reset)
+        self._new_member = np.ones(num_envs, bool)
         self._obs: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ API
@@ -66,11 +78,21 @@ class FrozenHumanVectorEnv:
             self._seed = seed
         which = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
         draws = self._rng.integers(len(self.members), size=self.num_envs)
+        first = self._episodes_left < 0  # never reset yet
         if assign is not None:
             draws = np.asarray(assign, dtype=np.int64)
             if draws.shape != (self.num_envs,) or draws.min() < 0 or draws.max() >= len(self.members):
                 raise ValueError(f"assign: expected {self.num_envs} member indices in [0, {len(self.members)})")
-        self._assigned = np.where(which, draws, self._assigned)
+            new = which & ((draws != self._assigned) | first)
+            self._episodes_left = np.where(which, 1, self._episodes_left)  # assigned: the caller decides
+        else:
+            new = which & (self._episodes_left <= 0)
+            k = self.episodes_per_member
+            stagger = np.where(first, k - np.arange(self.num_envs) % k, k)
+            self._episodes_left = np.where(new, stagger, self._episodes_left)
+        self._episodes_left = np.where(which, self._episodes_left - 1, self._episodes_left)
+        self._new_member = new
+        self._assigned = np.where(new, draws, self._assigned)
         conditions = [self.members[i].condition if w else None for i, w in zip(self._assigned, which)]
         scene_seed = None if seed is None else int(self._rng.integers(2**31))
         obs, info = self.vector.reset(seed=scene_seed, options={"conditions": conditions}, mask=None if mask is None else which)
@@ -86,6 +108,7 @@ class FrozenHumanVectorEnv:
         human_action = self._human_actions(human_observation)
         obs, rewards, terminations, truncations, info = self.vector.step({HUMAN: human_action, ROBOT: robot_action})
         self._obs = obs
+        self._new_member = np.zeros(self.num_envs, bool)
         infos = self._infos(info)
         infos["human_action"] = human_action
         infos["human_observation"] = human_observation  # what the human's action answered
@@ -116,6 +139,7 @@ class FrozenHumanVectorEnv:
     def _infos(self, info: dict[str, Any]) -> dict[str, Any]:
         out = dict(info)
         out["member"] = self._assigned.copy()
+        out["new_member"] = self._new_member.copy()
         self._expert_action = self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)
         out["expert_action"] = self._expert_action.copy()
         return out

@@ -40,17 +40,19 @@ from tqdm import tqdm
 from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
 from learners.frozen import FrozenHumanVectorEnv
 from learners.history import HistoryWindow
+from learners.interactions import InteractionMemory
 from learners.objectives import PPOBCLoss
 from learners.rl.checkpoint import checkpoint_extra, load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.networks import tanh_normal_actor
 from learners.rl.ppo import ppo_update
+from learners.rl.shared_passes import shared, shared_passes
 from learners.rollout import Step, play_episode
 
 __all__ = [
     "DetachedCritic", "FeatureActor", "RobotDims", "RobotModel", "TrainedLearner", "TrainedPolicy", "TrainerConfig",
-    "count_parameters", "train_robot",
+    "SamplingRobot", "collect", "count_parameters", "train_robot", "training_setup", "update",
 ]
 
 logger = logging.getLogger(__name__)
@@ -73,6 +75,7 @@ class TrainerConfig(LearnerConfig):
     lambda_ppo: float = 0.1  #: weight of the PPO loss
     lambda_bc: float = 1.0  #: weight of the behaviour-cloning loss
     checkpoint_every: int = 20  #: iterations between checkpoints
+    interactions: int = 1  #: consecutive episodes each scene keeps its human (> 1 for learners with memory across episodes)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,7 +103,7 @@ class FeatureActor(nn.Module):
         self.extract = NormalParamExtractor()
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.extract(self.body(self.features(*inputs)))
+        return self.extract(self.body(shared(self.features, *inputs)))
 
 
 class DetachedCritic(nn.Module):
@@ -114,7 +117,7 @@ class DetachedCritic(nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
-            features = self.actor[0].features(*inputs)
+            features = shared(self.actor[0].features, *inputs)
         return self.body(features)
 
 
@@ -124,13 +127,14 @@ class RobotModel(nn.Module):
 
     net_config_class: ClassVar[type]  #: the dataclass of ``net_config`` (saved in every checkpoint)
 
-    def __init__(self, net_config: Any, window: int) -> None:
+    def __init__(self, net_config: Any, window: int, memory: int = 0) -> None:
         super().__init__()
         self.net_config, self.window = net_config, window  #: window: history steps read (0: none)
+        self.memory = memory  #: past interactions read (0: none; ``net_config.memory_steps`` steps each)
 
     @property
     def in_keys(self) -> list[str]:
-        return ["history", "observation"] if self.window else ["observation"]
+        return ["history"] * bool(self.window) + ["memory"] * bool(self.memory) + ["observation"]
 
     def _finish(self, actor_net: FeatureActor, critic_hidden: int) -> None:
         """Wrap ``actor_net`` as the ProbabilisticActor (TanhNormal on [-1, 1]) and add the critic."""
@@ -154,24 +158,47 @@ class RobotModel(nn.Module):
 
 class TrainedPolicy:
     """A trained model as a :class:`~learners.api.RobotPolicy`: deterministic actions (tanh of the
-    Gaussian's mean) from the observations and its own history window."""
+    Gaussian's mean) from the observations and its own history window, and, for a model with
+    memory across episodes, its :class:`~learners.interactions.InteractionMemory` (``start_episode``
+    keeps it while the human stays, ``reset`` forgets it)."""
 
     def __init__(self, model: RobotModel) -> None:
         self.model = model
         self.window: HistoryWindow | None = None
-        self.inputs: tuple[torch.Tensor, ...] = ()  #: the model's inputs at the last ``act`` (the window first)
+        self.memory: InteractionMemory | None = None
+        self.inputs: tuple[torch.Tensor, ...] = ()  #: the model's inputs at the last ``act``, in ``in_keys`` order
         self.num_envs = 0
+        #: consecutive episodes with one human the policy is meant for (evaluation plays that many)
+        self.interactions = int(getattr(model.net_config, "interactions", 1)) if model.memory else 1
 
     def reset(self, num_envs: int) -> None:
         c = self.model.net_config
         self.num_envs = num_envs
         self.window = HistoryWindow(num_envs, self.model.window, c.obs_dim, c.human_act_dim, c.robot_act_dim) if self.model.window else None
+        self.memory = (InteractionMemory(num_envs, self.model.memory, c.memory_steps, c.obs_dim, c.human_act_dim, c.robot_act_dim)
+                       if self.model.memory else None)
+
+    def start_episode(self, new_human: np.ndarray) -> None:
+        """A new episode in every scene; the memory of past episodes stays where the human did not change."""
+        new_human = np.asarray(new_human, bool)
+        if self.memory is None or new_human.shape[0] != self.num_envs:
+            self.reset(new_human.shape[0])
+            return
+        self.memory.start_episode(new_human)
+        if self.window is not None:
+            self.window.reset()
 
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         if observation.shape[0] != self.num_envs:
             self.reset(observation.shape[0])
         obs = torch.as_tensor(observation, dtype=torch.float32)
-        self.inputs = (obs,) if self.window is None else (self.window.push(obs), obs)
+        inputs: list[torch.Tensor] = []
+        if self.window is not None:
+            inputs.append(self.window.push(obs))
+        if self.memory is not None:
+            self.memory.push(obs)
+            inputs.append(self.memory.tensor())
+        self.inputs = (*inputs, obs)
         return self.inputs
 
     @torch.no_grad()
@@ -180,8 +207,16 @@ class TrainedPolicy:
         return torch.tanh(loc).numpy()
 
     def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        human, robot = torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32)
         if self.window is not None:
-            self.window.record(torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32))
+            self.window.record(human, robot)
+        if self.memory is not None:
+            self.memory.record(human, robot)
+
+    def observe_reward(self, reward: np.ndarray) -> None:
+        """The step's reward (what a memory of interactions keeps beside the actions)."""
+        if self.memory is not None:
+            self.memory.record_reward(torch.as_tensor(reward, dtype=torch.float32))
 
     @torch.no_grad()
     def latent(self) -> np.ndarray | None:
@@ -189,7 +224,7 @@ class TrainedPolicy:
         return None if z is None else z.numpy()
 
 
-class _SamplingPolicy(TrainedPolicy):
+class SamplingRobot(TrainedPolicy):
     """The training rollout's robot: samples from the actor and keeps each step's TensorDict. A model
     that trains on privileged inputs (``RobotModel.privileged_inputs``) gets them from the env here."""
 
@@ -201,6 +236,10 @@ class _SamplingPolicy(TrainedPolicy):
     def reset(self, num_envs: int) -> None:
         super().reset(num_envs)
         self.steps: list[TensorDict] = []
+
+    def start_episode(self, new_human: np.ndarray) -> None:
+        super().start_episode(new_human)
+        self.steps = []
 
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         inputs = super()._inputs(observation)
@@ -224,10 +263,11 @@ class _SamplingPolicy(TrainedPolicy):
             "human_action": torch.as_tensor(step.next_info["human_action"], dtype=torch.float32),
             "reward": torch.as_tensor(step.reward, dtype=torch.float32).unsqueeze(-1),
             "done": torch.as_tensor(step.truncated).unsqueeze(-1),
+            "next_observation": torch.as_tensor(step.next_observation, dtype=torch.float32),
         })
 
 
-def collect(env: FrozenHumanVectorEnv, robot: _SamplingPolicy, seed: int | None, gamma: float, lmbda: float) -> TensorDict:
+def collect(env: FrozenHumanVectorEnv, robot: SamplingRobot, seed: int | None, gamma: float, lmbda: float) -> TensorDict:
     """One episode of every scene, [B, T], with GAE advantages and value targets."""
     play_episode(env, robot, seed=seed, on_step=robot.record)
     batch = torch.stack(robot.steps, dim=1)
@@ -278,16 +318,38 @@ class TrainedLearner(Learner):
         return TrainedPolicy(model)
 
 
-def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool = True) -> TrainedPolicy:
-    """Train (or resume) ``learner`` in ``run_dir``; returns the trained policy."""
+def update(model: RobotModel, loss: LossModule, batch: TensorDict, optimizer: torch.optim.Optimizer, config: TrainerConfig,
+           generator: torch.Generator | None = None) -> dict[str, float]:
+    """One iteration's updates (:func:`~learners.rl.ppo.ppo_update`), each mini-batch's loss with the
+    model's feature passes shared (:func:`~learners.rl.shared_passes.shared_passes`): the actor, the
+    critic, BC and a learner's own terms read one encoder pass."""
+
+    def loss_of(minibatch: TensorDict) -> TensorDict:
+        with shared_passes(model):
+            return loss(minibatch)
+
+    return ppo_update(loss_of, batch, optimizer, epochs=config.epochs, minibatch_size=max(1, batch.shape[0] // config.minibatches),
+                      max_grad_norm=config.max_grad_norm, loss_keys=loss.loss_keys, generator=generator)
+
+
+def training_setup(learner: TrainedLearner, population: HumanPopulation
+                   ) -> tuple[FrozenHumanVectorEnv, RobotModel, LossModule, torch.optim.Optimizer]:
+    """What one training run steps and updates: torch seeded with the learner's seed (one thread), the
+    train humans' env, the learner's model, its loss module and Adam over the loss's parameters."""
     config = learner.config
     torch.manual_seed(config.seed)
     torch.set_num_threads(1)
-    env = FrozenHumanVectorEnv(population, "train", config.num_envs, seed=config.seed)
+    env = FrozenHumanVectorEnv(population, "train", config.num_envs, seed=config.seed, episodes_per_member=config.interactions)
     model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim,
                                           env.vector.envs[0].task_dim, len(env.members)))
     loss = learner.loss_module(model)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=config.lr)
+    return env, model, loss, torch.optim.Adam(loss.parameters(), lr=config.lr)
+
+
+def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool = True) -> TrainedPolicy:
+    """Train (or resume) ``learner`` in ``run_dir``; returns the trained policy."""
+    config = learner.config
+    env, model, loss, optimizer = training_setup(learner, population)
     modules = model.checkpoint_modules()
     checkpoints = os.path.join(run_dir, "checkpoints")
     restored = load_checkpoint(checkpoints, modules, {"adam": optimizer})
@@ -296,13 +358,12 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
     if restored is not None and "generator" in restored[1]:
         generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start)
-    robot = _SamplingPolicy(model)
+    robot = SamplingRobot(model)
     bar = tqdm(total=config.iterations, initial=start, desc=f"train {learner.name}", disable=not progress, unit="it")
     for iteration in range(start, config.iterations):
         t0 = time.perf_counter()
         batch = collect(env, robot, config.seed * 100_003 + iteration, config.gamma, config.lmbda).reshape(-1)
-        means = ppo_update(loss, batch, optimizer, epochs=config.epochs, minibatch_size=max(1, batch.shape[0] // config.minibatches),
-                           max_grad_norm=config.max_grad_norm, loss_keys=loss.loss_keys, generator=generator)
+        means = update(model, loss, batch, optimizer, config, generator)
         episode_return = float(batch["reward"].sum()) / config.num_envs
         log.log(iteration, {"return": episode_return, **means, "seconds": time.perf_counter() - t0})
         bar.update(1)

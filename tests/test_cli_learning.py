@@ -61,3 +61,16 @@ def test_bench_torchrl_comes_from_the_learning_layer(capsys):
     assert main(["bench", "--torchrl", "--env", "AssistiveReacher-v0", "--batch", "2", "--frames", "200", "--json"]) == 0
     (row,) = json.loads(capsys.readouterr().out)
     assert row["env_id"] == "AssistiveReacher-v0" and row["num_envs"] == 2 and row["collector_frames_per_s"] > 0
+
+
+def test_bench_learner_splits_an_iteration(mini_archive, capsys):
+    import json
+
+    assert main(["bench", "--learner", "palm", "--population", mini_archive, "--set", "num_envs=4", "--set", "epochs=1",
+                 "--set", "minibatches=2", "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["learner"] == "palm" and row["transitions"] == 4 * 100
+    parts = row["physics_s"] + row["humans_s"] + row["experts_s"] + row["policy_s"]
+    assert 0 < parts <= row["rollout_s"] and row["update_s"] > 0 and row["transitions_per_s"] > 0
+    assert main(["bench", "--learner", "palm"]) == 2
+    assert "--population" in capsys.readouterr().err

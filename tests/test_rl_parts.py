@@ -41,3 +41,46 @@ def test_ppo_update_steps_and_means_by_hand():
     assert means["seen"] == 2.0
     assert means["loss_a"] == pytest.approx((1.0 + 0.25) / 2)  # (0 - 1)^2 and (0.5 - 1)^2
     assert means["loss_b"] == pytest.approx((0.0 + 0.125) / 2)
+
+
+def test_shared_passes_compute_a_module_once_and_keep_the_gradients():
+    import torch
+    from torch import nn
+
+    from learners.rl.shared_passes import shared, shared_passes
+
+    torch.manual_seed(0)
+    inner = nn.Linear(3, 2)
+    outer = nn.Sequential(inner)
+    calls = []
+    inner.register_forward_hook(lambda *a: calls.append(1))
+    x = torch.randn(5, 3)
+
+    def loss() -> torch.Tensor:
+        with torch.no_grad():
+            detached = shared(inner, x)  # the critic's way: no gradients
+        a = shared(inner, x)
+        b = shared(inner, x.reshape(5, 3))  # a view of the same storage is the same input
+        return (a.pow(2).sum() + b.sum() + detached.sum()), detached
+
+    inner.zero_grad()
+    plain, _ = loss()
+    plain.backward()
+    plain_grad = inner.weight.grad.clone()
+    assert len(calls) == 3  # outside the context: a plain call each time
+    calls.clear()
+    inner.zero_grad()
+    with shared_passes(outer):
+        total, detached = loss()
+    total.backward()
+    assert len(calls) == 2  # the no-grad pass, then one pass with gradients shared by both callers
+    assert not detached.requires_grad
+    assert total.item() == plain.item()
+    torch.testing.assert_close(inner.weight.grad, plain_grad)
+    calls.clear()
+    with shared_passes(outer):
+        shared(inner, x)
+        shared(inner, x + 0)  # other values: another pass
+        with torch.no_grad():
+            assert not shared(inner, x).requires_grad  # a graded output handed out detached
+    assert len(calls) == 2

@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from learners.rl.mlp import MLPConfig, build_mlp
+from learners.rl.shared_passes import shared
 from learners.trainer import FeatureActor, RobotModel, count_parameters
 
 __all__ = ["PALMNetConfig", "HistoryEncoder", "ActionDecoder", "PALMFeatures", "PALMModel", "palm_actor_parameter_count"]
@@ -52,7 +53,7 @@ class HistoryEncoder(nn.Module):
         self.log_sigma = nn.Linear(config.encoder_hidden, config.latent_dim)
 
     def forward(self, window: torch.Tensor, sample: bool | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        _, hidden = self.gru(window)
+        _, hidden = shared(self.gru, window)  # one GRU pass for the policy's features and L_pred
         final = hidden[-1]
         mu, log_sigma = self.mu(final), self.log_sigma(final).clamp(-10.0, 2.0)
         sample = self.training if sample is None else sample

@@ -1,0 +1,117 @@
+"""The ``lili`` learner: Learning Latent Representations to Influence multi-agent interaction (Xie et
+al. 2020), the seed's LILI baseline, mapped to PALM's setting.
+
+An interaction is an episode with one human; the robot meets each training human for ``interactions``
+consecutive episodes (:class:`~learners.frozen.FrozenHumanVectorEnv` ``episodes_per_member``) and
+remembers the last one (:class:`~learners.interactions.InteractionMemory`: ``memory_steps`` evenly
+spaced steps of (o, a^H, a^R, r)). A deterministic strategy encoder (MLP ``encoder_hidden`` x 2, no
+KL) maps the previous interaction to z in R^``latent_dim`` (zero at a first meeting); a decoder
+predicts, from (o_t, a^R_t, z), the reward r_t and the next observation o_{t+1} of the current
+interaction (LILI's: the latent of the last interaction predicts how this one goes). The policy
+acts on (o_t, z); the critic reads the same, detached. PPO + BC replaces LILI's SAC, as for every
+learner here; ``loss_lili`` = lambda_pred times the decoder's mean squared error, gradients reaching
+the encoder through z. ``latent()`` is z. Evaluation meets each human ``interactions`` times and
+scores the mean, first meeting included.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
+
+from learners.api import register_learner
+from learners.interactions import StrategyEncoder
+from learners.objectives import PPOBCLoss
+from learners.rl.mlp import MLPConfig, build_mlp
+from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
+
+__all__ = ["LILIConfig", "LILILoss", "LILIModel", "LILINetConfig"]
+
+
+@dataclasses.dataclass
+class LILIConfig(TrainerConfig):
+    interactions: int = 3  #: consecutive episodes with each human, in training and evaluation
+    memory_steps: int = 10  #: evenly spaced steps kept of the last interaction
+    latent_dim: int = 8  #: size of z (LILI's)
+    encoder_hidden: int = 128  #: hidden size of the strategy encoder and the decoder (LILI's 128-128)
+    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
+    lambda_pred: float = 0.1  #: weight of the decoder's loss (PALM's lambda_pred)
+
+
+@dataclasses.dataclass(frozen=True)
+class LILINetConfig:
+    obs_dim: int
+    human_act_dim: int
+    robot_act_dim: int
+    interactions: int = 3
+    memory_steps: int = 10
+    latent_dim: int = 8
+    encoder_hidden: int = 128
+    policy_hidden: int = 100
+
+    @property
+    def memory_entry_dim(self) -> int:
+        """(o, a_H, a_R, r) and the presence flag."""
+        return self.obs_dim + self.human_act_dim + self.robot_act_dim + 2
+
+
+class LILIFeatures(nn.Module):
+    def __init__(self, encoder: StrategyEncoder) -> None:
+        super().__init__()
+        self.encoder = encoder
+
+    def forward(self, memory: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+        return torch.cat((observation, self.encoder(memory[:, -1])), dim=-1)
+
+
+class LILIModel(RobotModel):
+    net_config_class = LILINetConfig
+
+    def __init__(self, config: LILINetConfig) -> None:
+        super().__init__(config, window=0, memory=1)
+        h = config.encoder_hidden
+        self.encoder = StrategyEncoder(config.memory_steps, config.memory_entry_dim, (h, h), config.latent_dim)
+        self.decoder = build_mlp(MLPConfig(config.obs_dim + config.robot_act_dim + config.latent_dim, 1 + config.obs_dim, (h, h)))
+        self._finish(FeatureActor(LILIFeatures(self.encoder), config.obs_dim + config.latent_dim, config.policy_hidden,
+                                  config.robot_act_dim), config.policy_hidden)
+
+    def latent(self, memory: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+        return self.encoder(memory[:, -1])
+
+    def checkpoint_modules(self) -> dict[str, nn.Module]:
+        return {**super().checkpoint_modules(), "decoder": self.decoder}
+
+
+class LILILoss(PPOBCLoss):
+    """PPO + BC, and ``loss_lili`` = lambda_pred * MSE of the decoder's (r_t, o_{t+1}) from
+    (o_t, a^R_t, z); ``reward_error`` is the reward part alone (unweighted)."""
+
+    loss_keys = ("loss_ppo", "loss_bc", "loss_lili")
+
+    def __init__(self, model: Any, config: Any) -> None:
+        super().__init__(model, config)
+        self.encoder, self.decoder = model.encoder, model.decoder
+        self.lambda_pred = config.lambda_pred
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        out = super().forward(tensordict)
+        z = self.encoder(tensordict.get("memory")[:, -1])
+        observation, action = tensordict.get("observation"), tensordict.get("action")
+        prediction = self.decoder(torch.cat((observation, action, z), dim=-1))
+        target = torch.cat((tensordict.get("reward").reshape(-1, 1), tensordict.get("next_observation")), dim=-1)
+        squared = (prediction - target).pow(2)
+        out.set("loss_lili", self.lambda_pred * squared.mean())
+        out.set("reward_error", squared[:, 0].mean().detach())
+        return out
+
+
+@register_learner
+class LILILearner(TrainedLearner):
+    name = "lili"
+    config_class = LILIConfig
+    model_class = LILIModel
+    loss_class = LILILoss

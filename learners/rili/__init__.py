@@ -1,0 +1,156 @@
+"""The ``rili`` learner: Robustly Influencing Latent Intent (Parekh et al. 2022), the seed's RILI
+baseline, mapped to PALM's setting.
+
+As :mod:`learners.lili`, an interaction is an episode and the robot meets each training human for
+``interactions`` consecutive episodes; it remembers the last ``memory_interactions`` of them
+(:class:`~learners.interactions.InteractionMemory`). A strategy encoder maps each remembered
+interaction i to z^i (zero where absent); a partner encoder over those latents gives a Gaussian
+p = N(mu_p, sigma_p) (the human's dynamics of strategies); a dynamics model (z^last, p) gives a
+Gaussian over the next interaction's latent, N(mu_next, sigma_next); a decoder (o, a^R, z) -> r.
+``loss_rili`` = lambda_pred (reward reconstruction of the last interaction from z^last + reward
+prediction of the current one from a sampled z_next + kl_coeff KL(p || N(0, I))): rewards only, no
+privileged information (RILI's: latent 10, hidden 64, KL weight 0.5). The policy acts on
+(o_t, mu_next, sigma_next, mu_p) (means, so PPO's ratios are exact; PPO + BC replaces RILI's SAC);
+the critic reads the same, detached. ``latent()`` is mu_next. Evaluation meets each human
+``interactions`` times and scores the mean, first meeting included.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
+
+from learners.api import register_learner
+from learners.interactions import StrategyEncoder
+from learners.objectives import PPOBCLoss
+from learners.rl.mlp import MLPConfig, build_mlp
+from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
+
+__all__ = ["RILIConfig", "RILILoss", "RILIModel", "RILINetConfig"]
+
+
+@dataclasses.dataclass
+class RILIConfig(TrainerConfig):
+    interactions: int = 4  #: consecutive episodes with each human, in training and evaluation
+    memory_interactions: int = 4  #: past interactions the partner encoder reads (RILI's 4)
+    memory_steps: int = 10  #: evenly spaced steps kept of each interaction
+    latent_dim: int = 10  #: size of each z (RILI's)
+    encoder_hidden: int = 64  #: hidden size of the encoders, dynamics and decoder (RILI's)
+    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
+    lambda_pred: float = 0.1  #: weight of RILI's loss (PALM's lambda_pred)
+    kl_coeff: float = 0.5  #: weight of KL(p || N(0, I)) inside it (RILI's)
+
+
+@dataclasses.dataclass(frozen=True)
+class RILINetConfig:
+    obs_dim: int
+    human_act_dim: int
+    robot_act_dim: int
+    interactions: int = 4
+    memory_interactions: int = 4
+    memory_steps: int = 10
+    latent_dim: int = 10
+    encoder_hidden: int = 64
+    policy_hidden: int = 100
+
+    @property
+    def memory_entry_dim(self) -> int:
+        """(o, a_H, a_R, r) and the presence flag."""
+        return self.obs_dim + self.human_act_dim + self.robot_act_dim + 2
+
+
+def _gaussian(net: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    mu, log_sigma = net(x).chunk(2, dim=-1)
+    return mu, log_sigma.clamp(-10.0, 2.0)
+
+
+class RILIParts(nn.Module):
+    """Memory [N, n, steps, entry + 1] -> (z of each interaction [N, n, z], partner (mu_p, log_sigma_p),
+    next-interaction (mu_next, log_sigma_next)); ``sample`` draws p before the dynamics."""
+
+    def __init__(self, config: RILINetConfig) -> None:
+        super().__init__()
+        h, z = config.encoder_hidden, config.latent_dim
+        self.strategy = StrategyEncoder(config.memory_steps, config.memory_entry_dim, (h, h), z)
+        self.partner = build_mlp(MLPConfig(config.memory_interactions * z, 2 * z, (h,)))
+        self.dynamics = build_mlp(MLPConfig(2 * z, 2 * z, (h,)))
+
+    def forward(self, memory: torch.Tensor, sample: bool = False):
+        latents = self.strategy(memory)
+        mu_p, log_sigma_p = _gaussian(self.partner, latents.flatten(-2))
+        p = mu_p + log_sigma_p.exp() * torch.randn_like(mu_p) if sample else mu_p
+        mu_next, log_sigma_next = _gaussian(self.dynamics, torch.cat((latents[:, -1], p), dim=-1))
+        return latents, (mu_p, log_sigma_p), (mu_next, log_sigma_next)
+
+
+class RILIFeatures(nn.Module):
+    def __init__(self, parts: RILIParts) -> None:
+        super().__init__()
+        self.parts = parts
+
+    def forward(self, memory: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+        _, (mu_p, _), (mu_next, log_sigma_next) = self.parts(memory)
+        return torch.cat((observation, mu_next, log_sigma_next.exp(), mu_p), dim=-1)
+
+
+class RILIModel(RobotModel):
+    net_config_class = RILINetConfig
+
+    def __init__(self, config: RILINetConfig) -> None:
+        super().__init__(config, window=0, memory=config.memory_interactions)
+        h, z = config.encoder_hidden, config.latent_dim
+        self.parts = RILIParts(config)
+        self.decoder = build_mlp(MLPConfig(config.obs_dim + config.robot_act_dim + z, 1, (h, h)))
+        self._finish(FeatureActor(RILIFeatures(self.parts), config.obs_dim + 3 * z, config.policy_hidden, config.robot_act_dim),
+                     config.policy_hidden)
+
+    def latent(self, memory: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+        return self.parts(memory)[2][0]
+
+    def checkpoint_modules(self) -> dict[str, nn.Module]:
+        return {**super().checkpoint_modules(), "decoder": self.decoder}
+
+
+class RILILoss(PPOBCLoss):
+    """PPO + BC, and ``loss_rili`` = lambda_pred (``recon`` + ``pred`` + kl_coeff ``kl``): ``recon`` the
+    squared error of the last remembered interaction's rewards decoded from its z (over interactions
+    present), ``pred`` that of the current reward decoded from a sampled next latent, ``kl`` the
+    partner Gaussian's KL to N(0, I) (summed over its dimensions, averaged over the batch)."""
+
+    loss_keys = ("loss_ppo", "loss_bc", "loss_rili")
+
+    def __init__(self, model: Any, config: Any) -> None:
+        super().__init__(model, config)
+        self.parts, self.decoder = model.parts, model.decoder
+        self.lambda_pred, self.kl_coeff = config.lambda_pred, config.kl_coeff
+        c = model.net_config
+        self._obs, self._robot = slice(0, c.obs_dim), slice(c.obs_dim + c.human_act_dim, c.obs_dim + c.human_act_dim + c.robot_act_dim)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        out = super().forward(tensordict)
+        memory = tensordict.get("memory")
+        latents, (mu_p, log_sigma_p), (mu_next, log_sigma_next) = self.parts(memory, sample=True)
+        last = memory[:, -1]  # [N, steps, entry + 1]
+        z_last = latents[:, -1:].expand(-1, last.shape[1], -1)
+        decoded = self.decoder(torch.cat((last[..., self._obs], last[..., self._robot], z_last), dim=-1)).squeeze(-1)
+        present = last[..., -1]
+        recon = ((decoded - last[..., -2]).pow(2) * present).sum() / present.sum().clamp(min=1.0)
+        z_next = mu_next + log_sigma_next.exp() * torch.randn_like(mu_next)
+        predicted = self.decoder(torch.cat((tensordict.get("observation"), tensordict.get("action"), z_next), dim=-1))
+        pred = (predicted - tensordict.get("reward").reshape(-1, 1)).pow(2).mean()
+        kl = (0.5 * (mu_p.pow(2) + (2 * log_sigma_p).exp() - 1.0) - log_sigma_p).sum(-1).mean()
+        out.set("loss_rili", self.lambda_pred * (recon + pred + self.kl_coeff * kl))
+        out.update({"recon": recon.detach(), "pred": pred.detach(), "kl": kl.detach()})
+        return out
+
+
+@register_learner
+class RILILearner(TrainedLearner):
+    name = "rili"
+    config_class = RILIConfig
+    model_class = RILIModel
+    loss_class = RILILoss
