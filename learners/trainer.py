@@ -252,8 +252,9 @@ class SamplingRobot(TrainedPolicy):
     def act(self, observation: np.ndarray) -> np.ndarray:
         inputs = self._inputs(observation)
         td = TensorDict(dict(zip(self.model.in_keys, inputs)), batch_size=[observation.shape[0]])
-        self.model.actor(td)
-        self.model.critic(td)
+        with shared_passes(self.model):  # the critic reads the actor's feature pass
+            self.model.actor(td)
+            self.model.critic(td)
         self.steps.append(td)
         return td["action"].numpy()
 
