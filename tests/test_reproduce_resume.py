@@ -1,0 +1,55 @@
+"""A parallel ``reproduce`` killed after some jobs finished: the rerun trains only the rest, and the
+table equals an uninterrupted run's."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip("torchrl")
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _results_dir(tmp_path, name, mini_archive):
+    out = tmp_path / name
+    (out / "populations").mkdir(parents=True)
+    shutil.copytree(mini_archive, out / "populations" / "itch-mini")  # reuse the session's population
+    return out
+
+
+def _finished(out):
+    runs = out / "runs" / "itch-mini"
+    return sorted(p.parent.name for p in runs.glob("*/evaluation.json")) if runs.exists() else []
+
+
+def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_path):
+    from experiments.pipeline import run_preset
+
+    whole = _results_dir(tmp_path, "whole", mini_archive)
+    uninterrupted = run_preset("smoke", str(whole), workers=2)
+
+    killed = _results_dir(tmp_path, "killed", mini_archive)
+    command = [sys.executable, "-m", "assistive_marl.cli", "reproduce", "--preset", "smoke", "--out", str(killed), "--workers", "2"]
+    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not _finished(killed):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the pool's workers too
+    proc.wait()
+    done = _finished(killed)
+    assert done and len(done) < 3, f"expected the kill between the first and the last job, finished: {done}"
+    stamps = {name: (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns for name in done}
+    logs = {name: (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() for name in done}
+
+    resumed = run_preset("smoke", str(killed), workers=2)
+    assert _finished(killed) == ["mlp-s0", "palm-s0", "rnn-s0"]
+    for name in done:  # finished jobs were not run again
+        assert (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns == stamps[name]
+        assert (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() == logs[name]
+    assert resumed["rows"] == uninterrupted["rows"]
+    assert (killed / "results.csv").read_text() == (whole / "results.csv").read_text()
