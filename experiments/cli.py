@@ -83,7 +83,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from experiments.pipeline import run_preset
 
     learners = tuple(args.learners.split(",")) if args.learners else None
-    report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners)
+    report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners,
+                        address=args.address)
     with open(f"{args.out}/results.md", encoding="utf-8") as handle:
         print(handle.read())
     return 0 if report["rows"] else 1
@@ -148,7 +149,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
     reproduce.add_argument("--out", default="results/quick", help="results directory")
     reproduce.add_argument("--backend", choices=("local", "ray"), default="local",
-                           help="where co-optimization runs go (training jobs use local processes)")
+                           help="where co-optimization runs and training jobs go: local processes, or Ray tasks "
+                                "(needs the distributed extra; no shared disk: files travel with the tasks)")
+    reproduce.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster (HEAD:PORT)")
     reproduce.add_argument("--workers", type=int, default=None,
                            help="parallel jobs, co-optimization and training alike (default: one per core)")
     reproduce.set_defaults(func=_cmd_reproduce)

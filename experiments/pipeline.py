@@ -17,7 +17,8 @@
   every invocation that worked on the directory (a rerun that only redraws the tables adds seconds).
 
 Every training job (spec, learner, seed) is independent: it trains, evaluates and, for PALM, adapts
-to each OOD human, in a worker process of its own (``workers``; ``spawn``, one torch thread each),
+to each OOD human, in a worker process of its own (``workers``; ``spawn``, one torch thread each) or
+a Ray task (``backend="ray"``, ``address`` of a cluster; no shared disk: :mod:`experiments.jobs`),
 and writes its ``evaluation.json`` atomically. A killed ``reproduce`` run again skips the finished
 jobs and resumes the others from their checkpoints; seeded jobs give the same numbers whatever
 the order or the number of workers.
@@ -30,19 +31,16 @@ the table in :mod:`experiments.tables`, the figures in :mod:`experiments.charts`
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import itertools
 import json
 import logging
-import multiprocessing
 import os
 import time
 from typing import Any
 
-from tqdm import tqdm
-
 from experiments.charts import write_bar_chart, write_learning_curve
+from experiments.jobs import run_jobs
 from experiments.presets import PRESETS, preset_learners, preset_spec
 from experiments.tables import summarize, write_json, write_results
 from learners.api import get_learner, make_config
@@ -115,33 +113,8 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
     return found
 
 
-def _run_jobs(jobs: list[tuple[str, Any, tuple]], workers: int, desc: str) -> dict[str, Any]:
-    """Run (key, function, args) jobs on a spawn process pool (inline with one worker); results by key."""
-    results: dict[str, Any] = {}
-    bar = tqdm(total=len(jobs), desc=desc, unit="job")
-    start = time.perf_counter()
-
-    def finished(key: str, value: Any) -> None:
-        results[key] = value
-        bar.update(1)
-        left = len(jobs) - len(results)
-        rate = (time.perf_counter() - start) / max(1, len(results))
-        bar.set_postfix(running=min(workers, left), left=left, eta=f"{rate * left / max(1, min(workers, left or 1)) / 60:.1f}min")
-
-    if workers <= 1:
-        for key, function, args in jobs:
-            finished(key, function(*args))
-    else:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(function, *args): key for key, function, args in jobs}
-            for future in concurrent.futures.as_completed(futures):
-                finished(futures[future], future.result())
-    bar.close()
-    return results
-
-
 def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
-               learners: tuple[str, ...] | None = None) -> dict[str, Any]:
+               learners: tuple[str, ...] | None = None, address: str | None = None) -> dict[str, Any]:
     if preset_name not in PRESETS:
         raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset_name!r}")
     from populations.build import build_populations
@@ -158,7 +131,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     archives = {s: os.path.abspath(os.path.join(out, "populations", s)) for s in preset.specs}
     missing = [(preset_spec(preset, s), archives[s]) for s in preset.specs if not os.path.isfile(os.path.join(archives[s], "manifest.json"))]
     if missing:
-        build_populations(missing, backend=backend, workers=workers, overwrite=True)
+        build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True)
     timing["populations"] = time.perf_counter() - t0
 
     import assistive_marl
@@ -179,7 +152,8 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             jobs.append((f"{spec_name}|{name}|{seed}", _learner_job,
                          (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members)))
     t0 = time.perf_counter()
-    results = _run_jobs(jobs, workers, "train + evaluate")
+    results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address,
+                       out_arg={key: 3 for key, _, _ in jobs})  # reference and learner jobs write argument 3
     timing["training and evaluation"] = time.perf_counter() - t0
     rows, differences = summarize(results)
     timing_path = os.path.join(out, "timing.json")

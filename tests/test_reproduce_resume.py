@@ -53,3 +53,26 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
         assert (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() == logs[name]
     assert resumed["rows"] == uninterrupted["rows"]
     assert (killed / "results.csv").read_text() == (whole / "results.csv").read_text()
+
+
+def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path):
+    pytest.importorskip("ray")
+    from experiments.jobs import read_tree, write_tree
+    from experiments.pipeline import run_preset
+
+    tree = {"a.txt": b"1", "sub/b.bin": b"\x00\x01"}
+    write_tree(str(tmp_path / "tree"), tree)
+    assert read_tree(str(tmp_path / "tree")) == tree
+    write_tree(str(tmp_path / "file.json"), {"": b"{}"})
+    assert read_tree(str(tmp_path / "file.json")) == {"": b"{}"}
+
+    local = _results_dir(tmp_path, "local", mini_archive)
+    on_ray = _results_dir(tmp_path, "ray", mini_archive)
+    # a half-done directory: one finished job's output must travel to (and back from) its task unchanged
+    expected = run_preset("smoke", str(local), workers=1, learners=("mlp", "rnn"))
+    shutil.copytree(local / "runs" / "itch-mini" / "mlp-s0", on_ray / "runs" / "itch-mini" / "mlp-s0")
+    got = run_preset("smoke", str(on_ray), workers=2, learners=("mlp", "rnn"), backend="ray")
+    assert got["rows"] == expected["rows"]
+    for name in ("checkpoints/latest.json", "log.csv", "evaluation.json", "learner.json"):
+        assert (on_ray / "runs" / "itch-mini" / "rnn-s0" / name).exists()
+    assert (on_ray / "populations" / "itch-mini.zero.json").exists()

@@ -1,0 +1,136 @@
+"""Where ``reproduce``'s jobs run: inline, on a local process pool, or as Ray tasks on a cluster.
+
+A job is ``(key, function, args)``; its first argument is a population archive directory and the
+argument at ``out_arg`` its output (a run directory, or a JSON file for a reference job). Locally
+(``backend="local"``) the functions run in ``spawn`` worker processes on this machine's disk. On Ray
+(``backend="ray"``; ``address`` joins a running cluster, else one is started on this machine) no
+shared disk is assumed: the archive's files travel to the task through Ray's object store (one copy
+per archive), the output's files so far go with it (a half-trained run resumes from its checkpoint
+on whichever node takes it), the task runs in a temporary directory there, and every file it wrote
+comes back with its result and is written here, each file atomically, before the job counts as done.
+Progress shows jobs done, running and left, with an ETA.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import multiprocessing
+import os
+import tempfile
+import time
+from typing import Any, Callable
+
+from tqdm import tqdm
+
+__all__ = ["BACKENDS", "read_tree", "run_jobs", "write_tree"]
+
+BACKENDS = ("local", "ray")
+Job = tuple[str, Callable[..., Any], tuple]
+
+
+def read_tree(path: str) -> dict[str, bytes]:
+    """Every file under ``path`` ({"": bytes} for a file; {} where nothing exists), by relative path."""
+    if os.path.isfile(path):
+        with open(path, "rb") as handle:
+            return {"": handle.read()}
+    files = {}
+    for root, _, names in os.walk(path):
+        for name in names:
+            if name.endswith(".partial"):
+                continue
+            full = os.path.join(root, name)
+            with open(full, "rb") as handle:
+                files[os.path.relpath(full, path)] = handle.read()
+    return files
+
+
+def write_tree(path: str, files: dict[str, bytes]) -> None:
+    """Write ``files`` (as :func:`read_tree` gives them) under ``path``, each file atomically."""
+    for relative, blob in files.items():
+        target = os.path.join(path, relative) if relative else path
+        os.makedirs(os.path.dirname(target) or ".", exist_ok=True)
+        with open(target + ".partial", "wb") as handle:
+            handle.write(blob)
+        os.replace(target + ".partial", target)
+
+
+def _shipped(function: Callable[..., Any], args: tuple, out_arg: int, archive: dict[str, bytes],
+             output: dict[str, bytes]) -> tuple[Any, dict[str, bytes]]:
+    """Run a job in a temporary directory of the node that took it; returns its result and output files."""
+    with tempfile.TemporaryDirectory(prefix="assistive-marl-job-") as tmp:
+        archive_dir = os.path.join(tmp, "population")
+        write_tree(archive_dir, archive)
+        out = os.path.join(tmp, "out", os.path.basename(args[out_arg]))
+        os.makedirs(os.path.dirname(out))
+        write_tree(out, output)
+        local = list(args)
+        local[0], local[out_arg] = archive_dir, out
+        result = function(*local)
+        return result, read_tree(out)
+
+
+def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local", address: str | None = None,
+             out_arg: dict[str, int] | None = None) -> dict[str, Any]:
+    """Run the jobs; results by key. ``out_arg`` maps a job key to the index of its output argument
+    (needed on Ray, where outputs travel back)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError("address: only with backend='ray'")
+    results: dict[str, Any] = {}
+    bar = tqdm(total=len(jobs), desc=desc, unit="job")
+    start = time.perf_counter()
+
+    def finished(key: str, value: Any) -> None:
+        results[key] = value
+        bar.update(1)
+        left = len(jobs) - len(results)
+        rate = (time.perf_counter() - start) / max(1, len(results))
+        bar.set_postfix(running=min(workers, left), left=left, eta=f"{rate * left / max(1, min(workers, left or 1)) / 60:.1f}min")
+
+    if backend == "ray":
+        _run_on_ray(jobs, workers, address, out_arg or {}, finished)
+    elif workers <= 1:
+        for key, function, args in jobs:
+            finished(key, function(*args))
+    else:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(function, *args): key for key, function, args in jobs}
+            for future in concurrent.futures.as_completed(futures):
+                finished(futures[future], future.result())
+    bar.close()
+    return results
+
+
+def _run_on_ray(jobs: list[Job], workers: int, address: str | None, out_arg: dict[str, int],
+                finished: Callable[[str, Any], None]) -> None:
+    try:
+        import ray
+    except ImportError as err:
+        raise ValueError("backend 'ray' needs the distributed extra: pip install 'assistive-marl[distributed]'") from err
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING)
+    try:
+        remote = ray.remote(num_cpus=1)(_shipped)
+        archives: dict[str, Any] = {}
+        pending: dict[Any, tuple[str, str]] = {}
+        for key, function, args in jobs:
+            if args[0] not in archives:
+                archives[args[0]] = ray.put(read_tree(args[0]))
+            out = args[out_arg[key]]
+            output = read_tree(out) if os.path.exists(out) else {}
+            pending[remote.remote(function, args, out_arg[key], archives[args[0]], output)] = (key, out)
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            key, out = pending.pop(ready[0])
+            result, files = ray.get(ready[0])
+            write_tree(out, files)
+            finished(key, result)
+    finally:
+        if started_here:
+            ray.shutdown()
