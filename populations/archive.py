@@ -32,6 +32,7 @@ from safetensors.torch import load_file, save_file
 
 import assistive_marl
 from learners.rl.mlp import MLPConfig, build_mlp, deterministic_action
+from populations.manifest import ManifestError, validate_manifest
 from populations.specs import PopulationSpec
 
 __all__ = [
@@ -238,6 +239,10 @@ class Population:
             raise ArchiveError(f"{manifest_path}: env {env_id!r} is not available here (have {assistive_marl.list_envs()})")
         if env_id.rsplit("-", 1)[-1] != manifest["env_version"]:
             raise ArchiveError(f"{manifest_path}: env_version {manifest['env_version']!r} does not match {env_id!r}")
+        try:
+            validate_manifest(manifest)
+        except ManifestError as err:
+            raise ArchiveError(f"{manifest_path}: {err}") from None
         for relative, expected in manifest["files"].items():
             path = os.path.join(directory, relative)
             if os.path.isabs(relative) or os.path.normpath(relative).startswith(".."):
