@@ -84,7 +84,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     learners = tuple(args.learners.split(",")) if args.learners else None
     report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners,
-                        address=args.address)
+                        address=args.address, tables_only=args.tables_only)
     with open(f"{args.out}/results.md", encoding="utf-8") as handle:
         print(handle.read())
     return 0 if report["rows"] else 1
@@ -151,6 +151,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce.add_argument("--backend", choices=("local", "ray"), default="local",
                            help="where co-optimization runs and training jobs go: local processes, or Ray tasks "
                                 "(needs the distributed extra; no shared disk: files travel with the tasks)")
+    reproduce.add_argument("--tables-only", action="store_true",
+                           help="run nothing: write the tables of the jobs finished so far (a running or interrupted directory)")
     reproduce.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster (HEAD:PORT)")
     reproduce.add_argument("--workers", type=int, default=None,
                            help="parallel jobs, co-optimization and training alike (default: one per core)")

@@ -87,8 +87,10 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
     return out
 
 
-def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, episodes: int) -> dict[str, dict[str, Any]]:
-    """``latents.png`` and ``latents.json`` for the first seed's run of every learner with a latent."""
+def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, episodes: int,
+                    draw: bool = True) -> dict[str, dict[str, Any]]:
+    """``latents.png`` and ``latents.json`` for the first seed's run of every learner with a latent
+    (with ``draw`` False, only those already drawn)."""
     from experiments.latents import has_latent, latent_points, latent_report, plot_latents
     from populations.archive import Population
 
@@ -100,6 +102,8 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
         if os.path.isfile(path):
             with open(path, encoding="utf-8") as handle:
                 found[name] = json.load(handle)
+            continue
+        if not draw or not os.path.isfile(os.path.join(run_dir, "evaluation.json")):
             continue
         policy = get_learner(name).load(run_dir)
         if not has_latent(policy, population):
@@ -114,7 +118,9 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
 
 
 def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
-               learners: tuple[str, ...] | None = None, address: str | None = None) -> dict[str, Any]:
+               learners: tuple[str, ...] | None = None, address: str | None = None, tables_only: bool = False) -> dict[str, Any]:
+    """Run (or resume) a preset in ``out``; with ``tables_only``, run nothing and write the tables of the
+    jobs finished so far (a running or interrupted directory's snapshot; the latents already drawn)."""
     if preset_name not in PRESETS:
         raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset_name!r}")
     from populations.build import build_populations
@@ -130,7 +136,9 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     t0 = time.perf_counter()
     archives = {s: os.path.abspath(os.path.join(out, "populations", s)) for s in preset.specs}
     missing = [(preset_spec(preset, s), archives[s]) for s in preset.specs if not os.path.isfile(os.path.join(archives[s], "manifest.json"))]
-    if missing:
+    if tables_only:  # the populations built so far
+        archives = {s: a for s, a in archives.items() if os.path.isfile(os.path.join(a, "manifest.json"))}
+    elif missing:
         build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True)
     timing["populations"] = time.perf_counter() - t0
 
@@ -152,9 +160,15 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             jobs.append((f"{spec_name}|{name}|{seed}", _learner_job,
                          (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members)))
     t0 = time.perf_counter()
-    results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address,
-                       out_arg={key: 3 for key, _, _ in jobs})  # reference and learner jobs write argument 3
-    timing["training and evaluation"] = time.perf_counter() - t0
+    if tables_only:  # the finished jobs only: each reads its output and returns
+        finished = [job for job in jobs if os.path.isfile(job[2][3] if job[1] is _reference_job else os.path.join(job[2][3], "evaluation.json"))]
+        logger.info("tables of %d of %d jobs", len(finished), len(jobs))
+        results = run_jobs(finished, 1, "read finished jobs")
+        timing = {}
+    else:
+        results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address,
+                           out_arg={key: 3 for key, _, _ in jobs})  # reference and learner jobs write argument 3
+        timing["training and evaluation"] = time.perf_counter() - t0
     rows, differences = summarize(results)
     timing_path = os.path.join(out, "timing.json")
     if os.path.isfile(timing_path):  # wall time summed over every invocation that worked on this directory
@@ -167,9 +181,11 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             with open(os.path.join(archive, "report.md"), encoding="utf-8") as handle:
                 reports[spec_name] = handle.read()
     t0 = time.perf_counter()
-    latents = {spec_name: _latent_figures(archive, os.path.join(out, "runs", spec_name), names, preset.seeds[0], preset.eval_episodes)
+    latents = {spec_name: _latent_figures(archive, os.path.join(out, "runs", spec_name), names, preset.seeds[0], preset.eval_episodes,
+                                          draw=not tables_only)
                for spec_name, archive in archives.items()}
-    timing["latent figures"] = timing.get("latent figures", 0.0) + time.perf_counter() - t0
+    if not tables_only:
+        timing["latent figures"] = timing.get("latent figures", 0.0) + time.perf_counter() - t0
     write_results(out, rows, differences, timing, preset_name, reports, workers, names, latents)
     write_bar_chart(os.path.join(out, "results.png"), rows, names)
     return {"rows": rows, "differences": differences, "timing": timing}

@@ -46,6 +46,10 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     stamps = {name: (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns for name in done}
     logs = {name: (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() for name in done}
 
+    snapshot = run_preset("smoke", str(killed), tables_only=True)  # the finished jobs' table; nothing trained
+    assert _finished(killed) == done
+    assert {r["robot"] for r in snapshot["rows"]} & {"palm", "rnn", "mlp"} == {name.rsplit("-s", 1)[0] for name in done}
+
     resumed = run_preset("smoke", str(killed), workers=2)
     assert _finished(killed) == ["mlp-s0", "palm-s0", "rnn-s0"]
     for name in done:  # finished jobs were not run again
