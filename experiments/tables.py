@@ -4,7 +4,10 @@ every pair of learners' means with their pooled std; written as results.csv / re
 
 Rows follow the evaluations given, not a list of names: a learner from the registry or a plug-in
 shows like the built-ins. The Markdown lists learners in the order given (a learner's adapted row,
-``<name>+adapt``, right after it), then the references.
+``<name>+adapt``, right after it), then the references. Where the adaptation ran on the first n
+test members only (a preset's ``adapt_members``), ``<name>@adapted`` is the policy before
+adaptation on those same n members, so that "+adapt" is compared with it and not with the whole
+test split.
 """
 
 from __future__ import annotations
@@ -20,9 +23,10 @@ import numpy as np
 from learners.evaluation import normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 
-__all__ = ["ADAPTED_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
+SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
 
 
 def write_json(path: str, data: Any) -> None:
@@ -49,15 +53,18 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
         zero, expert = entries[f"{spec}|{ZERO}|-"], entries[f"{spec}|{EXPERT}|-"]
         for key, value in sorted(entries.items()):
             _, robot, _ = key.split("|")
-            for split, source, label in (("train", "train", robot), ("test", "test", robot), ("test", "adapted", robot + ADAPTED_SUFFIX)):
+            sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
+            if "adapted" in value and len(value["adapted"]["returns"]) < len(value["test"]["returns"]):
+                sources.append(("test", "test", robot + SAME_MEMBERS_SUFFIX, len(value["adapted"]["returns"])))
+            for split, source, label, first in sources:
                 if source not in value:
                     continue
-                learned = np.array(value[source]["returns"])
+                learned = np.array(value[source]["returns"][:first])
                 n = len(learned)
                 floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
                 score, _ = normalized_rewards(learned, floor, top)
                 pooled = float((learned.mean() - floor.mean()) / (top.mean() - floor.mean()))
-                per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"])), pooled))
+                per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
                 metric_names[spec] = value[source]["metric_name"]
     rows = []
     for (spec, robot, split), values in per_seed.items():
@@ -80,9 +87,15 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
     return rows, differences
 
 
+def _about(difference: dict[str, Any], focus: str) -> bool:
+    """Whether a difference compares ``focus`` (or its adapted rows) with another robot."""
+    names = {difference["better"], difference["worse"]}
+    return any(n in names for n in (focus, focus + ADAPTED_SUFFIX, focus + SAME_MEMBERS_SUFFIX))
+
+
 def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
     """Learners in the order given (each followed by its adapted row), the others by name, then the references."""
-    order = [x for name in learners for x in (name, name + ADAPTED_SUFFIX)]
+    order = [x for name in learners for x in (name, name + SAME_MEMBERS_SUFFIX, name + ADAPTED_SUFFIX)]
     rest = sorted((n for n in names if n not in REFERENCES), key=lambda n: (order.index(n) if n in order else len(order), n))
     return rest + [r for r in (ZERO, SCRIPTED, EXPERT) if r in names]
 
@@ -102,7 +115,10 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
              "Per population: the normalized reward (mean over members of (R - R_zero) / (R_expert - R_zero)), "
              "the normalized mean return ((mean R - mean R_zero) / (mean R_expert - mean R_zero) over the split's "
              "members: not swayed by members whose expert barely beats the zero robot) and the task's own metric; "
-             "mean +- sample std over seeds (references: one deterministic evaluation).", ""]
+             "mean +- sample std over seeds (references: one deterministic evaluation). `<learner>+adapt`: after "
+             "test-time adaptation to each OOD human; `<learner>@adapted`: the same policy before adaptation on the "
+             "same OOD humans, where only the first few were adapted to.", ""]
+    focus = "palm" if "palm" in learners else (learners[0] if learners else None)
     for spec in sorted({r["spec"] for r in rows}):
         metric = next(r["metric"] for r in rows if r["spec"] == spec)
         lines += [f"## {spec}", "", f"| robot | IND normalized | OOD normalized | IND norm. mean return | OOD norm. mean return "
@@ -116,9 +132,11 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                 return f"{r[key + 'mean']:.2f} +- {r[key + 'std']:.2f}" if r["seeds"] > 1 else f"{r[key + 'mean']:.2f}"
             lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'pooled_')} | "
                          f"{show('OOD', 'pooled_')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
-        lines += ["", "Differences between learners (better - worse), with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2):", "",
+        shown = [d for d in differences if d["spec"] == spec and (focus is None or _about(d, focus))]
+        lines += ["", "Differences between learners (better - worse), with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2)"
+                  + (f", of the pairs with {focus} (every pair is in differences.json)" if focus else "") + ":", "",
                   "| measure | split | better | worse | difference | pooled std | in pooled stds |", "|---|---|---|---|---|---|---|"]
-        for d in sorted((d for d in differences if d["spec"] == spec), key=lambda d: (d["measure"], d["split"], -d["difference"])):
+        for d in sorted(shown, key=lambda d: (d["measure"], d["split"], -d["difference"])):
             lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {d['difference']:.3f} | "
                          f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} |")
         if latents and latents.get(spec):

@@ -40,3 +40,20 @@ def test_summarize_by_hand():
     assert d["difference"] == pytest.approx(1.0) and d["pooled_std"] == pytest.approx(0.0)  # mlp has one seed: std 0
     assert ("normalized reward", "mlp", "palm") not in ood
     assert ood[("normalized mean return", "palm", "mlp")]["difference"] == pytest.approx((0.5 + 5 / 6) / 2 + 1 / 6)
+
+
+def test_adapted_rows_are_compared_on_the_same_members():
+    results = {
+        "s|zero|-": {"train": _scores([0.0, 0.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
+        "s|expert|-": {"train": _scores([10.0, 10.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
+        # adapted to the first test member only: before 6 / 10 = 0.6 on it, after 8 / 10 = 0.8
+        "s|palm|0": {"train": _scores([5.0, 5.0], [1, 1]), "test": _scores([6.0, 11.0], [3, 1]),
+                     "adapted": _scores([8.0], [2])},
+    }
+    rows, _ = summarize(results)
+    by = {(r["robot"], r["split"]): r for r in rows}
+    assert by[("palm+adapt", "OOD")]["mean"] == pytest.approx(0.8)
+    assert by[("palm@adapted", "OOD")]["mean"] == pytest.approx(0.6) and by[("palm@adapted", "OOD")]["metric_mean"] == 3
+    assert by[("palm", "OOD")]["mean"] == pytest.approx((0.6 + 0.5) / 2)  # the whole split
+    results["s|palm|0"]["adapted"] = _scores([8.0, 11.0], [2, 1])  # every test member adapted: no extra row
+    assert ("palm@adapted", "OOD") not in {(r["robot"], r["split"]) for r in summarize(results)[0]}
