@@ -14,7 +14,6 @@ Progress shows jobs done, running and left, with an ETA.
 from __future__ import annotations
 
 import concurrent.futures
-import logging
 import multiprocessing
 import os
 import tempfile
@@ -23,9 +22,10 @@ from typing import Any, Callable
 
 from tqdm import tqdm
 
+from learners.rl.ray_session import BACKENDS, ray_session
+
 __all__ = ["BACKENDS", "read_tree", "run_jobs", "write_tree"]
 
-BACKENDS = ("local", "ray")
 Job = tuple[str, Callable[..., Any], tuple]
 
 
@@ -105,17 +105,7 @@ def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local"
 
 def _run_on_ray(jobs: list[Job], workers: int, address: str | None, out_arg: dict[str, int],
                 finished: Callable[[str, Any], None]) -> None:
-    try:
-        import ray
-    except ImportError as err:
-        raise ValueError("backend 'ray' needs the distributed extra: pip install 'assistive-marl[distributed]'") from err
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address:
-            ray.init(address=address)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING)
-    try:
+    with ray_session(workers, address) as ray:
         remote = ray.remote(num_cpus=1)(_shipped)
         archives: dict[str, Any] = {}
         pending: dict[Any, tuple[str, str]] = {}
@@ -131,6 +121,3 @@ def _run_on_ray(jobs: list[Job], workers: int, address: str | None, out_arg: dic
             result, files = ray.get(ready[0])
             write_tree(out, files)
             finished(key, result)
-    finally:
-        if started_here:
-            ray.shutdown()

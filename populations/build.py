@@ -17,13 +17,13 @@ import multiprocessing
 import os
 from typing import Any, Callable, Sequence
 
+from learners.rl.ray_session import BACKENDS, ray_session
 from populations.archive import RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec
 
 __all__ = ["build_population", "build_populations", "write_build_report", "BACKENDS"]
 
 logger = logging.getLogger(__name__)
-BACKENDS = ("local", "ray")
 
 
 def _job(spec_data: dict[str, Any], run_data: dict[str, Any], run_dir: str, progress: bool) -> dict[str, Any]:
@@ -113,25 +113,12 @@ def build_populations(
             for future in concurrent.futures.as_completed(futures):
                 done(futures[future], future.result())
     else:
-        try:
-            import ray
-        except ImportError as err:
-            raise ValueError("backend 'ray' needs the distributed extra: pip install 'assistive-marl[distributed]'") from err
-        started_here = not ray.is_initialized()
-        if started_here:
-            if address:
-                ray.init(address=address)
-            else:
-                ray.init(num_cpus=count, include_dashboard=False, logging_level=logging.WARNING)
-        try:
+        with ray_session(count, address) as ray:
             remote = ray.remote(num_cpus=1)(_job)
             pending = {remote.remote(*jobs[j], False): j for j in order}
             while pending:
                 finished, _ = ray.wait(list(pending), num_returns=1)
                 done(pending.pop(finished[0]), ray.get(finished[0]))
-        finally:
-            if started_here:
-                ray.shutdown()
     paths = []
     for (spec, _), out, runs in zip(targets, outs, results):
         position = {run.run_id: i for i, run in enumerate(spec.runs())}

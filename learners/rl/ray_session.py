@@ -1,0 +1,33 @@
+"""One Ray session for a pool of jobs: join a cluster at ``address``, or start one on this machine
+with ``workers`` CPUs, and shut down at the end only what was started here. Used by the population
+build and by ``reproduce``'s training jobs alike; Ray is the ``distributed`` extra."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from typing import Any, Iterator
+
+__all__ = ["BACKENDS", "ray_session"]
+
+BACKENDS = ("local", "ray")
+
+
+@contextlib.contextmanager
+def ray_session(workers: int, address: str | None = None) -> Iterator[Any]:
+    """Yield the ``ray`` module with a session open."""
+    try:
+        import ray
+    except ImportError as err:
+        raise ValueError("backend 'ray' needs the distributed extra: pip install 'assistive-marl[distributed]'") from err
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING)
+    try:
+        yield ray
+    finally:
+        if started_here:
+            ray.shutdown()
