@@ -111,7 +111,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     bench.add_argument("--learner", action="append", default=[],
                        help="time one training iteration of this learner (repeatable), at the paper's budget: rollout "
                             "(physics, frozen humans, experts, the learner's forward passes) and updates; needs --population")
-    bench.add_argument("--population", default=None, help="with --learner: population archive directory")
+    bench.add_argument("--population", default=None, help="with --learner: population archive directory, or zoo:NAME")
     bench.add_argument("--iterations", type=int, default=1, help="with --learner: iterations timed (their mean is printed)")
     bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="with --learner: override a config field (e.g. num_envs=32)")
@@ -120,7 +120,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     train = sub.add_parser("train", help="train a robot learner against a population's train humans")
     train.add_argument("learner", help="learner name (palm, rnn, mlp, oracle, or a plug-in's)")
-    train.add_argument("--population", required=True, help="population archive directory")
+    train.add_argument("--population", required=True, help="population archive directory, or zoo:NAME (a shipped one)")
     train.add_argument("--out", default=None, help="run directory (default runs/<spec>/<learner>-s<seed>)")
     train.add_argument("--seed", type=int, default=0, help="training seed")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
@@ -128,7 +128,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     evaluate = sub.add_parser("eval", help="normalized reward and task metric of a trained run, IND and OOD")
     evaluate.add_argument("run", help="run directory written by train")
-    evaluate.add_argument("--population", required=True, help="population archive directory")
+    evaluate.add_argument("--population", required=True, help="population archive directory, or zoo:NAME (a shipped one)")
     evaluate.add_argument("--adapt", action="store_true",
                           help="also adapt to each OOD human (learners that adapt, e.g. PALM), as reproduce does")
     evaluate.add_argument("--adapt-members", type=int, default=None, help="with --adapt: the first N OOD humans (default all)")
@@ -137,7 +137,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     latents = sub.add_parser("latents", help="a trained run's latents with train and test humans, coloured by their task")
     latents.add_argument("run", help="run directory written by train (a learner with a latent: palm, rma-*, vrnn, ...)")
-    latents.add_argument("--population", required=True, help="population archive directory")
+    latents.add_argument("--population", required=True, help="population archive directory, or zoo:NAME (a shipped one)")
     latents.add_argument("--out", required=True, help="output .png path")
     latents.add_argument("--episodes", type=int, default=2, help="episodes per member")
     latents.set_defaults(func=_cmd_latents)

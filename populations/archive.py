@@ -34,6 +34,7 @@ import assistive_marl
 from learners.rl.mlp import MLPConfig, build_mlp, deterministic_action
 from populations.manifest import ManifestError, validate_manifest
 from populations.specs import PopulationSpec
+from populations.zoo import resolve_population
 
 __all__ = [
     "ArchiveError", "FORMAT_VERSION", "Member", "FrozenPolicy", "Population", "RunResult",
@@ -212,7 +213,8 @@ class Population:
 
     @classmethod
     def load(cls, directory: str) -> "Population":
-        directory = os.path.abspath(directory)
+        """Load and verify the archive at ``directory`` (or ``zoo:NAME``, a shipped one: :mod:`populations.zoo`)."""
+        directory = os.path.abspath(resolve_population(directory))
         manifest_path = os.path.join(directory, MANIFEST)
         if not os.path.isfile(manifest_path):
             raise ArchiveError(f"{manifest_path}: missing: not a population archive, or its writing was interrupted")

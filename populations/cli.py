@@ -43,8 +43,28 @@ def _cmd_probe(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_zoo(args: argparse.Namespace) -> int:
+    from populations.archive import Population
+    from populations.zoo import ZOO, zoo_path
+
+    if args.rebuild:
+        from populations.zoo_build import rebuild_zoo
+
+        differing = rebuild_zoo(args.rebuild, args.name or ZOO, workers=args.workers)
+        for name, files in differing.items():
+            print(f"{name}: " + ("every weight hash equals the shipped archive's" if not files else f"{len(files)} files differ: {files}"))
+        return 1 if any(differing.values()) else 0
+    print("| name | env | runs | train / test members | loads as |")
+    print("|---|---|---|---|---|")
+    for name in args.name or ZOO:
+        population = Population.load(zoo_path(name))
+        counts = [len(population.members(split)) for split in ("train", "test")]
+        print(f"| {name} | {population.env_id} | {len(population.manifest['runs'])} | {counts[0]} / {counts[1]} | zoo:{name} |")
+    return 0
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    """Add ``populate`` and ``probe``."""
+    """Add ``populate``, ``probe`` and ``zoo``."""
     populate = sub.add_parser("populate", help="build a human population archive by co-optimization")
     populate.add_argument("spec", help="built-in spec (reacher, reacher-v0, itch-d1, itch-d2, itch-d3, bathing, itch-mini) or a .json spec file")
     populate.add_argument("--out", required=True, help="archive directory to create")
@@ -56,8 +76,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     populate.set_defaults(func=_cmd_populate)
 
     probe = sub.add_parser("probe", help="how informative a population's humans are, and how good its experts")
-    probe.add_argument("population", help="population archive directory")
+    probe.add_argument("population", help="population archive directory, or zoo:NAME")
     probe.add_argument("--episodes", type=int, default=2, help="episodes per member")
     probe.add_argument("--window", type=int, default=20, help="human actions the task is decoded from")
     probe.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
     probe.set_defaults(func=_cmd_probe)
+
+    zoo = sub.add_parser("zoo", help="the populations shipped in the package (load them as zoo:NAME), or rebuild and compare them")
+    zoo.add_argument("name", nargs="*", help="zoo archives (default: all)")
+    zoo.add_argument("--rebuild", metavar="DIR", default=None,
+                     help="build them again from their specs into DIR and compare every weight hash with the shipped one")
+    zoo.add_argument("--workers", type=int, default=None, help="with --rebuild: parallel co-optimization runs")
+    zoo.set_defaults(func=_cmd_zoo)
