@@ -15,3 +15,14 @@ def test_sb3_ppo_robot_beats_the_zero_robot_on_the_reacher():
     result = example["main"](["--steps", "30000", "--seed", "0", "--episodes", "20"])
     # measured on the development machine: PPO -39.2 against the still arm's -52.6
     assert result["ppo_return"] > result["zero_return"] + 5.0, result
+
+
+@pytest.mark.slow
+def test_torchrl_ippo_both_agents_raise_the_shared_return():
+    pytest.importorskip("torchrl")
+    example = runpy.run_path(os.path.join(ROOT, "examples", "torchrl_mappo.py"))
+    returns = example["main"](["--iterations", "15", "--seed", "0"])
+    # measured on the development machine: -70.1 at the first batch, -58.1 over the last five
+    for group in ("human", "robot"):
+        first, last = returns[group][0], sum(returns[group][-5:]) / 5
+        assert last > first + 5.0, returns[group]
