@@ -90,6 +90,37 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0 if report["rows"] else 1
 
 
+def _cmd_play(args: argparse.Namespace) -> int:
+    import pybullet as p
+
+    from experiments.play import play
+    from learners.api import read_run_info
+
+    learner, _ = read_run_info(args.robot)  # a clear error for a directory that is not a training run
+    policy = type(learner).load(args.robot)
+    condition = None
+    if args.population:
+        from populations.archive import Population
+
+        population = Population.load(args.population)
+        members = {m.id: m for m in population.members()}
+        if args.member and args.member not in members:
+            raise ValueError(f"--member {args.member!r}: not in the population (e.g. {sorted(members)[:3]})")
+        member = members[args.member] if args.member else population.members("test")[0]
+        condition = member.condition
+        print(f"you play member {member.id} ({member.split} split): condition {condition}")
+    try:
+        steps = play(args.env, policy, None, episodes=args.episodes, learner=learner, condition=condition, render_mode="human",
+                     fps=args.fps)
+    except p.error as err:
+        raise ValueError(f"play: could not open the PyBullet GUI ({err}); it needs a display (e.g. Xvfb)") from None
+    returns: dict[int, float] = {}
+    for step in steps:
+        returns[step.episode] = returns.get(step.episode, 0.0) + step.reward
+    print("episode returns: " + ", ".join(f"{k}: {v:.1f}" for k, v in returns.items()))
+    return 0
+
+
 def _cmd_bench_learner(args: argparse.Namespace) -> int:
     from learners.learner_bench import bench_learner, format_learner_table
     from populations.archive import Population
@@ -106,6 +137,15 @@ def _cmd_bench_learner(args: argparse.Namespace) -> int:
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add ``train``, ``eval``, ``latents``, ``reproduce`` and ``bench --learner``."""
     from experiments.presets import PRESETS
+
+    play = sub.add_parser("play", help="drive the human with the keyboard in the PyBullet GUI while a trained robot assists")
+    play.add_argument("env", help="env id, e.g. AssistiveReacher-v1")
+    play.add_argument("--robot", required=True, help="run directory written by train (its robot assists you)")
+    play.add_argument("--population", default=None, help="population archive or zoo:NAME: play one of its members' conditions")
+    play.add_argument("--member", default=None, help="with --population: the member id (default: the first test member)")
+    play.add_argument("--episodes", type=int, default=5, help="episodes to play (q quits early)")
+    play.add_argument("--fps", type=float, default=10.0, help="steps per second (a 100-step episode lasts 10 s at 10)")
+    play.set_defaults(func=_cmd_play)
 
     bench = sub.choices["bench"]
     bench.add_argument("--learner", action="append", default=[],

@@ -1,0 +1,211 @@
+"""A person in the loop: ``assistive-marl play ENV --robot RUN``.
+
+The PyBullet GUI opens on the env; the person drives the human agent with the keyboard while the
+trained robot of ``RUN`` assists. Keys, held down (each pair moves one dimension of the human's
+action, in the env's action space, to +1 / -1; released, 0):
+
+| action dimension | + | - |
+|---|---|---|
+| 0 | d | a |
+| 1 | w | s |
+| 2 | l | j |
+| 3 | i | k |
+| 4 | o | u |
+| 5 | m | n |
+
+``t`` adapts the robot to this person from the episodes played so far (PALM and its ablations:
+Algorithm 2's encoder steps on L_pred, with the run's own adaptation settings, on the person's
+recorded windows and actions), ``q`` ends the session. For a learner with a latent, the latent and,
+for PALM, its decoder's prediction of the person's next action are shown live as debug text.
+
+The loop is :func:`play`; it takes its keys from any callable, so a test drives it headless with
+scripted key presses (:class:`ScriptedKeys`) and the GUI with :func:`pybullet_keys`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+import assistive_marl
+from assistive_marl.core import HUMAN, ROBOT
+
+__all__ = ["ADAPT_KEY", "KEY_PAIRS", "QUIT_KEY", "PlayStep", "ScriptedKeys", "human_action_from_keys", "play", "pybullet_keys"]
+
+logger = logging.getLogger(__name__)
+
+#: (increase, decrease) keys per human action dimension
+KEY_PAIRS = (("d", "a"), ("w", "s"), ("l", "j"), ("i", "k"), ("o", "u"), ("m", "n"))
+ADAPT_KEY, QUIT_KEY = "t", "q"
+
+
+@dataclass
+class PlayStep:
+    episode: int
+    t: int
+    keys: frozenset[str]
+    human_action: np.ndarray
+    robot_action: np.ndarray
+    reward: float
+    latent: np.ndarray | None = None
+    predicted_human_action: np.ndarray | None = None
+    human_observation: np.ndarray | None = None  #: the human's observation after the step
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def human_action_from_keys(keys: set[str] | frozenset[str], act_dim: int) -> np.ndarray:
+    """The human's action from the keys held down (see :data:`KEY_PAIRS`)."""
+    if act_dim > len(KEY_PAIRS):
+        raise ValueError(f"play: the human has {act_dim} action dimensions, the keyboard map {len(KEY_PAIRS)}")
+    return np.array([float(up in keys) - float(down in keys) for up, down in KEY_PAIRS[:act_dim]], dtype=np.float32)
+
+
+class ScriptedKeys:
+    """Key presses from a list, one set per step (then none): a headless person."""
+
+    def __init__(self, presses: Sequence[set[str] | str]) -> None:
+        self.presses = [frozenset(p) if not isinstance(p, str) else frozenset({p}) for p in presses]
+        self.step = 0
+
+    def __call__(self) -> frozenset[str]:
+        keys = self.presses[self.step] if self.step < len(self.presses) else frozenset()
+        self.step += 1
+        return keys
+
+
+def pybullet_keys(client: int) -> Callable[[], frozenset[str]]:
+    """The keys held down in the PyBullet GUI of ``client``."""
+    import pybullet as p
+
+    def keys() -> frozenset[str]:
+        events = p.getKeyboardEvents(physicsClientId=client)
+        return frozenset(chr(code) for code, state in events.items() if state & p.KEY_IS_DOWN and 0 <= code < 256)
+    return keys
+
+
+def _predicted_human_action(policy: Any) -> np.ndarray | None:
+    """PALM's decoder on the current latent: what the robot expects the person to do next."""
+    model = getattr(policy, "model", None)
+    decoder, latent = getattr(model, "decoder", None), policy.latent() if hasattr(policy, "latent") else None
+    if decoder is None or latent is None or not hasattr(model, "encoder"):
+        return None
+    import torch
+
+    with torch.no_grad():
+        return decoder(torch.as_tensor(latent)).numpy()[0]
+
+
+def _adapt(policy: Any, learner: Any, windows: list, actions: list) -> Any:
+    """Algorithm 2 on the person's recorded windows and actions, for a learner that adapts."""
+    if learner is None or not learner.adapts or not windows:
+        logger.info("adaptation: not available for this robot (or nothing recorded yet)")
+        return policy
+    import torch
+    from tensordict import TensorDict
+
+    from learners.palm.adaptation import optimize_encoder
+
+    data = TensorDict({"history": torch.cat(windows), "human_action": torch.cat(actions)}, batch_size=[len(windows)])
+    config = learner.config
+    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff)
+    logger.info("adapted to the person on %d steps: L_pred %.4f -> %.4f", len(windows), adapted.adaptation["loss_before"],
+                adapted.adaptation["loss_after"])
+    return adapted
+
+
+def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *, episodes: int = 3, learner: Any = None,
+         condition: dict[str, Any] | None = None, seed: int = 0, render_mode: str | None = None,
+         env_kwargs: dict[str, Any] | None = None, on_step: Callable[[PlayStep], None] | None = None,
+         fps: float | None = None, frames: list | None = None) -> list[PlayStep]:
+    """Play ``episodes`` episodes, the human's action from ``keys`` each step (None: the env's GUI
+    keyboard, with ``render_mode="human"``), the robot ``policy`` assisting; ``fps`` paces the steps
+    for a person (None: as fast as they run); with ``render_mode="rgb_array"``, ``frames`` collects
+    a picture of each step (for a GIF)."""
+    import time
+
+    import torch
+
+    env = assistive_marl.make(env_id, render_mode=render_mode, **(env_kwargs or {}))
+    if keys is None:
+        keys = pybullet_keys(env.unwrapped._client)
+    human_agent, robot_agent = HUMAN, ROBOT
+    act_dim = env.action_space(human_agent).shape[0]
+    steps: list[PlayStep] = []
+    windows, actions = [], []
+    text_id = -1
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode, options={"condition": condition} if condition else None)
+            if render_mode == "human":
+                _frame_camera(env)
+            start = getattr(policy, "start_episode", None)
+            start(np.array([episode == 0])) if start is not None else policy.reset(1)
+            t, quit_now = 0, False
+            while env.agents:
+                started = time.perf_counter()
+                pressed = keys()
+                if QUIT_KEY in pressed:
+                    quit_now = True
+                    break
+                if ADAPT_KEY in pressed:
+                    policy = _adapt(policy, learner, windows, actions)
+                    policy.reset(1)
+                human_action = human_action_from_keys(pressed, act_dim)
+                robot_action = policy.act(obs[robot_agent][None].astype(np.float32))[0]
+                latent = policy.latent() if hasattr(policy, "latent") else None
+                predicted = _predicted_human_action(policy)
+                if getattr(policy, "inputs", None) and getattr(policy.model, "window", 0):
+                    windows.append(policy.inputs[0].clone())
+                    actions.append(torch.as_tensor(human_action[None]))
+                obs, rewards, _, _, infos = env.step({human_agent: human_action, robot_agent: robot_action})
+                policy.observe(human_action[None], robot_action[None])
+                if hasattr(policy, "observe_reward"):
+                    policy.observe_reward(np.array([rewards[robot_agent]]))
+                step = PlayStep(episode, t, pressed, human_action, robot_action, float(rewards[robot_agent]),
+                                None if latent is None else latent[0], predicted, np.asarray(obs[human_agent]).copy(),
+                                infos.get(robot_agent, {}))
+                steps.append(step)
+                if render_mode == "human":
+                    if t == 0:
+                        _frame_camera(env)  # again once the window has drawn (the first call may come before it)
+                    text_id = _show(env, step, text_id)
+                if frames is not None and render_mode == "rgb_array":
+                    frames.append(env.render())
+                if on_step is not None:
+                    on_step(step)
+                t += 1
+                if fps:
+                    time.sleep(max(0.0, 1.0 / fps - (time.perf_counter() - started)))
+            if quit_now:
+                break
+    finally:
+        env.close()
+    return steps
+
+
+def _frame_camera(env: Any) -> None:
+    """Point the GUI's camera as the env's own renders do (and draw what its renders draw, e.g. the goal)."""
+    import pybullet as p
+
+    scene = env.unwrapped
+    scene._scene_before_render()
+    target, distance, yaw, pitch = scene._scene_camera()
+    p.resetDebugVisualizerCamera(distance, yaw, max(pitch, -70.0), target, physicsClientId=scene._client)  # straight down shows nothing in the GUI
+
+
+def _show(env: Any, step: PlayStep, text_id: int) -> int:
+    """The latent and the predicted action as debug text in the GUI."""
+    import pybullet as p
+
+    parts = [f"episode {step.episode} step {step.t} reward {step.reward:+.2f}"]
+    if step.latent is not None:
+        parts.append("z " + " ".join(f"{v:+.2f}" for v in step.latent))
+    if step.predicted_human_action is not None:
+        parts.append("predicted a_H " + " ".join(f"{v:+.2f}" for v in step.predicted_human_action))
+    scene = env.unwrapped
+    target = list(scene._scene_camera()[0])
+    return p.addUserDebugText("   ".join(parts), [target[0] - 0.6, target[1] + 0.55, target[2] + 0.05], textColorRGB=[0, 0, 0],
+                              textSize=1.1, replaceItemUniqueId=text_id, physicsClientId=scene._client)

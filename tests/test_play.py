@@ -1,0 +1,46 @@
+"""The person-in-the-loop session, driven headless with scripted key presses: the human moves as the
+keys say, the robot acts, a latent learner's latent and predicted action show, and the adaptation
+key adapts PALM to the recorded person."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+from experiments.play import ScriptedKeys, human_action_from_keys, play  # noqa: E402
+from learners.api import get_learner, make_config  # noqa: E402
+from populations.archive import Population  # noqa: E402
+
+
+def test_keys_map_to_the_human_action():
+    np.testing.assert_array_equal(human_action_from_keys({"d", "s"}, 2), [1.0, -1.0])
+    np.testing.assert_array_equal(human_action_from_keys({"d", "a", "i"}, 4), [0.0, 0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match="action dimensions"):
+        human_action_from_keys(set(), 9)
+
+
+def test_headless_session_with_scripted_keys(tmp_path, caplog):
+    import logging
+
+    caplog.set_level(logging.INFO, logger="experiments.play")
+    population = Population.load("zoo:reacher")
+    config = make_config("palm", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1,
+                                  "adapt_steps": 2})
+    learner = get_learner("palm")(config)
+    policy = learner.train(population, str(tmp_path / "palm"))
+    presses = ["d"] * 30 + ["w"] * 30 + [set()] * 40 + ["t"] + ["a"] * 30 + ["q"]
+    steps = play("AssistiveReacher-v1", policy, ScriptedKeys(presses), episodes=3, learner=learner,
+                 condition=population.members("test")[0].condition, seed=0)
+    first = [s for s in steps if s.episode == 0]
+    assert len(first) == 100 and steps[-1].episode == 1 and len(steps) == 100 + 31  # t, 30 a, then q ends it
+    x = np.array([s.human_observation[0] for s in first])
+    y = np.array([s.human_observation[1] for s in first])
+    assert x[29] - x[0] > 0.02 and abs(y[29] - y[0]) < x[29] - x[0]  # d pushes the human along +x
+    assert y[59] - y[30] > 0.02  # w along +y
+    np.testing.assert_array_equal(first[0].human_action, [1.0, 0.0])
+    robot = np.array([s.robot_action for s in steps])
+    assert np.isfinite(robot).all() and robot.std(axis=0).max() > 0  # the robot acts
+    assert first[10].latent.shape == (4,) and first[10].predicted_human_action.shape == (2,)
+    assert "adapted to the person on 100 steps" in caplog.text  # the t key: Algorithm 2 on the recorded person
+    later = [s for s in steps if s.episode == 1]
+    assert np.all([s.human_action[0] == -1.0 for s in later[1:30]])  # a: -x after the adaptation key
