@@ -16,7 +16,12 @@ import torch
 
 from learners.rl.mlp import MLPConfig, build_mlp
 
-__all__ = ["InteractionMemory", "StrategyEncoder"]
+__all__ = ["InteractionMemory", "StrategyEncoder", "memory_entry_dim"]
+
+
+def memory_entry_dim(obs_dim: int, human_act_dim: int, robot_act_dim: int) -> int:
+    """Size of one remembered step: (o, a_H, a_R, r) and the presence flag."""
+    return obs_dim + human_act_dim + robot_act_dim + 2
 
 
 class InteractionMemory:
@@ -28,7 +33,7 @@ class InteractionMemory:
         self.num_envs, self.steps = num_envs, steps
         self.obs_dim, self.human_act_dim, self.robot_act_dim = obs_dim, human_act_dim, robot_act_dim
         self.entry_dim = obs_dim + human_act_dim + robot_act_dim + 1  # (o, a_H, a_R, r)
-        self.memory = torch.zeros(num_envs, interactions, steps, self.entry_dim + 1)  # + presence flag
+        self.memory = torch.zeros(num_envs, interactions, steps, memory_entry_dim(obs_dim, human_act_dim, robot_act_dim))
         self._episode: list[torch.Tensor] = []  # [B, entry] per step of the episode being played
 
     def tensor(self) -> torch.Tensor:

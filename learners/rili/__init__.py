@@ -25,7 +25,7 @@ from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
 from learners.api import register_learner
-from learners.interactions import StrategyEncoder
+from learners.interactions import StrategyEncoder, memory_entry_dim
 from learners.objectives import PPOBCLoss
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
@@ -59,8 +59,7 @@ class RILINetConfig:
 
     @property
     def memory_entry_dim(self) -> int:
-        """(o, a_H, a_R, r) and the presence flag."""
-        return self.obs_dim + self.human_act_dim + self.robot_act_dim + 2
+        return memory_entry_dim(self.obs_dim, self.human_act_dim, self.robot_act_dim)
 
 
 def _gaussian(net: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
