@@ -142,7 +142,10 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
             if render_mode == "human":
                 _frame_camera(env)
             start = getattr(policy, "start_episode", None)
-            start(np.array([episode == 0])) if start is not None else policy.reset(1)
+            if start is not None:  # a memory of earlier episodes stays: the person is the same
+                start(np.array([episode == 0]))
+            else:
+                policy.reset(1)
             t, quit_now = 0, False
             while env.agents:
                 started = time.perf_counter()
@@ -157,7 +160,7 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                 robot_action = policy.act(obs[robot_agent][None].astype(np.float32))[0]
                 latent = policy.latent() if hasattr(policy, "latent") else None
                 predicted = _predicted_human_action(policy)
-                if getattr(policy, "inputs", None) and getattr(policy.model, "window", 0):
+                if getattr(policy, "inputs", None) and getattr(getattr(policy, "model", None), "window", 0):
                     windows.append(policy.inputs[0].clone())
                     actions.append(torch.as_tensor(human_action[None]))
                 obs, rewards, _, _, infos = env.step({human_agent: human_action, robot_agent: robot_action})
