@@ -4,10 +4,11 @@ every pair of learners' means with their pooled std; written as results.csv / re
 
 Rows follow the evaluations given, not a list of names: a learner from the registry or a plug-in
 shows like the built-ins. The Markdown lists learners in the order given (a learner's adapted row,
-``<name>+adapt``, right after it), then the references. Where the adaptation ran on the first n
-test members only (a preset's ``adapt_members``), ``<name>@adapted`` is the policy before
-adaptation on those same n members, so that "+adapt" is compared with it and not with the whole
-test split.
+``<name>+adapt``, right after it), then the references. ``<name>@adapted`` is the policy before
+adaptation on the same test members, evaluated the same way (one member at a time: the
+evaluation's ``adapted_before``; for older runs without it, the whole-split evaluation's first n
+members, where only n were adapted to), so that "+adapt" is compared with it and not with the
+whole test split.
 """
 
 from __future__ import annotations
@@ -54,7 +55,9 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
         for key, value in sorted(entries.items()):
             _, robot, _ = key.split("|")
             sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
-            if "adapted" in value and len(value["adapted"]["returns"]) < len(value["test"]["returns"]):
+            if "adapted_before" in value:  # measured as the adapted ones were: one member at a time
+                sources.append(("test", "adapted_before", robot + SAME_MEMBERS_SUFFIX, None))
+            elif "adapted" in value and len(value["adapted"]["returns"]) < len(value["test"]["returns"]):
                 sources.append(("test", "test", robot + SAME_MEMBERS_SUFFIX, len(value["adapted"]["returns"])))
             for split, source, label, first in sources:
                 if source not in value:

@@ -130,7 +130,8 @@ def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPop
                      adapt: bool = True, adapt_members: int | None = None) -> dict[str, Any]:
     """The evaluation protocol: ``policy`` on both splits (seeded by the learner's seed) and, for a
     learner that adapts (unless ``adapt`` is False), its settings chosen on train humans, then one
-    adapted policy per test human (the first ``adapt_members``, or all) evaluated with that human."""
+    adapted policy per test human (the first ``adapt_members``, or all) evaluated with that human, and
+    the unadapted policy evaluated the same way on the same humans (``adapted_before``)."""
     seed = learner.config.seed
     out: dict[str, Any] = {split: scores(member_evaluation(population, population.members(split), policy, episodes, seed=seed))
                            for split in ("train", "test")}
@@ -139,6 +140,10 @@ def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPop
         members = population.members("test")
         members = members[:adapt_members] if adapt_members else members
         adapted = [member_evaluation(population, [m], learner.adapt(policy, population, m), episodes, seed=seed) for m in members]
-        out["adapted"] = {"returns": [float(a.returns[0]) for a in adapted], "metric": [float(a.metric[0]) for a in adapted],
-                          "metric_name": adapted[0].metric_name}
+        # the same members, episodes and seeds without adaptation: a one-member rollout starts its scenes
+        # elsewhere than the whole split's does, so "before" must be measured the same way
+        before = [member_evaluation(population, [m], policy, episodes, seed=seed) for m in members]
+        for key, evaluations in (("adapted", adapted), ("adapted_before", before)):
+            out[key] = {"returns": [float(a.returns[0]) for a in evaluations], "metric": [float(a.metric[0]) for a in evaluations],
+                        "metric_name": evaluations[0].metric_name}
     return out

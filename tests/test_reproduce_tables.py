@@ -57,3 +57,15 @@ def test_adapted_rows_are_compared_on_the_same_members():
     assert by[("palm", "OOD")]["mean"] == pytest.approx((0.6 + 0.5) / 2)  # the whole split
     results["s|palm|0"]["adapted"] = _scores([8.0, 11.0], [2, 1])  # every test member adapted: no extra row
     assert ("palm@adapted", "OOD") not in {(r["robot"], r["split"]) for r in summarize(results)[0]}
+
+
+def test_adapted_rows_use_the_same_way_of_evaluating_when_recorded():
+    results = {
+        "s|zero|-": {"train": _scores([0.0, 0.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
+        "s|expert|-": {"train": _scores([10.0, 10.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
+        "s|palm|0": {"train": _scores([5.0, 5.0], [1, 1]), "test": _scores([6.0, 11.0], [3, 1]),
+                     "adapted": _scores([8.0, 11.0], [2, 1]), "adapted_before": _scores([4.0, 12.0], [1, 4])},
+    }
+    by = {(r["robot"], r["split"]): r for r in summarize(results)[0]}
+    assert by[("palm@adapted", "OOD")]["mean"] == pytest.approx((0.4 + 1.0) / 2)  # adapted_before, not test
+    assert by[("palm+adapt", "OOD")]["mean"] == pytest.approx((0.8 + 0.5) / 2)
