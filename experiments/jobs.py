@@ -71,9 +71,9 @@ def _shipped(function: Callable[..., Any], args: tuple, out_arg: int, archive: d
 
 
 def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local", address: str | None = None,
-             out_arg: dict[str, int] | None = None) -> dict[str, Any]:
-    """Run the jobs; results by key. ``out_arg`` maps a job key to the index of its output argument
-    (needed on Ray, where outputs travel back)."""
+             out_arg: int = 1) -> dict[str, Any]:
+    """Run the jobs; results by key. ``out_arg`` is the index of every job's output argument (used on
+    Ray, where outputs travel back)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
     if address is not None and backend != "ray":
@@ -90,7 +90,7 @@ def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local"
         bar.set_postfix(running=min(workers, left), left=left, eta=f"{rate * left / max(1, min(workers, left or 1)) / 60:.1f}min")
 
     if backend == "ray":
-        _run_on_ray(jobs, workers, address, out_arg or {}, finished)
+        _run_on_ray(jobs, workers, address, out_arg, finished)
     elif workers <= 1:
         for key, function, args in jobs:
             finished(key, function(*args))
@@ -103,7 +103,7 @@ def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local"
     return results
 
 
-def _run_on_ray(jobs: list[Job], workers: int, address: str | None, out_arg: dict[str, int],
+def _run_on_ray(jobs: list[Job], workers: int, address: str | None, out_arg: int,
                 finished: Callable[[str, Any], None]) -> None:
     with ray_session(workers, address) as ray:
         remote = ray.remote(num_cpus=1)(_shipped)
@@ -112,9 +112,9 @@ def _run_on_ray(jobs: list[Job], workers: int, address: str | None, out_arg: dic
         for key, function, args in jobs:
             if args[0] not in archives:
                 archives[args[0]] = ray.put(read_tree(args[0]))
-            out = args[out_arg[key]]
+            out = args[out_arg]
             output = read_tree(out) if os.path.exists(out) else {}
-            pending[remote.remote(function, args, out_arg[key], archives[args[0]], output)] = (key, out)
+            pending[remote.remote(function, args, out_arg, archives[args[0]], output)] = (key, out)
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             key, out = pending.pop(ready[0])

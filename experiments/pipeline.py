@@ -167,7 +167,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         timing = {}
     else:
         results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address,
-                           out_arg={key: 3 for key, _, _ in jobs})  # reference and learner jobs write argument 3
+                           out_arg=3)  # reference and learner jobs write their argument 3
         timing["training and evaluation"] = time.perf_counter() - t0
     rows, differences = summarize(results)
     timing_path = os.path.join(out, "timing.json")
