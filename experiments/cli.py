@@ -37,26 +37,41 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    import dataclasses
+
     import numpy as np
 
-    from learners.api import read_run_info
+    from experiments.tables import write_json
+    from learners.api import make_config, read_run_info
     from learners.evaluation import evaluate_learner, evaluate_reference, normalized_rewards
     from populations.archive import Population
 
     learner, _ = read_run_info(args.run)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.run)
+    if args.set:  # evaluation-time settings (e.g. PALM's adaptation); training fields change nothing here
+        learner.config = make_config(learner.name, {**dataclasses.asdict(learner.config), **parse_overrides(args.set)})
     population = Population.load(args.population)
-    result = evaluate_learner(learner, policy, population, args.episodes, adapt=args.adapt, adapt_members=args.adapt_members)
+    if args.adapt_only and not (args.adapt and learner.adapts):
+        raise ValueError(f"--adapt-only: needs --adapt and a learner that adapts; {learner.name!r} with --adapt={args.adapt}")
+    result = evaluate_learner(learner, policy, population, args.episodes, adapt=args.adapt, adapt_members=args.adapt_members,
+                              splits=() if args.adapt_only else ("train", "test"))
     zero, expert = (evaluate_reference(population, name, args.episodes) for name in ("zero", "expert"))
-    rows = [("IND", "train", "train"), ("OOD", "test", "test")] + ([("OOD adapted", "test", "adapted")] if "adapted" in result else [])
+    rows = [] if args.adapt_only else [("IND", "train", "train"), ("OOD", "test", "test")]
+    rows += [("OOD before adaptation (same members)", "test", "adapted_before"), ("OOD adapted", "test", "adapted")] if "adapted" in result else []
     for label, split, key in rows:
         learned = np.array(result[key]["returns"])
         n = len(learned)
-        score, skipped = normalized_rewards(learned, np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n]))
+        floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
+        score, skipped = normalized_rewards(learned, floor, top)
+        pooled = float((learned.mean() - floor.mean()) / (top.mean() - floor.mean()))
+        result[key]["normalized_reward"], result[key]["normalized_mean_return"] = score, pooled
         metric = float(np.mean(result[key]["metric"]))
-        print(f"{label}: normalized reward {score:.3f} over {n - skipped} members; {result[key]['metric_name']} {metric:.3f}")
+        print(f"{label}: normalized reward {score:.3f} over {n - skipped} members, normalized mean return {pooled:.3f}; "
+              f"{result[key]['metric_name']} {metric:.3f}")
     if "adaptation" in result:
         print(f"adaptation settings chosen on train humans: {json.dumps(result['adaptation'])}")
+    if args.json:
+        write_json(args.json, {"run": args.run, "config": dataclasses.asdict(learner.config), **result})
     return 0
 
 
@@ -172,7 +187,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--adapt", action="store_true",
                           help="also adapt to each OOD human (learners that adapt, e.g. PALM), as reproduce does")
     evaluate.add_argument("--adapt-members", type=int, default=None, help="with --adapt: the first N OOD humans (default all)")
+    evaluate.add_argument("--adapt-only", action="store_true",
+                          help="with --adapt: only the adapted OOD humans, before and after (skip the whole splits)")
     evaluate.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
+    evaluate.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                          help="override an evaluation-time config field, e.g. adapt_select_by=return")
+    evaluate.add_argument("--json", default=None, metavar="PATH", help="also write the evaluation (per-member returns, scores) here")
     evaluate.set_defaults(func=_cmd_eval)
 
     latents = sub.add_parser("latents", help="a trained run's latents with train and test humans, coloured by their task")

@@ -127,14 +127,16 @@ def evaluate_reference(population: HumanPopulation, name: str, episodes: int) ->
 
 
 def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPopulation, episodes: int, *,
-                     adapt: bool = True, adapt_members: int | None = None) -> dict[str, Any]:
-    """The evaluation protocol: ``policy`` on both splits (seeded by the learner's seed) and, for a
-    learner that adapts (unless ``adapt`` is False), its settings chosen on train humans, then one
-    adapted policy per test human (the first ``adapt_members``, or all) evaluated with that human, and
-    the unadapted policy evaluated the same way on the same humans (``adapted_before``)."""
+                     adapt: bool = True, adapt_members: int | None = None,
+                     splits: Sequence[str] = ("train", "test")) -> dict[str, Any]:
+    """The evaluation protocol: ``policy`` on both splits (seeded by the learner's seed; ``splits``
+    may leave them out) and, for a learner that adapts (unless ``adapt`` is False), its settings
+    chosen on train humans, then one adapted policy per test human (the first ``adapt_members``, or
+    all) evaluated with that human, and the unadapted policy evaluated the same way on the same
+    humans (``adapted_before``)."""
     seed = learner.config.seed
     out: dict[str, Any] = {split: scores(member_evaluation(population, population.members(split), policy, episodes, seed=seed))
-                           for split in ("train", "test")}
+                           for split in splits}
     if adapt and learner.adapts:
         out["adaptation"] = learner.prepare_adaptation(policy, population)
         members = population.members("test")

@@ -27,6 +27,33 @@ def test_train_then_eval_with_adaptation(mini_archive, tmp_path, capsys):
     assert "adaptation settings chosen on train humans" in out and "eval_loss" in out
 
 
+def test_eval_adapt_only_with_settings_writes_json(mini_archive, tmp_path, capsys):
+    import json
+
+    run = str(tmp_path / "palm")
+    assert main(["train", "palm", "--population", mini_archive, "--out", run, *SMALL, "--set", "adapt_episodes=2",
+                 "--set", "adapt_select_members=1"]) == 0
+    capsys.readouterr()
+    path = str(tmp_path / "eval.json")
+    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt", "--adapt-only", "--adapt-members", "2",
+                 "--set", "adapt_select_by=return", "--set", "adapt_anchor_coeff=1.0", "--json", path]) == 0
+    out = capsys.readouterr().out
+    assert "IND:" not in out and "OOD before adaptation (same members)" in out and "OOD adapted" in out
+    result = json.loads(open(path).read())
+    assert "train" not in result and "test" not in result  # --adapt-only skips the whole splits
+    from populations.archive import Population
+
+    expected = len(Population.load(mini_archive).members("test")[:2])
+    assert len(result["adapted"]["returns"]) == len(result["adapted_before"]["returns"]) == expected >= 1
+    assert result["config"]["adapt_select_by"] == "return" and result["config"]["adapt_anchor_coeff"] == 1.0
+    assert result["adaptation"]["by"] == "return" and 0.0 in map(float, result["adaptation"]["eval_return"])
+    # a setting the learner does not have, and --adapt-only without --adapt, are refused by name
+    assert main(["eval", run, "--population", mini_archive, "--set", "adapt_by=return"]) == 2
+    assert "unknown config key 'adapt_by'" in capsys.readouterr().err
+    assert main(["eval", run, "--population", mini_archive, "--adapt-only"]) == 2
+    assert "--adapt-only: needs --adapt" in capsys.readouterr().err
+
+
 def test_eval_of_a_directory_that_is_not_a_run(mini_archive, tmp_path, capsys):
     assert main(["eval", str(tmp_path), "--population", mini_archive]) == 2
     err = capsys.readouterr().err.strip().splitlines()

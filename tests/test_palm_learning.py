@@ -156,17 +156,84 @@ def test_adaptation_rate_chosen_on_train_humans_only(trained_palm, monkeypatch):
 
     population, learner, run_dir = trained_palm
     seen = []
-    real = adaptation.collect_prediction_data
+    real = adaptation.play_with_member
 
     def spy(policy, population, member, episodes, seed):
         seen.append(member.split)
         return real(policy, population, member, episodes, seed)
 
-    monkeypatch.setattr(adaptation, "collect_prediction_data", spy)
+    monkeypatch.setattr(adaptation, "play_with_member", spy)
     config = make_config("palm", {**TINY, "adapt_episodes": 2, "adapt_lr_candidates": [1e-4, 1e-2], "adapt_select_members": 2})
     choice = adaptation.select_adaptation_lr(load_policy(run_dir), population, config)
     assert choice["lr"] in (1e-4, 1e-2) and set(choice["eval_loss"]) == {1e-4, 1e-2}
     assert seen and set(seen) == {"train"}
+
+
+def test_adaptation_rate_chosen_by_return_can_choose_not_to_adapt(trained_palm, monkeypatch):
+    """With adapt_select_by="return", 0 (no adaptation) is a candidate, every candidate's adapted policy
+    plays the mini eval episodes itself, and the highest mean return wins; only train humans are used."""
+    from learners.palm import adaptation
+
+    population, learner, run_dir = trained_palm
+    seen = []
+    real = adaptation.play_with_member
+
+    def spy(policy, population, member, episodes, seed):
+        seen.append((member.split, getattr(policy, "adaptation", {}).get("lr")))
+        return real(policy, population, member, episodes, seed)
+
+    monkeypatch.setattr(adaptation, "play_with_member", spy)
+    config = make_config("palm", {**TINY, "adapt_episodes": 2, "adapt_lr_candidates": [1e-2], "adapt_select_members": 2,
+                                  "adapt_select_by": "return"})
+    choice = adaptation.select_adaptation_lr(load_policy(run_dir), population, config)
+    assert set(choice["eval_return"]) == {0.0, 1e-2} and choice["by"] == "return"
+    assert choice["lr"] == max(choice["eval_return"], key=choice["eval_return"].get)
+    assert {split for split, _ in seen} == {"train"}
+    # per member: one mini train rollout with the trained policy, then one mini eval rollout per candidate
+    assert [lr for _, lr in seen] == [None, 0.0, 1e-2] * 2
+
+
+def test_adaptation_options_are_checked_when_the_config_is_made():
+    with pytest.raises(ValueError, match="adapt_select_by: expected one of"):
+        make_config("palm", {"adapt_select_by": "loss"})
+    with pytest.raises(ValueError, match="adapt_anchor_coeff: expected a number >= 0"):
+        make_config("palm", {"adapt_anchor_coeff": -1.0})
+
+
+def test_adaptation_at_rate_zero_leaves_the_encoder(trained_palm):
+    from learners.palm.adaptation import collect_prediction_data, optimize_encoder
+
+    population, learner, run_dir = trained_palm
+    policy = load_policy(run_dir)
+    data = collect_prediction_data(policy, population, population.members("test")[0], 2, seed=3)
+    adapted = optimize_encoder(policy, data, 0.0, 5, kl_coeff=0.1)
+    assert adapted.adaptation["steps"] == 0 and adapted.adaptation["loss_after"] == adapted.adaptation["loss_before"]
+    for key, value in policy.model.encoder.state_dict().items():
+        assert torch.equal(value, adapted.model.encoder.state_dict()[key])
+
+
+def test_latent_anchor_keeps_the_adapted_latent_near_the_trained_one(trained_palm):
+    """The anchor's defining trait: with it, the latent mean moves less from the unadapted encoder's on
+    the adaptation windows than without it (same data, rate and steps), and its loss_before includes
+    no drift (the drift of the unadapted encoder is 0)."""
+    from learners.palm.adaptation import collect_prediction_data, optimize_encoder
+
+    population, learner, run_dir = trained_palm
+    policy = load_policy(run_dir)
+    data = collect_prediction_data(policy, population, population.members("test")[0], 2, seed=3)
+
+    def latent(p):
+        p.model.encoder.eval()
+        with torch.no_grad():
+            return p.model.encoder(data["history"], sample=False)[0]
+
+    start = latent(policy)
+    free = optimize_encoder(policy, data, 3e-2, 5, kl_coeff=0.1)
+    anchored = optimize_encoder(policy, data, 3e-2, 5, kl_coeff=0.1, anchor_coeff=100.0)
+    assert free.adaptation["loss_before"] == pytest.approx(anchored.adaptation["loss_before"], rel=1e-6)
+    drift_free = (latent(free) - start).pow(2).sum(-1).mean()
+    drift_anchored = (latent(anchored) - start).pow(2).sum(-1).mean()
+    assert drift_free > 0 and drift_anchored < 0.5 * drift_free
 
 
 def test_killed_training_resumes(mini_archive, tmp_path):

@@ -7,6 +7,15 @@ on that data (evaluated with z = mu). The learning rate is chosen on D_train hum
 (:func:`select_adaptation_lr`: mini train and mini eval sets of ``adapt_episodes`` episodes each, for
 ``adapt_select_members`` members), never on D_test; every evaluation protocol (``reproduce``,
 ``eval --adapt``) does so before adapting to the OOD humans.
+
+Two safeguards beyond the paper, both off by default (measured in docs/results.md, section 5):
+
+- ``adapt_select_by="return"`` chooses the rate by the adapted policy's mean return on the mini eval
+  episodes instead of by L_pred, with 0 (no adaptation) among the candidates, so a rate that lowers
+  L_pred but moves the latent off what the policy head reads loses to leaving the encoder alone.
+- ``adapt_anchor_coeff`` > 0 adds ``coeff * mean ||mu - mu_0||^2`` to the adaptation loss, mu_0 the
+  unadapted encoder's latent mean on the same windows: a trust region around the latent the policy
+  was trained on.
 """
 
 from __future__ import annotations
@@ -24,55 +33,84 @@ from learners.palm.losses import PredictionLoss
 from learners.rollout import Step, play_episode
 from learners.trainer import TrainedPolicy
 
-__all__ = ["adapt_encoder", "collect_prediction_data", "select_adaptation_lr"]
+__all__ = ["adapt_encoder", "collect_prediction_data", "play_with_member", "select_adaptation_lr"]
 
 
 def collect_prediction_data(policy: TrainedPolicy, population: HumanPopulation, member: Any, episodes: int, seed: int) -> TensorDict:
     """Windows and the human's actions from ``episodes`` episodes of ``policy`` with one member."""
+    return play_with_member(policy, population, member, episodes, seed)[0]
+
+
+def play_with_member(policy: TrainedPolicy, population: HumanPopulation, member: Any, episodes: int,
+                     seed: int) -> tuple[TensorDict, float]:
+    """:func:`collect_prediction_data`'s windows and human actions, and the episodes' mean return."""
     env = FrozenHumanVectorEnv(population, members=[member], num_envs=episodes, seed=seed)
     windows, targets = [], []
+    total = 0.0
 
     def keep(step: Step) -> None:
+        nonlocal total
         windows.append(policy.inputs[0])  # the window the policy read at this step
         targets.append(torch.as_tensor(step.next_info["human_action"], dtype=torch.float32))
+        total += float(np.sum(step.reward))
 
     try:
         play_episode(env, policy, seed=seed, assign=[0] * episodes, on_step=keep)
     finally:
         env.close()
-    return TensorDict({"history": torch.cat(windows), "human_action": torch.cat(targets)}, batch_size=[len(windows) * episodes])
+    data = TensorDict({"history": torch.cat(windows), "human_action": torch.cat(targets)}, batch_size=[len(windows) * episodes])
+    return data, total / episodes
 
 
-def _prediction_value(loss: PredictionLoss, data: TensorDict) -> float:
+def _adaptation_loss(loss: PredictionLoss, data: TensorDict, anchor: torch.Tensor | None, anchor_coeff: float) -> torch.Tensor:
+    """L_pred + its KL, plus ``anchor_coeff`` times the latent mean's squared drift from ``anchor``."""
+    out = loss(data)
+    total = out["loss_pred"] + out["loss_kl"]
+    if anchor is not None and anchor_coeff > 0:
+        mu, _, _ = loss.encoder(data["history"], sample=False)
+        total = total + anchor_coeff * (mu - anchor).pow(2).sum(-1).mean()
+    return total
+
+
+def _prediction_value(loss: PredictionLoss, data: TensorDict, anchor: torch.Tensor | None = None, anchor_coeff: float = 0.0) -> float:
     encoder = loss.encoder
     encoder.eval()
     with torch.no_grad():
-        out = loss(data)
+        value = _adaptation_loss(loss, data, anchor, anchor_coeff)
     encoder.train()
-    return float(out["loss_pred"] + out["loss_kl"])
+    return float(value)
 
 
 def _prediction_loss(policy: TrainedPolicy, kl_coeff: float) -> PredictionLoss:
     return PredictionLoss(policy.model.encoder, policy.model.decoder, kl_coeff, history_key="history", target_key="human_action")
 
 
-def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float) -> TrainedPolicy:
-    """A copy of ``policy`` whose encoder took 1..steps Adam steps on L_pred; the lowest-loss one is kept."""
+def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float,
+                     anchor_coeff: float = 0.0) -> TrainedPolicy:
+    """A copy of ``policy`` whose encoder took 1..steps Adam steps on L_pred (plus the latent anchor
+    when ``anchor_coeff`` > 0); the lowest-loss one is kept. ``lr`` 0 returns the copy unadapted."""
     adapted = TrainedPolicy(copy.deepcopy(policy.model))
     loss = _prediction_loss(adapted, kl_coeff)
     encoder = loss.encoder
-    optimizer = torch.optim.Adam(encoder.parameters(), lr=lr)
-    before = _prediction_value(loss, data)
-    best, best_state, best_step = None, None, 0
-    for step in range(1, steps + 1):
-        out = loss(data)
-        optimizer.zero_grad()
-        (out["loss_pred"] + out["loss_kl"]).backward()
-        optimizer.step()
-        value = _prediction_value(loss, data)
-        if best is None or value < best:
-            best, best_state, best_step = value, copy.deepcopy(encoder.state_dict()), step
-    encoder.load_state_dict(best_state)
+    anchor = None
+    if anchor_coeff > 0:
+        encoder.eval()
+        with torch.no_grad():
+            anchor, _, _ = encoder(data["history"], sample=False)
+        encoder.train()
+    before = _prediction_value(loss, data, anchor, anchor_coeff)
+    best, best_step = before, 0
+    if lr > 0:
+        optimizer = torch.optim.Adam(encoder.parameters(), lr=lr)
+        best, best_state = None, None
+        for step in range(1, steps + 1):
+            optimizer.zero_grad()
+            _adaptation_loss(loss, data, anchor, anchor_coeff).backward()
+            optimizer.step()
+            value = _prediction_value(loss, data, anchor, anchor_coeff)
+            if best is None or value < best:
+                best, best_state, best_step = value, copy.deepcopy(encoder.state_dict()), step
+        encoder.load_state_dict(best_state)
     encoder.eval()
     adapted.adaptation = {"loss_before": before, "loss_after": best, "steps": best_step, "lr": lr}
     adapted.reset(1)
@@ -82,21 +120,34 @@ def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: 
 def adapt_encoder(policy: TrainedPolicy, population: HumanPopulation, member: Any, config: Any) -> TrainedPolicy:
     """Algorithm 2 on a copy of ``policy``: the original is left as it was."""
     data = collect_prediction_data(policy, population, member, config.adapt_episodes, config.seed + 7)
-    return optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff)
+    return optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff)
+
+
+SELECTION_CRITERIA = ("pred_loss", "return")
 
 
 def select_adaptation_lr(policy: TrainedPolicy, population: HumanPopulation, config: Any) -> dict[str, Any]:
     """Choose the adaptation learning rate among ``config.adapt_lr_candidates`` on D_train humans only
     (never D_test), as the seed does: for the first ``config.adapt_select_members`` train members,
-    adapt on a mini train set of ``adapt_episodes`` episodes and score L_pred on a separate mini eval
-    set of as many; the rate with the lowest mean eval loss wins."""
+    adapt on a mini train set of ``adapt_episodes`` episodes and score the result on a separate mini
+    eval set of as many. ``adapt_select_by="pred_loss"`` (the seed's): the lowest mean L_pred on the
+    mini eval windows wins. ``"return"``: 0 (no adaptation) joins the candidates, each adapted policy
+    plays the mini eval episodes itself, and the highest mean return wins."""
+    if config.adapt_select_by not in SELECTION_CRITERIA:
+        raise ValueError(f"adapt_select_by: expected one of {SELECTION_CRITERIA}, got {config.adapt_select_by!r}")
+    by_return = config.adapt_select_by == "return"
     chosen = population.members("train")[: config.adapt_select_members]
-    scores: dict[float, list[float]] = {lr: [] for lr in config.adapt_lr_candidates}
+    candidates = ((0.0,) if by_return else ()) + tuple(lr for lr in config.adapt_lr_candidates if not (by_return and lr == 0))
+    scores: dict[float, list[float]] = {lr: [] for lr in candidates}
     for index, member in enumerate(chosen):
         mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, 1_000 + index)
-        mini_eval = collect_prediction_data(policy, population, member, config.adapt_episodes, 2_000 + index)
+        mini_eval = None if by_return else collect_prediction_data(policy, population, member, config.adapt_episodes, 2_000 + index)
         for lr in scores:
-            adapted = optimize_encoder(policy, mini_train, lr, config.adapt_steps, config.kl_coeff)
-            scores[lr].append(_prediction_value(_prediction_loss(adapted, config.kl_coeff), mini_eval))
+            adapted = optimize_encoder(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff)
+            if by_return:
+                scores[lr].append(play_with_member(adapted, population, member, config.adapt_episodes, 2_000 + index)[1])
+            else:
+                scores[lr].append(_prediction_value(_prediction_loss(adapted, config.kl_coeff), mini_eval))
     means = {lr: float(np.mean(v)) for lr, v in scores.items()}
-    return {"lr": min(means, key=means.get), "eval_loss": means}
+    best = (max if by_return else min)(means, key=means.get)
+    return {"lr": best, "by": config.adapt_select_by, ("eval_return" if by_return else "eval_loss"): means}

@@ -7,7 +7,7 @@ import dataclasses
 from typing import Any
 
 from learners.api import HumanPopulation, register_learner
-from learners.palm.adaptation import adapt_encoder, select_adaptation_lr
+from learners.palm.adaptation import SELECTION_CRITERIA, adapt_encoder, select_adaptation_lr
 from learners.palm.losses import PALMLoss
 from learners.palm.modules import PALMModel
 from learners.trainer import TrainedLearner, TrainedPolicy, TrainerConfig
@@ -31,6 +31,14 @@ class PALMConfig(TrainerConfig):
     adapt_steps: int = 5  #: at most this many steps; the lowest-loss one is kept (the paper: 1 to 5)
     adapt_lr_candidates: tuple[float, ...] = (1e-4, 3e-4, 1e-3)  #: rates tried on train humans (empty: keep adapt_lr)
     adapt_select_members: int = 2  #: train members the rate is chosen on
+    adapt_select_by: str = "pred_loss"  #: how the rate is chosen: "pred_loss" (the seed's, lowest L_pred) or "return" (highest return, 0 = no adaptation a candidate)
+    adapt_anchor_coeff: float = 0.0  #: weight of the latent mean's squared drift from the unadapted encoder's during adaptation (0: the paper's loss)
+
+    def __post_init__(self) -> None:
+        if self.adapt_select_by not in SELECTION_CRITERIA:
+            raise ValueError(f"adapt_select_by: expected one of {SELECTION_CRITERIA}, got {self.adapt_select_by!r}")
+        if not self.adapt_anchor_coeff >= 0:
+            raise ValueError(f"adapt_anchor_coeff: expected a number >= 0, got {self.adapt_anchor_coeff!r}")
 
 
 @register_learner
