@@ -270,3 +270,30 @@ def test_resumed_training_equals_uninterrupted(mini_archive, tmp_path):
     b = load_policy(str(stopped)).model.actor.state_dict()
     for key in a:
         torch.testing.assert_close(a[key], b[key])
+
+
+def test_adaptation_acceptance_keeps_the_trained_encoder_when_the_return_falls(trained_palm, monkeypatch):
+    """adapt_accept: the adapted encoder is kept only if its return with the human is not lower than the
+    adaptation episodes'; here the second rollout is made to score lower, so the encoder stays as trained."""
+    from learners.palm import adaptation
+
+    population, learner, run_dir = trained_palm
+    policy = load_policy(run_dir)
+    real = adaptation.play_with_member
+    calls = []
+
+    def scored(policy, population, member, episodes, seed):
+        data, _ = real(policy, population, member, episodes, seed)
+        calls.append(seed)
+        return data, 10.0 if len(calls) == 1 else 5.0  # the adapted policy's episodes score lower
+
+    monkeypatch.setattr(adaptation, "play_with_member", scored)
+    config = make_config("palm", {**TINY, "adapt_episodes": 2, "adapt_lr": 3e-2, "adapt_accept": True})
+    kept = adaptation.adapt_encoder(policy, population, population.members("test")[0], config)
+    assert len(calls) == 2 and kept.adaptation["steps"] == 0 and kept.adaptation["rejected"]["accepted"] is False
+    for key, value in policy.model.encoder.state_dict().items():
+        assert torch.equal(value, kept.model.encoder.state_dict()[key])
+    calls.clear()
+    monkeypatch.setattr(adaptation, "play_with_member", lambda *a: (real(*a)[0], 1.0))  # equal returns: accepted
+    accepted = adaptation.adapt_encoder(policy, population, population.members("test")[0], config)
+    assert accepted.adaptation["accepted"] is True and accepted.adaptation["steps"] >= 1

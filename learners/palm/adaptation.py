@@ -8,11 +8,14 @@ on that data (evaluated with z = mu). The learning rate is chosen on D_train hum
 ``adapt_select_members`` members), never on D_test; every evaluation protocol (``reproduce``,
 ``eval --adapt``) does so before adapting to the OOD humans.
 
-Two safeguards beyond the paper, both off by default (measured in docs/results.md, section 5):
+Three safeguards beyond the paper, both off by default (measured in docs/results.md, section 5):
 
 - ``adapt_select_by="return"`` chooses the rate by the adapted policy's mean return on the mini eval
   episodes instead of by L_pred, with 0 (no adaptation) among the candidates, so a rate that lowers
   L_pred but moves the latent off what the policy head reads loses to leaving the encoder alone.
+- ``adapt_accept`` keeps the adapted encoder for a human only if the robot's mean return over
+  ``adapt_episodes`` further episodes with it is at least that of the adaptation episodes: it reads
+  the task's reward at test time, which Algorithm 2 does not, and doubles the episodes with the human.
 - ``adapt_anchor_coeff`` > 0 adds ``coeff * mean ||mu - mu_0||^2`` to the adaptation loss, mu_0 the
   unadapted encoder's latent mean on the same windows: a trust region around the latent the policy
   was trained on.
@@ -118,9 +121,19 @@ def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: 
 
 
 def adapt_encoder(policy: TrainedPolicy, population: HumanPopulation, member: Any, config: Any) -> TrainedPolicy:
-    """Algorithm 2 on a copy of ``policy``: the original is left as it was."""
-    data = collect_prediction_data(policy, population, member, config.adapt_episodes, config.seed + 7)
-    return optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff)
+    """Algorithm 2 on a copy of ``policy``: the original is left as it was. With ``adapt_accept``, the
+    adapted copy then plays ``adapt_episodes`` more episodes with the human and is kept only if their
+    mean return is at least that of the adaptation episodes (else an unadapted copy is returned)."""
+    data, before = play_with_member(policy, population, member, config.adapt_episodes, config.seed + 7)
+    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff)
+    if config.adapt_accept and adapted.adaptation["steps"] > 0:
+        _, after = play_with_member(adapted, population, member, config.adapt_episodes, config.seed + 8)
+        adapted.adaptation.update(return_before=before, return_after=after, accepted=after >= before)
+        if after < before:  # the unadapted copy, with the record of the rejected adaptation
+            kept = optimize_encoder(policy, data, 0.0, 0, config.kl_coeff)
+            kept.adaptation.update(rejected=adapted.adaptation)
+            return kept
+    return adapted
 
 
 SELECTION_CRITERIA = ("pred_loss", "return")
