@@ -88,10 +88,26 @@ def _prediction_loss(policy: TrainedPolicy, kl_coeff: float) -> PredictionLoss:
     return PredictionLoss(policy.model.encoder, policy.model.decoder, kl_coeff, history_key="history", target_key="human_action")
 
 
+def _descend(loss: PredictionLoss, data: TensorDict, optimizer: torch.optim.Optimizer, steps: int,
+             anchor: torch.Tensor | None, anchor_coeff: float) -> tuple[float, dict[str, torch.Tensor], int]:
+    """``steps`` full-batch steps; the lowest loss after a step, the encoder's state then, and which step."""
+    best, best_state, best_step = float("inf"), None, 0
+    for step in range(1, steps + 1):
+        optimizer.zero_grad()
+        _adaptation_loss(loss, data, anchor, anchor_coeff).backward()
+        optimizer.step()
+        value = _prediction_value(loss, data, anchor, anchor_coeff)
+        if best_state is None or value < best:
+            best, best_state, best_step = value, copy.deepcopy(loss.encoder.state_dict()), step
+    return best, best_state, best_step
+
+
 def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float,
-                     anchor_coeff: float = 0.0) -> TrainedPolicy:
+                     anchor_coeff: float = 0.0, seed: int = 0) -> TrainedPolicy:
     """A copy of ``policy`` whose encoder took 1..steps Adam steps on L_pred (plus the latent anchor
-    when ``anchor_coeff`` > 0); the lowest-loss one is kept. ``lr`` 0 returns the copy unadapted."""
+    when ``anchor_coeff`` > 0); the lowest-loss one is kept. ``lr`` 0 returns the copy unadapted.
+    The steps' latent samples come from ``seed`` (the global torch RNG is left as it was), so an
+    adaptation does not depend on what the process ran before it."""
     adapted = TrainedPolicy(copy.deepcopy(policy.model))
     loss = _prediction_loss(adapted, kl_coeff)
     encoder = loss.encoder
@@ -105,14 +121,9 @@ def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: 
     best, best_step = before, 0
     if lr > 0:
         optimizer = torch.optim.Adam(encoder.parameters(), lr=lr)
-        best, best_state = None, None
-        for step in range(1, steps + 1):
-            optimizer.zero_grad()
-            _adaptation_loss(loss, data, anchor, anchor_coeff).backward()
-            optimizer.step()
-            value = _prediction_value(loss, data, anchor, anchor_coeff)
-            if best is None or value < best:
-                best, best_state, best_step = value, copy.deepcopy(encoder.state_dict()), step
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            best, best_state, best_step = _descend(loss, data, optimizer, steps, anchor, anchor_coeff)
         encoder.load_state_dict(best_state)
     encoder.eval()
     adapted.adaptation = {"loss_before": before, "loss_after": best, "steps": best_step, "lr": lr}
@@ -125,7 +136,8 @@ def adapt_encoder(policy: TrainedPolicy, population: HumanPopulation, member: An
     adapted copy then plays ``adapt_episodes`` more episodes with the human and is kept only if their
     mean return is at least that of the adaptation episodes (else an unadapted copy is returned)."""
     data, before = play_with_member(policy, population, member, config.adapt_episodes, config.seed + 7)
-    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff)
+    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
+                               seed=config.seed + 9)
     if config.adapt_accept and adapted.adaptation["steps"] > 0:
         _, after = play_with_member(adapted, population, member, config.adapt_episodes, config.seed + 8)
         adapted.adaptation.update(return_before=before, return_after=after, accepted=after >= before)
@@ -156,7 +168,8 @@ def select_adaptation_lr(policy: TrainedPolicy, population: HumanPopulation, con
         mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, 1_000 + index)
         mini_eval = None if by_return else collect_prediction_data(policy, population, member, config.adapt_episodes, 2_000 + index)
         for lr in scores:
-            adapted = optimize_encoder(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff)
+            adapted = optimize_encoder(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
+                                       seed=3_000 + index)
             if by_return:
                 scores[lr].append(play_with_member(adapted, population, member, config.adapt_episodes, 2_000 + index)[1])
             else:
