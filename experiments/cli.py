@@ -54,10 +54,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.adapt_only and not (args.adapt and learner.adapts):
         raise ValueError(f"--adapt-only: needs --adapt and a learner that adapts; {learner.name!r} with --adapt={args.adapt}")
     result = evaluate_learner(learner, policy, population, args.episodes, adapt=args.adapt, adapt_members=args.adapt_members,
-                              splits=() if args.adapt_only else ("train", "test"))
+                              splits=() if args.adapt_only else ("train", "test"), adapt_split=args.adapt_split)
     zero, expert = (evaluate_reference(population, name, args.episodes) for name in ("zero", "expert"))
     rows = [] if args.adapt_only else [("IND", "train", "train"), ("OOD", "test", "test")]
-    rows += [("OOD before adaptation (same members)", "test", "adapted_before"), ("OOD adapted", "test", "adapted")] if "adapted" in result else []
+    where = "OOD" if args.adapt_split == "test" else "IND"
+    rows += [(f"{where} before adaptation (same members)", args.adapt_split, "adapted_before"),
+             (f"{where} adapted", args.adapt_split, "adapted")] if "adapted" in result else []
     for label, split, key in rows:
         learned = np.array(result[key]["returns"])
         n = len(learned)
@@ -71,7 +73,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if "adaptation" in result:
         print(f"adaptation settings chosen on train humans: {json.dumps(result['adaptation'])}")
     if args.json:
-        write_json(args.json, {"run": args.run, "config": dataclasses.asdict(learner.config), **result})
+        write_json(args.json, {"run": args.run, "config": dataclasses.asdict(learner.config), "adapt_split": args.adapt_split, **result})
     return 0
 
 
@@ -189,6 +191,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--adapt-members", type=int, default=None, help="with --adapt: the first N OOD humans (default all)")
     evaluate.add_argument("--adapt-only", action="store_true",
                           help="with --adapt: only the adapted OOD humans, before and after (skip the whole splits)")
+    evaluate.add_argument("--adapt-split", choices=("test", "train"), default="test",
+                          help="with --adapt: the humans adapted to (train: a diagnostic of the adaptation in distribution)")
     evaluate.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
     evaluate.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                           help="override an evaluation-time config field, e.g. adapt_select_by=return")

@@ -128,18 +128,21 @@ def evaluate_reference(population: HumanPopulation, name: str, episodes: int) ->
 
 def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPopulation, episodes: int, *,
                      adapt: bool = True, adapt_members: int | None = None,
-                     splits: Sequence[str] = ("train", "test")) -> dict[str, Any]:
+                     splits: Sequence[str] = ("train", "test"), adapt_split: str = "test") -> dict[str, Any]:
     """The evaluation protocol: ``policy`` on both splits (seeded by the learner's seed; ``splits``
     may leave them out) and, for a learner that adapts (unless ``adapt`` is False), its settings
     chosen on train humans, then one adapted policy per test human (the first ``adapt_members``, or
     all) evaluated with that human, and the unadapted policy evaluated the same way on the same
-    humans (``adapted_before``)."""
+    humans (``adapted_before``). ``adapt_split="train"`` adapts to train humans instead: a diagnostic
+    of the adaptation itself, in distribution (the protocol's tables use the test humans)."""
     seed = learner.config.seed
     out: dict[str, Any] = {split: scores(member_evaluation(population, population.members(split), policy, episodes, seed=seed))
                            for split in splits}
     if adapt and learner.adapts:
         out["adaptation"] = learner.prepare_adaptation(policy, population)
-        members = population.members("test")
+        if adapt_split not in ("train", "test"):
+            raise ValueError(f"adapt_split: expected 'train' or 'test', got {adapt_split!r}")
+        members = population.members(adapt_split)
         members = members[:adapt_members] if adapt_members else members
         adapted = [member_evaluation(population, [m], learner.adapt(policy, population, m), episodes, seed=seed) for m in members]
         # the same members, episodes and seeds without adaptation: a one-member rollout starts its scenes

@@ -47,6 +47,10 @@ def test_eval_adapt_only_with_settings_writes_json(mini_archive, tmp_path, capsy
     assert len(result["adapted"]["returns"]) == len(result["adapted_before"]["returns"]) == expected >= 1
     assert result["config"]["adapt_select_by"] == "return" and result["config"]["adapt_anchor_coeff"] == 1.0
     assert result["adaptation"]["by"] == "return" and 0.0 in map(float, result["adaptation"]["eval_return"])
+    # the diagnostic in distribution: adapting to train humans, scored against the train split's references
+    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt", "--adapt-only", "--adapt-members", "1",
+                 "--adapt-split", "train", "--json", path]) == 0
+    assert "IND adapted" in capsys.readouterr().out and json.loads(open(path).read())["adapt_split"] == "train"
     # a setting the learner does not have, and --adapt-only without --adapt, are refused by name
     assert main(["eval", run, "--population", mini_archive, "--set", "adapt_by=return"]) == 2
     assert "unknown config key 'adapt_by'" in capsys.readouterr().err
