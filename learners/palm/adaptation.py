@@ -8,7 +8,7 @@ on that data (evaluated with z = mu). The learning rate is chosen on D_train hum
 ``adapt_select_members`` members), never on D_test; every evaluation protocol (``reproduce``,
 ``eval --adapt``) does so before adapting to the OOD humans.
 
-Three safeguards beyond the paper, both off by default (measured in docs/results.md, section 5):
+Three safeguards beyond the paper, all off by default (measured in docs/results.md, section 5):
 
 - ``adapt_select_by="return"`` chooses the rate by the adapted policy's mean return on the mini eval
   episodes instead of by L_pred, with 0 (no adaptation) among the candidates, so a rate that lowers
