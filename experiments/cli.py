@@ -43,7 +43,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     from experiments.tables import write_json
     from learners.api import make_config, read_run_info
-    from learners.evaluation import evaluate_learner, evaluate_reference, normalized_rewards
+    from learners.evaluation import evaluate_learner, evaluate_reference, normalized_mean_return, normalized_rewards
     from populations.archive import Population
 
     learner, _ = read_run_info(args.run)  # a clear error for a directory that is not a training run
@@ -65,7 +65,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         n = len(learned)
         floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
         score, skipped = normalized_rewards(learned, floor, top)
-        pooled = float((learned.mean() - floor.mean()) / (top.mean() - floor.mean()))
+        pooled = normalized_mean_return(learned, floor, top)
         result[key]["normalized_reward"], result[key]["normalized_mean_return"] = score, pooled
         metric = float(np.mean(result[key]["metric"]))
         print(f"{label}: normalized reward {score:.3f} over {n - skipped} members, normalized mean return {pooled:.3f}; "

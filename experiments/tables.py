@@ -21,7 +21,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from learners.evaluation import normalized_rewards
+from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 
 __all__ = ["ADAPTED_SUFFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
@@ -66,7 +66,7 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
                 n = len(learned)
                 floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
                 score, _ = normalized_rewards(learned, floor, top)
-                pooled = float((learned.mean() - floor.mean()) / (top.mean() - floor.mean()))
+                pooled = normalized_mean_return(learned, floor, top)
                 per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
                 metric_names[spec] = value[source]["metric_name"]
     rows = []

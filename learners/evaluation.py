@@ -29,7 +29,7 @@ from learners.frozen import FrozenHumanVectorEnv
 from learners.references import REFERENCES, reference_policy
 from learners.rollout import MAX_SCENES, Step, interactions_of, play_interactions, scene_chunks
 
-__all__ = ["MemberEvaluation", "evaluate_learner", "member_evaluation", "member_returns", "normalized_rewards", "scores"]
+__all__ = ["MemberEvaluation", "evaluate_learner", "member_evaluation", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
 
 
 @dataclass
@@ -108,6 +108,12 @@ def normalized_rewards(
     if not keep.any():
         return float("nan"), int((~keep).sum())
     return float(np.mean((learned[keep] - zero[keep]) / gap[keep])), int((~keep).sum())
+
+
+def normalized_mean_return(learned: np.ndarray, zero: np.ndarray, expert: np.ndarray) -> float:
+    """(mean learned - mean zero) / (mean expert - mean zero) over the members: the pooled measure,
+    not swayed by members whose expert barely beats the idle robot."""
+    return float((learned.mean() - zero.mean()) / (expert.mean() - zero.mean()))
 
 
 def scores(evaluation: MemberEvaluation) -> dict[str, Any]:

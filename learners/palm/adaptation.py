@@ -158,8 +158,6 @@ def select_adaptation_lr(policy: TrainedPolicy, population: HumanPopulation, con
     eval set of as many. ``adapt_select_by="pred_loss"`` (the seed's): the lowest mean L_pred on the
     mini eval windows wins. ``"return"``: 0 (no adaptation) joins the candidates, each adapted policy
     plays the mini eval episodes itself, and the highest mean return wins."""
-    if config.adapt_select_by not in SELECTION_CRITERIA:
-        raise ValueError(f"adapt_select_by: expected one of {SELECTION_CRITERIA}, got {config.adapt_select_by!r}")
     by_return = config.adapt_select_by == "return"
     chosen = population.members("train")[: config.adapt_select_members]
     candidates = ((0.0,) if by_return else ()) + tuple(lr for lr in config.adapt_lr_candidates if not (by_return and lr == 0))
