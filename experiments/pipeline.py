@@ -117,6 +117,21 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
     return found
 
 
+def seconds_per_frame(manifest: dict[str, Any]) -> float:
+    """The population's co-optimization wall seconds per frame (median over its runs; 1.0 when the
+    archive records no timing): how heavy a step of its env is, to order the jobs."""
+    rates = sorted(run["stats"]["train_seconds"] / run["stats"]["frames"] for run in manifest["runs"]
+                   if run.get("stats", {}).get("train_seconds") and run["stats"].get("frames"))
+    return rates[len(rates) // 2] if rates else 1.0
+
+
+def longest_first(jobs: list[tuple[str, Any, tuple]], costs: dict[str, float]) -> list[tuple[str, Any, tuple]]:
+    """The jobs by estimated cost, largest first (stable): with more jobs than workers, starting the
+    long ones first and leaving the short ones to fill the end keeps every worker busy to the last
+    (the itch jobs last left one of two workers idle for a whole job)."""
+    return sorted(jobs, key=lambda job: -costs[job[0]])
+
+
 def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
                learners: tuple[str, ...] | None = None, address: str | None = None, tables_only: bool = False) -> dict[str, Any]:
     """Run (or resume) a preset in ``out``; with ``tables_only``, run nothing and write the tables of the
@@ -146,12 +161,16 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     from populations.archive import Population
 
     jobs: list[tuple[str, Any, tuple]] = []
+    costs: dict[str, float] = {}  # relative: the references' few episodes count as nothing
     for spec_name, archive in archives.items():
-        env_class = assistive_marl.spec(Population.load(archive).env_id).load()
+        population = Population.load(archive)
+        frame_seconds = seconds_per_frame(population.manifest)
+        env_class = assistive_marl.spec(population.env_id).load()
         references = [r for r in REFERENCES if r != SCRIPTED or env_class.goal_blind_reference]
         for reference in references:
             path = os.path.join(out, "populations", f"{spec_name}.{reference}.json")
             jobs.append((f"{spec_name}|{reference}|-", _reference_job, (archive, reference, preset.eval_episodes, path)))
+            costs[jobs[-1][0]] = 0.0
         for name, seed in itertools.product(names, preset.seeds):
             accepted = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
             merged = {**preset.learner_config, **preset.spec_learner_config.get(spec_name, {})}
@@ -159,6 +178,9 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             run_dir = os.path.join(out, "runs", spec_name, f"{name}-s{seed}")
             jobs.append((f"{spec_name}|{name}|{seed}", _learner_job,
                          (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members)))
+            full = make_config(name, config)
+            costs[jobs[-1][0]] = frame_seconds * getattr(full, "iterations", 1) * getattr(full, "num_envs", 1)
+    jobs = longest_first(jobs, costs)
     t0 = time.perf_counter()
     if tables_only:  # the finished jobs only: each reads its output and returns
         finished = [job for job in jobs if os.path.isfile(job[2][3] if job[1] is _reference_job else os.path.join(job[2][3], "evaluation.json"))]

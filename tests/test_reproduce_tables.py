@@ -69,3 +69,16 @@ def test_adapted_rows_use_the_same_way_of_evaluating_when_recorded():
     by = {(r["robot"], r["split"]): r for r in summarize(results)[0]}
     assert by[("palm@adapted", "OOD")]["mean"] == pytest.approx((0.4 + 1.0) / 2)  # adapted_before, not test
     assert by[("palm+adapt", "OOD")]["mean"] == pytest.approx((0.8 + 0.5) / 2)
+
+
+def test_jobs_run_longest_first():
+    from experiments.pipeline import longest_first, seconds_per_frame
+
+    manifest = {"runs": [{"stats": {"frames": 1000, "train_seconds": 2.0}},
+                         {"stats": {"frames": 1000, "train_seconds": 6.0}},
+                         {"stats": {"frames": 2000, "train_seconds": 2.0}}]}
+    assert seconds_per_frame(manifest) == pytest.approx(0.002)  # the median of 0.001, 0.002, 0.006
+    assert seconds_per_frame({"runs": [{"stats": {"frames": 10}}]}) == 1.0  # no timing recorded
+    jobs = [(key, None, ()) for key in ("r|zero|-", "r|mlp|0", "i|zero|-", "i|mlp|0", "i|palm|0")]
+    costs = {"r|zero|-": 0.0, "r|mlp|0": 1.0, "i|zero|-": 0.0, "i|mlp|0": 2.0, "i|palm|0": 2.0}
+    assert [key for key, _, _ in longest_first(jobs, costs)] == ["i|mlp|0", "i|palm|0", "r|mlp|0", "r|zero|-", "i|zero|-"]
