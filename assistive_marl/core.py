@@ -14,12 +14,16 @@ Conventions (see ``docs/envs``):
   ``robot_observes_task=True`` (co-optimized experts, oracles);
 - every ``reward_<term>`` in infos is a summand of the reward; ``task_reward`` is their task part
   (all but the two action costs); ``task`` is the privileged task vector;
-- the episode ends by truncation after ``max_steps`` steps; there is no termination.
+- the episode ends by truncation after ``max_steps`` steps; there is no termination;
+- a copy (pickle, ``copy.deepcopy``, the vector copies of SuperSuit) is a new env built from the
+  constructor's arguments in a PyBullet world of its own, not reset and without the episode in
+  progress.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import logging
 import math
 from typing import Any, ClassVar, Mapping
@@ -58,6 +62,19 @@ ROBOT = "robot_0"
 AGENTS = (HUMAN, ROBOT)
 RENDER_MODES = ("human", "rgb_array")
 OBS_BOUND = 10.0
+
+
+def _records_arguments(init: Any) -> Any:
+    """Wrap an env class's ``__init__`` so the outermost constructor call's arguments are kept (what a
+    copy is rebuilt from; see ``AssistiveEnv.__getstate__``)."""
+
+    @functools.wraps(init)
+    def recording_init(self: "AssistiveEnv", *args: Any, **kwargs: Any) -> None:
+        if "_constructor_arguments" not in self.__dict__:  # a subclass's __init__ ran first: keep its call
+            self.__dict__["_constructor_arguments"] = (args, dict(kwargs))
+        init(self, *args, **kwargs)
+
+    return recording_init
 
 
 class AssistiveEnv(ParallelEnv):
@@ -311,6 +328,24 @@ class AssistiveEnv(ParallelEnv):
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(self.render_height, self.render_width, 4)
         return image[:, :, :3].copy()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "__init__" in cls.__dict__:
+            cls.__init__ = _records_arguments(cls.__dict__["__init__"])
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A PyBullet world cannot be copied: pickling, ``copy.deepcopy`` and the vector copies that
+        SuperSuit and others make keep only the constructor's arguments, and the copy is a new env built
+        from them in a world of its own, to be reset before use (as Gymnasium's ``EzPickle`` envs).
+        Copying the attributes instead would leave every copy driving the one world of the original."""
+        return {"constructor_arguments": self.__dict__["_constructor_arguments"]}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        args, kwargs = state["constructor_arguments"]
+        fresh = type(self)(*args, **kwargs)
+        self.__dict__.update(fresh.__dict__)
+        fresh.__dict__["_client"] = -1  # the world is this env's now: the builder's __del__ must not close it
 
     def close(self) -> None:
         if getattr(self, "_client", -1) >= 0:

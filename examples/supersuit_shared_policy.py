@@ -10,7 +10,7 @@ drives. ``pettingzoo_env_to_vec_env_v1`` then turns the two agents into a two-en
 ``--steps`` agent-steps and returns the mean episode return of the shared reward before and after.
 
     pip install stable-baselines3 supersuit
-    python examples/supersuit_shared_policy.py --steps 40000
+    python examples/supersuit_shared_policy.py --steps 200000
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def mean_return(model, env_id: str, episodes: int, seed: int) -> float:
 def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default="AssistiveReacher-v1")
-    parser.add_argument("--steps", type=int, default=40_000, help="agent-steps (both agents count)")
+    parser.add_argument("--steps", type=int, default=200_000, help="agent-steps (both agents count)")
     parser.add_argument("--copies", type=int, default=4, help="env copies stacked")
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes")
     parser.add_argument("--seed", type=int, default=0)

@@ -55,7 +55,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         raise ValueError(f"--adapt-only: needs --adapt and a learner that adapts; {learner.name!r} with --adapt={args.adapt}")
     result = evaluate_learner(learner, policy, population, args.episodes, adapt=args.adapt, adapt_members=args.adapt_members,
                               splits=() if args.adapt_only else ("train", "test"), adapt_split=args.adapt_split)
-    zero, expert = (evaluate_reference(population, name, args.episodes) for name in ("zero", "expert"))
+    needed = (args.adapt_split,) if args.adapt_only else ("train", "test")  # references on the splits the rows read
+    zero, expert = (evaluate_reference(population, name, args.episodes, splits=needed) for name in ("zero", "expert"))
     rows = [] if args.adapt_only else [("IND", "train", "train"), ("OOD", "test", "test")]
     where = "OOD" if args.adapt_split == "test" else "IND"
     rows += [(f"{where} before adaptation (same members)", args.adapt_split, "adapted_before"),

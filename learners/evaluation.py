@@ -125,11 +125,12 @@ def scores(evaluation: MemberEvaluation) -> dict[str, Any]:
     return out
 
 
-def evaluate_reference(population: HumanPopulation, name: str, episodes: int) -> dict[str, Any]:
-    """A reference robot (``zero``, ``scripted``, ``expert``) on every member of both splits (seed 0)."""
+def evaluate_reference(population: HumanPopulation, name: str, episodes: int,
+                       splits: Sequence[str] = ("train", "test")) -> dict[str, Any]:
+    """A reference robot (``zero``, ``scripted``, ``expert``) on every member of the splits (seed 0)."""
     if name not in REFERENCES:
         raise ValueError(f"reference robot: expected one of {list(REFERENCES)}, got {name!r}")
-    return {split: scores(member_evaluation(population, population.members(split), name, episodes)) for split in ("train", "test")}
+    return {split: scores(member_evaluation(population, population.members(split), name, episodes)) for split in splits}
 
 
 def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPopulation, episodes: int, *,

@@ -44,6 +44,36 @@ def test_trajectories_reproducible(env_id):
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def _episode(env, seed):
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    trace = [obs["robot_0"]]
+    while env.agents:
+        obs, rew, _, _, _ = env.step(random_actions(env, rng))
+        trace += [obs["human_0"], np.array([rew["robot_0"]])]
+    return np.concatenate(trace)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copy_is_a_new_env_with_a_world_of_its_own(env_id, how):
+    """SuperSuit's vector copies and multiprocessing pickle envs: a copy is rebuilt from the
+    constructor's arguments in its own PyBullet world (with the attributes copied, every copy drove
+    the original's world and a deleted copy disconnected it)."""
+    import copy
+    import pickle
+
+    env = assistive_marl.make(env_id, max_steps=20)
+    env.reset(seed=5)
+    twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    assert twin.unwrapped.max_steps == 20 and twin.unwrapped._client != env.unwrapped._client
+    expected = _episode(assistive_marl.make(env_id, max_steps=20), 9)
+    np.testing.assert_array_equal(_episode(twin, 9), expected)  # stepping the copy ...
+    np.testing.assert_array_equal(_episode(env, 9), expected)  # ... left the original's world alone
+    del twin
+    np.testing.assert_array_equal(_episode(env, 9), expected)  # and deleting it did not close that world
+    env.close()
+
+
 def test_different_seeds_differ(env_id):
     firsts = []
     for seed in (0, 1):

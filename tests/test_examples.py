@@ -3,6 +3,7 @@
 import os
 import runpy
 
+import numpy as np
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -28,10 +29,29 @@ def test_torchrl_ippo_both_agents_raise_the_shared_return():
         assert last > first + 5.0, returns[group]
 
 
-def test_supersuit_shared_policy_runs_both_agents_and_trains():
+def test_supersuit_copies_step_worlds_of_their_own():
+    """Four SuperSuit copies of the reacher, both agents idle: every copy's episode return is the idle
+    pair's (about -44; with the copies sharing one PyBullet world it was about -2,000)."""
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("supersuit")
     example = runpy.run_path(os.path.join(ROOT, "examples", "supersuit_shared_policy.py"))
-    result = example["main"](["--steps", "40000", "--seed", "0"])
-    # measured on the development machine: -44.2 before, -34.4 after (seed 1 got worse: -43.4 -> -49.9; see docs/trainers.md)
+    vec = example["make_vec_env"]("AssistiveReacher-v1", 4, 0)
+    vec.reset()
+    totals = np.zeros(vec.num_envs)
+    for _ in range(100):
+        _, rewards, dones, _ = vec.step(np.zeros((vec.num_envs, *vec.action_space.shape), dtype=np.float32))
+        totals += rewards
+    vec.close()
+    assert dones.all()  # the horizon ends every copy's episode together
+    assert np.all((totals > -100) & (totals < 0)), totals
+
+
+@pytest.mark.slow
+def test_supersuit_shared_policy_trains_past_the_idle_pair():
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("supersuit")
+    example = runpy.run_path(os.path.join(ROOT, "examples", "supersuit_shared_policy.py"))
+    result = example["main"](["--steps", "200000", "--seed", "0"])
+    # measured on the development machine: -44.2 before, -37.5 after (seed 2: -46.1 -> -34.9; seed 1
+    # fell to -91.6: the shared policy does not learn reliably, see docs/trainers.md)
     assert result["after"] > result["before"] + 5.0, result
