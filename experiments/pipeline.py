@@ -128,7 +128,7 @@ def seconds_per_frame(manifest: dict[str, Any]) -> float:
 def longest_first(jobs: list[tuple[str, Any, tuple]], costs: dict[str, float]) -> list[tuple[str, Any, tuple]]:
     """The jobs by estimated cost, largest first (stable): with more jobs than workers, starting the
     long ones first and leaving the short ones to fill the end keeps every worker busy to the last
-    (the itch jobs last left one of two workers idle for a whole job)."""
+    (the itch jobs last left one of two workers idle for a whole job). A cost of ``inf`` goes first."""
     return sorted(jobs, key=lambda job: -costs[job[0]])
 
 
@@ -161,7 +161,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     from populations.archive import Population
 
     jobs: list[tuple[str, Any, tuple]] = []
-    costs: dict[str, float] = {}  # relative: the references' few episodes count as nothing
+    costs: dict[str, float] = {}  # relative; the references first: seconds each, and every row is normalized by them
     for spec_name, archive in archives.items():
         population = Population.load(archive)
         frame_seconds = seconds_per_frame(population.manifest)
@@ -170,7 +170,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         for reference in references:
             path = os.path.join(out, "populations", f"{spec_name}.{reference}.json")
             jobs.append((f"{spec_name}|{reference}|-", _reference_job, (archive, reference, preset.eval_episodes, path)))
-            costs[jobs[-1][0]] = 0.0
+            costs[jobs[-1][0]] = float("inf")
         for name, seed in itertools.product(names, preset.seeds):
             accepted = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
             merged = {**preset.learner_config, **preset.spec_learner_config.get(spec_name, {})}

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import logging
 import os
 from typing import Any, Sequence
 
@@ -23,6 +24,8 @@ import numpy as np
 
 from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["ADAPTED_SUFFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
@@ -51,6 +54,9 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
         spec, robot, _ = key.split("|")
         by_spec.setdefault(spec, {})[key] = value
     for spec, entries in by_spec.items():
+        if f"{spec}|{ZERO}|-" not in entries or f"{spec}|{EXPERT}|-" not in entries:  # a snapshot taken early
+            logger.warning("%s: the zero and expert references are not finished; its %d jobs are left out of the table", spec, len(entries))
+            continue
         zero, expert = entries[f"{spec}|{ZERO}|-"], entries[f"{spec}|{EXPERT}|-"]
         for key, value in sorted(entries.items()):
             _, robot, _ = key.split("|")

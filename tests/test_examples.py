@@ -46,8 +46,7 @@ def test_supersuit_copies_step_worlds_of_their_own():
     assert np.all((totals > -100) & (totals < 0)), totals
 
 
-@pytest.mark.slow
-def test_supersuit_shared_policy_trains_past_the_idle_pair():
+def test_supersuit_shared_policy_trains_past_the_idle_pair():  # 77 s on the development machine
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("supersuit")
     example = runpy.run_path(os.path.join(ROOT, "examples", "supersuit_shared_policy.py"))

@@ -80,5 +80,16 @@ def test_jobs_run_longest_first():
     assert seconds_per_frame(manifest) == pytest.approx(0.002)  # the median of 0.001, 0.002, 0.006
     assert seconds_per_frame({"runs": [{"stats": {"frames": 10}}]}) == 1.0  # no timing recorded
     jobs = [(key, None, ()) for key in ("r|zero|-", "r|mlp|0", "i|zero|-", "i|mlp|0", "i|palm|0")]
-    costs = {"r|zero|-": 0.0, "r|mlp|0": 1.0, "i|zero|-": 0.0, "i|mlp|0": 2.0, "i|palm|0": 2.0}
-    assert [key for key, _, _ in longest_first(jobs, costs)] == ["i|mlp|0", "i|palm|0", "r|mlp|0", "r|zero|-", "i|zero|-"]
+    costs = {"r|zero|-": float("inf"), "r|mlp|0": 1.0, "i|zero|-": float("inf"), "i|mlp|0": 2.0, "i|palm|0": 2.0}
+    assert [key for key, _, _ in longest_first(jobs, costs)] == ["r|zero|-", "i|zero|-", "i|mlp|0", "i|palm|0", "r|mlp|0"]
+
+
+def test_a_spec_without_its_references_is_left_out():
+    """A snapshot of a running directory may have a learner finished before the references."""
+    results = {"s|mlp|0": {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 8.0], [0, 1])},
+               "t|zero|-": {"train": _scores([0.0], [0]), "test": _scores([0.0], [0])},
+               "t|expert|-": {"train": _scores([10.0], [1]), "test": _scores([10.0], [1])},
+               "t|mlp|0": {"train": _scores([5.0], [0]), "test": _scores([5.0], [0])}}
+    rows, _ = summarize(results)
+    assert {r["spec"] for r in rows} == {"t"}
+    assert next(r for r in rows if r["robot"] == "mlp" and r["split"] == "OOD")["mean"] == pytest.approx(0.5)
