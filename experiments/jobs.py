@@ -71,9 +71,9 @@ def _shipped(function: Callable[..., Any], args: tuple, out_arg: int, archive: d
 
 
 def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local", address: str | None = None,
-             out_arg: int = 1) -> dict[str, Any]:
+             out_arg: int = 1, on_result: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the jobs; results by key. ``out_arg`` is the index of every job's output argument (used on
-    Ray, where outputs travel back)."""
+    Ray, where outputs travel back); ``on_result(key)`` is called as each job's result comes in."""
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
     if address is not None and backend != "ray":
@@ -84,6 +84,8 @@ def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local"
 
     def finished(key: str, value: Any) -> None:
         results[key] = value
+        if on_result is not None:
+            on_result(key)
         bar.update(1)
         left = len(jobs) - len(results)
         rate = (time.perf_counter() - start) / max(1, len(results))

@@ -14,7 +14,8 @@
   robot, the env's goal-blind scripted robot, the oracle = each member's expert) and, for every
   pair of learners, the difference of their means with the pooled std; ``results.png``: a bar
   chart in the style of the paper's figure; ``timing.json``: wall time of each stage, summed over
-  every invocation that worked on the directory (a rerun that only redraws the tables adds seconds).
+  every invocation that worked on the directory (a rerun that only redraws the tables adds seconds),
+  rewritten as each job finishes, so a killed invocation counts up to its last finished job.
 
 Every training job (spec, learner, seed) is independent: it trains, evaluates and, for PALM, adapts
 to each OOD human, in a worker process of its own (``workers``; ``spawn``, one torch thread each) or
@@ -147,6 +148,18 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     workers = workers or os.cpu_count() or 1
     os.makedirs(out, exist_ok=True)
     timing: dict[str, float] = {}
+    timing_path = os.path.join(out, "timing.json")
+    earlier: dict[str, float] = {}  # the invocations before this one
+    if os.path.isfile(timing_path):
+        with open(timing_path, encoding="utf-8") as handle:
+            earlier = {k: float(v) for k, v in json.load(handle).items()}
+
+    def summed(this: dict[str, float]) -> dict[str, float]:
+        return {k: this.get(k, 0.0) + earlier.get(k, 0.0) for k in {**earlier, **this}}
+
+    def record(this: dict[str, float]) -> None:  # as jobs finish: a killed invocation counts to its last job
+        if not tables_only:
+            write_json(timing_path, summed(this))
 
     t0 = time.perf_counter()
     archives = {s: os.path.abspath(os.path.join(out, "populations", s)) for s in preset.specs}
@@ -156,6 +169,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     elif missing:
         build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True)
     timing["populations"] = time.perf_counter() - t0
+    record(timing)
 
     import assistive_marl
     from populations.archive import Population
@@ -189,14 +203,11 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         timing = {}
     else:
         results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address,
-                           out_arg=3)  # reference and learner jobs write their argument 3
+                           out_arg=3,  # reference and learner jobs write their argument 3
+                           on_result=lambda key: record({**timing, "training and evaluation": time.perf_counter() - t0}))
         timing["training and evaluation"] = time.perf_counter() - t0
     rows, differences = summarize(results)
-    timing_path = os.path.join(out, "timing.json")
-    if os.path.isfile(timing_path):  # wall time summed over every invocation that worked on this directory
-        with open(timing_path, encoding="utf-8") as handle:
-            earlier = json.load(handle)
-        timing = {k: timing.get(k, 0.0) + float(earlier.get(k, 0.0)) for k in {**earlier, **timing}}
+    timing = summed(timing)  # wall time summed over every invocation that worked on this directory
     reports = {}
     for spec_name, archive in archives.items():
         if os.path.isfile(os.path.join(archive, "report.md")):

@@ -46,7 +46,12 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     stamps = {name: (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns for name in done}
     logs = {name: (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() for name in done}
 
+    import json
+
+    killed_timing = json.loads((killed / "timing.json").read_text())  # written as the stages go, not only at the end
+    assert "populations" in killed_timing
     snapshot = run_preset("smoke", str(killed), tables_only=True)  # the finished jobs' table; nothing trained
+    assert json.loads((killed / "timing.json").read_text()) == killed_timing  # a snapshot adds no time
     assert _finished(killed) == done
     assert {r["robot"] for r in snapshot["rows"]} & {"palm", "rnn", "mlp"} == {name.rsplit("-s", 1)[0] for name in done}
 
@@ -56,6 +61,8 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
         assert (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns == stamps[name]
         assert (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() == logs[name]
     assert resumed["rows"] == uninterrupted["rows"]
+    this_run = resumed["timing"]["training and evaluation"] - killed_timing.get("training and evaluation", 0.0)
+    assert this_run > 0  # the killed invocation's time, then the resumed one's, summed
     assert (killed / "results.csv").read_text() == (whole / "results.csv").read_text()
 
 
