@@ -384,6 +384,10 @@ class AssistiveEnv(ParallelEnv):
         return {HUMAN: dict(info, task=self.task.copy()), ROBOT: dict(info, task=self.task.copy())}
 
 
+# The base's own constructor records too, for a subclass that defines no __init__ of its own.
+AssistiveEnv.__init__ = _records_arguments(AssistiveEnv.__init__)  # type: ignore[method-assign]
+
+
 def check_actions(
     actions: Mapping[str, Any], dims: Mapping[str, int], batch: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:

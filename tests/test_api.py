@@ -7,6 +7,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 import assistive_marl
+from assistive_marl.envs.assistive_reacher_v1 import AssistiveReacherV1Env
 from assistive_marl.registration import spec
 from conftest import random_actions
 
@@ -198,3 +199,22 @@ def test_task_scalar_by_hand():
     np.testing.assert_allclose(reacher.task_scalar(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])), [0, 90, 180, 270])
     itch = assistive_marl.spec("ItchScratching-v0").load()
     np.testing.assert_allclose(itch.task_scalar(np.array([[1.0, 0.25, 1.0, 0.0], [0.0, 0.75, 0.0, 1.0]])), [1.25, 0.75])
+
+
+
+class _PluginReacher(AssistiveReacherV1Env):
+    """A plug-in env that defines no constructor of its own."""
+
+
+def test_a_subclass_without_its_own_constructor_copies_too():
+    import copy
+    import pickle
+
+    from assistive_marl.core import AssistiveEnv
+
+    assert hasattr(AssistiveEnv.__init__, "__wrapped__")  # the base records too, for direct subclasses
+    env = _PluginReacher(max_steps=7)
+    for twin in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        assert type(twin) is _PluginReacher and twin.max_steps == 7 and twin._client != env._client
+        twin.close()
+    env.close()
