@@ -17,11 +17,9 @@ import concurrent.futures
 import multiprocessing
 import os
 import tempfile
-import time
 from typing import Any, Callable
 
-from tqdm import tqdm
-
+from learners.rl.job_progress import JobProgress
 from learners.rl.ray_session import BACKENDS, ray_session
 
 __all__ = ["BACKENDS", "read_tree", "run_jobs", "write_tree"]
@@ -79,17 +77,13 @@ def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local"
     if address is not None and backend != "ray":
         raise ValueError("address: only with backend='ray'")
     results: dict[str, Any] = {}
-    bar = tqdm(total=len(jobs), desc=desc, unit="job")
-    start = time.perf_counter()
+    progress = JobProgress(len(jobs), workers, desc)
 
     def finished(key: str, value: Any) -> None:
         results[key] = value
         if on_result is not None:
             on_result(key)
-        bar.update(1)
-        left = len(jobs) - len(results)
-        rate = (time.perf_counter() - start) / max(1, len(results))
-        bar.set_postfix(running=min(workers, left), left=left, eta=f"{rate * left / max(1, min(workers, left or 1)) / 60:.1f}min")
+        progress.finished()
 
     if backend == "ray":
         _run_on_ray(jobs, workers, address, out_arg, finished)
@@ -101,7 +95,7 @@ def run_jobs(jobs: list[Job], workers: int, desc: str, *, backend: str = "local"
             futures = {pool.submit(function, *args): key for key, function, args in jobs}
             for future in concurrent.futures.as_completed(futures):
                 finished(futures[future], future.result())
-    bar.close()
+    progress.close()
     return results
 
 

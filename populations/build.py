@@ -17,6 +17,7 @@ import multiprocessing
 import os
 from typing import Any, Callable, Sequence
 
+from learners.rl.job_progress import JobProgress
 from learners.rl.ray_session import BACKENDS, ray_session
 from populations.archive import RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec
@@ -86,7 +87,8 @@ def build_populations(
     frames = [targets[i][0].coopt.iterations * targets[i][0].coopt.num_envs for i in owner]
     order = sorted(range(len(jobs)), key=lambda j: -frames[j])
     count = workers or min(len(jobs), os.cpu_count() or 1)
-    progress = len(jobs) == 1  # one job: its own progress bar; several: one line per finished job
+    progress = len(jobs) == 1  # one job: its own progress bar; several: one bar over the runs
+    bar = JobProgress(len(jobs), count, "co-optimization runs", disable=progress)
     results: list[list[RunResult]] = [[] for _ in targets]
 
     def done(job: int, data: dict[str, Any]) -> None:
@@ -103,6 +105,7 @@ def build_populations(
         result = RunResult(**data)
         results[owner[job]].append(result)
         logger.info("run %s of %s finished", result.run_id, targets[owner[job]][0].name)
+        bar.finished()
         if on_run_done:
             on_run_done(result)
 
@@ -119,6 +122,7 @@ def build_populations(
             while pending:
                 finished, _ = ray.wait(list(pending), num_returns=1)
                 done(pending.pop(finished[0]), ray.get(finished[0]))
+    bar.close()
     paths = []
     for (spec, _), out, runs in zip(targets, outs, results):
         position = {run.run_id: i for i, run in enumerate(spec.runs())}

@@ -6,8 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from tqdm import tqdm
-
 __all__ = ["add_commands"]
 
 
@@ -21,9 +19,8 @@ def _cmd_populate(args: argparse.Namespace) -> int:
     print(f"population {spec.name!r} on {spec.env_id}: {len(runs)} co-optimization runs, {len(spec.conditions)} "
           f"conditions ({counts[0]} train / {counts[1]} test members), backend {args.backend}; the build report "
           "(how informative the humans are) is written beside the manifest")
-    with tqdm(total=len(runs), desc="runs", unit="run", disable=len(runs) == 1) as bar:
-        path = build_population(spec, args.out, backend=args.backend, workers=args.workers, address=args.address,
-                                overwrite=args.overwrite, on_run_done=lambda r: bar.update(1))
+    path = build_population(spec, args.out, backend=args.backend, workers=args.workers, address=args.address,
+                            overwrite=args.overwrite)  # a bar over the runs, done / running / left and an ETA
     print(f"wrote {path}")
     return 0
 

@@ -1,4 +1,4 @@
-"""The generic RL parts: the metrics log across a resume, and the PPO update's arithmetic."""
+"""The generic RL parts: the metrics log across a resume, the PPO update's arithmetic, a job pool's ETA."""
 
 import pytest
 
@@ -84,3 +84,22 @@ def test_shared_passes_compute_a_module_once_and_keep_the_gradients():
         with torch.no_grad():
             assert not shared(inner, x).requires_grad  # a graded output handed out detached
     assert len(calls) == 2
+
+
+def test_job_progress_eta_counts_the_workers_once():
+    from learners.rl.job_progress import JobProgress, eta_seconds
+
+    # two workers finishing a 10 s job each by t = 10 s: 5 s a job for the pool, 10 jobs left -> 50 s
+    assert eta_seconds(10.0, 2, 10) == 50.0
+    assert eta_seconds(3.0, 0, 4) is None
+    now = [0.0]
+    progress = JobProgress(12, 2, "jobs", disable=True, clock=lambda: now[0])
+    assert progress.postfix() == {"running": 2, "left": 12, "eta": "?"}
+    now[0] = 10.0
+    progress.finished()
+    progress.finished()
+    assert progress.postfix() == {"running": 2, "left": 10, "eta": "0.8min"}  # 50 s; the old bar said 25 s
+    for _ in range(9):
+        progress.finished()
+    assert progress.postfix() == {"running": 1, "left": 1, "eta": "0.0min"}
+    progress.close()

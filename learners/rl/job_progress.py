@@ -1,0 +1,50 @@
+"""Progress of a pool of jobs, as a tqdm bar: jobs done, running and left, with an ETA. Used by the
+population build (one bar over every co-optimization run) and by ``reproduce``'s training jobs.
+
+The ETA is the pool's wall time per finished job so far times the jobs left: that rate already
+counts the workers running side by side (two workers finishing a 10 s job each every 10 s make a
+rate of 5 s a job), so it is not divided by the workers again.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+from tqdm import tqdm
+
+__all__ = ["JobProgress", "eta_seconds"]
+
+
+def eta_seconds(elapsed: float, done: int, left: int) -> float | None:
+    """Seconds to finish ``left`` jobs at the rate of ``done`` jobs in ``elapsed`` wall seconds; None
+    before the first job has finished."""
+    if done <= 0:
+        return None
+    return elapsed / done * left
+
+
+class JobProgress:
+    """A bar over ``total`` jobs run by ``workers`` at once; call :meth:`finished` as each one ends."""
+
+    def __init__(self, total: int, workers: int, desc: str, *, disable: bool = False,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
+        self.total, self.workers, self.done = total, max(1, workers), 0
+        self._clock = clock
+        self._start = clock()
+        self.bar = tqdm(total=total, desc=desc, unit="job", disable=disable)
+        self.bar.set_postfix(self.postfix(), refresh=False)
+
+    def postfix(self) -> dict[str, str | int]:
+        """What the bar shows beside its count: running, left and the ETA in minutes."""
+        left = self.total - self.done
+        eta = eta_seconds(self._clock() - self._start, self.done, left)
+        return {"running": min(self.workers, left), "left": left, "eta": "?" if eta is None else f"{eta / 60:.1f}min"}
+
+    def finished(self) -> None:
+        self.done += 1
+        self.bar.update(1)
+        self.bar.set_postfix(self.postfix())
+
+    def close(self) -> None:
+        self.bar.close()
