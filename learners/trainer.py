@@ -344,7 +344,8 @@ def training_setup(learner: TrainedLearner, population: HumanPopulation
     model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim,
                                           env.vector.envs[0].task_dim, len(env.members)))
     loss = learner.loss_module(model)
-    return env, model, loss, torch.optim.Adam(loss.parameters(), lr=config.lr)
+    # foreach: one multi-tensor step instead of a loop over parameters (the same arithmetic, ~10 % of Adam's time)
+    return env, model, loss, torch.optim.Adam(loss.parameters(), lr=config.lr, foreach=True)
 
 
 def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool = True) -> TrainedPolicy:

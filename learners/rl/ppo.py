@@ -84,9 +84,11 @@ def ppo_update(
     totals: dict[str, float] = {}
     steps = 0
     for _ in range(epochs):
-        order = torch.randperm(n, generator=generator)
+        # one gather per pass, then slices: the same rows as batch[order[start:start + size]], without a
+        # gather of every key per mini-batch
+        shuffled = batch[torch.randperm(n, generator=generator)]
         for start in range(0, n - size + 1, size):
-            terms = loss(batch[order[start : start + size]])
+            terms = loss(shuffled[start : start + size])
             total = terms[loss_keys[0]]
             for key in loss_keys[1:]:
                 total = total + terms[key]
