@@ -26,6 +26,8 @@ import copy
 import functools
 import logging
 import math
+import os
+import sys
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -77,6 +79,21 @@ def _records_arguments(init: Any) -> Any:
     return recording_init
 
 
+def _connect_gui() -> int:
+    """PyBullet's GUI client, with a clear error for the two ways it fails: no display (PyBullet would
+    end the whole process with "cannot connect to X server", so this checks first) and a second GUI in
+    one process (PyBullet allows one: another env, or a copy of one, has it)."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        raise RuntimeError("render_mode='human' needs a display and DISPLAY is not set (PyBullet would end the process): "
+                           "run under a desktop or xvfb-run, or use render_mode='rgb_array'")
+    try:
+        return p.connect(p.GUI)
+    except p.error as err:
+        raise RuntimeError("render_mode='human': PyBullet opens one GUI per process and one is open already (another env "
+                           "with render_mode='human', or a copy of one); use render_mode='rgb_array' or None for the "
+                           "others") from err
+
+
 class AssistiveEnv(ParallelEnv):
     """Base class; subclasses set the class attributes below and implement the ``_scene_*`` hooks.
 
@@ -86,7 +103,10 @@ class AssistiveEnv(ParallelEnv):
     - ``action_cost_scale`` (0.05): multiplies both action costs, C_H * scale * |a_H| and C_R * scale * |a_R|;
     - ``robot_action_penalty`` (1.0): C_R;
     - ``robot_observes_task`` (False): append the task block to the robot's observation (experts, oracles);
-    - ``render_mode`` (None, "rgb_array" or "human"), ``render_width`` (320), ``render_height`` (240).
+    - ``render_mode`` (None, "rgb_array" or "human"), ``render_width`` (320), ``render_height`` (240);
+      "human" opens PyBullet's GUI: it needs a display (without ``DISPLAY`` the constructor refuses, where
+      PyBullet would end the process) and PyBullet allows one per process (a second, or a copy of a GUI
+      env in the same process, is refused with a RuntimeError).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -180,7 +200,7 @@ class AssistiveEnv(ParallelEnv):
         self.task = np.zeros(self.task_dim, dtype=np.float32)
         self.step_count = 0
 
-        self._client = p.connect(p.GUI if render_mode == "human" else p.DIRECT)
+        self._client = _connect_gui() if render_mode == "human" else p.connect(p.DIRECT)
         if self._client < 0:
             raise RuntimeError("could not connect to a PyBullet physics server")
         if render_mode == "human":

@@ -1,6 +1,9 @@
 """Bad input is refused with a ValueError naming what was wrong, and leaves the env usable."""
 
 import math
+import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -142,3 +145,31 @@ def test_refused_reset_keeps_random_stream(env_id):
 def test_bad_constructor_parameters(name, value):
     with pytest.raises(ValueError, match=rf"{name}: expected a finite number >= 0"):
         assistive_marl.make(ITCH, **{name: value})
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the X display check is Linux's")
+def test_human_render_without_a_display_is_a_clear_error(monkeypatch):
+    # PyBullet's GUI ends the whole process when there is no X server; the env refuses before that
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match="DISPLAY is not set"):
+        assistive_marl.make("AssistiveReacher-v1", render_mode="human")
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs xvfb-run for a display")
+def test_a_second_gui_in_one_process_is_a_clear_error():
+    code = (
+        "import copy, assistive_marl\n"
+        "env = assistive_marl.make('AssistiveReacher-v1', render_mode='human')\n"
+        "env.reset(seed=0)\n"
+        "for make_other in (lambda: copy.deepcopy(env), lambda: assistive_marl.make('ItchScratching-v0', render_mode='human')):\n"
+        "    try:\n"
+        "        make_other()\n"
+        "    except RuntimeError as err:\n"
+        "        print('refused:', err)\n"
+        "env.step({a: env.action_space(a).sample() * 0 for a in env.agents})\n"
+        "print('first still steps')\n"
+    )
+    out = subprocess.run(["xvfb-run", "-a", sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.count("refused: render_mode='human': PyBullet opens one GUI per process") == 2, out.stdout
+    assert "first still steps" in out.stdout
