@@ -167,7 +167,8 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     if tables_only:  # the populations built so far
         archives = {s: a for s, a in archives.items() if os.path.isfile(os.path.join(a, "manifest.json"))}
     elif missing:
-        build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True)
+        build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True,
+                          on_run_done=lambda _: record({"populations": time.perf_counter() - t0}))  # as runs finish
     timing["populations"] = time.perf_counter() - t0
     record(timing)
 

@@ -93,3 +93,23 @@ def test_a_spec_without_its_references_is_left_out():
     rows, _ = summarize(results)
     assert {r["spec"] for r in rows} == {"t"}
     assert next(r for r in rows if r["robot"] == "mlp" and r["split"] == "OOD")["mean"] == pytest.approx(0.5)
+
+
+def test_population_time_is_recorded_as_each_run_finishes(tmp_path, monkeypatch):
+    # a reproduce killed in its population stage keeps that stage's time up to its last finished run
+    import json
+    import time
+
+    import populations.build
+    from experiments.pipeline import run_preset
+
+    def killed_after_one_run(targets, *, on_run_done=None, **kwargs):
+        time.sleep(0.01)
+        on_run_done(None)
+        raise KeyboardInterrupt  # before the next run finishes
+
+    monkeypatch.setattr(populations.build, "build_populations", killed_after_one_run)
+    with pytest.raises(KeyboardInterrupt):
+        run_preset("smoke", str(tmp_path / "out"))
+    timing = json.loads((tmp_path / "out" / "timing.json").read_text())
+    assert timing["populations"] >= 0.01 and "training and evaluation" not in timing
