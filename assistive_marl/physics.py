@@ -1,7 +1,9 @@
-"""Small PyBullet helpers shared by the envs: primitive bodies, batched joint access, quaternions."""
+"""Small PyBullet helpers shared by the envs: primitive bodies, batched joint access, quaternions, and
+handing closed clients' memory back to the OS."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import Sequence
 
@@ -17,6 +19,7 @@ __all__ = [
     "joint_positions",
     "disable_collisions",
     "rotate",
+    "release_freed_memory",
 ]
 
 
@@ -98,3 +101,25 @@ def rotate(quaternion: Sequence[float], vector: Sequence[float]) -> np.ndarray:
     return np.array(
         (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
     )
+
+
+def _malloc_trim() -> "ctypes._CFuncPtr | None":
+    try:
+        return ctypes.CDLL(None).malloc_trim  # glibc
+    except (AttributeError, OSError):  # macOS, Windows, musl
+        return None
+
+
+_MALLOC_TRIM = _malloc_trim()
+
+
+def release_freed_memory() -> None:
+    """Hand the heap that closed PyBullet clients freed back to the OS.
+
+    A client takes about 30 MB of heap (a bare DIRECT client 29 MB, an itch or bathing scene 37 MB)
+    and glibc keeps a freed heap mapped, so a process that once held an evaluation chunk of 200
+    scenes kept about 7 GB for the rest of its life (each of ``reproduce``'s workers, and the main
+    process after a build report). glibc's ``malloc_trim``; a no-op where there is none.
+    """
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)

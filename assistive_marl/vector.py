@@ -23,6 +23,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from assistive_marl.core import AGENTS, HUMAN, ROBOT, AssistiveEnv, check_actions
+from assistive_marl.physics import release_freed_memory
 from assistive_marl.registration import make
 
 __all__ = ["VectorEnv"]
@@ -102,6 +103,7 @@ class VectorEnv:
         for scene in self.envs:
             scene.close()
         self.envs = []
+        release_freed_memory()  # the scenes' PyBullet heap, ~30 MB each, back to the OS
 
     def __enter__(self) -> "VectorEnv":
         return self

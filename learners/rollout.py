@@ -21,7 +21,8 @@ from learners.frozen import FrozenHumanVectorEnv
 
 __all__ = ["MAX_SCENES", "Step", "interactions_of", "play_episode", "play_interactions", "scene_chunks"]
 
-#: scenes one evaluation rollout steps at once (about 25 MB of PyBullet each); more are played in chunks
+#: scenes one evaluation rollout steps at once (30-37 MB of PyBullet heap each, given back when the chunk's
+#: env closes: ``assistive_marl.physics.release_freed_memory``); more are played in chunks
 MAX_SCENES = 200
 
 

@@ -1,5 +1,7 @@
 """Batched stepping: the numpy VectorEnv and its TorchRL view."""
 
+import os
+import sys
 import warnings
 
 import numpy as np
@@ -94,3 +96,21 @@ def test_torch_env_resets_only_done_scenes():
     after = [c["goal_angle"] for c in env.conditions]
     assert after[1] == angles[1] and after[0] != angles[0]
     env.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; malloc_trim is glibc's")
+def test_closing_a_vector_env_returns_its_memory():
+    # each scene is a PyBullet client of ~30 MB of heap; glibc kept it mapped after close (the second
+    # round below stayed at its peak), so a process that once evaluated 200 scenes held ~7 GB
+    def rss_mb():
+        with open("/proc/self/statm") as handle:
+            return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+    VectorEnv("ItchScratching-v0", 20).close()  # a first round leaves the heap fragmented
+    base = rss_mb()
+    vec = VectorEnv("ItchScratching-v0", 20)
+    vec.reset(seed=0)
+    peak = rss_mb()
+    vec.close()
+    assert peak - base > 20 * 15, "expected the scenes to take memory"
+    assert rss_mb() - base < 0.3 * (peak - base)
