@@ -18,7 +18,7 @@ Conditions: ``reset(options={"condition": {...}})`` gives every scene that condi
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
@@ -31,6 +31,12 @@ __all__ = ["VectorEnv"]
 
 class VectorEnv:
     """B scenes of ``env_id`` stepped together; keyword arguments go to every scene's constructor."""
+
+    #: a vector of at least this many scenes gives their PyBullet heap (30-37 MB a scene) back to the OS
+    #: when it closes; a smaller one leaves it for the next vector to reuse, since giving it back makes the
+    #: next scenes' creation fault it in again (+12-15 ms a scene, measured), which adaptation's many
+    #: 25-scene vectors would pay over and over. So a closed vector leaves at most ~2.4 GB held.
+    release_memory_at: ClassVar[int] = 64
 
     def __init__(self, env_id: str, num_envs: int, *, autoreset: bool = True, **env_kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs > 0):
@@ -100,10 +106,12 @@ class VectorEnv:
         return observations, rewards, np.zeros(self.num_envs, dtype=bool), truncations, infos
 
     def close(self) -> None:
+        large = len(self.envs) >= self.release_memory_at
         for scene in self.envs:
             scene.close()
         self.envs = []
-        release_freed_memory()  # the scenes' PyBullet heap, ~30 MB each, back to the OS
+        if large:
+            release_freed_memory()
 
     def __enter__(self) -> "VectorEnv":
         return self

@@ -99,13 +99,14 @@ def test_torch_env_resets_only_done_scenes():
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; malloc_trim is glibc's")
-def test_closing_a_vector_env_returns_its_memory():
+def test_closing_a_vector_env_returns_its_memory(monkeypatch):
     # each scene is a PyBullet client of ~30 MB of heap; glibc kept it mapped after close (the second
     # round below stayed at its peak), so a process that once evaluated 200 scenes held ~7 GB
     def rss_mb():
         with open("/proc/self/statm") as handle:
             return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
+    monkeypatch.setattr(VectorEnv, "release_memory_at", 20)  # the default (64 scenes) takes 2.4 GB to test
     VectorEnv("ItchScratching-v0", 20).close()  # a first round leaves the heap fragmented
     base = rss_mb()
     vec = VectorEnv("ItchScratching-v0", 20)

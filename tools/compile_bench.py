@@ -1,6 +1,6 @@
 """torch.compile against eager for the two parts of a PALM update step at the paper's mini-batch (960):
 the encoder GRU (ATen's, a hand-written one eager and compiled) and the policy MLP head, forward+backward."""
-import json, sys, time, torch
+import json, time, torch
 torch.set_num_threads(1); torch.manual_seed(0)
 N, W, E, H = 960, 4, 12, 64
 gru = torch.nn.GRU(E, H, batch_first=True)
