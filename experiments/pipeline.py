@@ -66,10 +66,12 @@ def _reference_job(archive: str, reference: str, episodes: int, path: str) -> di
 
 
 def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, episodes: int,
-                 adapt_members: int | None) -> dict[str, Any]:
-    """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol."""
+                 adapt_members: int | None, progress: bool = True) -> dict[str, Any]:
+    """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol
+    (``progress``: the training run's own bar, for a job run alone)."""
     import torch
 
+    from learners.rl.job_progress import run_bars
     from populations.archive import Population
 
     path = os.path.join(run_dir, "evaluation.json")
@@ -79,7 +81,8 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
     torch.set_num_threads(1)
     population = Population.load(archive)
     learner = get_learner(name)(make_config(name, config))
-    learner.train(population, run_dir)
+    with run_bars(progress):
+        learner.train(population, run_dir)
     policy = type(learner).load(run_dir)
     if os.path.isfile(os.path.join(run_dir, "log.csv")):
         write_learning_curve(run_dir)
@@ -116,6 +119,12 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
         write_json(path, report)
         found[name] = report
     return found
+
+
+def _is_finished(job: tuple[str, Any, tuple]) -> bool:
+    """Whether a reference or learner job's output is on disk (written atomically, so whole)."""
+    _, function, args = job
+    return os.path.isfile(args[3] if function is _reference_job else os.path.join(args[3], "evaluation.json"))
 
 
 def seconds_per_frame(manifest: dict[str, Any]) -> float:
@@ -176,6 +185,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     from populations.archive import Population
 
     jobs: list[tuple[str, Any, tuple]] = []
+    alone = backend == "local" and workers <= 1  # a job's own bar would write over the pool's and the others'
     costs: dict[str, float] = {}  # relative; the references first: seconds each, and every row is normalized by them
     for spec_name, archive in archives.items():
         population = Population.load(archive)
@@ -192,20 +202,26 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             config = {**{k: v for k, v in merged.items() if k in accepted}, "seed": seed}
             run_dir = os.path.join(out, "runs", spec_name, f"{name}-s{seed}")
             jobs.append((f"{spec_name}|{name}|{seed}", _learner_job,
-                         (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members)))
+                         (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members, alone)))
             full = make_config(name, config)
             costs[jobs[-1][0]] = frame_seconds * getattr(full, "iterations", 1) * getattr(full, "num_envs", 1)
     jobs = longest_first(jobs, costs)
     t0 = time.perf_counter()
-    if tables_only:  # the finished jobs only: each reads its output and returns
-        finished = [job for job in jobs if os.path.isfile(job[2][3] if job[1] is _reference_job else os.path.join(job[2][3], "evaluation.json"))]
+    # the jobs finished by an earlier invocation are read here, not handed to the pool: the bar and its
+    # ETA then count only the jobs that run (a resume's finished jobs took no time and made it far too short)
+    finished = [job for job in jobs if _is_finished(job)]
+    results = run_jobs(finished, 1, "read finished jobs") if finished else {}
+    if tables_only:
         logger.info("tables of %d of %d jobs", len(finished), len(jobs))
-        results = run_jobs(finished, 1, "read finished jobs")
         timing = {}
     else:
-        results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address,
-                           out_arg=3,  # reference and learner jobs write their argument 3
-                           on_result=lambda key: record({**timing, "training and evaluation": time.perf_counter() - t0}))
+        left = [job for job in jobs if job[0] not in results]
+        if finished:
+            logger.info("%d of %d jobs finished before; running the other %d", len(finished), len(jobs), len(left))
+        if left:
+            results.update(run_jobs(left, workers, "train + evaluate", backend=backend, address=address,
+                                    out_arg=3,  # reference and learner jobs write their argument 3
+                                    on_result=lambda key: record({**timing, "training and evaluation": time.perf_counter() - t0})))
         timing["training and evaluation"] = time.perf_counter() - t0
     rows, differences = summarize(results)
     timing = summed(timing)  # wall time summed over every invocation that worked on this directory

@@ -43,6 +43,7 @@ from learners.history import HistoryWindow
 from learners.interactions import InteractionMemory
 from learners.objectives import PPOBCLoss
 from learners.rl.checkpoint import checkpoint_extra, load_checkpoint, save_checkpoint
+from learners.rl.job_progress import run_bars_enabled
 from learners.rl.logger import MetricLog
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.networks import tanh_normal_actor
@@ -361,7 +362,7 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
         generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start)
     robot = SamplingRobot(model)
-    bar = tqdm(total=config.iterations, initial=start, desc=f"train {learner.name}", disable=not progress, unit="it")
+    bar = tqdm(total=config.iterations, initial=start, desc=f"train {learner.name}", disable=not (progress and run_bars_enabled()), unit="it")
     for iteration in range(start, config.iterations):
         t0 = time.perf_counter()
         batch = collect(env, robot, config.seed * 100_003 + iteration, config.gamma, config.lmbda).reshape(-1)

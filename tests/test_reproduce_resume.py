@@ -27,7 +27,8 @@ def _finished(out):
     return sorted(p.parent.name for p in runs.glob("*/evaluation.json")) if runs.exists() else []
 
 
-def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_path):
+def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_path, monkeypatch):
+    import experiments.pipeline
     from experiments.pipeline import run_preset
 
     whole = _results_dir(tmp_path, "whole", mini_archive)
@@ -55,7 +56,18 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     assert _finished(killed) == done
     assert {r["robot"] for r in snapshot["rows"]} & {"palm", "rnn", "mlp"} == {name.rsplit("-s", 1)[0] for name in done}
 
+    pooled = []  # the jobs handed to the pool: the finished ones are read here, so the bar's ETA counts work only
+    real_run_jobs = experiments.pipeline.run_jobs
+
+    def recording_run_jobs(jobs, workers, desc, **kwargs):
+        if workers > 1:
+            pooled.extend(key for key, _, _ in jobs)
+        return real_run_jobs(jobs, workers, desc, **kwargs)
+
+    monkeypatch.setattr(experiments.pipeline, "run_jobs", recording_run_jobs)
     resumed = run_preset("smoke", str(killed), workers=2)
+    assert sorted(key.split("|")[1] for key in pooled if not key.endswith("|-")) == sorted(
+        {"palm", "rnn", "mlp"} - {name.rsplit("-s", 1)[0] for name in done})
     assert _finished(killed) == ["mlp-s0", "palm-s0", "rnn-s0"]
     for name in done:  # finished jobs were not run again
         assert (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns == stamps[name]

@@ -103,3 +103,25 @@ def test_job_progress_eta_counts_the_workers_once():
         progress.finished()
     assert progress.postfix() == {"running": 1, "left": 1, "eta": "0.0min"}
     progress.close()
+
+
+def test_run_bars_turn_a_jobs_own_bar_off_inside_the_context(mini_archive, tmp_path, monkeypatch):
+    import learners.trainer
+    from learners.api import get_learner, make_config
+    from learners.rl.job_progress import run_bars, run_bars_enabled
+    from populations.archive import Population
+
+    disabled = []  # what each training bar was built with
+    real_tqdm = learners.trainer.tqdm
+    monkeypatch.setattr(learners.trainer, "tqdm", lambda *a, **k: disabled.append(k["disable"]) or real_tqdm(*a, **k))
+    config = make_config("mlp", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1})
+    population = Population.load(mini_archive)
+    assert run_bars_enabled()
+    with run_bars(False):  # a job in a pool: its bar would write over the pool's
+        with run_bars(True):
+            assert run_bars_enabled()
+        assert not run_bars_enabled()
+        get_learner("mlp")(config).train(population, str(tmp_path / "in-pool"))
+    assert run_bars_enabled()
+    get_learner("mlp")(config).train(population, str(tmp_path / "alone"))
+    assert disabled == [True, False]

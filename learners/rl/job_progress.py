@@ -4,16 +4,23 @@ population build (one bar over every co-optimization run) and by ``reproduce``'s
 The ETA is the pool's wall time per finished job so far times the jobs left: that rate already
 counts the workers running side by side (two workers finishing a 10 s job each every 10 s make a
 rate of 5 s a job), so it is not divided by the workers again.
+
+A job's own bars (a training run's iterations) are for a job run alone: jobs running side by side in
+a pool would write their bars over the pool's and each other's. ``with run_bars(False):`` turns them
+off for what runs inside (:func:`run_bars_enabled` is what a training loop reads).
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
-from typing import Callable
+from typing import Callable, Iterator
 
 from tqdm import tqdm
 
-__all__ = ["JobProgress", "eta_seconds"]
+__all__ = ["JobProgress", "eta_seconds", "run_bars", "run_bars_enabled"]
+
+_RUN_BARS = [True]  # whether a job's own progress bars show, in this process
 
 
 def eta_seconds(elapsed: float, done: int, left: int) -> float | None:
@@ -48,3 +55,18 @@ class JobProgress:
 
     def close(self) -> None:
         self.bar.close()
+
+
+def run_bars_enabled() -> bool:
+    """Whether a job's own progress bars show here (False inside ``run_bars(False)``)."""
+    return _RUN_BARS[-1]
+
+
+@contextlib.contextmanager
+def run_bars(enabled: bool) -> Iterator[None]:
+    """Show (or hide) the progress bars of the jobs run inside the context."""
+    _RUN_BARS.append(enabled)
+    try:
+        yield
+    finally:
+        _RUN_BARS.pop()
