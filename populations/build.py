@@ -91,7 +91,7 @@ def build_populations(
     bar = JobProgress(len(jobs), count, "co-optimization runs", disable=progress)
     results: list[list[RunResult]] = [[] for _ in targets]
 
-    def done(job: int, data: dict[str, Any]) -> None:
+    def done(job: int, data: dict[str, Any], ran: bool = True) -> None:
         blobs = data.pop("blobs")
         local_dir = jobs[job][2]
         os.makedirs(local_dir, exist_ok=True)
@@ -105,17 +105,23 @@ def build_populations(
         result = RunResult(**data)
         results[owner[job]].append(result)
         logger.info("run %s of %s finished", result.run_id, targets[owner[job]][0].name)
-        bar.finished()
+        bar.finished(ran)
         if on_run_done:
             on_run_done(result)
 
-    if backend == "local":
+    from populations.coopt import DONE_FILE
+
+    before = [j for j in order if os.path.isfile(os.path.join(jobs[j][2], DONE_FILE))]
+    for j in before:  # finished by an earlier invocation: read here, so the bar's ETA counts only the runs that run
+        done(j, _job(*jobs[j], False), ran=False)
+    order = [j for j in order if j not in before]
+    if order and backend == "local":
         context = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(max_workers=count, mp_context=context) as pool:
             futures = {pool.submit(_job, *jobs[j], progress): j for j in order}
             for future in concurrent.futures.as_completed(futures):
                 done(futures[future], future.result())
-    else:
+    elif order:
         with ray_session(count, address) as ray:
             remote = ray.remote(num_cpus=1)(_job)
             pending = {remote.remote(*jobs[j], False): j for j in order}

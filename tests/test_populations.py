@@ -229,7 +229,7 @@ def test_build_errors(tmp_path):
         build_population(spec, str(tmp_path / "x"), address="10.0.0.1:6379")
 
 
-def test_several_populations_share_one_pool_and_equal_separate_builds(tmp_path, mini_archive):
+def test_several_populations_share_one_pool_and_equal_separate_builds(tmp_path, mini_archive, monkeypatch):
     """build_populations runs every run of every spec in one pool; seeded, each archive equals its
     own build (the session's itch-mini, built alone)."""
     import dataclasses
@@ -243,6 +243,15 @@ def test_several_populations_share_one_pool_and_equal_separate_builds(tmp_path, 
     assert [r["id"] for r in second.manifest["runs"]] == ["p3.5-s1"]
     assert first.manifest["files"] == Population.load(mini_archive).manifest["files"]  # same weights, same hashes
     assert (tmp_path / "a" / "report.md").exists() and (tmp_path / "b" / "report.json").exists()
+
+    import concurrent.futures
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("a finished run was handed to the pool")
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", no_pool)  # every run finished: read here
+    again = build_populations([(mini, str(tmp_path / "a"))], workers=2, overwrite=True)
+    assert Population.load(again[0]).manifest["files"] == first.manifest["files"]
 
 
 def test_one_run_per_region_makes_the_members_of_its_region(tmp_path):

@@ -104,6 +104,14 @@ def test_job_progress_eta_counts_the_workers_once():
     assert progress.postfix() == {"running": 1, "left": 1, "eta": "0.0min"}
     progress.close()
 
+    resumed = JobProgress(12, 2, "jobs", disable=True, clock=lambda: now[0])  # a resume: 8 finished before
+    for _ in range(8):
+        resumed.finished(ran=False)
+    assert resumed.postfix() == {"running": 2, "left": 4, "eta": "?"}  # no job has run yet: no rate
+    now[0] = 20.0
+    resumed.finished()
+    assert resumed.postfix() == {"running": 2, "left": 3, "eta": "0.5min"}  # 10 s a job since it began, not 10 / 9
+
 
 def test_run_bars_turn_a_jobs_own_bar_off_inside_the_context(mini_archive, tmp_path, monkeypatch):
     import learners.trainer

@@ -3,7 +3,8 @@ population build (one bar over every co-optimization run) and by ``reproduce``'s
 
 The ETA is the pool's wall time per finished job so far times the jobs left: that rate already
 counts the workers running side by side (two workers finishing a 10 s job each every 10 s make a
-rate of 5 s a job), so it is not divided by the workers again.
+rate of 5 s a job), so it is not divided by the workers again. A job an earlier invocation finished
+(``finished(ran=False)``: a resume reads its result) counts as done but not in the rate.
 
 A job's own bars (a training run's iterations) are for a job run alone: jobs running side by side in
 a pool would write their bars over the pool's and each other's. ``with run_bars(False):`` turns them
@@ -36,7 +37,7 @@ class JobProgress:
 
     def __init__(self, total: int, workers: int, desc: str, *, disable: bool = False,
                  clock: Callable[[], float] = time.perf_counter) -> None:
-        self.total, self.workers, self.done = total, max(1, workers), 0
+        self.total, self.workers, self.done, self.ran = total, max(1, workers), 0, 0
         self._clock = clock
         self._start = clock()
         self.bar = tqdm(total=total, desc=desc, unit="job", disable=disable)
@@ -45,11 +46,13 @@ class JobProgress:
     def postfix(self) -> dict[str, str | int]:
         """What the bar shows beside its count: running, left and the ETA in minutes."""
         left = self.total - self.done
-        eta = eta_seconds(self._clock() - self._start, self.done, left)
+        eta = eta_seconds(self._clock() - self._start, self.ran, left)
         return {"running": min(self.workers, left), "left": left, "eta": "?" if eta is None else f"{eta / 60:.1f}min"}
 
-    def finished(self) -> None:
+    def finished(self, ran: bool = True) -> None:
+        """One job more done; ``ran=False`` for one finished before (its result read, no work)."""
         self.done += 1
+        self.ran += ran
         self.bar.update(1)
         self.bar.set_postfix(self.postfix())
 
