@@ -37,12 +37,13 @@ from populations.specs import PopulationSpec
 from populations.zoo import resolve_population
 
 __all__ = [
-    "ArchiveError", "FORMAT_VERSION", "Member", "FrozenPolicy", "Population", "RunResult",
+    "ArchiveError", "DONE_FILE", "FORMAT_VERSION", "Member", "FrozenPolicy", "Population", "RunResult",
     "write_archive", "save_policy", "load_policy", "sha256_file",
 ]
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
+DONE_FILE = "result.json"  #: a finished co-optimization run's RunResult, in its run directory
 
 
 class ArchiveError(ValueError):

@@ -19,7 +19,7 @@ from typing import Any, Callable, Sequence
 
 from learners.rl.job_progress import JobProgress
 from learners.rl.ray_session import BACKENDS, ray_session
-from populations.archive import RunResult, write_archive
+from populations.archive import DONE_FILE, RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec
 
 __all__ = ["build_population", "build_populations", "write_build_report", "BACKENDS"]
@@ -108,8 +108,6 @@ def build_populations(
         bar.finished(ran)
         if on_run_done:
             on_run_done(result)
-
-    from populations.coopt import DONE_FILE
 
     before = [j for j in order if os.path.isfile(os.path.join(jobs[j][2], DONE_FILE))]
     for j in before:  # finished by an earlier invocation: read here, so the bar's ETA counts only the runs that run

@@ -36,14 +36,13 @@ from learners.rl.checkpoint import load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
 from learners.rl.networks import SamplingPolicy, actor_mlp
 from learners.rl.ppo import GroupPPO, PPOConfig
-from populations.archive import FrozenPolicy, RunResult, save_policy
+from populations.archive import DONE_FILE, FrozenPolicy, RunResult, save_policy
 from populations.pairs import evaluate_pair, zero_policy
 from populations.specs import PopulationSpec, RunSpec, draw_condition
 
 __all__ = ["run_coopt", "evaluate_run", "DONE_FILE"]
 
 logger = logging.getLogger(__name__)
-DONE_FILE = "result.json"
 GROUPS = ("human", "robot")
 
 
