@@ -7,7 +7,11 @@ Three passes per env, each on a fresh instance seeded alike:
 2. physics share: the same steps again with ``pybullet.stepSimulation`` timed, as a share of the
    step time (measured separately so the timer does not slow the throughput pass);
 3. resets: ``resets`` resets with conditions drawn by the env; median and p99 in ms, and the growth
-   of the process's resident memory over them.
+   of the process's resident memory over them;
+4. memory per scene: the growth of resident memory when a :class:`~assistive_marl.vector.VectorEnv` of
+   ``scenes`` scenes is built, reset and stepped 20 times, divided by ``scenes`` (the freed heap of the
+   passes before is given back to the OS first, so the new scenes cannot hide in it). This is what
+   the scene budget of a job multiplies.
 """
 
 from __future__ import annotations
@@ -23,7 +27,9 @@ import numpy as np
 import pybullet
 
 from assistive_marl.core import AGENTS
+from assistive_marl.physics import release_freed_memory
 from assistive_marl.registration import make
+from assistive_marl.vector import VectorEnv
 
 __all__ = ["BenchResult", "bench_env", "format_table", "rss_mb"]
 
@@ -39,6 +45,8 @@ class BenchResult:
     reset_memory_growth_mb: float
     steps: int
     resets: int
+    rss_per_scene_mb: float = float("nan")
+    scenes: int = 0
 
     def as_dict(self) -> dict[str, float | int | str]:
         return asdict(self)
@@ -69,8 +77,23 @@ def _run_steps(env, actions: list[dict[str, np.ndarray]], steps: int, tick: Call
     return time.perf_counter() - start
 
 
+def scene_memory_mb(env_id: str, scenes: int = 16) -> float:
+    """Resident memory one more scene of ``env_id`` costs, MB (pass 4 of the module docstring)."""
+    gc.collect()
+    release_freed_memory()
+    before = rss_mb()
+    vector = VectorEnv(env_id, scenes)
+    vector.reset(seed=0)
+    zeros = {a: np.zeros((scenes, vector.single_action_spaces[a].shape[0])) for a in AGENTS}
+    for _ in range(20):
+        vector.step(zeros)
+    grown = rss_mb() - before
+    vector.close()
+    return grown / scenes
+
+
 def bench_env(
-    env_id: str, steps: int = 20_000, resets: int = 2_000, progress: Callable[[int], None] | None = None
+    env_id: str, steps: int = 20_000, resets: int = 2_000, progress: Callable[[int], None] | None = None, scenes: int = 16
 ) -> BenchResult:
     """Measure one env; ``progress(n)`` is called as work is done (steps and resets)."""
     tick = progress or (lambda n: None)
@@ -113,6 +136,7 @@ def bench_env(
     gc.collect()
     growth = rss_mb() - before
     env.close()
+    per_scene = scene_memory_mb(env_id, scenes) if scenes > 0 else float("nan")
 
     return BenchResult(
         env_id=env_id,
@@ -124,18 +148,21 @@ def bench_env(
         reset_memory_growth_mb=growth,
         steps=steps,
         resets=resets,
+        rss_per_scene_mb=per_scene,
+        scenes=scenes,
     )
 
 
 def format_table(results: Iterable[BenchResult]) -> str:
     """A Markdown table of results."""
     lines = [
-        "| env | steps/s | stepSimulation share | reset median ms | reset p99 ms | peak RSS MB | RSS growth over resets MB |",
-        "|---|---|---|---|---|---|---|",
+        "| env | steps/s | stepSimulation share | reset median ms | reset p99 ms | peak RSS MB | RSS growth over resets MB | RSS per scene MB |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         lines.append(
             f"| {r.env_id} | {r.steps_per_s:,.0f} | {r.physics_share:.0%} | {r.reset_median_ms:.3f} | "
-            f"{r.reset_p99_ms:.3f} | {r.peak_rss_mb:.0f} | {r.reset_memory_growth_mb:+.1f} (over {r.resets:,}) |"
+            f"{r.reset_p99_ms:.3f} | {r.peak_rss_mb:.0f} | {r.reset_memory_growth_mb:+.1f} (over {r.resets:,}) | "
+            f"{r.rss_per_scene_mb:.1f} (of {r.scenes}) |"
         )
     return "\n".join(lines)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from importlib.metadata import entry_points
 from typing import Callable, Sequence
@@ -19,6 +20,7 @@ from tqdm import tqdm
 
 from assistive_marl.core import AGENTS
 from assistive_marl.registration import list_envs, make, spec
+from assistive_marl.vector import DEFAULT_SCENE_BUDGET, SCENE_BUDGET_VARIABLE
 
 __all__ = ["COMMANDS_GROUP", "main", "build_parser"]
 
@@ -125,7 +127,27 @@ def build_parser() -> argparse.ArgumentParser:
     docs.set_defaults(func=_cmd_docs)
     for add_commands in _command_plugins():
         add_commands(sub)
+    for name in SCENE_COMMANDS:
+        if name in sub.choices:
+            sub.choices[name].add_argument(
+                "--max-scenes", type=_positive_int, default=None, metavar="N",
+                help=f"scenes alive at once per job (about 35 MB each; default {DEFAULT_SCENE_BUDGET}; sets ${SCENE_BUDGET_VARIABLE} "
+                     "for the workers too); changes no number, only memory")
     return parser
+
+
+#: the commands that play many scenes: they take ``--max-scenes``
+SCENE_COMMANDS = ("bench", "train", "eval", "latents", "reproduce", "populate", "probe", "zoo")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive int, got {text!r}")
+    return value
 
 
 def _command_plugins() -> list[Callable[[argparse._SubParsersAction], None]]:
@@ -138,6 +160,8 @@ def _command_plugins() -> list[Callable[[argparse._SubParsersAction], None]]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "max_scenes", None) is not None:  # the workers a command starts inherit it
+        os.environ[SCENE_BUDGET_VARIABLE] = str(args.max_scenes)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(args.func(args) or 0)

@@ -2,7 +2,10 @@
 
 Each scene is its own env instance (its own PyBullet client), so scene ``i`` of
 ``VectorEnv(id, B).reset(seed=s)`` behaves exactly like ``make(id).reset(seed=s + i)`` followed by
-the same actions (tested). Actions are checked once for the whole batch (shape [B, dim], finite),
+the same actions (tested); ``reset(seed=[s_0, ..., s_{B-1}])`` seeds each scene itself, as
+Gymnasium's vector envs take a list. A scene's reset depends on its seed and condition alone, not on
+what it played before (tested), so :meth:`VectorEnv.view` can lend the first n scenes to a smaller
+batch without building new ones. Actions are checked once for the whole batch (shape [B, dim], finite),
 then clipped to [-1, 1].
 
 Auto-reset (``autoreset=True``, the default) is Gymnasium's *same-step* mode: when a scene's
@@ -26,7 +29,12 @@ from assistive_marl.core import AGENTS, HUMAN, ROBOT, AssistiveEnv, check_action
 from assistive_marl.physics import release_freed_memory
 from assistive_marl.registration import make
 
-__all__ = ["VectorEnv"]
+__all__ = ["DEFAULT_SCENE_BUDGET", "SCENE_BUDGET_VARIABLE", "VectorEnv"]
+
+#: the environment variable that bounds the scenes a job keeps alive at once (``learners.rollout.scene_budget``)
+SCENE_BUDGET_VARIABLE = "ASSISTIVE_MARL_MAX_SCENES"
+#: scenes a job keeps alive at once unless told otherwise: 32 x 30-37 MB, about 1.1 GB of PyBullet worlds
+DEFAULT_SCENE_BUDGET = 32
 
 
 class VectorEnv:
@@ -45,12 +53,28 @@ class VectorEnv:
         self.num_envs = num_envs
         self.autoreset = bool(autoreset)
         self.envs: list[AssistiveEnv] = []
+        self._owns_scenes = True
         try:
             for _ in range(num_envs):
                 self.envs.append(make(env_id, **env_kwargs))
         except BaseException:
             self.close()
             raise
+        self._setup()
+
+    def view(self, num_envs: int) -> "VectorEnv":
+        """A vector of this one's first ``num_envs`` scenes (the same PyBullet worlds, no new ones);
+        closing the view leaves them open. Play one of the two at a time."""
+        if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and 0 < num_envs <= self.num_envs):
+            raise ValueError(f"num_envs: expected an int in [1, {self.num_envs}], got {num_envs!r}")
+        view = object.__new__(VectorEnv)
+        view.env_id, view.num_envs, view.autoreset = self.env_id, num_envs, self.autoreset
+        view.envs, view._owns_scenes = self.envs[:num_envs], False
+        view._setup()
+        return view
+
+    def _setup(self) -> None:
+        num_envs = self.num_envs
         first = self.envs[0]
         self.possible_agents = list(AGENTS)
         self.max_steps = first.max_steps
@@ -65,17 +89,19 @@ class VectorEnv:
     # ------------------------------------------------------------------ API
     def reset(
         self,
-        seed: int | None = None,
+        seed: int | Sequence[int] | None = None,
         options: Mapping[str, Any] | None = None,
         mask: Sequence[bool] | np.ndarray | None = None,
     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """Reset every scene, or those where ``mask`` is true; scene ``i`` is seeded ``seed + i``."""
+        """Reset every scene, or those where ``mask`` is true; scene ``i`` is seeded ``seed + i``, or
+        ``seed[i]`` when ``seed`` is a list of B ints (entries of scenes not reset are ignored)."""
         conditions = self._conditions(options)
         which = self._mask(mask)
         if not self._started and not which.all():
             raise ValueError("mask: the first reset must reset every scene")
+        seeds = self._seeds(seed)
         for i in np.flatnonzero(which):
-            scene_seed = None if seed is None else int(seed) + int(i)
+            scene_seed = seeds[i]
             human_obs, robot_obs, info = self.envs[i].reset_arrays(scene_seed, conditions[i])
             self._store(i, human_obs, robot_obs, info)
         self._started = True
@@ -106,6 +132,9 @@ class VectorEnv:
         return observations, rewards, np.zeros(self.num_envs, dtype=bool), truncations, infos
 
     def close(self) -> None:
+        if not self._owns_scenes:  # a view: the scenes are its parent's
+            self.envs = []
+            return
         large = len(self.envs) >= self.release_memory_at
         for scene in self.envs:
             scene.close()
@@ -125,6 +154,17 @@ class VectorEnv:
         return [scene.condition for scene in self.envs]
 
     # ------------------------------------------------------------------ helpers
+    def _seeds(self, seed: int | Sequence[int] | None) -> list[int | None]:
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else None
+        if seeds is None or len(seeds) != self.num_envs or not all(
+                isinstance(s, (int, np.integer)) and not isinstance(s, bool) for s in seeds):
+            raise ValueError(f"seed: expected an int or a list of {self.num_envs} ints, got {seed!r}")
+        return [int(s) for s in seeds]
+
     def _conditions(self, options: Mapping[str, Any] | None) -> list[Any]:
         if options is None:
             return [None] * self.num_envs

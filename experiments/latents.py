@@ -22,20 +22,21 @@ import numpy as np
 
 import assistive_marl
 from learners.api import RobotPolicy
-from learners.frozen import FrozenHumanVectorEnv
-from learners.rollout import Step, interactions_of, play_interactions, scene_chunks
+from learners.rollout import Step, interactions_of, play_scenes
 from populations.probe import decoding_r2
 
 __all__ = ["has_latent", "latent_points", "latent_report", "plot_latents"]
 
 
 def has_latent(policy: RobotPolicy, population: Any) -> bool:
-    """Whether the policy shows a latent (it acts once on a zero observation to find out, then forgets it)."""
-    if hasattr(policy, "attach"):
-        return False
+    """Whether the policy shows a latent (it acts once on a zero observation to find out, then forgets it;
+    a robot that reads the scenes themselves, as the references do, cannot act unattached and has none)."""
     obs_dim = assistive_marl.spec(population.env_id).load().robot_core_obs_dim
     policy.reset(1)
-    policy.act(np.zeros((1, obs_dim), dtype=np.float32))
+    try:
+        policy.act(np.zeros((1, obs_dim), dtype=np.float32))
+    except ValueError:
+        return False
     found = policy.latent() is not None
     policy.reset(1)
     return found
@@ -46,24 +47,23 @@ def latent_points(population: Any, policy: RobotPolicy, episodes: int = 2, seed:
     out = {}
     for split in ("train", "test"):
         members = population.members(split)
-        scenes = [i for i in range(len(members)) for _ in range(episodes)]
+        scenes = np.array([i for i in range(len(members)) for _ in range(episodes)], dtype=np.int64)
         last_interaction = interactions_of(policy) - 1
-        latents, tasks = [], []
-        for chunk, part in scene_chunks(len(scenes)):
-            env = FrozenHumanVectorEnv(population, members=members, num_envs=len(scenes[part]), seed=seed)
-            kept: list[np.ndarray] = []
+        sums: np.ndarray | None = None
+        counts = np.zeros(len(scenes))
 
-            def keep(step: Step) -> None:
-                if step.t >= skip and step.interaction == last_interaction:
-                    kept.append(policy.latent())
+        def keep(step: Step, part: slice) -> None:
+            nonlocal sums
+            if step.t >= skip and step.interaction == last_interaction:
+                z = policy.latent()
+                if sums is None:
+                    sums = np.zeros((len(scenes), z.shape[-1]))
+                sums[part] += z
+                counts[part] += 1
 
-            try:
-                last = play_interactions(env, policy, seed=seed + 1_000_003 * chunk, assign=scenes[part], on_step=keep)
-            finally:
-                env.close()
-            latents.append(np.mean(np.stack(kept), axis=0))
-            tasks.append(np.asarray(last["task"], dtype=np.float64))
-        out[split] = {"latents": np.concatenate(latents), "tasks": np.concatenate(tasks)}
+        last = play_scenes(population, members, policy, scenes, seed=seed, on_step=keep)
+        tasks = np.concatenate([np.asarray(info["task"], dtype=np.float64) for info in last])
+        out[split] = {"latents": sums / counts[:, None], "tasks": tasks}
     return out
 
 

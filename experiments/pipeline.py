@@ -47,6 +47,7 @@ from experiments.tables import summarize, write_json, write_results
 from learners.api import get_learner, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import REFERENCES, SCRIPTED
+from learners.rl.resources import PeakMemory
 
 __all__ = ["run_preset"]
 
@@ -60,8 +61,9 @@ def _reference_job(archive: str, reference: str, episodes: int, path: str) -> di
     if os.path.isfile(path):
         with open(path, encoding="utf-8") as handle:
             return json.load(handle)
-    out = evaluate_reference(Population.load(archive), reference, episodes)
-    write_json(path, out)
+    with PeakMemory() as peak:
+        out = evaluate_reference(Population.load(archive), reference, episodes)
+    write_json(path, {**out, **peak.record()})
     return out
 
 
@@ -79,16 +81,28 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
         with open(path, encoding="utf-8") as handle:
             return json.load(handle)
     torch.set_num_threads(1)
-    population = Population.load(archive)
-    learner = get_learner(name)(make_config(name, config))
-    with run_bars(progress):
-        learner.train(population, run_dir)
-    policy = type(learner).load(run_dir)
-    if os.path.isfile(os.path.join(run_dir, "log.csv")):
-        write_learning_curve(run_dir)
-    out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
+    with PeakMemory() as peak:  # this job's peak resident memory, training and evaluation (what the scene budget bounds)
+        population = Population.load(archive)
+        learner = get_learner(name)(make_config(name, config))
+        with run_bars(progress):
+            learner.train(population, run_dir)
+        policy = type(learner).load(run_dir)
+        if os.path.isfile(os.path.join(run_dir, "log.csv")):
+            write_learning_curve(run_dir)
+        out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
+    out.update(peak.record())
     write_json(path, out)
     return out
+
+
+#: timing.json's keys that hold a peak (the largest over jobs and invocations), not a time
+PEAK_PREFIX = "peak RSS MB"
+
+
+def _peak(results: dict[str, Any]) -> dict[str, float]:
+    """The largest peak resident memory of one training / reference job among ``results`` (MB)."""
+    peaks = [float(r["peak_rss_mb"]) for r in results.values() if isinstance(r, dict) and "peak_rss_mb" in r]
+    return {f"{PEAK_PREFIX} (largest job)": max(peaks)} if peaks else {}
 
 
 def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, episodes: int,
@@ -163,8 +177,9 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         with open(timing_path, encoding="utf-8") as handle:
             earlier = {k: float(v) for k, v in json.load(handle).items()}
 
-    def summed(this: dict[str, float]) -> dict[str, float]:
-        return {k: this.get(k, 0.0) + earlier.get(k, 0.0) for k in {**earlier, **this}}
+    def summed(this: dict[str, float]) -> dict[str, float]:  # times add up over invocations; a peak is the larger one
+        return {k: (max if k.startswith(PEAK_PREFIX) else float.__add__)(float(this.get(k, 0.0)), float(earlier.get(k, 0.0)))
+                for k in {**earlier, **this}}
 
     def record(this: dict[str, float]) -> None:  # as jobs finish: a killed invocation counts to its last job
         if not tables_only:
@@ -219,10 +234,14 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         if finished:
             logger.info("%d of %d jobs finished before; running the other %d", len(finished), len(jobs), len(left))
         if left:
+            def on_result(key: str) -> None:
+                record({**timing, "training and evaluation": time.perf_counter() - t0, **_peak(results)})
+
             results.update(run_jobs(left, workers, "train + evaluate", backend=backend, address=address,
                                     out_arg=3,  # reference and learner jobs write their argument 3
-                                    on_result=lambda key: record({**timing, "training and evaluation": time.perf_counter() - t0})))
+                                    on_result=on_result))
         timing["training and evaluation"] = time.perf_counter() - t0
+        timing.update(_peak(results))
     rows, differences = summarize(results)
     timing = summed(timing)  # wall time summed over every invocation that worked on this directory
     reports = {}

@@ -157,8 +157,11 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
         if spec in reports:
             lines += ["", "The population's build report:", "", reports[spec].split("\n", 2)[-1].strip()]
         lines.append("")
-    lines += [f"Wall time, summed over the invocations that worked on this directory: {sum(timing.values()) / 60:.1f} min with {workers} workers "
-              f"({', '.join(f'{k} {v / 60:.1f} min' for k, v in timing.items())}).", ""]
+    times = {k: v for k, v in timing.items() if not k.startswith("peak")}
+    peaks = {k: v for k, v in timing.items() if k.startswith("peak")}
+    lines += [f"Wall time, summed over the invocations that worked on this directory: {sum(times.values()) / 60:.1f} min with {workers} workers "
+              f"({', '.join(f'{k} {v / 60:.1f} min' for k, v in times.items())})."
+              + "".join(f" {k}: {v:.0f}." for k, v in peaks.items()), ""]
     with open(os.path.join(out, "results.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(lines))
     write_json(os.path.join(out, "timing.json"), timing)

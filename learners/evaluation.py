@@ -23,11 +23,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
+import assistive_marl
 from assistive_marl.core import reduce_episode
 from learners.api import HumanPopulation, Learner, RobotPolicy
 from learners.frozen import FrozenHumanVectorEnv
 from learners.references import REFERENCES, reference_policy
-from learners.rollout import MAX_SCENES, Step, interactions_of, play_interactions, scene_chunks
+from learners.rollout import Step, interactions_of, play_scenes
 
 __all__ = ["MemberEvaluation", "evaluate_learner", "member_evaluation", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
 
@@ -47,49 +48,42 @@ class MemberEvaluation:
 
 def member_evaluation(
     population: HumanPopulation, members: Sequence[Any], policy: RobotPolicy | str, episodes: int = 2, seed: int = 0,
-    trace: bool = False, max_scenes: int = MAX_SCENES,
+    trace: bool = False, budget: int | None = None,
 ) -> MemberEvaluation:
     """``episodes`` episodes of ``policy`` (a RobotPolicy or a reference name) with each member. A policy
     with memory across episodes (``interactions`` K > 1: LILI, RILI) meets each member in each of those
-    scenes for K consecutive episodes, from a first meeting on, and scores their mean."""
+    scenes for K consecutive episodes, from a first meeting on, and scores their mean. The scenes play
+    in chunks of at most ``budget`` (the scene budget), which changes no number."""
     if isinstance(policy, str):
         policy = reference_policy(policy)
-    scenes = [i for i in range(len(members)) for _ in range(episodes)]
+    scenes = np.array([i for i in range(len(members)) for _ in range(episodes)], dtype=np.int64)
     count = interactions_of(policy)
     totals = np.zeros((count, len(scenes)))
-    metrics = np.zeros((count, len(scenes)))
-    actions, observations, tasks = [], [], []
-    name = "return"
-    for chunk, part in scene_chunks(len(scenes), max_scenes):
-        env = FrozenHumanVectorEnv(population, members=members, num_envs=len(scenes[part]), seed=seed)
-        name, key, how = env.vector.envs[0].task_metric or ("return", "", "sum")
-        metric: list[list[np.ndarray]] = [[] for _ in range(count)]
-        chunk_actions, chunk_observations = [], []
+    name, key, how = assistive_marl.spec(population.env_id).load().task_metric or ("return", "", "sum")
+    metric_steps: dict[tuple[int, int], np.ndarray] = {}  # (interaction, step) -> [scenes] the metric's info
+    traced: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # step -> [scenes, ...] human actions, observations
 
-        def record(step: Step) -> None:
-            totals[step.interaction, part] += step.reward
-            metric[step.interaction].append(np.asarray(step.next_info[key], dtype=float) if key else step.reward)
-            if trace and step.interaction == count - 1:
-                chunk_actions.append(step.next_info["human_action"])
-                chunk_observations.append(step.next_info["human_observation"])
+    def record(step: Step, part: slice) -> None:
+        totals[step.interaction, part] += step.reward
+        values = np.asarray(step.next_info[key], dtype=float) if key else step.reward
+        metric_steps.setdefault((step.interaction, step.t), np.zeros(len(scenes)))[part] = values
+        if trace and step.interaction == count - 1:
+            action, observation = step.next_info["human_action"], step.next_info["human_observation"]
+            if step.t not in traced:
+                traced[step.t] = (np.zeros((len(scenes), action.shape[-1])), np.zeros((len(scenes), observation.shape[-1]), observation.dtype))
+            traced[step.t][0][part], traced[step.t][1][part] = action, observation
 
-        try:
-            last = play_interactions(env, policy, seed=seed + 1_000_003 * chunk, assign=scenes[part], on_step=record)
-        finally:
-            env.close()
-        metrics[:, part] = [reduce_episode(np.stack(m), how) for m in metric]
-        if trace:
-            actions.append(np.stack(chunk_actions, axis=1))
-            observations.append(np.stack(chunk_observations, axis=1))
-            tasks.append(np.asarray(last["task"]))
+    last = play_scenes(population, members, policy, scenes, seed=seed, on_step=record, budget=budget)
+    steps = sorted({t for _, t in metric_steps})
+    metrics = np.stack([reduce_episode(np.stack([metric_steps[(k, t)] for t in steps]), how) for k in range(count)])
     per_member = lambda values: values.reshape(len(members), episodes).mean(axis=1)  # noqa: E731
     result = MemberEvaluation(per_member(totals.mean(axis=0)), per_member(metrics.mean(axis=0)), name)
     if count > 1:
         result.interaction_returns = np.stack([per_member(t) for t in totals], axis=1)
     if trace:
-        result.human_actions = np.concatenate(actions)
-        result.human_observations = np.concatenate(observations)
-        result.tasks = np.concatenate(tasks)
+        result.human_actions = np.stack([traced[t][0] for t in steps], axis=1)
+        result.human_observations = np.stack([traced[t][1] for t in steps], axis=1)
+        result.tasks = np.concatenate([np.asarray(info["task"]) for info in last])
     return result
 
 

@@ -15,6 +15,17 @@ later interactions. ``infos["new_member"]`` [B] is true at a reset where a scene
 (drawn anew, or assigned a different member), and false on steps: a learner with memory across
 episodes clears it there.
 
+Randomness is keyed by scene (:mod:`assistive_marl.randomness`): each scene has a key (its index in
+the whole rollout: ``keys``, by default 0..B-1) and counts its episodes since the last seeded reset;
+its member draw and its reset seed come from ``generator(seed, "scene", key, episode)``. So a scene
+plays the same whether it shares its batch with 6 others or 199, and :meth:`set_keys` lets one set of
+scenes play the chunks of a larger rollout in turn. The frozen humans and experts compute on row
+blocks keyed the same way (:func:`learners.rl.rows.by_blocks`).
+
+The expert's action is computed only where it is asked for: ``expert_labels=True`` puts it in every
+step's infos (the DAgger label of training); otherwise :meth:`expert_actions` computes it on demand
+(the expert reference robot), and evaluations of other robots never query the experts.
+
 :class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
 (``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
 
@@ -32,7 +43,9 @@ import numpy as np
 from gymnasium import spaces
 
 from assistive_marl.core import HUMAN, ROBOT
+from assistive_marl.randomness import generator
 from assistive_marl.vector import VectorEnv
+from learners.rl.rows import by_blocks
 
 __all__ = ["FrozenHumanVectorEnv", "RobotGymEnv"]
 
@@ -44,7 +57,8 @@ class FrozenHumanVectorEnv:
     extra_infos = ("member", "new_member", "expert_action", "human_action", "human_observation")
 
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
-                 members: Sequence[Any] | None = None, episodes_per_member: int = 1) -> None:
+                 members: Sequence[Any] | None = None, episodes_per_member: int = 1, expert_labels: bool = True,
+                 keys: Sequence[int] | None = None, vector: VectorEnv | None = None) -> None:
         if isinstance(episodes_per_member, bool) or not isinstance(episodes_per_member, int) or episodes_per_member < 1:
             raise ValueError(f"episodes_per_member: expected a positive int, got {episodes_per_member!r}")
         self.episodes_per_member = episodes_per_member
@@ -54,15 +68,26 @@ class FrozenHumanVectorEnv:
             raise ValueError(f"population has no {split!r} members")
         env_kwargs = dict(getattr(population.spec, "env_kwargs", {}) or {})
         # The scenes run with the task in the robot's observation, for the expert; the robot's view drops it.
-        self.vector = VectorEnv(population.env_id, num_envs, autoreset=False, robot_observes_task=True, **env_kwargs)
+        # ``vector``: scenes lent by another view (a chunk of a larger rollout), not closed here.
+        self._owns_vector = vector is None
+        self.vector = VectorEnv(population.env_id, num_envs, autoreset=False, robot_observes_task=True, **env_kwargs) \
+            if vector is None else vector
+        if self.vector.num_envs != num_envs:
+            raise ValueError(f"vector: expected {num_envs} scenes, got {self.vector.num_envs}")
+        self.expert_labels = bool(expert_labels)
         first = self.vector.envs[0]
         self.num_envs = num_envs
         self.max_steps = self.vector.max_steps
         self.robot_obs_dim = first.robot_core_obs_dim
         self.robot_action_dim = first.robot_action_dim
         self.human_action_dim = first.human_action_dim
-        self._rng = np.random.default_rng(seed)
         self._seed = seed
+        self._base = _check_seed(seed) if seed is not None else None  # the seed the scenes draw under
+        self._episodes = np.zeros(num_envs, dtype=np.int64)  # each scene's resets since the last seeded one
+        self.keys = np.arange(num_envs, dtype=np.int64)
+        if keys is not None:
+            self.set_keys(keys)
+        self._expert_action: np.ndarray | None = None
         self._assigned = np.zeros(num_envs, dtype=np.int64)
         self._episodes_left = np.full(num_envs, -1, dtype=np.int64)  # further episodes a scene keeps its member (-1: never reset)
         self._new_member = np.ones(num_envs, bool)
@@ -72,12 +97,21 @@ class FrozenHumanVectorEnv:
     def reset(
         self, seed: int | None = None, mask: np.ndarray | None = None, assign: Sequence[int] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """New episodes (all scenes, or where ``mask``); ``assign`` fixes each scene's member index."""
+        """New episodes (all scenes, or where ``mask``); ``assign`` fixes each scene's member index.
+        A seeded reset restarts every scene's episode count (a mask then only says which scenes start)."""
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-            self._seed = seed
+            self._base, self._seed = _check_seed(seed), seed
+            self._episodes[:] = 0
+        elif self._base is None:  # never seeded: fresh entropy, once
+            self._base = int(np.random.SeedSequence().generate_state(1)[0] >> 1)
         which = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
-        draws = self._rng.integers(len(self.members), size=self.num_envs)
+        draws = np.zeros(self.num_envs, dtype=np.int64)
+        scene_seeds = [0] * self.num_envs
+        for j in np.flatnonzero(which):  # member first, then the reset seed: both always drawn
+            rng = generator(self._base, "scene", int(self.keys[j]), int(self._episodes[j]))
+            draws[j] = rng.integers(len(self.members))
+            scene_seeds[j] = int(rng.integers(2**31))
+        self._episodes = np.where(which, self._episodes + 1, self._episodes)
         first = self._episodes_left < 0  # never reset yet
         if assign is not None:
             draws = np.asarray(assign, dtype=np.int64)
@@ -88,14 +122,13 @@ class FrozenHumanVectorEnv:
         else:
             new = which & (self._episodes_left <= 0)
             k = self.episodes_per_member
-            stagger = np.where(first, k - np.arange(self.num_envs) % k, k)
+            stagger = np.where(first, k - self.keys % k, k)
             self._episodes_left = np.where(new, stagger, self._episodes_left)
         self._episodes_left = np.where(which, self._episodes_left - 1, self._episodes_left)
         self._new_member = new
         self._assigned = np.where(new, draws, self._assigned)
         conditions = [self.members[i].condition if w else None for i, w in zip(self._assigned, which)]
-        scene_seed = None if seed is None else int(self._rng.integers(2**31))
-        obs, info = self.vector.reset(seed=scene_seed, options={"conditions": conditions}, mask=None if mask is None else which)
+        obs, info = self.vector.reset(seed=scene_seeds, options={"conditions": conditions}, mask=None if mask is None else which)
         self._obs = obs
         return self._robot_view(obs), self._infos(info)
 
@@ -125,12 +158,29 @@ class FrozenHumanVectorEnv:
         }
 
     def expert_actions(self) -> np.ndarray:
-        """Each scene's member expert on the current state (it sees the task); computed once per reset
-        and step, with the infos (a copy)."""
+        """Each scene's member expert on the current state (it sees the task); computed at most once per
+        reset and step (a copy)."""
+        if self._expert_action is None:
+            self._expert_action = self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)
         return self._expert_action.copy()
 
+    def set_keys(self, keys: Sequence[int]) -> None:
+        """The scenes' keys from the next reset on: which scenes of a larger rollout these scenes play."""
+        keys = np.asarray(keys)
+        if keys.shape != (self.num_envs,) or not np.issubdtype(keys.dtype, np.integer) or keys.min() < 0 \
+                or len(np.unique(keys)) != self.num_envs:
+            raise ValueError(f"keys: expected {self.num_envs} distinct ints >= 0, got {keys.tolist()!r}")
+        self.keys = keys.astype(np.int64)
+
+    def episode_generators(self, purpose: str) -> list[np.random.Generator]:
+        """One generator per scene for ``purpose`` in its current episode (a sampling robot's noise)."""
+        if self._base is None:
+            raise RuntimeError("call reset() before episode_generators()")
+        return [generator(self._base, purpose, int(k), int(e) - 1) for k, e in zip(self.keys, self._episodes)]
+
     def close(self) -> None:
-        self.vector.close()
+        if self._owns_vector:
+            self.vector.close()
 
     # ------------------------------------------------------------------ helpers
     def _robot_view(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -140,22 +190,24 @@ class FrozenHumanVectorEnv:
         out = dict(info)
         out["member"] = self._assigned.copy()
         out["new_member"] = self._new_member.copy()
-        self._expert_action = self._by_member(lambda m: self.population.expert(m), self._obs[ROBOT], self.robot_action_dim)
-        out["expert_action"] = self._expert_action.copy()
+        self._expert_action = None
+        if self.expert_labels:
+            out["expert_action"] = self.expert_actions()
         return out
 
     def _human_actions(self, human_obs: np.ndarray) -> np.ndarray:
         return self._by_member(lambda m: self.population.human(m), human_obs, self.human_action_dim)
 
     def _by_member(self, policy_of, obs: np.ndarray, act_dim: int) -> np.ndarray:
-        """One policy call per distinct policy among the scenes (members of one run share theirs)."""
+        """Each distinct policy among the scenes (members of one run share theirs) on its scenes, in
+        row blocks keyed by scene, so that a scene's action does not depend on its batch."""
         actions = np.zeros((self.num_envs, act_dim))
         groups: dict[int, tuple[Any, list[int]]] = {}
         for scene, member_index in enumerate(self._assigned):
             policy = policy_of(self.members[member_index])
             groups.setdefault(id(policy), (policy, []))[1].append(scene)
         for policy, scenes in groups.values():
-            actions[scenes] = policy(obs[scenes])
+            actions[scenes] = by_blocks(policy, (obs[scenes],), self.keys[scenes])
         return actions
 
 
@@ -186,6 +238,12 @@ class RobotGymEnv(gymnasium.Env):
 
     def close(self) -> None:
         self._inner.close()
+
+
+def _check_seed(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed: expected an int >= 0 or None, got {seed!r}")
+    return int(seed)
 
 
 def _first(info: dict[str, Any]) -> dict[str, Any]:

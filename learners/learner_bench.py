@@ -16,6 +16,7 @@ from collections import defaultdict
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
+from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, get_learner, make_config
 from learners.trainer import SamplingRobot, TrainedLearner, collect, training_setup, update
 
@@ -94,19 +95,19 @@ def bench_learner(name: str, population: HumanPopulation, overrides: dict[str, A
         raise ValueError(f"bench --learner: {name!r} is not trained by the shared trainer (learners.trainer); nothing to time")
     timers: dict[str, float] = defaultdict(float)
     config = learner.config
-    env, model, loss, optimizer = training_setup(learner, _TimedPopulation(population, timers))
-    _timed_method(env.vector, "step", timers, "physics")
+    pool, model, loss, optimizer = training_setup(learner, _TimedPopulation(population, timers))
+    _timed_method(pool.env.vector, "step", timers, "physics")  # a smaller last chunk's view is not timed
     robot = SamplingRobot(model)
     _timed_method(robot, "act", timers, "policy")
     for iteration in range(iterations):
         t0 = time.perf_counter()
-        batch = collect(env, robot, seed * 100_003 + iteration, config.gamma, config.lmbda).reshape(-1)
+        batch = collect(pool, robot, derive_seed(seed, "train-rollout", iteration), config.gamma, config.lmbda).reshape(-1)
         timers["rollout"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         update(model, loss, batch, optimizer, config)
         timers["update"] += time.perf_counter() - t0
-    transitions = config.num_envs * env.max_steps
-    env.close()
+    transitions = config.num_envs * pool.env.max_steps
+    pool.close()
     per = {k: v / iterations for k, v in timers.items()}
     return LearnerBench(name, population.env_id, transitions, per["physics"], per["humans"], per["experts"], per["policy"],
                         per["rollout"], per["update"])

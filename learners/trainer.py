@@ -37,6 +37,7 @@ from torchrl.objectives import LossModule
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 from tqdm import tqdm
 
+from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
 from learners.frozen import FrozenHumanVectorEnv
 from learners.history import HistoryWindow
@@ -45,11 +46,12 @@ from learners.objectives import PPOBCLoss
 from learners.rl.checkpoint import checkpoint_extra, load_checkpoint, save_checkpoint
 from learners.rl.job_progress import run_bars_enabled
 from learners.rl.logger import MetricLog
-from learners.rl.mlp import MLPConfig, build_mlp
+from learners.rl.mlp import MLPConfig, build_mlp, sample_tanh_normal
 from learners.rl.networks import tanh_normal_actor
 from learners.rl.ppo import ppo_update
+from learners.rl.rows import by_blocks
 from learners.rl.shared_passes import shared, shared_passes
-from learners.rollout import Step, play_episode
+from learners.rollout import ScenePool, Step, play_episode
 
 __all__ = [
     "DetachedCritic", "FeatureActor", "RobotDims", "RobotModel", "TrainedLearner", "TrainedPolicy", "TrainerConfig",
@@ -165,12 +167,22 @@ class TrainedPolicy:
 
     def __init__(self, model: RobotModel) -> None:
         self.model = model
+        self.env: FrozenHumanVectorEnv | None = None  #: the scenes it plays (their keys place its rows)
         self.window: HistoryWindow | None = None
         self.memory: InteractionMemory | None = None
         self.inputs: tuple[torch.Tensor, ...] = ()  #: the model's inputs at the last ``act``, in ``in_keys`` order
         self.num_envs = 0
         #: consecutive episodes with one human the policy is meant for (evaluation plays that many)
         self.interactions = int(getattr(model.net_config, "interactions", 1)) if model.memory else 1
+
+    def attach(self, env: FrozenHumanVectorEnv) -> None:
+        """The scenes it is about to play: the policy computes each scene's row at the scene's key."""
+        self.env = env
+
+    def keys(self, rows: int) -> np.ndarray:
+        """The scene keys of ``rows`` rows: the attached env's, else 0..rows-1."""
+        keys = getattr(self.env, "keys", None)
+        return keys if keys is not None and len(keys) == rows else np.arange(rows)
 
     def reset(self, num_envs: int) -> None:
         c = self.model.net_config
@@ -204,8 +216,8 @@ class TrainedPolicy:
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> np.ndarray:
-        loc, _ = self.model.actor_net(*self._inputs(observation))
-        return torch.tanh(loc).numpy()
+        inputs = self._inputs(observation)
+        return by_blocks(lambda *x: torch.tanh(self.model.actor_net(*x)[0]), inputs, self.keys(observation.shape[0])).numpy()
 
     def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
         human, robot = torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32)
@@ -221,26 +233,34 @@ class TrainedPolicy:
 
     @torch.no_grad()
     def latent(self) -> np.ndarray | None:
-        z = self.model.latent(*self.inputs) if self.inputs else None
-        return None if z is None else z.numpy()
+        if not self.inputs or type(self.model).latent is RobotModel.latent:
+            return None
+        return by_blocks(self.model.latent, self.inputs, self.keys(self.inputs[0].shape[0])).numpy()
 
 
 class SamplingRobot(TrainedPolicy):
     """The training rollout's robot: samples from the actor and keeps each step's TensorDict. A model
-    that trains on privileged inputs (``RobotModel.privileged_inputs``) gets them from the env here."""
-
-    env: FrozenHumanVectorEnv | None = None
-
-    def attach(self, env: FrozenHumanVectorEnv) -> None:
-        self.env = env
+    that trains on privileged inputs (``RobotModel.privileged_inputs``) gets them from the env here.
+    Its noise is keyed by scene (``policy-noise`` of :mod:`assistive_marl.randomness`): each scene draws
+    its episode's standard normals from its own stream, so a chunked rollout samples the same actions."""
 
     def reset(self, num_envs: int) -> None:
         super().reset(num_envs)
         self.steps: list[TensorDict] = []
+        self._draw_noise(num_envs)
 
     def start_episode(self, new_human: np.ndarray) -> None:
         super().start_episode(new_human)
         self.steps = []
+        self._draw_noise(len(new_human))
+
+    def _draw_noise(self, num_envs: int) -> None:
+        """[B, T, act] standard normals for the episode, one stream per scene (none unattached)."""
+        self.noise = None
+        if self.env is not None and self.env.num_envs == num_envs:
+            shape = (self.env.max_steps, self.model.net_config.robot_act_dim)
+            self.noise = torch.as_tensor(np.stack([rng.standard_normal(shape) for rng in self.env.episode_generators("policy-noise")]),
+                                         dtype=torch.float32)
 
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         inputs = super()._inputs(observation)
@@ -252,16 +272,29 @@ class SamplingRobot(TrainedPolicy):
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> np.ndarray:
         inputs = self._inputs(observation)
-        td = TensorDict(dict(zip(self.model.in_keys, inputs)), batch_size=[observation.shape[0]])
-        with shared_passes(self.model):  # the critic reads the actor's feature pass
-            self.model.actor(td)
-            self.model.critic(td)
+        rows = observation.shape[0]
+        if self.noise is not None:
+            noise = self.noise[:, len(self.steps)]
+        else:  # not attached to a FrozenHumanVectorEnv: torch's global RNG
+            noise = torch.randn(rows, self.model.net_config.robot_act_dim)
+
+        def sample(*block: torch.Tensor) -> tuple[torch.Tensor, ...]:
+            *x, eps = block
+            with shared_passes(self.model):  # the critic reads the actor's feature pass
+                loc, scale = self.model.actor_net(*x)
+                value = self.model.critic.module(*x)
+            return (loc, scale, *sample_tanh_normal(loc, scale, noise=eps), value)
+
+        loc, scale, action, log_prob, value = by_blocks(sample, (*inputs, noise), self.keys(rows))
+        td = TensorDict({**dict(zip(self.model.in_keys, inputs)), "loc": loc, "scale": scale, "action": action,
+                         "action_log_prob": log_prob, "state_value": value}, batch_size=[rows])
         self.steps.append(td)
-        return td["action"].numpy()
+        return action.numpy()
 
     def record(self, step: Step) -> None:
+        expert = step.info.get("expert_action")  # absent where the env was built without expert labels
         self.steps[-1].update({
-            "expert_action": torch.as_tensor(step.info["expert_action"], dtype=torch.float32),
+            "expert_action": torch.zeros_like(self.steps[-1]["action"]) if expert is None else torch.as_tensor(expert, dtype=torch.float32),
             "human_action": torch.as_tensor(step.next_info["human_action"], dtype=torch.float32),
             "reward": torch.as_tensor(step.reward, dtype=torch.float32).unsqueeze(-1),
             "done": torch.as_tensor(step.truncated).unsqueeze(-1),
@@ -269,10 +302,14 @@ class SamplingRobot(TrainedPolicy):
         })
 
 
-def collect(env: FrozenHumanVectorEnv, robot: SamplingRobot, seed: int | None, gamma: float, lmbda: float) -> TensorDict:
-    """One episode of every scene, [B, T], with GAE advantages and value targets."""
-    play_episode(env, robot, seed=seed, on_step=robot.record)
-    batch = torch.stack(robot.steps, dim=1)
+def collect(pool: ScenePool, robot: SamplingRobot, seed: int | None, gamma: float, lmbda: float) -> TensorDict:
+    """One episode of every scene of the pool's rollout, chunk after chunk, [B, T] in scene-key order,
+    with GAE advantages and value targets."""
+    chunks = []
+    for env, _ in pool.chunks():
+        play_episode(env, robot, seed=seed, on_step=robot.record)
+        chunks.append(torch.stack(robot.steps, dim=1))
+    batch = torch.cat(chunks) if len(chunks) > 1 else chunks[0]
     next_value = torch.cat((batch["state_value"][:, 1:], torch.zeros_like(batch["state_value"][:, :1])), dim=1)
     terminated = torch.zeros_like(batch["done"])
     advantage, value_target = generalized_advantage_estimate(
@@ -334,25 +371,35 @@ def update(model: RobotModel, loss: LossModule, batch: TensorDict, optimizer: to
                       max_grad_norm=config.max_grad_norm, loss_keys=loss.loss_keys, generator=generator)
 
 
+def training_pool(population: HumanPopulation, config: TrainerConfig, seed: int) -> ScenePool:
+    """The train humans' scenes of a training rollout: ``config.num_envs`` of them, played in chunks under
+    the scene budget (one chunk for learners with memory across episodes, whose scenes carry it). Expert
+    labels only where the loss reads them (``lambda_bc`` > 0)."""
+    budget = config.num_envs if config.interactions > 1 else None
+    return ScenePool(population, "train", config.num_envs, budget=budget, seed=seed, episodes_per_member=config.interactions,
+                     expert_labels=config.lambda_bc > 0)
+
+
 def training_setup(learner: TrainedLearner, population: HumanPopulation
-                   ) -> tuple[FrozenHumanVectorEnv, RobotModel, LossModule, torch.optim.Optimizer]:
+                   ) -> tuple[ScenePool, RobotModel, LossModule, torch.optim.Optimizer]:
     """What one training run steps and updates: torch seeded with the learner's seed (one thread), the
-    train humans' env, the learner's model, its loss module and Adam over the loss's parameters."""
+    train humans' scenes, the learner's model, its loss module and Adam over the loss's parameters."""
     config = learner.config
     torch.manual_seed(config.seed)
     torch.set_num_threads(1)
-    env = FrozenHumanVectorEnv(population, "train", config.num_envs, seed=config.seed, episodes_per_member=config.interactions)
+    pool = training_pool(population, config, config.seed)
+    env = pool.env
     model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim,
                                           env.vector.envs[0].task_dim, len(env.members)))
     loss = learner.loss_module(model)
     # foreach: one multi-tensor step instead of a loop over parameters (the same arithmetic, ~10 % of Adam's time)
-    return env, model, loss, torch.optim.Adam(loss.parameters(), lr=config.lr, foreach=True)
+    return pool, model, loss, torch.optim.Adam(loss.parameters(), lr=config.lr, foreach=True)
 
 
 def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool = True) -> TrainedPolicy:
     """Train (or resume) ``learner`` in ``run_dir``; returns the trained policy."""
     config = learner.config
-    env, model, loss, optimizer = training_setup(learner, population)
+    pool, model, loss, optimizer = training_setup(learner, population)
     modules = model.checkpoint_modules()
     checkpoints = os.path.join(run_dir, "checkpoints")
     restored = load_checkpoint(checkpoints, modules, {"adam": optimizer})
@@ -365,7 +412,7 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
     bar = tqdm(total=config.iterations, initial=start, desc=f"train {learner.name}", disable=not (progress and run_bars_enabled()), unit="it")
     for iteration in range(start, config.iterations):
         t0 = time.perf_counter()
-        batch = collect(env, robot, config.seed * 100_003 + iteration, config.gamma, config.lmbda).reshape(-1)
+        batch = collect(pool, robot, derive_seed(config.seed, "train-rollout", iteration), config.gamma, config.lmbda).reshape(-1)
         means = update(model, loss, batch, optimizer, config, generator)
         episode_return = float(batch["reward"].sum()) / config.num_envs
         log.log(iteration, {"return": episode_return, **means, "seconds": time.perf_counter() - t0})
@@ -377,6 +424,6 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
                              "config": dataclasses.asdict(config), "generator": generator.get_state().tolist()})
     bar.close()
     log.close()
-    env.close()
+    pool.close()
     model.eval()
     return TrainedPolicy(model)

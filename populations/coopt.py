@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 import assistive_marl
 from assistive_marl.core import reduce_episode
+from assistive_marl.randomness import derive_seed
 from learners.rl.torch_env import AssistiveTorchEnv
 from learners.rl.checkpoint import load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
@@ -174,7 +175,7 @@ def evaluate_run(spec: PopulationSpec, run: RunSpec, human: FrozenPolicy, robot:
     """The deterministic pair on each split's conditions, and the same human with a robot that does nothing."""
     metrics = assistive_marl.spec(spec.env_id).load().episode_metrics
     summed = tuple(dict.fromkeys(key for key, how in metrics.values() if how != "final"))
-    kwargs = dict(episodes_per_condition=episodes, seed=run.seed + 10_000, summed_keys=summed, **spec.env_kwargs)
+    kwargs = dict(episodes_per_condition=episodes, seed=derive_seed(run.seed, "pair-evaluation"), summed_keys=summed, **spec.env_kwargs)
     stats: dict[str, Any] = {}
     for split in ("train", "test"):
         conditions = [{**spec.conditions[i], "human_action_penalty": run.human_action_penalty}

@@ -4,7 +4,7 @@ Both agents are numpy policies here, callables from a batch of observations [B, 
 [B, act] (:class:`~populations.archive.FrozenPolicy`, a zero robot), and both observe the task: this
 is the co-optimization's end-of-run evaluation of a human with its own robot and with an idle one
 (``result.json``, the archive's run stats). It runs in the robot learners' frozen-human env and
-rollout loop (:func:`learners.rollout.play_episode`), the human as every scene's frozen human and the
+rollout loop (:func:`learners.rollout.play_scenes`), the human as every scene's frozen human and the
 robot as every scene's expert.
 """
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from learners.frozen import FrozenHumanVectorEnv
 from learners.references import ExpertRobot
-from learners.rollout import Step, play_episode
+from learners.rollout import Step, play_scenes
 
 __all__ = ["EpisodeStats", "evaluate_pair", "zero_policy"]
 
@@ -90,23 +90,23 @@ def evaluate_pair(
     """Run every condition ``episodes_per_condition`` times, all scenes in one batch (both agents observe
     the task: the robot acts as the scenes' expert)."""
     members = [_Scene(dict(c)) for c in conditions]
-    scenes = [i for i in range(len(members)) for _ in range(episodes_per_condition)]
-    env = FrozenHumanVectorEnv(_Pair(env_id, human, robot, env_kwargs), members=members, num_envs=len(scenes), seed=seed)
+    scenes = np.array([i for i in range(len(members)) for _ in range(episodes_per_condition)], dtype=np.int64)
     returns, task_returns, action_norm = np.zeros(len(scenes)), np.zeros(len(scenes)), np.zeros(len(scenes))
     sums = {k: np.zeros(len(scenes)) for k in summed_keys}
+    steps = 0
 
-    def record(step: Step) -> None:
-        returns[:] += step.reward
-        task_returns[:] += step.next_info["task_reward"]
-        action_norm[:] += np.linalg.norm(np.clip(step.next_info["human_action"], -1, 1), axis=-1)
+    def record(step: Step, part: slice) -> None:
+        nonlocal steps
+        steps = max(steps, step.t + 1)
+        returns[part] += step.reward
+        task_returns[part] += step.next_info["task_reward"]
+        action_norm[part] += np.linalg.norm(np.clip(step.next_info["human_action"], -1, 1), axis=-1)
         for key in summed_keys:
-            sums[key][:] += step.next_info[key]
+            sums[key][part] += step.next_info[key]
 
-    try:
-        infos = play_episode(env, ExpertRobot(), seed=seed, assign=scenes, on_step=record)
-    finally:
-        env.close()
-    stats = EpisodeStats(returns.tolist(), task_returns.tolist(), (action_norm / env.max_steps).tolist())
+    chunks = play_scenes(_Pair(env_id, human, robot, env_kwargs), members, ExpertRobot(), scenes, seed=seed, on_step=record)
+    infos = {k: np.concatenate([np.asarray(c[k]) for c in chunks]) for k in chunks[0]}
+    stats = EpisodeStats(returns.tolist(), task_returns.tolist(), (action_norm / steps).tolist())
     scalar_keys = [k for k, v in infos.items() if np.ndim(v) == 1 and k not in FrozenHumanVectorEnv.extra_infos]
     stats.final_infos = [{k: float(infos[k][i]) for k in scalar_keys} for i in range(len(scenes))]
     stats.sums = [{k: float(sums[k][i]) for k in summed_keys} for i in range(len(scenes))]

@@ -106,4 +106,6 @@ def test_palm_latent_is_the_encoder_mean(mini_archive, tmp_path):
     with torch.no_grad():
         mu = policy.model.encoder(policy.inputs[0], sample=False)[0].numpy()
     assert policy.latent().shape == (2, 4)
-    np.testing.assert_array_equal(policy.latent(), mu)
+    # the latent is computed on a block of 32 rows placed by scene key (learners.rl.rows), this mu on 2 rows:
+    # the same function, up to the matrix kernels' rounding for another batch size
+    np.testing.assert_allclose(policy.latent(), mu, rtol=1e-6, atol=1e-7)

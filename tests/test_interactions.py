@@ -207,19 +207,3 @@ def test_memory_carries_over_episodes_and_resets_between_humans(name, mini_archi
     np.testing.assert_allclose(evaluation.returns, evaluation.interaction_returns.mean(axis=1))
 
 
-def test_large_evaluations_run_in_chunks(mini_archive):
-    from learners.rollout import scene_chunks
-
-    assert scene_chunks(5, 2) == [(0, slice(0, 2)), (1, slice(2, 4)), (2, slice(4, 5))]
-    assert scene_chunks(3) == [(0, slice(0, 3))]
-    with pytest.raises(ValueError, match="max_scenes"):
-        scene_chunks(3, 0)
-    population = Population.load(mini_archive)
-    members = population.members("train")[:2]
-    whole = member_evaluation(population, members, "scripted", episodes=1, trace=True)
-    assert member_evaluation(population, members, "scripted", episodes=1, max_scenes=2).returns.tolist() == whole.returns.tolist()
-    chunked = member_evaluation(population, members, "scripted", episodes=1, trace=True, max_scenes=1)
-    again = member_evaluation(population, members, "scripted", episodes=1, trace=True, max_scenes=1)
-    np.testing.assert_array_equal(chunked.returns, again.returns)  # seeded per chunk
-    assert chunked.human_actions.shape == whole.human_actions.shape and chunked.tasks.shape == whole.tasks.shape
-    np.testing.assert_array_equal(chunked.tasks, whole.tasks)

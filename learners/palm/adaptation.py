@@ -31,9 +31,9 @@ import torch
 from tensordict import TensorDict
 
 from learners.api import HumanPopulation
-from learners.frozen import FrozenHumanVectorEnv
+from assistive_marl.randomness import derive_seed
 from learners.palm.losses import PredictionLoss
-from learners.rollout import Step, play_episode
+from learners.rollout import Step, play_scenes
 from learners.trainer import TrainedPolicy
 
 __all__ = ["adapt_encoder", "collect_prediction_data", "play_with_member", "select_adaptation_lr"]
@@ -46,23 +46,26 @@ def collect_prediction_data(policy: TrainedPolicy, population: HumanPopulation, 
 
 def play_with_member(policy: TrainedPolicy, population: HumanPopulation, member: Any, episodes: int,
                      seed: int) -> tuple[TensorDict, float]:
-    """:func:`collect_prediction_data`'s windows and human actions, and the episodes' mean return."""
-    env = FrozenHumanVectorEnv(population, members=[member], num_envs=episodes, seed=seed)
-    windows, targets = [], []
-    total = 0.0
+    """:func:`collect_prediction_data`'s windows and human actions (step-major: every scene's step 0,
+    then step 1, ...), and the episodes' mean return; the episodes play under the scene budget."""
+    windows: dict[int, torch.Tensor] = {}
+    targets: dict[int, torch.Tensor] = {}
+    returns = np.zeros(episodes)
 
-    def keep(step: Step) -> None:
-        nonlocal total
-        windows.append(policy.inputs[0])  # the window the policy read at this step
-        targets.append(torch.as_tensor(step.next_info["human_action"], dtype=torch.float32))
-        total += float(np.sum(step.reward))
+    def keep(step: Step, part: slice) -> None:
+        window = policy.inputs[0]  # the window the policy read at this step
+        if step.t not in windows:
+            windows[step.t] = window.new_zeros((episodes, *window.shape[1:]))
+            targets[step.t] = torch.zeros((episodes, step.next_info["human_action"].shape[-1]))
+        windows[step.t][part] = window
+        targets[step.t][part] = torch.as_tensor(step.next_info["human_action"], dtype=torch.float32)
+        returns[part] += step.reward
 
-    try:
-        play_episode(env, policy, seed=seed, assign=[0] * episodes, on_step=keep)
-    finally:
-        env.close()
-    data = TensorDict({"history": torch.cat(windows), "human_action": torch.cat(targets)}, batch_size=[len(windows) * episodes])
-    return data, total / episodes
+    play_scenes(population, [member], policy, np.zeros(episodes, dtype=np.int64), seed=seed, on_step=keep)
+    steps = sorted(windows)
+    data = TensorDict({"history": torch.cat([windows[t] for t in steps]), "human_action": torch.cat([targets[t] for t in steps])},
+                      batch_size=[len(steps) * episodes])
+    return data, float(returns.sum()) / episodes
 
 
 def _adaptation_loss(loss: PredictionLoss, data: TensorDict, anchor: torch.Tensor | None, anchor_coeff: float) -> torch.Tensor:
@@ -135,11 +138,11 @@ def adapt_encoder(policy: TrainedPolicy, population: HumanPopulation, member: An
     """Algorithm 2 on a copy of ``policy``: the original is left as it was. With ``adapt_accept``, the
     adapted copy then plays ``adapt_episodes`` more episodes with the human and is kept only if their
     mean return is at least that of the adaptation episodes (else an unadapted copy is returned)."""
-    data, before = play_with_member(policy, population, member, config.adapt_episodes, config.seed + 7)
+    data, before = play_with_member(policy, population, member, config.adapt_episodes, derive_seed(config.seed, "adaptation-data"))
     adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
-                               seed=config.seed + 9)
+                               seed=derive_seed(config.seed, "adaptation-steps"))
     if config.adapt_accept and adapted.adaptation["steps"] > 0:
-        _, after = play_with_member(adapted, population, member, config.adapt_episodes, config.seed + 8)
+        _, after = play_with_member(adapted, population, member, config.adapt_episodes, derive_seed(config.seed, "adaptation-check"))
         adapted.adaptation.update(return_before=before, return_after=after, accepted=after >= before)
         if after < before:  # the unadapted copy, with the record of the rejected adaptation
             kept = optimize_encoder(policy, data, 0.0, 0, config.kl_coeff)
@@ -163,13 +166,14 @@ def select_adaptation_lr(policy: TrainedPolicy, population: HumanPopulation, con
     candidates = ((0.0,) if by_return else ()) + tuple(lr for lr in config.adapt_lr_candidates if not (by_return and lr == 0))
     scores: dict[float, list[float]] = {lr: [] for lr in candidates}
     for index, member in enumerate(chosen):
-        mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, 1_000 + index)
-        mini_eval = None if by_return else collect_prediction_data(policy, population, member, config.adapt_episodes, 2_000 + index)
+        train_seed, eval_seed = derive_seed(config.seed, "selection-train", index), derive_seed(config.seed, "selection-eval", index)
+        mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, train_seed)
+        mini_eval = None if by_return else collect_prediction_data(policy, population, member, config.adapt_episodes, eval_seed)
         for lr in scores:
             adapted = optimize_encoder(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
-                                       seed=3_000 + index)
+                                       seed=derive_seed(config.seed, "selection-steps", index))
             if by_return:
-                scores[lr].append(play_with_member(adapted, population, member, config.adapt_episodes, 2_000 + index)[1])
+                scores[lr].append(play_with_member(adapted, population, member, config.adapt_episodes, eval_seed)[1])
             else:
                 scores[lr].append(_prediction_value(_prediction_loss(adapted, config.kl_coeff), mini_eval))
     means = {lr: float(np.mean(v)) for lr, v in scores.items()}

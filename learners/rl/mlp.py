@@ -61,13 +61,16 @@ def safe_tanh(x: torch.Tensor) -> torch.Tensor:
     return torch.tanh(x).clamp(-limit, limit)
 
 
-def sample_tanh_normal(loc: torch.Tensor, scale: torch.Tensor, generator: torch.Generator | None = None):
+def sample_tanh_normal(loc: torch.Tensor, scale: torch.Tensor, generator: torch.Generator | None = None,
+                       noise: torch.Tensor | None = None):
     """An action of TorchRL's ``TanhNormal(loc, scale, low=-1, high=1)`` and its log-probability.
 
     The same distribution as the ProbabilisticActor's, scored on the pre-tanh value as its
     ``rsample_and_log_prob`` does, in a few tensor ops (the distribution objects cost ~0.3 ms a call).
+    ``noise``: the standard normal draw to use (shaped as ``loc``), else one from ``generator``.
     """
-    noise = torch.randn(loc.shape, generator=generator, dtype=loc.dtype)
+    if noise is None:
+        noise = torch.randn(loc.shape, generator=generator, dtype=loc.dtype)
     pre_tanh = loc + scale * noise
     action = safe_tanh(pre_tanh)
     normal_log_prob = -0.5 * noise.pow(2) - scale.log() - _HALF_LOG_2PI

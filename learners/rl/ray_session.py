@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 from typing import Any, Iterator
+
+from assistive_marl.vector import SCENE_BUDGET_VARIABLE
 
 __all__ = ["BACKENDS", "ray_session"]
 
@@ -21,11 +24,14 @@ def ray_session(workers: int, address: str | None = None) -> Iterator[Any]:
     except ImportError as err:
         raise ValueError("backend 'ray' needs the distributed extra: pip install 'assistive-marl[distributed]'") from err
     started_here = not ray.is_initialized()
+    # the scene budget travels to the workers, on this machine or a cluster's
+    budget = os.environ.get(SCENE_BUDGET_VARIABLE)
+    runtime_env = {"env_vars": {SCENE_BUDGET_VARIABLE: budget}} if budget else None
     if started_here:
         if address:
-            ray.init(address=address)
+            ray.init(address=address, runtime_env=runtime_env)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING)
+            ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING, runtime_env=runtime_env)
     try:
         yield ray
     finally:

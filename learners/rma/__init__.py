@@ -26,11 +26,12 @@ from tensordict import TensorDict
 from torch import nn
 
 from learners.api import HumanPopulation, register_learner
-from learners.frozen import FrozenHumanVectorEnv
+from assistive_marl.randomness import derive_seed
 from learners.rl.checkpoint import load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.rollout import Step, play_episode
+from learners.rl.rows import by_blocks
+from learners.rollout import ScenePool, Step, play_episode
 from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainedPolicy, TrainerConfig
 
 __all__ = ["RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "train_adapter"]
@@ -134,13 +135,11 @@ class RMAModel(RobotModel):
 class _StudentRollout(TrainedPolicy):
     """The student acting (deterministic, its own z) while phase 2 keeps (window, teacher z) pairs."""
 
-    def attach(self, env: FrozenHumanVectorEnv) -> None:
-        self.env = env
-
     def keep(self, step: Step) -> None:
         with torch.no_grad():
             self.windows.append(self.inputs[0])
-            self.targets.append(self.model.factor_encoder(self.model.factors(self.env.privileged())))
+            factors = self.model.factors(self.env.privileged())
+            self.targets.append(by_blocks(self.model.factor_encoder, (factors,), self.keys(factors.shape[0])))
 
 
 def train_adapter(learner: "RMALearner", model: RMAModel, population: HumanPopulation, run_dir: str) -> None:
@@ -151,18 +150,22 @@ def train_adapter(learner: "RMALearner", model: RMAModel, population: HumanPopul
     directory = os.path.join(run_dir, "adapter")
     restored = load_checkpoint(directory, {"adapter": model.adapter}, {"adam": optimizer})
     start = 0 if restored is None else restored[0]
-    generator = torch.Generator().manual_seed(config.seed + 1)
+    generator = torch.Generator().manual_seed(derive_seed(config.seed, "adapter-batches"))
     if restored is not None:
         generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log = MetricLog(os.path.join(run_dir, "adapter_log.csv"), resume_from=start)
-    env = FrozenHumanVectorEnv(population, "train", config.num_envs, seed=config.seed + 1)
+    pool = ScenePool(population, "train", config.num_envs, expert_labels=False)
     student = _StudentRollout(model)
     try:
         for iteration in range(start, config.adapter_iterations):
             t0 = time.perf_counter()
-            student.windows, student.targets = [], []
-            play_episode(env, student, seed=config.seed * 100_003 + 50_000 + iteration, on_step=student.keep)
-            data = TensorDict({"history": torch.cat(student.windows), "z": torch.cat(student.targets)}, [len(student.windows) * env.num_envs])
+            windows, targets = [], []
+            for env, _ in pool.chunks():  # each chunk's steps, scene-major within it: [scenes x steps] in key order
+                student.windows, student.targets = [], []
+                play_episode(env, student, seed=derive_seed(config.seed, "adapter-rollout", iteration), on_step=student.keep)
+                windows.append(torch.stack(student.windows, dim=1).flatten(0, 1))
+                targets.append(torch.stack(student.targets, dim=1).flatten(0, 1))
+            data = TensorDict({"history": torch.cat(windows), "z": torch.cat(targets)}, [sum(len(w) for w in windows)])
             size = max(1, data.shape[0] // config.adapter_minibatches)
             losses = []
             for _ in range(config.adapter_epochs):
@@ -181,7 +184,7 @@ def train_adapter(learner: "RMALearner", model: RMAModel, population: HumanPopul
                                 {"generator": generator.get_state().tolist()})
     finally:
         log.close()
-        env.close()
+        pool.close()
     model.eval()
 
 
