@@ -19,6 +19,7 @@ from typing import Callable, Sequence
 from tqdm import tqdm
 
 from assistive_marl.core import AGENTS
+from assistive_marl.determinism import pin_cpu_paths
 from assistive_marl.registration import list_envs, make, spec
 from assistive_marl.vector import DEFAULT_SCENE_BUDGET, SCENE_BUDGET_VARIABLE
 
@@ -158,6 +159,7 @@ def _command_plugins() -> list[Callable[[argparse._SubParsersAction], None]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    pin_cpu_paths()  # before the commands' modules load torch: the same bits on any x86-64 machine
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "max_scenes", None) is not None:  # the workers a command starts inherit it

@@ -18,6 +18,7 @@ from typing import Any, Callable
 
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, get_learner, make_config
+from learners.rl.resources import peak_rss_mb, reset_peak_rss
 from learners.trainer import SamplingRobot, TrainedLearner, collect, training_setup, update
 
 __all__ = ["PAPER_BUDGET", "LearnerBench", "bench_learner", "format_learner_table"]
@@ -37,6 +38,8 @@ class LearnerBench:
     policy_s: float  #: in the learner's forward passes during the rollout
     rollout_s: float  #: the whole rollout (the four above and the rest)
     update_s: float  #: the PPO (+ the learner's terms) updates
+    peak_rss_mb: float = float("nan")  #: the process's peak resident memory over setup and the timed iterations
+    scene_budget: int = 0  #: scenes alive at once (the rollout plays num_envs / scene_budget chunks)
 
     @property
     def transitions_per_s(self) -> float:
@@ -95,6 +98,7 @@ def bench_learner(name: str, population: HumanPopulation, overrides: dict[str, A
         raise ValueError(f"bench --learner: {name!r} is not trained by the shared trainer (learners.trainer); nothing to time")
     timers: dict[str, float] = defaultdict(float)
     config = learner.config
+    reset_peak_rss()
     pool, model, loss, optimizer = training_setup(learner, _TimedPopulation(population, timers))
     _timed_method(pool.env.vector, "step", timers, "physics")  # a smaller last chunk's view is not timed
     robot = SamplingRobot(model)
@@ -110,13 +114,14 @@ def bench_learner(name: str, population: HumanPopulation, overrides: dict[str, A
     pool.close()
     per = {k: v / iterations for k, v in timers.items()}
     return LearnerBench(name, population.env_id, transitions, per["physics"], per["humans"], per["experts"], per["policy"],
-                        per["rollout"], per["update"])
+                        per["rollout"], per["update"], peak_rss_mb(), pool.env.num_envs)
 
 
 def format_learner_table(results: list[LearnerBench]) -> str:
-    lines = ["| learner | env | transitions | physics s | humans s | experts s | policy s | rollout s | update s | transitions/s |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| learner | env | transitions | physics s | humans s | experts s | policy s | rollout s | update s | transitions/s | peak RSS MB (scenes alive) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(f"| {r.learner} | {r.env_id} | {r.transitions} | {r.physics_s:.2f} | {r.humans_s:.2f} | {r.experts_s:.2f} | "
-                     f"{r.policy_s:.2f} | {r.rollout_s:.2f} | {r.update_s:.2f} | {r.transitions_per_s:.0f} |")
+                     f"{r.policy_s:.2f} | {r.rollout_s:.2f} | {r.update_s:.2f} | {r.transitions_per_s:.0f} | "
+                     f"{r.peak_rss_mb:.0f} ({r.scene_budget}) |")
     return "\n".join(lines)

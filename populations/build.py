@@ -15,6 +15,7 @@ import json
 import logging
 import multiprocessing
 import os
+import shutil
 from typing import Any, Callable, Sequence
 
 from learners.rl.job_progress import JobProgress
@@ -81,7 +82,9 @@ def build_populations(
     jobs, owner = [], []
     for index, ((spec, _), out) in enumerate(zip(targets, outs)):
         for run in spec.runs():
-            jobs.append((spec.to_dict(), run.__dict__, os.path.join(out + ".runs", run.run_id)))
+            run_dir = os.path.join(out + ".runs", run.run_id)
+            _claim_run_dir(run_dir, spec.to_dict(), overwrite)
+            jobs.append((spec.to_dict(), run.__dict__, run_dir))
             owner.append(index)
     # Longest first (frames per run), so the pool's tail is short.
     frames = [targets[i][0].coopt.iterations * targets[i][0].coopt.num_envs for i in owner]
@@ -135,6 +138,31 @@ def build_populations(
         write_build_report(path)
         paths.append(path)
     return paths
+
+
+#: beside each run's files: the spec it was built from, so that a changed spec never reuses its runs
+RUN_SPEC_FILE = "spec.json"
+
+
+def _claim_run_dir(run_dir: str, spec: dict[str, Any], overwrite: bool) -> None:
+    """A run directory left by an earlier invocation is resumed only if it was built from the same spec:
+    a run of another budget or set of conditions is removed with ``overwrite``, else refused."""
+    path = os.path.join(run_dir, RUN_SPEC_FILE)
+    wanted = json.loads(json.dumps(spec))  # as it reads back from JSON (tuples as lists)
+    if os.path.isfile(path):
+        with open(path, encoding="utf-8") as handle:
+            found = json.load(handle)
+        if found != wanted:
+            changed = sorted(k for k in set(found) | set(wanted) if found.get(k) != wanted.get(k))
+            if not overwrite:
+                raise ValueError(f"{run_dir}: a run built from another spec (differs in {changed}); "
+                                 "remove it or pass --overwrite to rebuild it")
+            shutil.rmtree(run_dir)
+    os.makedirs(run_dir, exist_ok=True)
+    if not os.path.isfile(path):
+        with open(path + ".partial", "w", encoding="utf-8") as handle:
+            json.dump(wanted, handle, indent=2)
+        os.replace(path + ".partial", path)
 
 
 def write_build_report(archive: str) -> dict[str, Any]:

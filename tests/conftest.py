@@ -1,3 +1,9 @@
+# The suite runs as the command line does, on the pinned CPU paths (set before anything loads torch),
+# so archives built here hash as the shipped zoo's on any x86-64 machine.
+from assistive_marl.determinism import pin_cpu_paths
+
+pin_cpu_paths()
+
 import numpy as np
 import pytest
 

@@ -268,3 +268,20 @@ def test_one_run_per_region_makes_the_members_of_its_region(tmp_path):
     assert by_run == {"p3.5-s0-r0": [(0.3, "train"), (0.5, "train")], "p3.5-s0-r1": [(0.7, "train"), (0.9, "test")]}
     stats = population.run_stats()
     assert "test" not in stats["p3.5-s0-r0"] and "test" in stats["p3.5-s0-r1"]
+
+
+def test_a_run_directory_of_another_spec_is_refused_or_rebuilt(tmp_path):
+    from populations.build import RUN_SPEC_FILE, _claim_run_dir
+
+    run_dir = tmp_path / "pop.runs" / "p3.5-s0"
+    spec = {"name": "x", "coopt": {"iterations": 4}}
+    _claim_run_dir(str(run_dir), spec, overwrite=False)
+    (run_dir / "done.json").write_text("{}")
+    _claim_run_dir(str(run_dir), spec, overwrite=False)  # the same spec: resumed, files kept
+    assert (run_dir / "done.json").exists()
+    longer = {"name": "x", "coopt": {"iterations": 12}}
+    with pytest.raises(ValueError, match=r"another spec \(differs in \['coopt'\]\)"):
+        _claim_run_dir(str(run_dir), longer, overwrite=False)
+    _claim_run_dir(str(run_dir), longer, overwrite=True)  # rebuilt: the old run's files are gone
+    assert not (run_dir / "done.json").exists()
+    assert json.loads((run_dir / RUN_SPEC_FILE).read_text()) == longer

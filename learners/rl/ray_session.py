@@ -9,6 +9,7 @@ import logging
 import os
 from typing import Any, Iterator
 
+from assistive_marl.determinism import NATIVE_VARIABLE, PINNED_CPU_PATHS
 from assistive_marl.vector import SCENE_BUDGET_VARIABLE
 
 __all__ = ["BACKENDS", "ray_session"]
@@ -24,9 +25,10 @@ def ray_session(workers: int, address: str | None = None) -> Iterator[Any]:
     except ImportError as err:
         raise ValueError("backend 'ray' needs the distributed extra: pip install 'assistive-marl[distributed]'") from err
     started_here = not ray.is_initialized()
-    # the scene budget travels to the workers, on this machine or a cluster's
-    budget = os.environ.get(SCENE_BUDGET_VARIABLE)
-    runtime_env = {"env_vars": {SCENE_BUDGET_VARIABLE: budget}} if budget else None
+    # the scene budget and the pinned CPU paths travel to the workers, on this machine or a cluster's
+    names = (SCENE_BUDGET_VARIABLE, NATIVE_VARIABLE, *PINNED_CPU_PATHS)
+    env_vars = {name: os.environ[name] for name in names if os.environ.get(name)}
+    runtime_env = {"env_vars": env_vars} if env_vars else None
     if started_here:
         if address:
             ray.init(address=address, runtime_env=runtime_env)

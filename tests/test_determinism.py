@@ -1,0 +1,59 @@
+"""The pinned CPU paths: a co-optimization run gives the same weights whatever kernels the CPU offers."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from assistive_marl.determinism import NATIVE_VARIABLE, PINNED_CPU_PATHS, pin_cpu_paths
+
+#: what an AVX2-only CPU (an AMD EPYC before Zen 4, say) offers each library, emulated on this one
+AVX2_ONLY_CPU = {"MKL_ENABLE_INSTRUCTIONS": "AVX2", "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
+                 "ONEDNN_MAX_CPU_ISA": "AVX2"}
+
+BUILD = """
+import hashlib, json, sys
+from populations.build import build_population
+from populations.specs import load_spec
+if __name__ == "__main__":
+    path = build_population(load_spec(sys.argv[1]), sys.argv[2], backend="local", workers=1)
+    manifest = json.load(open(path + "/manifest.json"))
+    print(json.dumps(manifest["files"]))
+"""
+
+
+def test_pinning_sets_what_is_unset_and_can_be_skipped():
+    env = {"MKL_CBWR": "COMPATIBLE"}
+    assert pin_cpu_paths(env) == {"MKL_CBWR": "COMPATIBLE", "ATEN_CPU_CAPABILITY": "avx2"}  # the user's own value wins
+    assert pin_cpu_paths({NATIVE_VARIABLE: "1"}) == {}
+
+
+def _build(tmp_path, name: str, extra: dict[str, str], pinned: bool) -> dict[str, str]:
+    from populations.specs import load_spec
+
+    spec = dataclasses.asdict(load_spec("itch-mini"))
+    spec["coopt"].update(iterations=12, num_envs=8, phase_iterations=3, checkpoint_every=12)  # enough steps to move the bits
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps({k: v for k, v in spec.items() if v is not None}))
+    (tmp_path / "build.py").write_text(BUILD)
+    env = {k: v for k, v in os.environ.items() if k not in PINNED_CPU_PATHS and k != NATIVE_VARIABLE}
+    env.update(PINNED_CPU_PATHS if pinned else {NATIVE_VARIABLE: "1"})
+    env.update(extra)
+    out = subprocess.run([sys.executable, str(tmp_path / "build.py"), str(spec_path), str(tmp_path / name)], env=env,
+                         capture_output=True, text=True, timeout=300, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_pinned_paths_give_the_same_weights_on_an_avx2_only_cpu(tmp_path):
+    pytest.importorskip("torchrl")
+    pinned = _build(tmp_path, "pinned", {}, True)
+    assert pinned == _build(tmp_path, "pinned-avx2", AVX2_ONLY_CPU, True)
+    import torch
+
+    if torch.backends.cpu.get_cpu_capability() == "AVX512":  # where the native kernels differ, the test can tell
+        assert _build(tmp_path, "native", {}, False) != _build(tmp_path, "native-avx2", AVX2_ONLY_CPU, False)
