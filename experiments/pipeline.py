@@ -191,8 +191,12 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     if tables_only:  # the populations built so far
         archives = {s: a for s, a in archives.items() if os.path.isfile(os.path.join(a, "manifest.json"))}
     elif missing:
-        build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True,
-                          on_run_done=lambda _: record({"populations": time.perf_counter() - t0}))  # as runs finish
+        def run_done(result: Any) -> None:  # as runs finish: the stage's time, and the largest run's memory
+            peak = float(result.stats.get("peak_rss_mb", 0.0))
+            timing[f"{PEAK_PREFIX} (largest co-optimization run)"] = max(peak, timing.get(f"{PEAK_PREFIX} (largest co-optimization run)", 0.0))
+            record({**timing, "populations": time.perf_counter() - t0})
+
+        build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True, on_run_done=run_done)
     timing["populations"] = time.perf_counter() - t0
     record(timing)
 

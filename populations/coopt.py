@@ -37,6 +37,7 @@ from learners.rl.checkpoint import load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
 from learners.rl.networks import SamplingPolicy, actor_mlp
 from learners.rl.ppo import GroupPPO, PPOConfig
+from learners.rl.resources import peak_rss_mb, reset_peak_rss
 from populations.archive import DONE_FILE, FrozenPolicy, RunResult, save_policy
 from populations.pairs import evaluate_pair, zero_policy
 from populations.specs import PopulationSpec, RunSpec, draw_condition
@@ -87,6 +88,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
         with open(done_path, encoding="utf-8") as handle:
             return RunResult(**json.load(handle))
     budget = spec.coopt
+    reset_peak_rss()  # the run's own peak (a pool worker runs several)
     torch.manual_seed(run.seed)
     torch.set_num_threads(1)
     sampler = _Sampler(tuple(spec.conditions[i] for i in spec.run_condition_indices(run)), run.human_action_penalty,
@@ -161,7 +163,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
         spec, run, FrozenPolicy(actor_mlp(agents["human"].actor), agents["human"].net_config.actor()),
         FrozenPolicy(actor_mlp(agents["robot"].actor), agents["robot"].net_config.actor()),
     )
-    stats.update({"train_seconds": train_seconds, "iterations": budget.iterations,
+    stats.update({"train_seconds": train_seconds, "peak_rss_mb": round(peak_rss_mb(), 1), "iterations": budget.iterations,
                   "frames": budget.iterations * frames_per_batch})
     result = RunResult(run.run_id, run.human_action_penalty, run.seed, files["human"], files["robot"],
                        configs["human"], configs["robot"], stats)

@@ -1,6 +1,7 @@
 """A parallel ``reproduce`` killed after some jobs finished: the rerun trains only the rest, and the
 table equals an uninterrupted run's."""
 
+import json
 import os
 import shutil
 import signal
@@ -33,6 +34,16 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
 
     whole = _results_dir(tmp_path, "whole", mini_archive)
     uninterrupted = run_preset("smoke", str(whole), workers=2)
+    single = _results_dir(tmp_path, "single", mini_archive)
+    run_preset("smoke", str(single), workers=1)  # one process against two: the same table, evaluations and weights
+    assert (single / "results.csv").read_text() == (whole / "results.csv").read_text()
+    for path in sorted((whole / "runs").rglob("*")):
+        if path.suffix == ".safetensors":
+            assert path.read_bytes() == (single / path.relative_to(whole)).read_bytes(), path
+        elif path.name == "evaluation.json":
+            one, two = json.loads(path.read_text()), json.loads((single / path.relative_to(whole)).read_text())
+            assert {k: v for k, v in one.items() if not k.startswith("peak_rss")} == \
+                {k: v for k, v in two.items() if not k.startswith("peak_rss")}, path
 
     killed = _results_dir(tmp_path, "killed", mini_archive)
     command = [sys.executable, "-m", "assistive_marl.cli", "reproduce", "--preset", "smoke", "--out", str(killed), "--workers", "2"]
@@ -46,8 +57,6 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     assert done and len(done) < 3, f"expected the kill between the first and the last job, finished: {done}"
     stamps = {name: (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns for name in done}
     logs = {name: (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() for name in done}
-
-    import json
 
     killed_timing = json.loads((killed / "timing.json").read_text())  # written as the stages go, not only at the end
     assert "populations" in killed_timing

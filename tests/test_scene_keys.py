@@ -152,3 +152,16 @@ def test_the_scene_budget_is_checked(monkeypatch):
     assert scene_budget() == 12
     monkeypatch.delenv("ASSISTIVE_MARL_MAX_SCENES")
     assert scene_budget() == 32
+
+
+def test_the_command_line_sets_the_scene_budget_for_its_workers(monkeypatch, capsys):
+    import os
+
+    from assistive_marl.cli import main
+
+    monkeypatch.delenv("ASSISTIVE_MARL_MAX_SCENES", raising=False)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["probe", "zoo:itch-d1", "--max-scenes", "0"])
+    assert exit_info.value.code == 2 and "--max-scenes: expected a positive int, got '0'" in capsys.readouterr().err
+    assert main(["probe", "no-such-archive", "--max-scenes", "7"]) == 2  # fails on the archive, after setting the budget
+    assert os.environ["ASSISTIVE_MARL_MAX_SCENES"] == "7"
