@@ -192,7 +192,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         archives = {s: a for s, a in archives.items() if os.path.isfile(os.path.join(a, "manifest.json"))}
     elif missing:
         def run_done(result: Any) -> None:  # as runs finish: the stage's time, and the largest run's memory
-            peak = float(result.stats.get("peak_rss_mb", 0.0))
+            peak = float((getattr(result, "stats", None) or {}).get("peak_rss_mb", 0.0))
             timing[f"{PEAK_PREFIX} (largest co-optimization run)"] = max(peak, timing.get(f"{PEAK_PREFIX} (largest co-optimization run)", 0.0))
             record({**timing, "populations": time.perf_counter() - t0})
 

@@ -55,5 +55,5 @@ def test_pinned_paths_give_the_same_weights_on_an_avx2_only_cpu(tmp_path):
     assert pinned == _build(tmp_path, "pinned-avx2", AVX2_ONLY_CPU, True)
     import torch
 
-    if torch.backends.cpu.get_cpu_capability() == "AVX512":  # where the native kernels differ, the test can tell
-        assert _build(tmp_path, "native", {}, False) != _build(tmp_path, "native-avx2", AVX2_ONLY_CPU, False)
+    if torch.backends.cpu.get_cpu_capability() == "AVX512":  # where the native kernels are others, the pinning shows
+        assert _build(tmp_path, "native", {}, False) != pinned
