@@ -3,7 +3,7 @@
 ``quick`` (the README's default: reacher v1 and itch D1, PALM with and without adaptation, RNN and
 MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission:
 reacher v1, itch D1, D2, D3 and bathing; every registered learner and PALM ablation; 3 seeds;
-40 iterations of the quick budget, where the quick preset's learning curves had flattened) and ``paper`` (the seed's settings and scale, every
+40 iterations of the quick budget, where the quick preset's learning curves had flattened) and ``paper`` (the paper's settings and scale, every
 learner and ablation: 200 iterations of 19,200 transitions, 30 passes, lr 5e-5; days on one machine,
 see docs/reproduction.md). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
@@ -56,7 +56,7 @@ PRESETS = {
         spec_overrides={"reacher": {"seeds": (0,)}},
         adapt_members=6,
     ),
-    "paper": Preset(  # the seed's settings and budget; every learner and ablation, as the standard preset
+    "paper": Preset(  # the paper's settings and budget; every learner and ablation, as the standard preset
         specs=("reacher", "itch-d1", "itch-d2", "itch-d3"),
         learners=None,
         learner_config={"iterations": 200, "num_envs": 192, "epochs": 30, "minibatches": 20, "lr": 5e-5,

@@ -23,7 +23,7 @@ from learners.trainer import SamplingRobot, TrainedLearner, collect, training_se
 
 __all__ = ["PAPER_BUDGET", "LearnerBench", "bench_learner", "format_learner_table"]
 
-#: the seed's per-iteration budget (section E)
+#: the paper's per-iteration budget (section E)
 PAPER_BUDGET = {"num_envs": 192, "epochs": 30, "minibatches": 20, "lr": 5e-5}
 
 

@@ -1,5 +1,5 @@
 """The ``lili`` learner: Learning Latent Representations to Influence multi-agent interaction (Xie et
-al. 2020), the seed's LILI baseline, mapped to PALM's setting.
+al. 2020), the paper's LILI baseline, mapped to PALM's setting.
 
 An interaction is an episode with one human; the robot meets each training human for ``interactions``
 consecutive episodes (:class:`~learners.frozen.FrozenHumanVectorEnv` ``episodes_per_member``) and

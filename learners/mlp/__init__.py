@@ -1,4 +1,4 @@
-"""The ``mlp`` learner: no history, pi(o_t), the seed's MLP baseline (section D); PPO + BC by the
+"""The ``mlp`` learner: no history, pi(o_t), the paper's MLP baseline (section D); PPO + BC by the
 shared trainer."""
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
 | ``palm-no-pred`` | lambda_pred = 0: no L_pred, the encoder learns from the policy's loss alone | 0.30 +- 0.05 |
 | ``palm-kl0`` | c_KL = 0: L_pred without its KL | 0.32 +- 0.08 |
 | ``palm-frozen-encoder`` | the policy's loss does not reach the encoder: L_pred alone trains it | 0.24 +- 0.04 |
-| ``palm-gru6`` | the seed's "recurrent network with six layers": a 6-layer GRU encoder | (the paper's architecture as written) |
+| ``palm-gru6`` | the paper's "recurrent network with six layers": a 6-layer GRU encoder | (the paper's architecture as written) |
 
 Each is a config subclass with other defaults, so ``make_config`` and ``--set`` work on them as on
 ``palm``, and their run directories load alone.
@@ -39,7 +39,7 @@ class PALMFrozenEncoderConfig(PALMConfig):
 
 @dataclasses.dataclass
 class PALMGRU6Config(PALMConfig):
-    encoder_layers: int = 6  #: the seed's six-layer recurrent encoder
+    encoder_layers: int = 6  #: the paper's six-layer recurrent encoder
 
 
 @register_learner

@@ -156,9 +156,9 @@ SELECTION_CRITERIA = ("pred_loss", "return")
 
 def select_adaptation_lr(policy: TrainedPolicy, population: HumanPopulation, config: Any) -> dict[str, Any]:
     """Choose the adaptation learning rate among ``config.adapt_lr_candidates`` on D_train humans only
-    (never D_test), as the seed does: for the first ``config.adapt_select_members`` train members,
+    (never D_test), as the paper does: for the first ``config.adapt_select_members`` train members,
     adapt on a mini train set of ``adapt_episodes`` episodes and score the result on a separate mini
-    eval set of as many. ``adapt_select_by="pred_loss"`` (the seed's): the lowest mean L_pred on the
+    eval set of as many. ``adapt_select_by="pred_loss"`` (the paper's): the lowest mean L_pred on the
     mini eval windows wins. ``"return"``: 0 (no adaptation) joins the candidates, each adapted policy
     plays the mini eval episodes itself, and the highest mean return wins."""
     by_return = config.adapt_select_by == "return"

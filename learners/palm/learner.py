@@ -31,7 +31,7 @@ class PALMConfig(TrainerConfig):
     adapt_steps: int = 5  #: at most this many steps; the lowest-loss one is kept (the paper: 1 to 5)
     adapt_lr_candidates: tuple[float, ...] = (1e-4, 3e-4, 1e-3)  #: rates tried on train humans (empty: keep adapt_lr)
     adapt_select_members: int = 2  #: train members the rate is chosen on
-    adapt_select_by: str = "pred_loss"  #: how the rate is chosen: "pred_loss" (the seed's, lowest L_pred) or "return" (highest return, 0 = no adaptation a candidate)
+    adapt_select_by: str = "pred_loss"  #: how the rate is chosen: "pred_loss" (the paper's, lowest L_pred) or "return" (highest return, 0 = no adaptation a candidate)
     adapt_accept: bool = False  #: keep an adapted encoder only if it does not lower the return with that human (reads the reward at test time)
     adapt_anchor_coeff: float = 0.0  #: weight of the latent mean's squared drift from the unadapted encoder's during adaptation (0: the paper's loss)
 

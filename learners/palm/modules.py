@@ -1,7 +1,7 @@
 """PALM's networks: a recurrent VAE encoder over the history window, a decoder that predicts the
 human's next action from the latent, and the robot policy on concat(o_t, z_t) (:class:`PALMModel`).
 
-Sizes follow the seed (section D): window w = 4, latent size 4, decoder a 3-layer MLP with hidden
+Sizes follow the paper (section D): window w = 4, latent size 4, decoder a 3-layer MLP with hidden
 size 12, base policy hidden size 100. The encoder is a GRU whose final hidden state feeds two
 linear heads, mu and log sigma (a sentence-VAE-style encoder, Bowman et al. 2016).
 """

@@ -1,4 +1,4 @@
-"""The ``rili`` learner: Robustly Influencing Latent Intent (Parekh et al. 2022), the seed's RILI
+"""The ``rili`` learner: Robustly Influencing Latent Intent (Parekh et al. 2022), the paper's RILI
 baseline, mapped to PALM's setting.
 
 As :mod:`learners.lili`, an interaction is an episode and the robot meets each training human for

@@ -1,4 +1,4 @@
-"""RMA (Kumar et al., 2021) as the seed's comparator (section D), two variants: ``rma-param`` and
+"""RMA (Kumar et al., 2021) as the paper's comparator (section D), two variants: ``rma-param`` and
 ``rma-onehot``.
 
 Phase 1 trains the policy pi(o_t, z) with z = mu(e), e the member's privileged factors: its

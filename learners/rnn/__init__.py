@@ -1,4 +1,4 @@
-"""The ``rnn`` learner: the seed's RNN baseline (section D), a GRU over the same history window as PALM
+"""The ``rnn`` learner: the paper's RNN baseline (section D), a GRU over the same history window as PALM
 whose final hidden state alone feeds the policy (no o_t concatenated, no latent, no prediction loss).
 Its policy MLP is widened until the actor has at least PALM's parameter count (encoder, policy and
 decoder), so a difference is not one of capacity. Trained by the shared trainer with PPO + BC.

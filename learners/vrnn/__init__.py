@@ -1,4 +1,4 @@
-"""The ``vrnn`` learner: the seed's per-step-latent baseline ([28], Chung et al. 2015), mapped to PALM.
+"""The ``vrnn`` learner: the paper's per-step-latent baseline ([28], Chung et al. 2015), mapped to PALM.
 
 Over the history window x_1..x_w (x_t = (o_t, a^H_t, a^R_t), the last entry's actions zero, as
 PALM's), a variational RNN keeps a recurrent state h: at each step a prior p(z_t | h_{t-1}), a
