@@ -41,7 +41,7 @@ import zlib
 
 import numpy as np
 
-__all__ = ["PURPOSES", "derive_seed", "generator", "seed_sequence"]
+__all__ = ["PURPOSES", "check_seed", "derive_seed", "generator", "seed_sequence"]
 
 PURPOSES = (
     "train-rollout", "evaluation", "adaptation-data", "adaptation-check", "adaptation-steps", "selection-train",
@@ -53,16 +53,22 @@ PURPOSES = (
 _CODES = {name: zlib.crc32(name.encode()) for name in PURPOSES}
 
 
+def check_seed(seed: object) -> int:
+    """``seed`` as an int, or a ValueError that says an int >= 0 was expected."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+    return int(seed)
+
+
 def seed_sequence(seed: int, purpose: str, *key: int) -> np.random.SeedSequence:
     """The stream of ``purpose`` under ``seed`` for ``key`` (integers >= 0)."""
     if purpose not in _CODES:
         raise ValueError(f"purpose: expected one of {list(PURPOSES)}, got {purpose!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: expected an int >= 0, got {seed!r}")
+    seed = check_seed(seed)
     parts = tuple(int(k) for k in key)
     if any(k < 0 for k in parts):
         raise ValueError(f"key: expected integers >= 0, got {key!r}")
-    return np.random.SeedSequence(int(seed), spawn_key=(_CODES[purpose], *parts))
+    return np.random.SeedSequence(seed, spawn_key=(_CODES[purpose], *parts))
 
 
 def generator(seed: int, purpose: str, *key: int) -> np.random.Generator:

@@ -43,7 +43,7 @@ from typing import Any
 from experiments.charts import write_bar_chart, write_learning_curve
 from experiments.jobs import run_jobs
 from experiments.presets import PRESETS, preset_learners, preset_spec
-from experiments.tables import summarize, write_json, write_results
+from experiments.tables import PEAK_PREFIX, summarize, write_json, write_results
 from learners.api import get_learner, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import REFERENCES, SCRIPTED
@@ -93,10 +93,6 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
     out.update(peak.record())
     write_json(path, out)
     return out
-
-
-#: timing.json's keys that hold a peak (the largest over jobs and invocations), not a time
-PEAK_PREFIX = "peak RSS MB"
 
 
 def _peak(results: dict[str, Any]) -> dict[str, float]:
@@ -178,8 +174,10 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             earlier = {k: float(v) for k, v in json.load(handle).items()}
 
     def summed(this: dict[str, float]) -> dict[str, float]:  # times add up over invocations; a peak is the larger one
-        return {k: (max if k.startswith(PEAK_PREFIX) else float.__add__)(float(this.get(k, 0.0)), float(earlier.get(k, 0.0)))
-                for k in {**earlier, **this}}
+        def both(key: str) -> float:
+            now, before = float(this.get(key, 0.0)), float(earlier.get(key, 0.0))
+            return max(now, before) if key.startswith(PEAK_PREFIX) else now + before
+        return {k: both(k) for k in {**earlier, **this}}
 
     def record(this: dict[str, float]) -> None:  # as jobs finish: a killed invocation counts to its last job
         if not tables_only:
@@ -193,7 +191,8 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     elif missing:
         def run_done(result: Any) -> None:  # as runs finish: the stage's time, and the largest run's memory
             peak = float((getattr(result, "stats", None) or {}).get("peak_rss_mb", 0.0))
-            timing[f"{PEAK_PREFIX} (largest co-optimization run)"] = max(peak, timing.get(f"{PEAK_PREFIX} (largest co-optimization run)", 0.0))
+            key = f"{PEAK_PREFIX} (largest co-optimization run)"
+            timing[key] = max(peak, timing.get(key, 0.0))
             record({**timing, "populations": time.perf_counter() - t0})
 
         build_populations(missing, backend=backend, workers=workers, address=address, overwrite=True, on_run_done=run_done)

@@ -27,10 +27,12 @@ from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
+#: timing.json's keys that hold a peak resident memory (the largest over jobs and invocations), not a time
+PEAK_PREFIX = "peak RSS MB"
 
 
 def write_json(path: str, data: Any) -> None:
@@ -157,8 +159,8 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
         if spec in reports:
             lines += ["", "The population's build report:", "", reports[spec].split("\n", 2)[-1].strip()]
         lines.append("")
-    times = {k: v for k, v in timing.items() if not k.startswith("peak")}
-    peaks = {k: v for k, v in timing.items() if k.startswith("peak")}
+    times = {k: v for k, v in timing.items() if not k.startswith(PEAK_PREFIX)}
+    peaks = {k: v for k, v in timing.items() if k.startswith(PEAK_PREFIX)}
     lines += [f"Wall time, summed over the invocations that worked on this directory: {sum(times.values()) / 60:.1f} min with {workers} workers "
               f"({', '.join(f'{k} {v / 60:.1f} min' for k, v in times.items())})."
               + "".join(f" {k}: {v:.0f}." for k, v in peaks.items()), ""]

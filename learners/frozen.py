@@ -43,7 +43,7 @@ import numpy as np
 from gymnasium import spaces
 
 from assistive_marl.core import HUMAN, ROBOT
-from assistive_marl.randomness import generator
+from assistive_marl.randomness import check_seed, generator
 from assistive_marl.vector import VectorEnv
 from learners.rl.rows import by_blocks
 
@@ -58,7 +58,7 @@ class FrozenHumanVectorEnv:
 
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
                  members: Sequence[Any] | None = None, episodes_per_member: int = 1, expert_labels: bool = True,
-                 keys: Sequence[int] | None = None, vector: VectorEnv | None = None) -> None:
+                 vector: VectorEnv | None = None) -> None:
         if isinstance(episodes_per_member, bool) or not isinstance(episodes_per_member, int) or episodes_per_member < 1:
             raise ValueError(f"episodes_per_member: expected a positive int, got {episodes_per_member!r}")
         self.episodes_per_member = episodes_per_member
@@ -82,11 +82,9 @@ class FrozenHumanVectorEnv:
         self.robot_action_dim = first.robot_action_dim
         self.human_action_dim = first.human_action_dim
         self._seed = seed
-        self._base = _check_seed(seed) if seed is not None else None  # the seed the scenes draw under
+        self._base = check_seed(seed) if seed is not None else None  # the seed the scenes draw under
         self._episodes = np.zeros(num_envs, dtype=np.int64)  # each scene's resets since the last seeded one
-        self.keys = np.arange(num_envs, dtype=np.int64)
-        if keys is not None:
-            self.set_keys(keys)
+        self.keys = np.arange(num_envs, dtype=np.int64)  #: each scene's key in the whole rollout (set_keys)
         self._expert_action: np.ndarray | None = None
         self._assigned = np.zeros(num_envs, dtype=np.int64)
         self._episodes_left = np.full(num_envs, -1, dtype=np.int64)  # further episodes a scene keeps its member (-1: never reset)
@@ -100,7 +98,7 @@ class FrozenHumanVectorEnv:
         """New episodes (all scenes, or where ``mask``); ``assign`` fixes each scene's member index.
         A seeded reset restarts every scene's episode count (a mask then only says which scenes start)."""
         if seed is not None:
-            self._base, self._seed = _check_seed(seed), seed
+            self._base, self._seed = check_seed(seed), seed
             self._episodes[:] = 0
         elif self._base is None:  # never seeded: fresh entropy, once
             self._base = int(np.random.SeedSequence().generate_state(1)[0] >> 1)
@@ -238,12 +236,6 @@ class RobotGymEnv(gymnasium.Env):
 
     def close(self) -> None:
         self._inner.close()
-
-
-def _check_seed(seed: Any) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: expected an int >= 0 or None, got {seed!r}")
-    return int(seed)
 
 
 def _first(info: dict[str, Any]) -> dict[str, Any]:

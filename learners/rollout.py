@@ -32,7 +32,6 @@ __all__ = ["DEFAULT_SCENE_BUDGET", "SCENE_BUDGET_VARIABLE", "ScenePool", "Step",
            "play_interactions", "play_scenes", "scene_budget"]
 
 
-
 def scene_budget() -> int:
     """The most scenes a job keeps alive at once: ``$ASSISTIVE_MARL_MAX_SCENES``, else 32."""
     raw = os.environ.get(SCENE_BUDGET_VARIABLE)
@@ -136,10 +135,6 @@ class ScenePool:
         self._split, self._population, self._kwargs = split, population, env_kwargs
         self.env = FrozenHumanVectorEnv(population, split, min(total, self.budget), **env_kwargs)
         self._views: dict[int, FrozenHumanVectorEnv] = {}
-
-    @property
-    def num_chunks(self) -> int:
-        return -(-self.total // self.env.num_envs)
 
     def chunks(self) -> Iterator[tuple[FrozenHumanVectorEnv, slice]]:
         """(env, the chunk's slice of the rollout's scenes), chunk after chunk; the env's keys are set."""

@@ -371,12 +371,12 @@ def update(model: RobotModel, loss: LossModule, batch: TensorDict, optimizer: to
                       max_grad_norm=config.max_grad_norm, loss_keys=loss.loss_keys, generator=generator)
 
 
-def training_pool(population: HumanPopulation, config: TrainerConfig, seed: int) -> ScenePool:
+def training_pool(population: HumanPopulation, config: TrainerConfig) -> ScenePool:
     """The train humans' scenes of a training rollout: ``config.num_envs`` of them, played in chunks under
     the scene budget (one chunk for learners with memory across episodes, whose scenes carry it). Expert
     labels only where the loss reads them (``lambda_bc`` > 0)."""
     budget = config.num_envs if config.interactions > 1 else None
-    return ScenePool(population, "train", config.num_envs, budget=budget, seed=seed, episodes_per_member=config.interactions,
+    return ScenePool(population, "train", config.num_envs, budget=budget, seed=config.seed, episodes_per_member=config.interactions,
                      expert_labels=config.lambda_bc > 0)
 
 
@@ -387,7 +387,7 @@ def training_setup(learner: TrainedLearner, population: HumanPopulation
     config = learner.config
     torch.manual_seed(config.seed)
     torch.set_num_threads(1)
-    pool = training_pool(population, config, config.seed)
+    pool = training_pool(population, config)
     env = pool.env
     model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim,
                                           env.vector.envs[0].task_dim, len(env.members)))
