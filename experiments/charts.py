@@ -19,6 +19,8 @@ def write_bar_chart(path: str, rows: list[dict[str, Any]], learners: Sequence[st
     import matplotlib.pyplot as plt
 
     specs = sorted({r["spec"] for r in rows})
+    if not specs:  # nothing finished yet (a snapshot of a run just started): no figure
+        return
     fig, axes = plt.subplots(1, len(specs), figsize=(6 * len(specs), 3.4), squeeze=False)
     for ax, spec in zip(axes[0], specs):
         order = ordered_robots({r["robot"] for r in rows if r["spec"] == spec}, learners)

@@ -210,7 +210,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
     reproduce.add_argument("--preset", choices=sorted(PRESETS), default="quick",
                            help="scale: quick (README default: reacher v1 and itch D1, 3 seeds), smoke (seconds, for tests), "
-                                "standard (the five settings, every learner, 3 seeds), paper (the paper's)")
+                                "standard (the five settings, every learner, 3 seeds), paper (the paper's), paper-core (the paper's budget on the zoo reacher and itch D1)")
     reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
     reproduce.add_argument("--out", default="results/quick", help="results directory")
     reproduce.add_argument("--backend", choices=("local", "ray"), default="local",

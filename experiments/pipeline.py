@@ -42,7 +42,7 @@ from typing import Any
 
 from experiments.charts import write_bar_chart, write_learning_curve
 from experiments.jobs import run_jobs
-from experiments.presets import PRESETS, preset_learners, preset_spec
+from experiments.presets import PRESETS, preset_archive, preset_learners, preset_spec
 from experiments.tables import PEAK_PREFIX, summarize, write_json, write_results
 from learners.api import get_learner, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
@@ -183,9 +183,14 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         if not tables_only:
             write_json(timing_path, summed(this))
 
+    os.makedirs(os.path.join(out, "populations"), exist_ok=True)  # the references' files go there
     t0 = time.perf_counter()
-    archives = {s: os.path.abspath(os.path.join(out, "populations", s)) for s in preset.specs}
-    missing = [(preset_spec(preset, s), archives[s]) for s in preset.specs if not os.path.isfile(os.path.join(archives[s], "manifest.json"))]
+    archives = {s: preset_archive(preset, s, out) for s in preset.specs}
+    missing = [(preset_spec(preset, s), archives[s]) for s in preset.specs
+               if s not in preset.archives and not os.path.isfile(os.path.join(archives[s], "manifest.json"))]
+    for name in set(preset.archives) & set(preset.specs):  # a named archive that is not there is an error, not a build
+        if not os.path.isfile(os.path.join(archives[name], "manifest.json")):
+            raise FileNotFoundError(f"preset {preset_name!r}: the archive of {name!r} ({archives[name]}) has no manifest.json")
     if tables_only:  # the populations built so far
         archives = {s: a for s, a in archives.items() if os.path.isfile(os.path.join(a, "manifest.json"))}
     elif missing:

@@ -5,7 +5,9 @@ MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings o
 reacher v1, itch D1, D2, D3 and bathing; every registered learner and PALM ablation; 3 seeds;
 40 iterations of the quick budget, where the quick preset's learning curves had flattened) and ``paper`` (the paper's settings and scale, every
 learner and ablation: 200 iterations of 19,200 transitions, 30 passes, lr 5e-5; days on one machine,
-see docs/reproduction.md). A preset
+see docs/reproduction.md); ``paper-core`` (the paper's budget on the two settings it reports, the
+shipped zoo populations of the reacher and itch D1, PALM with adaptation, RNN and MLP, 3 seeds:
+the run that tests the paper's claims, about half a day on 2 cores). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
 and plug-in) except the oracle, whose scores are the ``expert`` reference's.
 """
@@ -13,12 +15,18 @@ and plug-in) except the oracle, whose scores are the ``expert`` reference's.
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
 from learners.api import list_learners
 
-__all__ = ["Preset", "PRESETS", "preset_learners", "preset_spec"]
+__all__ = ["PAPER_BUDGET", "Preset", "PRESETS", "preset_archive", "preset_learners", "preset_spec"]
+
+#: the paper's training budget (its D.2): 200 iterations of 19,200 transitions (192 scenes of 100
+#: steps), each fed 30 times in 20 mini-batches, at a learning rate of 5e-5
+PAPER_BUDGET: dict[str, Any] = {"iterations": 200, "num_envs": 192, "epochs": 30, "minibatches": 20, "lr": 5e-5,
+                                "checkpoint_every": 10}
 
 
 @dataclass(frozen=True)
@@ -32,6 +40,7 @@ class Preset:
     adapt_members: int | None = None  #: OOD members adapted to per seed (None: all)
     population_overrides: dict[str, Any] = field(default_factory=dict)  #: changes to every spec's co-opt budget
     spec_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)  #: per-spec field changes (e.g. seeds)
+    archives: dict[str, str] = field(default_factory=dict)  #: specs evaluated on an archive already built (``zoo:NAME`` or a path) instead of building them
 
 
 PRESETS = {
@@ -59,8 +68,13 @@ PRESETS = {
     "paper": Preset(  # the paper's settings and budget; every learner and ablation, as the standard preset
         specs=("reacher", "itch-d1", "itch-d2", "itch-d3"),
         learners=None,
-        learner_config={"iterations": 200, "num_envs": 192, "epochs": 30, "minibatches": 20, "lr": 5e-5,
-                        "checkpoint_every": 10},
+        learner_config=PAPER_BUDGET,
+        eval_episodes=5,
+    ),
+    "paper-core": Preset(  # the paper's claims at its budget: the zoo's reacher and itch D1 (the quick preset's builds)
+        specs=("reacher", "itch-d1"),
+        learner_config=PAPER_BUDGET,
+        archives={"reacher": "zoo:reacher", "itch-d1": "zoo:itch-d1"},
         eval_episodes=5,
     ),
 }
@@ -71,6 +85,16 @@ def preset_learners(preset: Preset) -> tuple[str, ...]:
     if preset.learners is not None:
         return tuple(preset.learners)
     return tuple(name for name in list_learners() if name != "oracle")
+
+
+def preset_archive(preset: Preset, name: str, out: str) -> str:
+    """Where the population of spec ``name`` is: the archive the preset names, or ``out/populations/name``
+    (built there when missing)."""
+    from populations.zoo import resolve_population
+
+    if name in preset.archives:
+        return os.path.abspath(resolve_population(preset.archives[name]))
+    return os.path.abspath(os.path.join(out, "populations", name))
 
 
 def preset_spec(preset: Preset, name: str):

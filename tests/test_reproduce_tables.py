@@ -1,6 +1,8 @@
 """The results table's arithmetic on hand-made evaluations (no training): normalized reward per
 member, normalized mean return per split, sample std over seeds, and the pairwise differences."""
 
+import os
+
 import pytest
 
 pytest.importorskip("torchrl")
@@ -113,3 +115,24 @@ def test_population_time_is_recorded_as_each_run_finishes(tmp_path, monkeypatch)
         run_preset("smoke", str(tmp_path / "out"))
     timing = json.loads((tmp_path / "out" / "timing.json").read_text())
     assert timing["populations"] >= 0.01 and "training and evaluation" not in timing
+
+
+def test_paper_core_evaluates_on_the_zoo_and_builds_nothing(tmp_path, monkeypatch):
+    """paper-core names the shipped archives: no co-optimization runs, the paper's budget for every
+    learner, and a named archive that is not there is an error rather than a build."""
+    import dataclasses
+
+    import populations.build
+    from experiments import pipeline
+    from experiments.presets import PAPER_BUDGET, PRESETS, Preset, preset_archive
+    from populations.zoo import zoo_path
+
+    preset = PRESETS["paper-core"]
+    assert preset_archive(preset, "itch-d1", str(tmp_path)) == os.path.abspath(zoo_path("itch-d1"))
+    assert preset.learner_config == PAPER_BUDGET and PRESETS["paper"].learner_config == PAPER_BUDGET
+    monkeypatch.setattr(populations.build, "build_populations", lambda *a, **k: pytest.fail("built a population"))
+    out = pipeline.run_preset("paper-core", str(tmp_path / "run"), tables_only=True)
+    assert out["rows"] == []
+    monkeypatch.setitem(pipeline.PRESETS, "broken", dataclasses.replace(preset, archives={"reacher": str(tmp_path / "none")}))
+    with pytest.raises(FileNotFoundError, match="'reacher'.*no manifest.json"):
+        pipeline.run_preset("broken", str(tmp_path / "broken"))
