@@ -16,9 +16,11 @@ purpose                key                         draws
 ``train-rollout``      (iteration,)                the rollout seed of a training iteration
 ``evaluation``         (interaction,)              the rollout seed of an evaluation (``seed`` the
                                                    learner's; ``interaction`` k of K episodes)
-``adaptation-data``    ()                          the rollout seed of an adaptation's episodes
+``adaptation-data``    () / (episode,)             the rollout seed of an adaptation's episodes (per-episode
+                                                   schedule: episode e's, under that seed)
 ``adaptation-check``   ()                          ... of the episodes that check an adaptation
-``adaptation-steps``   ()                          torch's seed for the adaptation's latent samples
+``adaptation-steps``   () / (step,)                an adaptation's steps seed; under it, torch's seed for
+                                                   step k's latent samples
 ``selection-train``    (train member index,)       the rollout seed of a mini train set (choosing
 ``selection-eval``     (train member index,)       the adaptation's settings on train humans)
 ``selection-steps``    (train member index,)       torch's seed for those adaptations

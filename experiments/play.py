@@ -110,7 +110,9 @@ def _adapt(policy: Any, learner: Any, windows: list, actions: list) -> Any:
 
     data = TensorDict({"history": torch.cat(windows), "human_action": torch.cat(actions)}, batch_size=[len(windows)])
     config = learner.config
-    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff)
+    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
+                               optimizer=config.adapt_optimizer, parameters=config.adapt_parameters,
+                               keep="last" if config.adapt_step_rule == "held-out" else "lowest")
     logger.info("adapted to the person on %d steps: L_pred %.4f -> %.4f", len(windows), adapted.adaptation["loss_before"],
                 adapted.adaptation["loss_after"])
     return adapted

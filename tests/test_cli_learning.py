@@ -46,7 +46,7 @@ def test_eval_adapt_only_with_settings_writes_json(mini_archive, tmp_path, capsy
     expected = len(Population.load(mini_archive).members("test")[:2])
     assert len(result["adapted"]["returns"]) == len(result["adapted_before"]["returns"]) == expected >= 1
     assert result["config"]["adapt_select_by"] == "return" and result["config"]["adapt_anchor_coeff"] == 1.0
-    assert result["adaptation"]["by"] == "return" and 0.0 in map(float, result["adaptation"]["eval_return"])
+    assert result["adaptation"]["by"] == "return" and "lr=0,steps=0" in result["adaptation"]["eval_return"]
     # the diagnostic in distribution: adapting to train humans, scored against the train split's references
     assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt", "--adapt-only", "--adapt-members", "1",
                  "--adapt-split", "train", "--json", path]) == 0

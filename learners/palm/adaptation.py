@@ -1,53 +1,66 @@
-"""PALM's test-time adaptation (Algorithm 2): fit the encoder to one new human from a few episodes.
+"""PALM's test-time adaptation (the paper's Algorithm 2): fit the prediction network to one new human.
 
-Roll out the trained robot with the new human for ``adapt_episodes`` episodes (25, i.e. 2,500
-steps), then take 1 to ``adapt_steps`` (5) full-batch Adam steps on L_pred (with its KL) at
-``adapt_lr`` (1e-4) on the encoder alone, and keep the encoder after the step with the lowest L_pred
-on that data (evaluated with z = mu). The learning rate is chosen on D_train humans only
-(:func:`select_adaptation_lr`: mini train and mini eval sets of ``adapt_episodes`` episodes each, for
-``adapt_select_members`` members), never on D_test; every evaluation protocol (``reproduce``,
-``eval --adapt``) does so before adapting to the OOD humans.
+The default is the paper's letter. The robot plays ``adapt_episodes`` (25, i.e. 2,500 steps)
+episodes with the new human; then the encoder takes plain gradient steps
+theta <- theta - delta * grad L_pred (L_pred with its KL, on every window of those episodes as one
+batch). The rate delta and the number of steps (1 to ``adapt_steps`` = 5) are chosen beforehand on
+train humans only, with the paper's protocol (its D.2): for each of ``adapt_select_members``
+members, a mini train set of ``adapt_episodes`` episodes that the steps fit and a mini evaluation
+set of as many that scores them, so the step count is chosen on data the steps did not fit
+(:func:`select_adaptation`). The paper's 1e-4 is among the candidate rates; the larger ones are
+there because a plain step on a mean loss moves the weights by delta times a small gradient (a
+loss summed over the 2,500 steps, which the paper may mean, has a gradient 2,500 times larger).
 
-Three safeguards beyond the paper, all off by default (measured in docs/results.md, section 5):
+The paper is ambiguous in two places, so both readings of each are settings:
 
-- ``adapt_select_by="return"`` chooses the rate by the adapted policy's mean return on the mini eval
-  episodes instead of by L_pred, with 0 (no adaptation) among the candidates, so a rate that lowers
-  L_pred but moves the latent off what the policy head reads loses to leaving the encoder alone.
-- ``adapt_accept`` keeps the adapted encoder for a human only if the robot's mean return over
-  ``adapt_episodes`` further episodes with it is at least that of the adaptation episodes: it reads
-  the task's reward at test time, which Algorithm 2 does not, and doubles the episodes with the human.
-- ``adapt_anchor_coeff`` > 0 adds ``coeff * mean ||mu - mu_0||^2`` to the adaptation loss, mu_0 the
-  unadapted encoder's latent mean on the same windows: a trust region around the latent the policy
-  was trained on.
+- ``adapt_schedule``: ``"batch"`` (D.2: after all 25 episodes, 1-5 steps) or ``"per-episode"``
+  (Algorithm 2's loop: one step after each episode, on all the episodes so far, the next episode
+  played with the updated network);
+- ``adapt_parameters``: ``"encoder"`` (D.1 writes E_theta) or ``"decoder"`` (Algorithm 1 names the
+  decoder D_theta; the policy does not read the decoder, so adapting it alone cannot change what the
+  robot does), or ``"both"``.
+
+The earlier variant and three safeguards beyond the paper stay as settings (measured in
+docs/results.md): ``adapt_optimizer="adam"`` (a fresh Adam, whose first step moves every weight by
+about the rate whatever the gradient) with ``adapt_step_rule="fit"`` (keep the step with the lowest
+L_pred on the data it fit); ``adapt_select_by="return"`` (choose by the adapted policy's return on
+the mini evaluation episodes, not adapting among the candidates); ``adapt_accept`` (keep an
+adaptation only if the next ``adapt_episodes`` episodes' return is not lower: reads the reward at
+test time, which Algorithm 2 does not); ``adapt_anchor_coeff`` (a trust region on the latent mean).
 """
 
 from __future__ import annotations
 
 import copy
-from typing import Any
+import dataclasses
+from typing import Any, Callable
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 
-from learners.api import HumanPopulation
 from assistive_marl.randomness import derive_seed
+from learners.api import HumanPopulation
 from learners.palm.losses import PredictionLoss
 from learners.rollout import Step, play_scenes
 from learners.trainer import TrainedPolicy
 
-__all__ = ["adapt_encoder", "collect_prediction_data", "play_with_member", "select_adaptation_lr"]
+__all__ = ["OPTIMIZERS", "PARAMETERS", "SCHEDULES", "SELECTION_CRITERIA", "STEP_RULES", "PredictionAdapter",
+           "adapt_encoder", "chosen_config", "collect_prediction_data", "optimize_encoder", "play_with_member",
+           "select_adaptation"]
 
-
-def collect_prediction_data(policy: TrainedPolicy, population: HumanPopulation, member: Any, episodes: int, seed: int) -> TensorDict:
-    """Windows and the human's actions from ``episodes`` episodes of ``policy`` with one member."""
-    return play_with_member(policy, population, member, episodes, seed)[0]
+OPTIMIZERS = ("sgd", "adam")  #: "sgd": theta - delta * grad (Algorithm 2); "adam": a fresh Adam per adaptation
+SCHEDULES = ("batch", "per-episode")  #: after all the episodes (D.2) / one step after each (Algorithm 2's loop)
+PARAMETERS = ("encoder", "decoder", "both")  #: what the steps change
+STEP_RULES = ("held-out", "fit")  #: the step count chosen on held-out train-human data / the lowest loss on the data fit
+SELECTION_CRITERIA = ("pred_loss", "return")  #: what the settings are chosen by on train humans
 
 
 def play_with_member(policy: TrainedPolicy, population: HumanPopulation, member: Any, episodes: int,
                      seed: int) -> tuple[TensorDict, float]:
-    """:func:`collect_prediction_data`'s windows and human actions (step-major: every scene's step 0,
-    then step 1, ...), and the episodes' mean return; the episodes play under the scene budget."""
+    """The windows the policy read and the human's next actions over ``episodes`` episodes with one
+    member (step-major: every scene's step 0, then step 1, ...), and the episodes' mean return; the
+    episodes play at once, under the scene budget."""
     windows: dict[int, torch.Tensor] = {}
     targets: dict[int, torch.Tensor] = {}
     returns = np.zeros(episodes)
@@ -68,114 +81,245 @@ def play_with_member(policy: TrainedPolicy, population: HumanPopulation, member:
     return data, float(returns.sum()) / episodes
 
 
-def _adaptation_loss(loss: PredictionLoss, data: TensorDict, anchor: torch.Tensor | None, anchor_coeff: float) -> torch.Tensor:
-    """L_pred + its KL, plus ``anchor_coeff`` times the latent mean's squared drift from ``anchor``."""
-    out = loss(data)
-    total = out["loss_pred"] + out["loss_kl"]
-    if anchor is not None and anchor_coeff > 0:
-        mu, _, _ = loss.encoder(data["history"], sample=False)
-        total = total + anchor_coeff * (mu - anchor).pow(2).sum(-1).mean()
-    return total
+def collect_prediction_data(policy: TrainedPolicy, population: HumanPopulation, member: Any, episodes: int, seed: int) -> TensorDict:
+    """:func:`play_with_member`'s windows and human actions alone."""
+    return play_with_member(policy, population, member, episodes, seed)[0]
 
 
-def _prediction_value(loss: PredictionLoss, data: TensorDict, anchor: torch.Tensor | None = None, anchor_coeff: float = 0.0) -> float:
-    encoder = loss.encoder
-    encoder.eval()
-    with torch.no_grad():
-        value = _adaptation_loss(loss, data, anchor, anchor_coeff)
-    encoder.train()
-    return float(value)
+class PredictionAdapter:
+    """A copy of a policy whose prediction network takes gradient steps on L_pred (+ its KL, + the
+    latent anchor when ``anchor_coeff`` > 0); the original policy is left as it was.
 
+    Step k's latent samples come from torch seeded ``derive_seed(seed, "adaptation-steps", k)`` (the
+    global RNG is restored after), so an adaptation does not depend on what the process ran before."""
 
-def _prediction_loss(policy: TrainedPolicy, kl_coeff: float) -> PredictionLoss:
-    return PredictionLoss(policy.model.encoder, policy.model.decoder, kl_coeff, history_key="history", target_key="human_action")
+    def __init__(self, policy: TrainedPolicy, *, lr: float, kl_coeff: float, optimizer: str = "sgd",
+                 parameters: str = "encoder", anchor_coeff: float = 0.0, seed: int = 0) -> None:
+        self.policy = TrainedPolicy(copy.deepcopy(policy.model))
+        self.loss = PredictionLoss(self.policy.model.encoder, self.policy.model.decoder, kl_coeff,
+                                   history_key="history", target_key="human_action")
+        chosen = {"encoder": [self.loss.encoder], "decoder": [self.loss.decoder], "both": [self.loss.encoder, self.loss.decoder]}
+        if parameters not in chosen:
+            raise ValueError(f"adapt_parameters: expected one of {PARAMETERS}, got {parameters!r}")
+        self.modules = chosen[parameters]
+        params = [p for module in self.modules for p in module.parameters()]
+        if optimizer == "sgd":  # no momentum, no weight decay: exactly theta - lr * grad
+            self.optimizer: torch.optim.Optimizer = torch.optim.SGD(params, lr=lr)
+        elif optimizer == "adam":
+            self.optimizer = torch.optim.Adam(params, lr=lr)
+        else:
+            raise ValueError(f"adapt_optimizer: expected one of {OPTIMIZERS}, got {optimizer!r}")
+        self.lr, self.anchor_coeff, self.seed = lr, anchor_coeff, seed
+        self.steps = 0
+        self._anchor: torch.Tensor | None = None
+        self.base = copy.deepcopy(self.loss.encoder).eval()  # the unadapted encoder: the anchor's and the shift's reference
 
+    def _total(self, data: TensorDict) -> torch.Tensor:
+        out = self.loss(data)
+        total = out["loss_pred"] + out["loss_kl"]
+        if self.anchor_coeff > 0:
+            with torch.no_grad():
+                anchor, _, _ = self.base(data["history"], sample=False)
+            mu, _, _ = self.loss.encoder(data["history"], sample=False)
+            total = total + self.anchor_coeff * (mu - anchor).pow(2).sum(-1).mean()
+        return total
 
-def _descend(loss: PredictionLoss, data: TensorDict, optimizer: torch.optim.Optimizer, steps: int,
-             anchor: torch.Tensor | None, anchor_coeff: float) -> tuple[float, dict[str, torch.Tensor], int]:
-    """``steps`` full-batch steps; the lowest loss after a step, the encoder's state then, and which step."""
-    best, best_state, best_step = float("inf"), None, 0
-    for step in range(1, steps + 1):
-        optimizer.zero_grad()
-        _adaptation_loss(loss, data, anchor, anchor_coeff).backward()
-        optimizer.step()
-        value = _prediction_value(loss, data, anchor, anchor_coeff)
-        if best_state is None or value < best:
-            best, best_state, best_step = value, copy.deepcopy(loss.encoder.state_dict()), step
-    return best, best_state, best_step
+    def value(self, data: TensorDict) -> float:
+        """The adaptation loss on ``data`` with z = mu (no sampling)."""
+        encoder = self.loss.encoder
+        was_training = encoder.training
+        encoder.eval()
+        with torch.no_grad():
+            value = float(self._total(data))
+        encoder.train(was_training)
+        return value
+
+    def step(self, data: TensorDict) -> None:
+        """One full-batch step on ``data``."""
+        if self.lr <= 0:
+            return
+        self.loss.encoder.train()
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(derive_seed(self.seed, "adaptation-steps", self.steps))
+            self.optimizer.zero_grad()
+            self._total(data).backward()
+            self.optimizer.step()
+        self.steps += 1
+        self.loss.encoder.eval()
+
+    def latent_shift(self, data: TensorDict) -> dict[str, float]:
+        """How far the latent mean moved from the unadapted encoder's on ``data``'s windows (mean
+        Euclidean norm), and the unadapted posterior's sigma (its mean over windows and dims)."""
+        with torch.no_grad():
+            mu_0, log_sigma_0, _ = self.base(data["history"], sample=False)
+            mu, _, _ = self.loss.encoder(data["history"], sample=False)
+        return {"latent_shift": float((mu - mu_0).norm(dim=-1).mean()), "sigma": float(log_sigma_0.exp().mean())}
+
+    def snapshot(self) -> TrainedPolicy:
+        """A copy of the adapted policy as it is now, ready to play."""
+        policy = TrainedPolicy(copy.deepcopy(self.policy.model))
+        policy.model.eval()
+        policy.reset(1)
+        return policy
 
 
 def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float,
-                     anchor_coeff: float = 0.0, seed: int = 0) -> TrainedPolicy:
-    """A copy of ``policy`` whose encoder took 1..steps Adam steps on L_pred (plus the latent anchor
-    when ``anchor_coeff`` > 0); the lowest-loss one is kept. ``lr`` 0 returns the copy unadapted.
-    The steps' latent samples come from ``seed`` (the global torch RNG is left as it was), so an
-    adaptation does not depend on what the process ran before it."""
-    adapted = TrainedPolicy(copy.deepcopy(policy.model))
-    loss = _prediction_loss(adapted, kl_coeff)
-    encoder = loss.encoder
-    anchor = None
-    if anchor_coeff > 0:
-        encoder.eval()
-        with torch.no_grad():
-            anchor, _, _ = encoder(data["history"], sample=False)
-        encoder.train()
-    before = _prediction_value(loss, data, anchor, anchor_coeff)
-    best, best_step = before, 0
-    if lr > 0:
-        optimizer = torch.optim.Adam(encoder.parameters(), lr=lr)
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
-            best, best_state, best_step = _descend(loss, data, optimizer, steps, anchor, anchor_coeff)
-        encoder.load_state_dict(best_state)
-    encoder.eval()
-    adapted.adaptation = {"loss_before": before, "loss_after": best, "steps": best_step, "lr": lr}
-    adapted.reset(1)
-    return adapted
+                     anchor_coeff: float = 0.0, seed: int = 0, *, optimizer: str = "sgd", parameters: str = "encoder",
+                     keep: str = "lowest") -> TrainedPolicy:
+    """A copy of ``policy`` after ``steps`` full-batch steps on ``data``: the one after the last step
+    (``keep="last"``) or after the step with the lowest loss on ``data`` (``"lowest"``). ``lr`` 0
+    returns the copy unadapted. Its ``adaptation`` records the losses, the step kept and the shift."""
+    return _descend(policy, data, lr, steps, kl_coeff, anchor_coeff, seed, optimizer, parameters, keep)[0]
+
+
+def _descend(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float, anchor_coeff: float,
+             seed: int, optimizer: str, parameters: str, keep: str,
+             each: Callable[[int, TrainedPolicy], None] | None = None) -> tuple[TrainedPolicy, PredictionAdapter]:
+    """:func:`optimize_encoder`, and ``each(k, policy after step k)`` for k = 1..steps."""
+    adapter = PredictionAdapter(policy, lr=lr, kl_coeff=kl_coeff, optimizer=optimizer, parameters=parameters,
+                                anchor_coeff=anchor_coeff, seed=seed)
+    before = adapter.value(data)
+    best, best_step, best_policy = before, 0, adapter.snapshot()
+    for k in range(1, steps + 1 if lr > 0 else 1):
+        adapter.step(data)
+        value = adapter.value(data)
+        current = adapter.snapshot()
+        current.adaptation = {"lr": lr, "steps": k, "loss_after": value}
+        if each is not None:
+            each(k, current)
+        if keep == "last" or k == 1 or value < best:
+            best, best_step, best_policy = value, k, current
+    shift = PredictionAdapter(policy, lr=0.0, kl_coeff=kl_coeff)
+    shift.loss.encoder.load_state_dict(best_policy.model.encoder.state_dict())
+    best_policy.adaptation = {"loss_before": before, "loss_after": best, "steps": best_step, "lr": lr,
+                              **shift.latent_shift(data)}
+    return best_policy, adapter
+
+
+def _per_episode(policy: TrainedPolicy, population: HumanPopulation, member: Any, config: Any, lr: float,
+                 data_seed: Callable[[int], int], steps_seed: int) -> tuple[TrainedPolicy, float]:
+    """Algorithm 2's loop: play one episode with the network as it is, add its windows to all the
+    episodes' so far, take one step on them; ``adapt_episodes`` times. The adapted policy and the
+    mean return of the episodes played while adapting."""
+    adapter = PredictionAdapter(policy, lr=lr, kl_coeff=config.kl_coeff, optimizer=config.adapt_optimizer,
+                                parameters=config.adapt_parameters, anchor_coeff=config.adapt_anchor_coeff, seed=steps_seed)
+    seen: list[TensorDict] = []
+    returns = []
+    current = adapter.snapshot()
+    for episode in range(config.adapt_episodes):
+        data, episode_return = play_with_member(current, population, member, 1, data_seed(episode))
+        seen.append(data)
+        returns.append(episode_return)
+        adapter.step(torch.cat(seen))
+        current = adapter.snapshot()
+    everything = torch.cat(seen)
+    before = PredictionAdapter(policy, lr=0.0, kl_coeff=config.kl_coeff, anchor_coeff=config.adapt_anchor_coeff).value(everything)
+    current.adaptation = {"loss_before": before, "loss_after": adapter.value(everything), "steps": adapter.steps, "lr": lr,
+                          **adapter.latent_shift(everything)}
+    return current, float(np.mean(returns))
+
+
+def _settings(config: Any) -> dict[str, Any]:
+    return {"schedule": config.adapt_schedule, "optimizer": config.adapt_optimizer, "parameters": config.adapt_parameters,
+            "step_rule": config.adapt_step_rule}
+
+
+def _adapt(policy: TrainedPolicy, population: HumanPopulation, member: Any, config: Any, lr: float, steps: int,
+           data_seed: int, steps_seed: int) -> tuple[TrainedPolicy, float]:
+    """One adaptation as ``config`` says, at rate ``lr`` and ``steps`` steps (batch schedule); the
+    adapted policy and the mean return of the episodes it was fit on."""
+    if config.adapt_schedule == "per-episode":
+        return _per_episode(policy, population, member, config, lr, lambda e: derive_seed(data_seed, "adaptation-data", e),
+                            steps_seed)
+    data, before = play_with_member(policy, population, member, config.adapt_episodes, data_seed)
+    keep = "last" if config.adapt_step_rule == "held-out" else "lowest"
+    adapted, _ = _descend(policy, data, lr, steps, config.kl_coeff, config.adapt_anchor_coeff, steps_seed,
+                          config.adapt_optimizer, config.adapt_parameters, keep)
+    return adapted, before
 
 
 def adapt_encoder(policy: TrainedPolicy, population: HumanPopulation, member: Any, config: Any) -> TrainedPolicy:
-    """Algorithm 2 on a copy of ``policy``: the original is left as it was. With ``adapt_accept``, the
-    adapted copy then plays ``adapt_episodes`` more episodes with the human and is kept only if their
-    mean return is at least that of the adaptation episodes (else an unadapted copy is returned)."""
-    data, before = play_with_member(policy, population, member, config.adapt_episodes, derive_seed(config.seed, "adaptation-data"))
-    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
-                               seed=derive_seed(config.seed, "adaptation-steps"))
+    """Algorithm 2 on a copy of ``policy`` at ``config.adapt_lr`` (and, batch schedule, ``adapt_steps``
+    steps: exactly, under the held-out rule; the lowest-loss of 1..adapt_steps under the fit rule).
+    With ``adapt_accept``, the adapted copy then plays ``adapt_episodes`` more episodes with the human
+    and is kept only if their mean return is at least that of the adaptation episodes (else an
+    unadapted copy is returned, with the rejected adaptation's record)."""
+    if config.adapt_lr <= 0 or (config.adapt_schedule == "batch" and config.adapt_steps <= 0):  # chosen not to adapt
+        kept = PredictionAdapter(policy, lr=0.0, kl_coeff=config.kl_coeff).snapshot()
+        kept.adaptation = {"steps": 0, "lr": 0.0, **_settings(config)}
+        return kept
+    adapted, before = _adapt(policy, population, member, config, config.adapt_lr, config.adapt_steps,
+                             derive_seed(config.seed, "adaptation-data"), derive_seed(config.seed, "adaptation-steps"))
+    adapted.adaptation.update(_settings(config))
     if config.adapt_accept and adapted.adaptation["steps"] > 0:
         _, after = play_with_member(adapted, population, member, config.adapt_episodes, derive_seed(config.seed, "adaptation-check"))
         adapted.adaptation.update(return_before=before, return_after=after, accepted=after >= before)
-        if after < before:  # the unadapted copy, with the record of the rejected adaptation
-            kept = optimize_encoder(policy, data, 0.0, 0, config.kl_coeff)
-            kept.adaptation.update(rejected=adapted.adaptation)
+        if after < before:
+            kept = PredictionAdapter(policy, lr=0.0, kl_coeff=config.kl_coeff).snapshot()
+            kept.adaptation = {"steps": 0, "lr": 0.0, "rejected": adapted.adaptation}
             return kept
     return adapted
 
 
-SELECTION_CRITERIA = ("pred_loss", "return")
+def _candidates(config: Any) -> list[tuple[float, int]]:
+    """(rate, steps) pairs tried on train humans: with the batch schedule and the held-out rule every
+    step count 1..adapt_steps per rate (all scored from one descent per rate); else one per rate (the
+    fit rule or the schedule fixes the steps); (0, 0), not adapting, too when choosing by return."""
+    rates = [lr for lr in config.adapt_lr_candidates if lr > 0]
+    every_count = config.adapt_schedule == "batch" and config.adapt_step_rule == "held-out"
+    pairs = [(lr, k) for lr in rates for k in (range(1, config.adapt_steps + 1) if every_count else (config.adapt_steps,))]
+    return ([(0.0, 0)] if config.adapt_select_by == "return" else []) + pairs
 
 
-def select_adaptation_lr(policy: TrainedPolicy, population: HumanPopulation, config: Any) -> dict[str, Any]:
-    """Choose the adaptation learning rate among ``config.adapt_lr_candidates`` on D_train humans only
-    (never D_test), as the paper does: for the first ``config.adapt_select_members`` train members,
-    adapt on a mini train set of ``adapt_episodes`` episodes and score the result on a separate mini
-    eval set of as many. ``adapt_select_by="pred_loss"`` (the paper's): the lowest mean L_pred on the
-    mini eval windows wins. ``"return"``: 0 (no adaptation) joins the candidates, each adapted policy
-    plays the mini eval episodes itself, and the highest mean return wins."""
+def _name(lr: float, steps: int) -> str:
+    return f"lr={lr:g},steps={steps}"
+
+
+def select_adaptation(policy: TrainedPolicy, population: HumanPopulation, config: Any) -> dict[str, Any]:
+    """Choose the adaptation's rate (and, batch schedule with the held-out rule, its step count) on
+    D_train humans only, never D_test, as the paper's D.2 does: for each of the first
+    ``adapt_select_members`` train members, adapt on a mini train set and score on a mini evaluation
+    set of ``adapt_episodes`` episodes each. ``adapt_select_by="pred_loss"`` (the paper's): the lowest
+    mean adaptation loss on the mini evaluation windows (played by the unadapted robot) wins;
+    ``"return"``: the highest mean return of the adapted policy itself on the mini evaluation
+    episodes, not adapting among the candidates. Returns the choice and every candidate's score."""
     by_return = config.adapt_select_by == "return"
-    chosen = population.members("train")[: config.adapt_select_members]
-    candidates = ((0.0,) if by_return else ()) + tuple(lr for lr in config.adapt_lr_candidates if not (by_return and lr == 0))
-    scores: dict[float, list[float]] = {lr: [] for lr in candidates}
-    for index, member in enumerate(chosen):
+    pairs = _candidates(config)
+    scores: dict[tuple[float, int], list[float]] = {pair: [] for pair in pairs}
+    for index, member in enumerate(population.members("train")[: config.adapt_select_members]):
         train_seed, eval_seed = derive_seed(config.seed, "selection-train", index), derive_seed(config.seed, "selection-eval", index)
-        mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, train_seed)
+        steps_seed = derive_seed(config.seed, "selection-steps", index)
         mini_eval = None if by_return else collect_prediction_data(policy, population, member, config.adapt_episodes, eval_seed)
-        for lr in scores:
-            adapted = optimize_encoder(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
-                                       seed=derive_seed(config.seed, "selection-steps", index))
+
+        def score(pair: tuple[float, int], adapted: TrainedPolicy) -> None:
             if by_return:
-                scores[lr].append(play_with_member(adapted, population, member, config.adapt_episodes, eval_seed)[1])
+                scores[pair].append(play_with_member(adapted, population, member, config.adapt_episodes, eval_seed)[1])
             else:
-                scores[lr].append(_prediction_value(_prediction_loss(adapted, config.kl_coeff), mini_eval))
-    means = {lr: float(np.mean(v)) for lr, v in scores.items()}
-    best = (max if by_return else min)(means, key=means.get)
-    return {"lr": best, "by": config.adapt_select_by, ("eval_return" if by_return else "eval_loss"): means}
+                scorer = PredictionAdapter(adapted, lr=0.0, kl_coeff=config.kl_coeff, anchor_coeff=config.adapt_anchor_coeff)
+                scorer.base.load_state_dict(policy.model.encoder.state_dict())  # the anchor is the unadapted encoder's latent
+                scores[pair].append(scorer.value(mini_eval))
+
+        every_count = config.adapt_schedule == "batch" and config.adapt_step_rule == "held-out"
+        mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, train_seed) if every_count else None
+        if (0.0, 0) in scores:
+            unadapted = PredictionAdapter(policy, lr=0.0, kl_coeff=config.kl_coeff).snapshot()
+            unadapted.adaptation = {"lr": 0.0, "steps": 0}
+            score((0.0, 0), unadapted)
+        rates = sorted({lr for lr, _ in pairs if lr > 0})
+        if every_count:
+            for lr in rates:  # one descent per rate; every count scored on the mini evaluation set
+                _descend(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff, steps_seed,
+                         config.adapt_optimizer, config.adapt_parameters, "last", each=lambda k, p, lr=lr: score((lr, k), p))
+        else:
+            for lr in rates:
+                score((lr, config.adapt_steps), _adapt(policy, population, member, config, lr, config.adapt_steps, train_seed,
+                                                       steps_seed)[0])
+    means = {pair: float(np.mean(values)) for pair, values in scores.items()}
+    lr, steps = (max if by_return else min)(means, key=means.get)
+    return {"lr": lr, "steps": steps, "by": config.adapt_select_by, **_settings(config),
+            ("eval_return" if by_return else "eval_loss"): {_name(*pair): value for pair, value in means.items()}}
+
+
+def chosen_config(config: Any, choice: dict[str, Any]) -> Any:
+    """``config`` with the rate and step count :func:`select_adaptation` chose."""
+    return dataclasses.replace(config, adapt_lr=choice["lr"], adapt_steps=max(int(choice["steps"]), 0))
