@@ -13,6 +13,8 @@ __all__ = ["write_bar_chart", "write_learning_curve"]
 
 
 def write_bar_chart(path: str, rows: list[dict[str, Any]], learners: Sequence[str] = ()) -> None:
+    """``results.png``: per population, each robot's normalized mean return in and out of distribution
+    (the measure the conclusions read), with its 95 % bootstrap interval as the error bar."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,10 +29,14 @@ def write_bar_chart(path: str, rows: list[dict[str, Any]], learners: Sequence[st
         for offset, split in ((-0.2, "IND"), (0.2, "OOD")):
             picked = [next((r for r in rows if r["spec"] == spec and r["robot"] == n and r["split"] == split), None) for n in order]
             xs = [i + offset for i, r in enumerate(picked) if r]
-            ax.bar(xs, [r["mean"] for r in picked if r], 0.4, yerr=[r["std"] for r in picked if r], label=split, capsize=3)
+            shown = [r for r in picked if r]
+            means = [r["pooled_mean"] for r in shown]
+            below = [max(r["pooled_mean"] - r.get("pooled_low", r["pooled_mean"]), 0.0) for r in shown]
+            above = [max(r.get("pooled_high", r["pooled_mean"]) - r["pooled_mean"], 0.0) for r in shown]
+            ax.bar(xs, means, 0.4, yerr=[below, above], label=split, capsize=3)
         ax.set_xticks(range(len(order)), order, rotation=20)
         ax.set_title(spec)
-        ax.set_ylabel("normalized reward")
+        ax.set_ylabel("normalized mean return (95 % CI)")
         ax.axhline(0, color="black", linewidth=0.5)
         ax.legend()
     fig.tight_layout()

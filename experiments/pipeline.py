@@ -43,7 +43,7 @@ from typing import Any
 from experiments.charts import write_bar_chart, write_learning_curve
 from experiments.jobs import run_jobs
 from experiments.presets import PRESETS, preset_archive, preset_learners, preset_spec
-from experiments.tables import PEAK_PREFIX, summarize, write_json, write_results
+from experiments.tables import PEAK_PREFIX, adaptation_gains, summarize, write_json, write_results
 from learners.api import get_learner, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import REFERENCES, SCRIPTED
@@ -263,6 +263,6 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
                for spec_name, archive in archives.items()}
     if not tables_only:
         timing["latent figures"] = timing.get("latent figures", 0.0) + time.perf_counter() - t0
-    write_results(out, rows, differences, timing, preset_name, reports, workers, names, latents)
+    write_results(out, rows, differences, timing, preset_name, reports, workers, names, latents, adaptation_gains(results))
     write_bar_chart(os.path.join(out, "results.png"), rows, names)
     return {"rows": rows, "differences": differences, "timing": timing}

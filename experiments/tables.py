@@ -9,6 +9,13 @@ adaptation on the same test members, evaluated the same way (one member at a tim
 evaluation's ``adapted_before``; for older runs without it, the whole-split evaluation's first n
 members, where only n were adapted to), so that "+adapt" is compared with it and not with the
 whole test split.
+
+Intervals (:mod:`experiments.intervals`): each row's normalized mean return carries its 95 %
+two-level bootstrap interval (seeds, then members within each), ``pooled_low`` / ``pooled_high``;
+each pair of learners on that measure the probability that a run of the better scores above a run
+of the worse, with its interval (``poi``), and the difference of their means with its interval
+(``difference_low`` / ``difference_high``, the two rows resampled independently); and each ``<name>+adapt`` row, against ``<name>@adapted``
+on the same humans, the paired difference after - before with its interval (``adapt_gain``).
 """
 
 from __future__ import annotations
@@ -20,14 +27,17 @@ import logging
 import os
 from typing import Any, Sequence
 
+import zlib
+
 import numpy as np
 
+from experiments.intervals import interval, normalized_mean_return_score, paired_difference, resampled_scores, superiority
 from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "adaptation_gains", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
@@ -50,6 +60,7 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
     """Rows per (spec, robot, split) with normalized reward and task metric over seeds; and the
     difference of every pair of learners' means with the pooled std, per spec and split."""
     per_seed: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
+    members: dict[tuple[str, str, str], list[dict[str, np.ndarray]]] = {}  # per row, each run's member arrays
     metric_names: dict[str, str] = {}
     by_spec: dict[str, dict[str, Any]] = {}
     for key, value in results.items():
@@ -76,15 +87,23 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
                 score, _ = normalized_rewards(learned, floor, top)
                 pooled = normalized_mean_return(learned, floor, top)
                 per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
+                members.setdefault((spec, label, split), []).append({"learned": learned, "zero": floor, "expert": top})
                 metric_names[spec] = value[source]["metric_name"]
     rows = []
+    draws: dict[tuple[str, str, str], np.ndarray] = {}  # (spec, robot, split) -> [reps, runs] bootstrap scores, for the pairs
+    points: dict[tuple[str, str, str], np.ndarray] = {}  # ... and the runs' own scores
     for (spec, robot, split), values in per_seed.items():
         scores, metrics, pooled = ([v[k] for v in values] for k in range(3))
+        draw = resampled_scores(members[(spec, robot, split)], normalized_mean_return_score,
+                                seed=zlib.crc32(f"{spec}|{robot}|{split}".encode()))  # a row's draws do not depend on the others
+        draws[(spec, robot, "IND" if split == "train" else "OOD")] = draw
+        points[(spec, robot, "IND" if split == "train" else "OOD")] = np.array(pooled)
+        low, high = interval(draw.mean(1))
         rows.append({"spec": spec, "robot": robot, "kind": "reference" if robot in REFERENCES else "learner",
                      "split": "IND" if split == "train" else "OOD", "mean": float(np.mean(scores)), "std": _std(scores),
                      "seeds": len(scores), "metric": metric_names[spec], "metric_mean": float(np.mean(metrics)),
                      "metric_std": _std(metrics), "pooled_mean": float(np.mean(pooled)), "pooled_std": _std(pooled),
-                     "per_seed": [round(s, 4) for s in scores]})
+                     "pooled_low": low, "pooled_high": high, "per_seed": [round(s, 4) for s in scores]})
     differences = []
     learners = [r for r in rows if r["kind"] == "learner"]
     for measure, key in (("normalized reward", ""), ("normalized mean return", "pooled_")):
@@ -92,10 +111,39 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
             if a["spec"] == b["spec"] and a["split"] == b["split"] and (a[key + "mean"], a["robot"]) > (b[key + "mean"], b["robot"]):
                 spread = float(np.sqrt((a[key + "std"] ** 2 + b[key + "std"] ** 2) / 2))
                 gap = a[key + "mean"] - b[key + "mean"]
-                differences.append({"spec": a["spec"], "split": a["split"], "measure": measure, "better": a["robot"],
-                                    "worse": b["robot"], "difference": gap, "pooled_std": spread,
-                                    "in_pooled_stds": gap / spread if spread > 0 else float("inf")})
+                entry = {"spec": a["spec"], "split": a["split"], "measure": measure, "better": a["robot"],
+                         "worse": b["robot"], "difference": gap, "pooled_std": spread,
+                         "in_pooled_stds": gap / spread if spread > 0 else float("inf")}
+                if key == "pooled_":  # P(a run of the better scores above a run of the worse), and its interval
+                    x, y = draws[(a["spec"], a["robot"], a["split"])], draws[(b["spec"], b["robot"], b["split"])]
+                    point = superiority(points[(a["spec"], a["robot"], a["split"])], points[(b["spec"], b["robot"], b["split"])])
+                    entry["poi"], (entry["poi_low"], entry["poi_high"]) = float(point), interval(superiority(x, y))
+                    entry["difference_low"], entry["difference_high"] = interval(x.mean(1) - y.mean(1))  # independent draws
+                differences.append(entry)
     return rows, differences
+
+
+def adaptation_gains(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per (spec, learner that adapted): after - before adaptation on the same test humans, in
+    normalized mean return, with its paired two-level bootstrap interval (seeds, then members)."""
+    gains = []
+    for key, value in sorted(results.items()):
+        spec, robot, _ = key.split("|")
+        zero, expert = results.get(f"{spec}|{ZERO}|-"), results.get(f"{spec}|{EXPERT}|-")
+        if robot in REFERENCES or zero is None or expert is None or "adapted_before" not in value:
+            continue
+        n = len(value["adapted"]["returns"])
+        gains.append((spec, robot, {"after": np.array(value["adapted"]["returns"]), "before": np.array(value["adapted_before"]["returns"]),
+                                    "zero": np.array(zero["test"]["returns"][:n]), "expert": np.array(expert["test"]["returns"][:n])}))
+    out = []
+    for spec, robot in sorted({(s, r) for s, r, _ in gains}):
+        runs = [run for s, r, run in gains if (s, r) == (spec, robot)]
+        estimate, low, high = paired_difference(runs, lambda r: normalized_mean_return_score(r, "after"),
+                                                lambda r: normalized_mean_return_score(r, "before"),
+                                                seed=zlib.crc32(f"{spec}|{robot}|gain".encode()))
+        out.append({"spec": spec, "robot": robot, "seeds": len(runs), "members": sum(len(r["after"]) for r in runs),
+                    "gain": estimate, "gain_low": low, "gain_high": high})
+    return out
 
 
 def _about(difference: dict[str, Any], focus: str) -> bool:
@@ -113,11 +161,12 @@ def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
 
 def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[str, Any]], timing: dict[str, float],
                   preset_name: str, reports: dict[str, str], workers: int, learners: Sequence[str] = (),
-                  latents: dict[str, dict[str, dict[str, Any]]] | None = None) -> None:
-    """results.csv, results.md, timing.json and differences.json in ``out``."""
+                  latents: dict[str, dict[str, dict[str, Any]]] | None = None,
+                  gains: Sequence[dict[str, Any]] = ()) -> None:
+    """results.csv, results.md, timing.json and differences.json in ``out`` (``gains``: :func:`adaptation_gains`)."""
     with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
         fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
-                  "pooled_mean", "pooled_std", "per_seed"]
+                  "pooled_mean", "pooled_std", "pooled_low", "pooled_high", "per_seed"]
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
@@ -126,7 +175,9 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
              "Per population: the normalized reward (mean over members of (R - R_zero) / (R_expert - R_zero)), "
              "the normalized mean return ((mean R - mean R_zero) / (mean R_expert - mean R_zero) over the split's "
              "members: not swayed by members whose expert barely beats the zero robot) and the task's own metric; "
-             "mean +- sample std over seeds (references: one deterministic evaluation). `<learner>+adapt`: after "
+             "mean +- sample std over seeds (references: one deterministic evaluation), and for the normalized mean return "
+             "its 95 % interval in brackets (two-level bootstrap: seeds, then members within each; read the "
+             "conclusions from these). `<learner>+adapt`: after "
              "test-time adaptation to each OOD human; `<learner>@adapted`: the same policy before adaptation on the "
              "same OOD humans, where only the first few were adapted to.", ""]
     focus = "palm" if "palm" in learners else (learners[0] if learners else None)
@@ -140,16 +191,32 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                 r = cells.get(split)
                 if r is None:
                     return "-"
-                return f"{r[key + 'mean']:.2f} +- {r[key + 'std']:.2f}" if r["seeds"] > 1 else f"{r[key + 'mean']:.2f}"
+                text = f"{r[key + 'mean']:.2f} +- {r[key + 'std']:.2f}" if r["seeds"] > 1 else f"{r[key + 'mean']:.2f}"
+                if key == "pooled_" and "pooled_low" in r:
+                    text += f" [{r['pooled_low']:.2f}, {r['pooled_high']:.2f}]"
+                return text
             lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'pooled_')} | "
                          f"{show('OOD', 'pooled_')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
         shown = [d for d in differences if d["spec"] == spec and (focus is None or _about(d, focus))]
-        lines += ["", "Differences between learners (better - worse), with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2)"
+        lines += ["", "Differences between learners (better - worse; for the normalized mean return with its 95 % interval), "
+                  "with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2), and the probability that a run of the better "
+                  "scores above a run of the worse"
                   + (f", of the pairs with {focus} (every pair is in differences.json)" if focus else "") + ":", "",
-                  "| measure | split | better | worse | difference | pooled std | in pooled stds |", "|---|---|---|---|---|---|---|"]
+                  "| measure | split | better | worse | difference | pooled std | in pooled stds | P(better > worse) [95 % CI] |",
+                  "|---|---|---|---|---|---|---|---|"]
         for d in sorted(shown, key=lambda d: (d["measure"], d["split"], -d["difference"])):
-            lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {d['difference']:.3f} | "
-                         f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} |")
+            poi = f"{d['poi']:.2f} [{d['poi_low']:.2f}, {d['poi_high']:.2f}]" if "poi" in d else "-"
+            gap = f"{d['difference']:.3f}" + (f" [{d['difference_low']:.3f}, {d['difference_high']:.3f}]" if "difference_low" in d else "")
+            lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {gap} | "
+                         f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} | {poi} |")
+        spec_gains = [g for g in gains if g["spec"] == spec]
+        if spec_gains:
+            lines += ["", "What adaptation did: after - before on the same test humans (normalized mean return, paired "
+                      "95 % interval over seeds and members):", "", "| learner | seeds | humans | after - before [95 % CI] |",
+                      "|---|---|---|---|"]
+            for g in spec_gains:
+                lines.append(f"| {g['robot']} | {g['seeds']} | {g['members']} | {g['gain']:+.3f} [{g['gain_low']:+.3f}, "
+                             f"{g['gain_high']:+.3f}] |")
         if latents and latents.get(spec):
             lines += ["", "How well each latent carries the task (decoding R^2 of the task vector from the latent, "
                       "ridge fit on train members, scored on test members; first seed; figure in the run's latents.png):", "",
@@ -168,3 +235,5 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
         handle.write("\n".join(lines))
     write_json(os.path.join(out, "timing.json"), timing)
     write_json(os.path.join(out, "differences.json"), differences)
+    if gains:
+        write_json(os.path.join(out, "adaptation_gains.json"), list(gains))

@@ -145,7 +145,10 @@ def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPop
             raise ValueError(f"adapt_split: expected 'train' or 'test', got {adapt_split!r}")
         members = population.members(adapt_split)
         members = members[:adapt_members] if adapt_members else members
-        adapted = [member_evaluation(population, [m], learner.adapt(policy, population, m), episodes, seed=seed) for m in members]
+        policies = [learner.adapt(policy, population, m) for m in members]
+        adapted = [member_evaluation(population, [m], p, episodes, seed=seed) for m, p in zip(members, policies)]
+        # what each adaptation did (steps, losses, how far the latent moved): the diagnostics read these
+        out["adaptation_records"] = [getattr(p, "adaptation", None) for p in policies]
         # the same members, episodes and seeds without adaptation: a one-member rollout starts its scenes
         # elsewhere than the whole split's does, so "before" must be measured the same way
         before = [member_evaluation(population, [m], policy, episodes, seed=seed) for m in members]

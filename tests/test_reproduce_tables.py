@@ -42,6 +42,25 @@ def test_summarize_by_hand():
     assert d["difference"] == pytest.approx(1.0) and d["pooled_std"] == pytest.approx(0.0)  # mlp has one seed: std 0
     assert ("normalized reward", "mlp", "palm") not in ood
     assert ood[("normalized mean return", "palm", "mlp")]["difference"] == pytest.approx((0.5 + 5 / 6) / 2 + 1 / 6)
+    # both palm seeds (0.5, 0.83) score above mlp's one (-0.17): probability of improvement 1; none on the other measure
+    assert ood[("normalized mean return", "palm", "mlp")]["poi"] == 1.0 and "poi" not in d
+    assert palm["pooled_low"] <= palm["pooled_mean"] <= palm["pooled_high"]
+
+
+def test_adaptation_gain_is_paired_by_hand():
+    """Two seeds, the same two humans before and after: test references zero 0, 0 and expert 10, 10, so
+    the normalized mean return is the mean return / 10; seed 0 gains (6 - 4) / 10 = 0.2 on both humans,
+    seed 1 (5 - 4) / 10 = 0.1 on both: gain 0.15, every resample between 0.1 and 0.2."""
+    from experiments.tables import adaptation_gains
+
+    ref = {"train": _scores([0.0], [0]), "test": _scores([0.0, 0.0], [0, 0])}
+    results = {"s|zero|-": ref, "s|expert|-": {"train": _scores([10.0], [0]), "test": _scores([10.0, 10.0], [0, 0])}}
+    for seed, after in ((0, [6.0, 6.0]), (1, [5.0, 5.0])):
+        results[f"s|palm|{seed}"] = {"test": _scores([4.0, 4.0], [0, 0]), "adapted": _scores(after, [0, 0]),
+                                     "adapted_before": _scores([4.0, 4.0], [0, 0])}
+    (gain,) = adaptation_gains(results)
+    assert (gain["robot"], gain["seeds"], gain["members"]) == ("palm", 2, 4)
+    assert gain["gain"] == pytest.approx(0.15) and gain["gain_low"] == pytest.approx(0.1) and gain["gain_high"] == pytest.approx(0.2)
 
 
 def test_adapted_rows_are_compared_on_the_same_members():

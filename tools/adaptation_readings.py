@@ -1,0 +1,99 @@
+"""Measure the readings of the paper's Algorithm 2 on trained PALM runs: the same OOD humans before
+and after adaptation, per setting (issue 22, item 2).
+
+    python tools/adaptation_readings.py RESULTS_DIR --spec reacher --members 6 --out readings-reacher.json
+
+RESULTS_DIR is a ``reproduce`` directory (its ``runs/<spec>/palm-s*`` and the references in
+``populations/``). Every setting starts from the current defaults of the adaptation fields (the
+runs' own stored values of those fields are replaced), then changes what the setting names. Prints
+one line per setting: the normalized mean return before and after on the same humans, the
+difference with its 95 % two-level bootstrap interval (seeds, then members), and what was chosen.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import glob
+import json
+import logging
+import os
+import sys
+import time
+
+import numpy as np
+
+SETTINGS = {  # name: (what it is, the config changes)
+    "letter": ("batch schedule, encoder, plain gradient steps, step count chosen on held-out data (the default)", {}),
+    "per-episode": ("Algorithm 2's loop: one step after each episode, encoder", {"adapt_schedule": "per-episode"}),
+    "decoder": ("batch schedule, the decoder adapted (Algorithm 1's D_theta)", {"adapt_parameters": "decoder"}),
+    "adam-fit": ("the earlier default: a fresh Adam, rates 1e-4..1e-3, the step with the lowest loss on the data fit",
+                 {"adapt_optimizer": "adam", "adapt_step_rule": "fit", "adapt_lr_candidates": (1e-4, 3e-4, 1e-3)}),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    from assistive_marl.determinism import pin_cpu_paths
+
+    pin_cpu_paths()
+    import torch
+
+    from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
+    from learners.api import read_run_info
+    from learners.evaluation import evaluate_learner
+    from populations.archive import Population
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("results")
+    parser.add_argument("--spec", required=True)
+    parser.add_argument("--members", type=int, default=6, help="OOD members adapted to per seed")
+    parser.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
+    parser.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated names of SETTINGS")
+    parser.add_argument("--out", required=True, help="JSON of every measurement (resumes: settings already there are kept)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    torch.set_num_threads(1)
+    population = Population.load(os.path.join(args.results, "populations", args.spec))
+    refs = {}
+    for name in ("zero", "expert"):
+        with open(os.path.join(args.results, "populations", f"{args.spec}.{name}.json"), encoding="utf-8") as handle:
+            refs[name] = np.array(json.load(handle)["test"]["returns"][: args.members])
+    found = json.load(open(args.out)) if os.path.isfile(args.out) else {}
+    runs = sorted(glob.glob(os.path.join(args.results, "runs", args.spec, "palm-s*")))
+    for setting in args.settings.split(","):
+        for run_dir in runs:
+            key = f"{setting}|{os.path.basename(run_dir)}"
+            if key in found:
+                continue
+            learner, _ = read_run_info(run_dir)
+            defaults = type(learner.config)()
+            fresh = {f.name: getattr(defaults, f.name) for f in dataclasses.fields(defaults) if f.name.startswith("adapt_")}
+            learner.config = dataclasses.replace(learner.config, **{**fresh, **SETTINGS[setting][1]})
+            policy = type(learner).load(run_dir)
+            t0 = time.perf_counter()
+            out = evaluate_learner(learner, policy, population, args.episodes, adapt_members=args.members, splits=())
+            found[key] = {"before": out["adapted_before"]["returns"], "after": out["adapted"]["returns"],
+                          "choice": out["adaptation"], "records": out["adaptation_records"], "seconds": time.perf_counter() - t0}
+            logging.info("%s: %.0f s, chosen %s", key, found[key]["seconds"], {k: out["adaptation"].get(k) for k in ("lr", "steps")})
+            with open(args.out + ".partial", "w", encoding="utf-8") as handle:
+                json.dump(found, handle, indent=1)
+            os.replace(args.out + ".partial", args.out)
+    for setting in args.settings.split(","):
+        measured = [found[f"{setting}|{os.path.basename(r)}"] for r in runs]
+        runs_data = [{"before": np.array(m["before"]), "after": np.array(m["after"]), "zero": refs["zero"],
+                      "expert": refs["expert"]} for m in measured]
+        before = bootstrap(runs_data, lambda r: normalized_mean_return_score(r, "before"))
+        after = bootstrap(runs_data, lambda r: normalized_mean_return_score(r, "after"))
+        diff = paired_difference(runs_data, lambda r: normalized_mean_return_score(r, "after"),
+                                 lambda r: normalized_mean_return_score(r, "before"))
+        shifts = [x["latent_shift"] for m in measured for x in m["records"] if x and "latent_shift" in x]
+        sigmas = [x["sigma"] for m in measured for x in m["records"] if x and "sigma" in x]
+        chosen = [(m["choice"].get("lr"), m["choice"].get("steps")) for m in measured]
+        sys.stdout.write(f"{args.spec} | {setting} | before {before[0]:.3f} | after {after[0]:.3f} | after - before {diff[0]:+.3f} "
+                         f"[{diff[1]:+.3f}, {diff[2]:+.3f}] | chosen (lr, steps) {chosen} | latent shift "
+                         f"{np.mean(shifts) if shifts else float('nan'):.4f} | sigma {np.mean(sigmas) if sigmas else float('nan'):.4f}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
