@@ -25,6 +25,8 @@ import numpy as np
 
 SETTINGS = {  # name: (what it is, the config changes)
     "letter": ("batch schedule, encoder, plain gradient steps, step count chosen on held-out data (the default)", {}),
+    "letter-1e-4": ("the letter with the paper's rate alone (1e-4; the step count still chosen on held-out data)",
+                    {"adapt_lr_candidates": (1e-4,)}),
     "per-episode": ("Algorithm 2's loop: one step after each episode, encoder", {"adapt_schedule": "per-episode"}),
     "decoder": ("batch schedule, the decoder adapted (Algorithm 1's D_theta)", {"adapt_parameters": "decoder"}),
     "adam-fit": ("the earlier default: a fresh Adam, rates 1e-4..1e-3, the step with the lowest loss on the data fit",
@@ -78,6 +80,20 @@ def main(argv: list[str] | None = None) -> int:
             with open(args.out + ".partial", "w", encoding="utf-8") as handle:
                 json.dump(found, handle, indent=1)
             os.replace(args.out + ".partial", args.out)
+    for run_dir in runs:  # the yardstick of a latent shift: how far apart the train members' latent means are
+        key = f"spread|{os.path.basename(run_dir)}"
+        if key not in found:
+            from experiments.latents import latent_points
+
+            points = latent_points(population, type(read_run_info(run_dir)[0]).load(run_dir), episodes=args.episodes)
+            train = points["train"]["latents"].reshape(len(population.members("train")), args.episodes, -1).mean(1)
+            found[key] = {"spread": float(np.sqrt(((train - train.mean(0)) ** 2).sum(-1).mean())), "latent_dim": int(train.shape[-1])}
+            with open(args.out + ".partial", "w", encoding="utf-8") as handle:
+                json.dump(found, handle, indent=1)
+            os.replace(args.out + ".partial", args.out)
+    spread = float(np.mean([found[f"spread|{os.path.basename(r)}"]["spread"] for r in runs]))
+    sys.stdout.write(f"{args.spec} | spread of the train members' latent means (RMS distance from their centre, mean over "
+                     f"seeds): {spread:.4f}\n")
     for setting in args.settings.split(","):
         measured = [found[f"{setting}|{os.path.basename(r)}"] for r in runs]
         runs_data = [{"before": np.array(m["before"]), "after": np.array(m["after"]), "zero": refs["zero"],
@@ -91,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         chosen = [(m["choice"].get("lr"), m["choice"].get("steps")) for m in measured]
         sys.stdout.write(f"{args.spec} | {setting} | before {before[0]:.3f} | after {after[0]:.3f} | after - before {diff[0]:+.3f} "
                          f"[{diff[1]:+.3f}, {diff[2]:+.3f}] | chosen (lr, steps) {chosen} | latent shift "
-                         f"{np.mean(shifts) if shifts else float('nan'):.4f} | sigma {np.mean(sigmas) if sigmas else float('nan'):.4f}\n")
+                         f"{np.mean(shifts) if shifts else float('nan'):.4f} ({np.mean(shifts) / spread if shifts else float('nan'):.2f} of the spread) | sigma {np.mean(sigmas) if sigmas else float('nan'):.4f}\n")
     return 0
 
 
