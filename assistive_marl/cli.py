@@ -109,17 +109,17 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", required=True, help="output .gif path")
     render.add_argument("--policy", choices=("demo", "random", "zero"), default="demo",
                         help="who acts: a scripted privileged demo, random actions, or nobody")
-    render.add_argument("--steps", type=int, default=100, help="env steps to render (at most the horizon)")
-    render.add_argument("--seed", type=int, default=0, help="reset seed")
-    render.add_argument("--width", type=int, default=320, help="frame width, px")
-    render.add_argument("--height", type=int, default=240, help="frame height, px")
-    render.add_argument("--every", type=int, default=1, help="keep every N-th frame")
+    render.add_argument("--steps", type=positive_int, default=100, help="env steps to render (at most the horizon)")
+    render.add_argument("--seed", type=nonnegative_int, default=0, help="reset seed")
+    render.add_argument("--width", type=positive_int, default=320, help="frame width, px")
+    render.add_argument("--height", type=positive_int, default=240, help="frame height, px")
+    render.add_argument("--every", type=positive_int, default=1, help="keep every N-th frame")
     render.set_defaults(func=_cmd_render)
 
     bench = sub.add_parser("bench", help="steps/s, reset times, physics share and memory per env")
     bench.add_argument("--env", action="append", help="env id (repeatable); default: all")
-    bench.add_argument("--steps", type=int, default=20_000, help="random-action steps per pass")
-    bench.add_argument("--resets", type=int, default=2_000, help="resets timed (and memory growth over them)")
+    bench.add_argument("--steps", type=positive_int, default=20_000, help="random-action steps per pass")
+    bench.add_argument("--resets", type=positive_int, default=2_000, help="resets timed (and memory growth over them)")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
     bench.set_defaults(func=_cmd_bench)
 
@@ -131,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name in SCENE_COMMANDS:
         if name in sub.choices:
             sub.choices[name].add_argument(
-                "--max-scenes", type=_positive_int, default=None, metavar="N",
+                "--max-scenes", type=positive_int, default=None, metavar="N",
                 help=f"scenes alive at once per job (about 35 MB each; default {DEFAULT_SCENE_BUDGET}; sets ${SCENE_BUDGET_VARIABLE} "
                      "for the workers too); changes no number, only memory")
     return parser
@@ -141,13 +141,23 @@ def build_parser() -> argparse.ArgumentParser:
 SCENE_COMMANDS = ("bench", "train", "eval", "latents", "reproduce", "populate", "probe", "zoo")
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """An argparse type: an int >= 1, else the option's error names what was expected and what came."""
+    return _int_at_least(text, 1, "a positive int")
+
+
+def nonnegative_int(text: str) -> int:
+    """An argparse type: an int >= 0 (a seed)."""
+    return _int_at_least(text, 0, "an int >= 0")
+
+
+def _int_at_least(text: str, low: int, what: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive int, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return value
 
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from assistive_marl.cli import nonnegative_int, positive_int
+
 __all__ = ["add_commands", "parse_overrides"]
 
 
@@ -161,7 +163,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     play.add_argument("--robot", required=True, help="run directory written by train (its robot assists you)")
     play.add_argument("--population", default=None, help="population archive or zoo:NAME: play one of its members' conditions")
     play.add_argument("--member", default=None, help="with --population: the member id (default: the first test member)")
-    play.add_argument("--episodes", type=int, default=5, help="episodes to play (q quits early)")
+    play.add_argument("--episodes", type=positive_int, default=5, help="episodes to play (q quits early)")
     play.add_argument("--fps", type=float, default=10.0, help="steps per second (a 100-step episode lasts 10 s at 10)")
     play.set_defaults(func=_cmd_play)
 
@@ -170,7 +172,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                        help="time one training iteration of this learner (repeatable), at the paper's budget: rollout "
                             "(physics, frozen humans, experts, the learner's forward passes) and updates; needs --population")
     bench.add_argument("--population", default=None, help="with --learner: population archive directory, or zoo:NAME")
-    bench.add_argument("--iterations", type=int, default=1, help="with --learner: iterations timed (their mean is printed)")
+    bench.add_argument("--iterations", type=positive_int, default=1, help="with --learner: iterations timed (their mean is printed)")
     bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="with --learner: override a config field (e.g. num_envs=32)")
     below = bench.get_default("func")
@@ -180,7 +182,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     train.add_argument("learner", help="learner name (palm, rnn, mlp, oracle, or a plug-in's)")
     train.add_argument("--population", required=True, help="population archive directory, or zoo:NAME (a shipped one)")
     train.add_argument("--out", default=None, help="run directory (default runs/<spec>/<learner>-s<seed>)")
-    train.add_argument("--seed", type=int, default=0, help="training seed")
+    train.add_argument("--seed", type=nonnegative_int, default=0, help="training seed")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
     train.set_defaults(func=_cmd_train)
 
@@ -189,12 +191,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--population", required=True, help="population archive directory, or zoo:NAME (a shipped one)")
     evaluate.add_argument("--adapt", action="store_true",
                           help="also adapt to each OOD human (learners that adapt, e.g. PALM), as reproduce does")
-    evaluate.add_argument("--adapt-members", type=int, default=None, help="with --adapt: the first N OOD humans (default all)")
+    evaluate.add_argument("--adapt-members", type=positive_int, default=None, help="with --adapt: the first N OOD humans (default all)")
     evaluate.add_argument("--adapt-only", action="store_true",
                           help="with --adapt: only the adapted OOD humans, before and after (skip the whole splits)")
     evaluate.add_argument("--adapt-split", choices=("test", "train"), default="test",
                           help="with --adapt: the humans adapted to (train: a diagnostic of the adaptation in distribution)")
-    evaluate.add_argument("--episodes", type=int, default=2, help="evaluation episodes per member")
+    evaluate.add_argument("--episodes", type=positive_int, default=2, help="evaluation episodes per member")
     evaluate.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                           help="override an evaluation-time config field, e.g. adapt_select_by=return")
     evaluate.add_argument("--json", default=None, metavar="PATH", help="also write the evaluation (per-member returns, scores) here")
@@ -204,7 +206,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     latents.add_argument("run", help="run directory written by train (a learner with a latent: palm, rma-*, vrnn, ...)")
     latents.add_argument("--population", required=True, help="population archive directory, or zoo:NAME (a shipped one)")
     latents.add_argument("--out", required=True, help="output .png path")
-    latents.add_argument("--episodes", type=int, default=2, help="episodes per member")
+    latents.add_argument("--episodes", type=positive_int, default=2, help="episodes per member")
     latents.set_defaults(func=_cmd_latents)
 
     reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
@@ -219,6 +221,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce.add_argument("--tables-only", action="store_true",
                            help="run nothing: write the tables of the jobs finished so far (a running or interrupted directory)")
     reproduce.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster (HEAD:PORT)")
-    reproduce.add_argument("--workers", type=int, default=None,
+    reproduce.add_argument("--workers", type=positive_int, default=None,
                            help="parallel jobs, co-optimization and training alike (default: one per core)")
     reproduce.set_defaults(func=_cmd_reproduce)

@@ -10,7 +10,9 @@
   PPO + behaviour cloning as a loss module; ``learners.history``: the history window;
 - ``learners.evaluation`` / ``learners.references``: normalized reward, the evaluation protocol, the
   zero / scripted / expert reference robots;
-- one folder per learner: ``palm``, ``rnn``, ``mlp``, ``oracle`` (networks, loss module, config).
+- ``learners.knobs``: a config field's valid range, declared with it and checked when a config is made;
+- one folder per learner (networks, loss module, config): ``palm`` (with its ablations and its
+  test-time adaptation), ``rnn``, ``mlp``, ``vrnn``, ``rma``, ``lili``, ``rili``, ``oracle``.
 
 Import direction: ``assistive_marl`` <- ``learners`` <- ``populations`` <- ``experiments``.
 """

@@ -33,6 +33,8 @@ from typing import Any, Callable, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from learners.knobs import check_knobs, knob
+
 __all__ = [
     "ENTRY_POINT_GROUP", "HumanPopulation", "Learner", "LearnerConfig", "RobotPolicy", "get_learner", "list_learners",
     "load_policy", "make_config", "read_run_info", "register_learner", "write_run_info",
@@ -79,7 +81,10 @@ class HumanPopulation(Protocol):
 class LearnerConfig:
     """Settings every learner has."""
 
-    seed: int = 0  #: seeds the learner's networks, sampling of humans and environments
+    seed: int = knob(0, low=0)  #: seeds the learner's networks, sampling of humans and environments
+
+    def __post_init__(self) -> None:  # every learner's config: out-of-range values refused when it is made
+        check_knobs(self)
 
 
 class Learner(abc.ABC):

@@ -9,6 +9,8 @@ import json
 
 from tqdm import tqdm
 
+from assistive_marl.cli import positive_int
+
 __all__ = ["add_commands"]
 
 
@@ -37,7 +39,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     bench = sub.choices["bench"]
     bench.add_argument("--torchrl", action="store_true",
                        help="raw batched steps/s against TorchRL collector frames/s (needs the train extra)")
-    bench.add_argument("--batch", type=int, nargs="+", default=[1, 8, 32, 64], help="with --torchrl: scene counts B")
-    bench.add_argument("--frames", type=int, default=20_000, help="with --torchrl: frames timed per B")
+    bench.add_argument("--batch", type=positive_int, nargs="+", default=[1, 8, 32, 64], help="with --torchrl: scene counts B")
+    bench.add_argument("--frames", type=positive_int, default=20_000, help="with --torchrl: frames timed per B")
     env_bench = bench.get_default("func")
     bench.set_defaults(func=lambda args: _bench_torchrl(args) if args.torchrl else env_bench(args))

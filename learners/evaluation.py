@@ -1,4 +1,4 @@
-"""Evaluation of robot policies with population humans, per split (DESIGN.md, Evaluation).
+"""Evaluation of robot policies with population humans, per split (docs/learners.md, Evaluation).
 
 The normalized reward of a robot policy pi with a member human h is
 (R(pi, h) - R(zero, h)) / (R(expert_h, h) - R(zero, h)), R the mean episode return, zero a robot that

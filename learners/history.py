@@ -26,12 +26,9 @@ class HistoryWindow:
     def entry_dim(self) -> int:
         return self.buffer.shape[-1]
 
-    def reset(self, mask: torch.Tensor | None = None) -> None:
-        """Clear every scene, or those where ``mask`` [B] is true."""
-        if mask is None:
-            self.buffer.zero_()
-        else:
-            self.buffer[mask.reshape(-1).bool()] = 0.0
+    def reset(self) -> None:
+        """Clear every scene."""
+        self.buffer.zero_()
 
     def push(self, observation: torch.Tensor) -> torch.Tensor:
         """Start step t with o_t [B, obs]; returns the window [B, window, entry] (a copy)."""

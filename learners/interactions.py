@@ -40,11 +40,6 @@ class InteractionMemory:
         """The memory [B, interactions, steps, entry + 1] (a copy)."""
         return self.memory.clone()
 
-    def reset(self) -> None:
-        """Forget every interaction of every scene."""
-        self.memory.zero_()
-        self._episode = []
-
     def start_episode(self, new_human: np.ndarray | torch.Tensor) -> None:
         """File the episode just played (if any) as the latest interaction, then clear the scenes
         whose human is new (``new_human`` [B] bool)."""

@@ -28,19 +28,26 @@ import time
 from typing import Any, ClassVar
 
 import numpy as np
-import torch
-from tensordict import TensorDict
-from tensordict.nn import NormalParamExtractor
-from torch import nn
-from torchrl.modules import ValueOperator
-from torchrl.objectives import LossModule
-from torchrl.objectives.value.functional import generalized_advantage_estimate
 from tqdm import tqdm
+
+from assistive_marl.extras import missing_extra
+
+try:
+    import torch
+    from tensordict import TensorDict
+    from tensordict.nn import NormalParamExtractor
+    from torch import nn
+    from torchrl.modules import ValueOperator
+    from torchrl.objectives import LossModule
+    from torchrl.objectives.value.functional import generalized_advantage_estimate
+except ModuleNotFoundError as err:  # the env library alone was installed
+    raise missing_extra(err, "learners (the shared trainer)") from err
 
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
 from learners.frozen import FrozenHumanVectorEnv
 from learners.history import HistoryWindow
+from learners.knobs import knob
 from learners.interactions import InteractionMemory
 from learners.objectives import PPOBCLoss
 from learners.rl.checkpoint import checkpoint_extra, load_checkpoint, save_checkpoint
@@ -63,22 +70,22 @@ logger = logging.getLogger(__name__)
 
 @dataclasses.dataclass
 class TrainerConfig(LearnerConfig):
-    iterations: int = 200  #: training iterations (the paper: 200)
-    num_envs: int = 32  #: scenes per rollout; transitions per iteration = num_envs * horizon
-    epochs: int = 10  #: passes over each iteration's data (the paper: 30)
-    minibatches: int = 20  #: mini-batches per pass (the paper: 20)
-    lr: float = 3e-4  #: Adam learning rate (the paper: 5e-5)
-    gamma: float = 0.99  #: discount
-    lmbda: float = 0.95  #: GAE lambda
-    clip_epsilon: float = 0.2  #: PPO ratio clip
-    entropy_coeff: float = 1e-3  #: c_H, weight of the entropy bonus inside L_PPO
-    critic_coeff: float = 0.5  #: c_V, weight of the value loss inside L_PPO
-    critic_loss: str = "smooth_l1"  #: value loss: "smooth_l1", "l2" or "l1"
-    max_grad_norm: float = 1.0  #: gradient-norm clip of each step
-    lambda_ppo: float = 0.1  #: weight of the PPO loss
-    lambda_bc: float = 1.0  #: weight of the behaviour-cloning loss
-    checkpoint_every: int = 20  #: iterations between checkpoints
-    interactions: int = 1  #: consecutive episodes each scene keeps its human (> 1 for learners with memory across episodes)
+    iterations: int = knob(200, low=1)  #: training iterations (the paper: 200)
+    num_envs: int = knob(32, low=1)  #: scenes per rollout; transitions per iteration = num_envs * horizon
+    epochs: int = knob(10, low=1)  #: passes over each iteration's data (the paper: 30)
+    minibatches: int = knob(20, low=1)  #: mini-batches per pass (the paper: 20)
+    lr: float = knob(3e-4, low=0, low_open=True)  #: Adam learning rate (the paper: 5e-5)
+    gamma: float = knob(0.99, low=0, high=1)  #: discount
+    lmbda: float = knob(0.95, low=0, high=1)  #: GAE lambda
+    clip_epsilon: float = knob(0.2, low=0, low_open=True)  #: PPO ratio clip
+    entropy_coeff: float = knob(1e-3, low=0)  #: c_H, weight of the entropy bonus inside L_PPO
+    critic_coeff: float = knob(0.5, low=0)  #: c_V, weight of the value loss inside L_PPO
+    critic_loss: str = knob("smooth_l1", choices=("smooth_l1", "l2", "l1"))  #: value loss: "smooth_l1", "l2" or "l1"
+    max_grad_norm: float = knob(1.0, low=0, low_open=True)  #: gradient-norm clip of each step
+    lambda_ppo: float = knob(0.1, low=0)  #: weight of the PPO loss
+    lambda_bc: float = knob(1.0, low=0)  #: weight of the behaviour-cloning loss
+    checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
+    interactions: int = knob(1, low=1)  #: consecutive episodes each scene keeps its human (> 1 for learners with memory across episodes)
 
 
 @dataclasses.dataclass(frozen=True)

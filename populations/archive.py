@@ -26,11 +26,16 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 import numpy as np
-import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
 
 import assistive_marl
+from assistive_marl.extras import missing_extra
+
+try:
+    import torch
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file, save_file
+except ModuleNotFoundError as err:  # the env library alone was installed
+    raise missing_extra(err, "populations (a population archive)") from err
 from learners.rl.mlp import MLPConfig, build_mlp, deterministic_action
 from populations.manifest import ManifestError, validate_manifest
 from populations.specs import PopulationSpec

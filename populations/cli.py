@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from assistive_marl.cli import positive_int
+
 __all__ = ["add_commands"]
 
 
@@ -67,15 +69,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     populate.add_argument("--out", required=True, help="archive directory to create")
     populate.add_argument("--backend", choices=("local", "ray"), default="local",
                           help="run jobs as local processes, or as Ray tasks (needs the distributed extra)")
-    populate.add_argument("--workers", type=int, default=None, help="parallel jobs (default: one per core, at most one per run)")
+    populate.add_argument("--workers", type=positive_int, default=None, help="parallel jobs (default: one per core, at most one per run)")
     populate.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster")
     populate.add_argument("--overwrite", action="store_true", help="replace an existing archive at --out")
     populate.set_defaults(func=_cmd_populate)
 
     probe = sub.add_parser("probe", help="how informative a population's humans are, and how good its experts")
     probe.add_argument("population", help="population archive directory, or zoo:NAME")
-    probe.add_argument("--episodes", type=int, default=2, help="episodes per member")
-    probe.add_argument("--window", type=int, default=20, help="human actions the task is decoded from")
+    probe.add_argument("--episodes", type=positive_int, default=2, help="episodes per member")
+    probe.add_argument("--window", type=positive_int, default=20, help="human actions the task is decoded from")
     probe.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
     probe.set_defaults(func=_cmd_probe)
 
@@ -83,5 +85,5 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     zoo.add_argument("name", nargs="*", help="zoo archives (default: all)")
     zoo.add_argument("--rebuild", metavar="DIR", default=None,
                      help="build them again from their specs into DIR and compare every weight hash with the shipped one")
-    zoo.add_argument("--workers", type=int, default=None, help="with --rebuild: parallel co-optimization runs")
+    zoo.add_argument("--workers", type=positive_int, default=None, help="with --rebuild: parallel co-optimization runs")
     zoo.set_defaults(func=_cmd_zoo)

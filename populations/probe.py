@@ -1,7 +1,7 @@
 """How informative a population's humans are: can a robot read the task from what the human does?
 
 A robot that never sees the task can only generalize to new humans if their actions carry it
-(DESIGN.md, Evaluation). :func:`probe_population` rolls every member with its own co-optimized
+(docs/populations.md). :func:`probe_population` rolls every member with its own co-optimized
 expert (deterministic policies, ``episodes`` episodes each) and reports, per run and split:
 
 - ``human_action_norm``: the mean norm of the human's action per step (how active the human is);

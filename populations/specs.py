@@ -7,10 +7,12 @@ co-optimization seeds, and the co-optimization budget. One co-optimization run i
 and every (run, condition) pair is a member of the population. Users write their own specs as
 JSON files (``assistive-marl populate my_spec.json``) or build them in Python.
 
-Built in (:data:`BUILTIN_SPECS`), after PALM (seed section A, REFERENCE.md):
+Built in (:data:`BUILTIN_SPECS`), after the paper (its supplementary section A):
 
-- ``reacher``: 16 goals evenly spaced on the circle; the 4 in the quarter [pi, 3 pi / 2) are held
-  out; penalties 0.5 and 3 (an active and a passive human), 1 seed: 24 train / 8 test members.
+- ``reacher``: AssistiveReacher-v1, 48 train goals over three quarters of the circle and 16 test
+  goals in the held-out quarter [pi, 3 pi / 2); penalties 0.5 and 3 (an active and a passive human),
+  seeds 0 and 1 (the quick preset keeps seed 0: 96 train / 32 test members); co-optimized on goals
+  from the whole circle. ``reacher-v0``: the first one (v0 env, 16 goals, 24 / 8).
 - ``itch-d1``: 48 itch positions along a line on top of the arm (24 on each limb; around = 0, the
   limb frame's +x, which faces up and forward with the arm in its rest pose); the test part is the stretch
   along 0.38 .. 0.76 of the upper arm (12 positions): 36 / 12.
@@ -194,9 +196,6 @@ class PopulationSpec:
         """Indices of the conditions whose members ``run`` makes (all of them unless the spec has regions)."""
         return [i for i, (c, s) in enumerate(zip(self.conditions, self.splits))
                 if (split is None or s == split) and (run.region is None or in_range(c, self.coopt_conditions[run.region]))]
-
-    def split_indices(self, split: str) -> list[int]:
-        return [i for i, s in enumerate(self.splits) if s == split]
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)

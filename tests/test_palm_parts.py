@@ -88,10 +88,10 @@ def test_history_window_current_zeros_padding_and_reset():
         window.record(torch.full((2, 1), float(t)), torch.zeros(2, 1))
         latest = window.push(torch.full((2, 2), 10.0 + t))
     assert latest[0, :, 0].tolist() == [11.0, 12.0, 13.0, 14.0]
-    window.reset(torch.tensor([True, False]))  # a new episode in scene 0 only
-    assert window.buffer[0].abs().sum() == 0 and window.buffer[1].abs().sum() > 0
+    window.reset()  # a new episode in every scene (the vector's scenes end their episodes together)
+    assert window.buffer.abs().sum() == 0
     after = window.push(torch.tensor([[7.0, 7.0], [8.0, 8.0]]))
-    assert after[0, :3].abs().sum() == 0 and after[0, 3].tolist() == [7.0, 7.0, 0.0, 0.0]
+    assert after[:, :3].abs().sum() == 0 and after[1, 3].tolist() == [8.0, 8.0, 0.0, 0.0]
     with pytest.raises(ValueError, match="observation: expected shape"):
         window.push(torch.zeros(3, 2))
 

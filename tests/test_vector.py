@@ -89,11 +89,11 @@ def test_torch_env_resets_only_done_scenes():
 
     env = AssistiveTorchEnv("AssistiveReacher-v0", 2, seed=0, condition_sampler=lambda rng: {"goal_angle": float(rng.uniform(0, 1))})
     td = env.reset()
-    angles = [c["goal_angle"] for c in env.conditions]
+    angles = [c["goal_angle"] for c in env.vector.conditions]
     assert all(0 <= a <= 1 for a in angles)
     td.set("_reset", torch.tensor([[True], [False]]))
     env.reset(td)
-    after = [c["goal_angle"] for c in env.conditions]
+    after = [c["goal_angle"] for c in env.vector.conditions]
     assert after[1] == angles[1] and after[0] != angles[0]
     env.close()
 

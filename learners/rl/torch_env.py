@@ -169,7 +169,3 @@ class AssistiveTorchEnv(EnvBase):
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.vector.close()
         super().close(raise_if_closed=raise_if_closed)
-
-    @property
-    def conditions(self) -> list[dict[str, Any]]:
-        return self.vector.conditions

@@ -1,0 +1,75 @@
+"""Every knob's valid range is declared with it and refused by name, before any work starts."""
+
+import dataclasses
+import re
+import subprocess
+import sys
+
+import pytest
+
+from learners.api import get_learner, list_learners, make_config
+from learners.knobs import Range
+
+
+def test_ranges_describe_and_accept_by_hand():
+    assert Range(low=1, integer=True).describe() == "an int >= 1"
+    assert Range(low=0, low_open=True).describe() == "a number > 0"
+    assert Range(low=0, high=1).describe() == "a number >= 0 and <= 1"
+    assert Range(choices=("a", "b")).describe() == "one of ('a', 'b')"
+    assert Range(low=0, each=True).describe() == "a sequence of numbers >= 0"
+    positive = Range(low=0, low_open=True)
+    assert positive.accepts(1e-9) and positive.accepts(3) and not positive.accepts(0.0)
+    assert not positive.accepts(float("nan")) and not positive.accepts(float("inf")) and not positive.accepts(True)
+    assert not Range(low=1, integer=True).accepts(2.0) and Range(low=1, integer=True).accepts(2)
+    assert Range(low=0, high=1).accepts(1.0) and not Range(low=0, high=1, high_open=True).accepts(1.0)
+    assert Range(low=0, each=True).accepts((0.0, 1.0)) and not Range(low=0, each=True).accepts((1.0, -1.0))
+
+
+@pytest.mark.parametrize("name", [n for n in list_learners()])
+def test_every_learner_default_is_valid_and_every_bound_is_enforced(name):
+    config = make_config(name)
+    for field in dataclasses.fields(config):
+        valid = field.metadata.get("range")
+        if valid is None:
+            continue
+        if valid.choices is not None:
+            bad = "not-a-choice"
+        elif valid.each:
+            bad = (-1.0,) if valid.low is not None else None
+        elif valid.low is not None:
+            bad = valid.low if valid.low_open else valid.low - 1
+        else:
+            bad = valid.high + 1 if not valid.high_open else valid.high
+        if bad is None:
+            continue
+        with pytest.raises(ValueError, match=f"^{field.name}: expected .*, got {re.escape(repr(bad))}$"):
+            make_config(name, {field.name: bad})
+
+
+def test_the_trainer_knobs_named_in_the_issue():
+    for key, bad, expected in (("iterations", -1, "an int >= 1"), ("num_envs", 0, "an int >= 1"), ("lr", 0.0, "a number > 0"),
+                               ("gamma", 1.5, "a number >= 0 and <= 1"), ("critic_loss", "huber", "one of")):
+        with pytest.raises(ValueError, match=f"{key}: expected {expected}"):
+            make_config("mlp", {key: bad})
+    assert get_learner("palm").config_class().adapt_lr_candidates[0] == 1e-4  # the paper's rate is a candidate
+
+
+def test_commands_refuse_bad_counts_before_any_work(tmp_path, capsys):
+    from assistive_marl.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["reproduce", "--workers", "0", "--out", str(tmp_path / "r")])
+    assert exit_.value.code == 2 and "--workers: expected a positive int, got '0'" in capsys.readouterr().err
+    assert main(["train", "mlp", "--population", "zoo:reacher", "--out", str(tmp_path / "t"), "--set", "iterations=-1"]) == 2
+    assert "iterations: expected an int >= 1, got -1" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "t").exists()
+
+
+def test_a_missing_extra_is_named():
+    """With torch absent (blocked in sys.modules), loading a population says which extra to install."""
+    code = ("import sys; sys.modules['torch'] = None\n"
+            "import populations\n"
+            "try:\n    populations.load('zoo:reacher')\n"
+            "except ModuleNotFoundError as err:\n    print(err)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "needs 'torch', which comes with the 'train' extra: pip install 'assistive-marl[train]'" in out
