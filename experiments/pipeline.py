@@ -42,9 +42,9 @@ from typing import Any
 
 from experiments.charts import write_bar_chart, write_learning_curve
 from experiments.jobs import run_jobs
-from experiments.presets import PRESETS, preset_archive, preset_learners, preset_spec
+from experiments.presets import PRESETS, learner_of, preset_archive, preset_learners, preset_spec
 from experiments.tables import PEAK_PREFIX, adaptation_gains, summarize, write_json, write_results
-from learners.api import get_learner, make_config
+from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import REFERENCES, SCRIPTED
 from learners.rl.resources import PeakMemory
@@ -119,7 +119,7 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
             continue
         if not draw or not os.path.isfile(os.path.join(run_dir, "evaluation.json")):
             continue
-        policy = get_learner(name).load(run_dir)
+        policy = load_policy(run_dir)  # the run's own learner (a variant's label is not a registered name)
         if not has_latent(policy, population):
             continue
         points = latent_points(population, policy, episodes=episodes)
@@ -129,6 +129,15 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
         write_json(path, report)
         found[name] = report
     return found
+
+
+def _job_config(preset: Any, spec_name: str, label: str, seed: int) -> tuple[str, dict[str, Any]]:
+    """The registered learner of a preset's row ``label`` and its config overrides on ``spec_name``: the
+    preset's budget (the fields the learner has), the spec's changes, the variant's, the seed."""
+    name, changes = learner_of(preset, label)
+    accepted = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
+    merged = {**preset.learner_config, **preset.spec_learner_config.get(spec_name, {})}
+    return name, {**{k: v for k, v in merged.items() if k in accepted}, **changes, "seed": seed}
 
 
 def _is_finished(job: tuple[str, Any, tuple]) -> bool:
@@ -161,9 +170,9 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     from populations.build import build_populations
 
     preset = PRESETS[preset_name]
-    names = tuple(learners or preset_learners(preset))
-    for name in names:
-        get_learner(name)  # a clear error for an unknown learner before any work
+    names = tuple(learners or preset_learners(preset))  # row labels: a learner's name, or a variant's label
+    for label, spec_name in itertools.product(names, preset.specs):  # an unknown learner or a bad value: refused before any work
+        make_config(*_job_config(preset, spec_name, label, preset.seeds[0]))
     workers = workers or os.cpu_count() or 1
     os.makedirs(out, exist_ok=True)
     timing: dict[str, float] = {}
@@ -219,12 +228,10 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
             path = os.path.join(out, "populations", f"{spec_name}.{reference}.json")
             jobs.append((f"{spec_name}|{reference}|-", _reference_job, (archive, reference, preset.eval_episodes, path)))
             costs[jobs[-1][0]] = float("inf")
-        for name, seed in itertools.product(names, preset.seeds):
-            accepted = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
-            merged = {**preset.learner_config, **preset.spec_learner_config.get(spec_name, {})}
-            config = {**{k: v for k, v in merged.items() if k in accepted}, "seed": seed}
-            run_dir = os.path.join(out, "runs", spec_name, f"{name}-s{seed}")
-            jobs.append((f"{spec_name}|{name}|{seed}", _learner_job,
+        for label, seed in itertools.product(names, preset.seeds):
+            name, config = _job_config(preset, spec_name, label, seed)
+            run_dir = os.path.join(out, "runs", spec_name, f"{label}-s{seed}")
+            jobs.append((f"{spec_name}|{label}|{seed}", _learner_job,
                          (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members, alone)))
             full = make_config(name, config)
             costs[jobs[-1][0]] = frame_seconds * getattr(full, "iterations", 1) * getattr(full, "num_envs", 1)

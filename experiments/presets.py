@@ -7,7 +7,9 @@ reacher v1, itch D1, D2, D3 and bathing; every registered learner and PALM ablat
 learner and ablation: 200 iterations of 19,200 transitions, 30 passes, lr 5e-5; days on one machine,
 see docs/reproduction.md); ``paper-core`` (the paper's budget on the two settings it reports, the
 shipped zoo populations of the reacher and itch D1, PALM with adaptation, RNN and MLP, 3 seeds:
-the run that tests the paper's claims, about half a day on 2 cores). A preset
+the run that tests the paper's claims, about half a day on 2 cores) and ``latent-size`` (PALM with
+latent 4 and 16 and ``palm-no-pred`` with latent 64 beside the RNN, standard budget, the same zoo
+populations: variants are learners with config changes, each a row of its own). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
 and plug-in) except the oracle, whose scores are the ``expert`` reference's.
 """
@@ -21,7 +23,11 @@ from typing import Any
 
 from learners.api import list_learners
 
-__all__ = ["PAPER_BUDGET", "Preset", "PRESETS", "preset_archive", "preset_learners", "preset_spec"]
+__all__ = ["PAPER_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "learner_of", "preset_archive", "preset_learners", "preset_spec"]
+
+#: the standard preset's budget: 40 iterations of the quick budget (where its learning curves had flattened)
+STANDARD_BUDGET: dict[str, Any] = {"iterations": 40, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 10,
+                                   "adapter_iterations": 20}
 
 #: the paper's training budget (its D.2): 200 iterations of 19,200 transitions (192 scenes of 100
 #: steps), each fed 30 times in 20 mini-batches, at a learning rate of 5e-5
@@ -41,6 +47,7 @@ class Preset:
     population_overrides: dict[str, Any] = field(default_factory=dict)  #: changes to every spec's co-opt budget
     spec_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)  #: per-spec field changes (e.g. seeds)
     archives: dict[str, str] = field(default_factory=dict)  #: specs evaluated on an archive already built (``zoo:NAME`` or a path) instead of building them
+    variants: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=dict)  #: extra rows: label -> (learner, its config changes), run as learners of their own
 
 
 PRESETS = {
@@ -60,8 +67,7 @@ PRESETS = {
     "standard": Preset(  # every setting, every learner and ablation, 3 seeds: see docs/reproduction.md for its time
         specs=("reacher", "itch-d1", "itch-d2", "itch-d3", "bathing"),
         learners=None,
-        learner_config={"iterations": 40, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 10,
-                        "adapter_iterations": 20},
+        learner_config=STANDARD_BUDGET,
         spec_overrides={"reacher": {"seeds": (0,)}},
         adapt_members=6,
     ),
@@ -77,14 +83,29 @@ PRESETS = {
         archives={"reacher": "zoo:reacher", "itch-d1": "zoo:itch-d1"},
         eval_episodes=5,
     ),
+    "latent-size": Preset(  # issue 22's diagnostic: is PALM's 4-number latent what holds it behind the GRU?
+        specs=("reacher", "itch-d1"),
+        learners=("palm", "rnn"),
+        variants={"palm-z16": ("palm", {"latent_dim": 16}), "palm-no-pred-z64": ("palm-no-pred", {"latent_dim": 64})},
+        learner_config=STANDARD_BUDGET,
+        archives={"reacher": "zoo:reacher", "itch-d1": "zoo:itch-d1"},
+        adapt_members=6,
+    ),
 }
 
 
 def preset_learners(preset: Preset) -> tuple[str, ...]:
-    """The learners a preset trains, from the registry when it names none."""
-    if preset.learners is not None:
-        return tuple(preset.learners)
-    return tuple(name for name in list_learners() if name != "oracle")
+    """The labels of the learners a preset trains (from the registry when it names none), then its variants'."""
+    named = tuple(preset.learners) if preset.learners is not None else tuple(n for n in list_learners() if n != "oracle")
+    return named + tuple(label for label in preset.variants if label not in named)
+
+
+def learner_of(preset: Preset, label: str) -> tuple[str, dict[str, Any]]:
+    """The registered learner a preset's label trains, and the config changes its variant makes."""
+    if label in preset.variants:
+        name, changes = preset.variants[label]
+        return name, dict(changes)
+    return label, {}
 
 
 def preset_archive(preset: Preset, name: str, out: str) -> str:

@@ -152,6 +152,30 @@ def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
     assert again["rows"] == report["rows"]
 
 
+def test_a_preset_variant_is_a_learner_with_config_changes_and_a_row_of_its_own(mini_archive, tmp_path, monkeypatch):
+    import dataclasses
+    import shutil
+
+    from experiments import pipeline
+
+    out = tmp_path / "results"
+    (out / "populations").mkdir(parents=True)
+    shutil.copytree(mini_archive, out / "populations" / "itch-mini")
+    variant = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), variants={"mlp-fast": ("mlp", {"lr": 1e-3})})
+    monkeypatch.setitem(pipeline.PRESETS, "variant", variant)
+    report = pipeline.run_preset("variant", str(out), workers=1)
+    assert {("mlp", "OOD"), ("mlp-fast", "OOD")} <= {(r["robot"], r["split"]) for r in report["rows"]}
+    runs = out / "runs" / "itch-mini"
+    plain, fast = (json.loads((runs / f"{label}-s0" / "learner.json").read_text()) for label in ("mlp", "mlp-fast"))
+    assert plain["learner"] == fast["learner"] == "mlp" and fast["config"]["lr"] == 1e-3 != plain["config"]["lr"]
+    broken = dataclasses.replace(variant, variants={"mlp-bad": ("mlp", {"lr": -1.0})})
+    monkeypatch.setitem(pipeline.PRESETS, "broken", broken)
+    monkeypatch.setattr(pipeline, "run_jobs", lambda *a, **k: pytest.fail("ran a job"))
+    with pytest.raises(ValueError, match="lr: expected a number > 0"):  # before anything is built or run
+        pipeline.run_preset("broken", str(tmp_path / "broken"), workers=1)
+    assert not (tmp_path / "broken" / "populations" / "itch-mini").exists()
+
+
 def test_adaptation_rate_chosen_on_train_humans_only(trained_palm, monkeypatch):
     from learners.palm import adaptation
 
