@@ -110,7 +110,10 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
     restored = load_checkpoint(checkpoint_dir, modules, optimizers)
     if restored is not None:
         start, extra = restored
-        env._rng.bit_generator.state = extra["sampler_rng"]
+        if "env_random_state" in extra:  # the state before the reset of the first episode still to play
+            env.restore_random_state(extra["env_random_state"])
+        else:  # a checkpoint from before this was saved: conditions as then, the scenes' own RNGs afresh
+            env._rng.bit_generator.state = extra["sampler_rng"]
         generator.set_state(torch.tensor(extra["generator"], dtype=torch.uint8))
         logger.info("resuming %s from iteration %d", run.run_id, start)
     elapsed_before = 0.0 if restored is None else float(restored[1].get("elapsed_s", 0.0))
@@ -122,10 +125,14 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
     policy = SamplingPolicy({g: agents[g].actor for g in GROUPS})
     t0 = time.perf_counter()
     if remaining > 0:
-        collector = Collector(
-            env, policy, frames_per_batch=frames_per_batch, total_frames=remaining * frames_per_batch,
-            auto_register_policy_transforms=False,
-        )
+        # TorchRL's collector calls the policy once when it is made (to learn its outputs), which draws
+        # sampling noise: a fresh run keeps that draw (its numbers stay what they were), a resumed one
+        # must not, or its first batch would start one draw later than the run it continues
+        with torch.random.fork_rng(devices=[], enabled=start > 0):
+            collector = Collector(
+                env, policy, frames_per_batch=frames_per_batch, total_frames=remaining * frames_per_batch,
+                auto_register_policy_transforms=False,
+            )
         bar = tqdm(total=budget.iterations, initial=start, desc=f"coopt {spec.name}/{run.run_id}", disable=not progress, unit="it")
         for iteration, batch in enumerate(collector, start=start):
             phase = GROUPS[1] if (iteration // budget.phase_iterations) % 2 == 0 else GROUPS[0]
@@ -140,6 +147,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
             if done % budget.checkpoint_every == 0 or done == budget.iterations:
                 extra = {
                     "sampler_rng": env._rng.bit_generator.state,
+                    "env_random_state": env.random_state_before_last_reset(),
                     "generator": generator.get_state().tolist(),
                     "elapsed_s": elapsed_before + time.perf_counter() - t0,
                     "run": run.run_id,

@@ -66,3 +66,21 @@ def test_an_archive_loads_and_acts_without_pickle(monkeypatch):
     for policy in (human, expert):
         action = policy(rng.normal(size=(3, policy.obs_dim)).astype(np.float32))
         assert action.shape[0] == 3 and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1)
+
+
+def test_an_archive_loads_without_torchrl_or_tensordict():
+    """A frozen human needs torch and safetensors only: with torchrl and tensordict blocked, a zoo
+    population loads and its humans act."""
+    pytest.importorskip("torch")
+    code = ("import sys\n"
+            "for name in ('torchrl', 'tensordict'):\n    sys.modules[name] = None\n"
+            "import numpy as np\n"
+            "from populations.archive import Population\n"
+            "population = Population.load('zoo:itch-d1')\n"
+            "human = population.human(population.members('test')[0])\n"
+            "print(human(np.zeros((2, human.obs_dim), np.float32)).shape)\n")
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "(2, 4)"  # two observations in, two 4-dim arm actions out

@@ -209,6 +209,13 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
     steps = [int(line.split(",")[0]) for line in lines[1:]]
     assert steps == list(range(8))  # each iteration once: the rows past the checkpoint were dropped and written again
     assert json.loads(latest.read_text())["step"] == 8
+    # and it ends where an uninterrupted run ends: every weight file byte for byte
+    straight = tmp_path / "straight"
+    run_coopt(loaded, loaded.runs()[0], str(straight), progress=False)
+    weights = sorted(p.name for p in run_dir.glob("*.safetensors"))
+    assert weights and weights == sorted(p.name for p in straight.glob("*.safetensors"))
+    for name in weights:
+        assert (run_dir / name).read_bytes() == (straight / name).read_bytes(), name
 
 
 def test_ray_backend_builds_the_same_archive_shape(tmp_path):

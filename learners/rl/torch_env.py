@@ -19,6 +19,8 @@ conditions, for example), else from the env's default distribution.
 
 from __future__ import annotations
 
+import copy
+
 from typing import Any, Callable
 
 import numpy as np
@@ -120,6 +122,7 @@ class AssistiveTorchEnv(EnvBase):
         self.condition_sampler = condition_sampler
         self._seed = seed
         self._rng = np.random.default_rng(seed)
+        self._before_reset: dict[str, Any] | None = None  # the random state the last reset started from
         # One reset to learn the info keys and shapes (TorchRL's wrapper also builds them from reset).
         _, info = self.vector.reset(seed=seed)
         self._info_shapes = {k: tuple(np.shape(v)[1:]) for k, v in info.items()}
@@ -139,7 +142,27 @@ class AssistiveTorchEnv(EnvBase):
         self._seed = seed
         self._rng = np.random.default_rng(seed)
 
+    def _random_state(self) -> dict[str, Any]:
+        return {"sampler": self._rng.bit_generator.state, "seed": self._seed,
+                "scenes": [scene._np_random.bit_generator.state for scene in self.vector.envs]}
+
+    def random_state_before_last_reset(self) -> dict[str, Any] | None:
+        """What the condition sampler, the pending seed and every scene's RNG were just before the
+        latest reset: restored with :meth:`restore_random_state` into a new env, its next reset draws
+        what that reset drew (a resumed run's first batch, whose reset the old run had done before
+        it checkpointed)."""
+        return copy.deepcopy(self._before_reset)
+
+    def restore_random_state(self, state: dict[str, Any]) -> None:
+        if len(state["scenes"]) != self.num_envs:
+            raise ValueError(f"random state: expected {self.num_envs} scenes, got {len(state['scenes'])}")
+        self._rng.bit_generator.state = state["sampler"]
+        self._seed = state["seed"]
+        for scene, scene_state in zip(self.vector.envs, state["scenes"]):
+            scene._np_random.bit_generator.state = scene_state
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        self._before_reset = self._random_state()
         mask = None
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict.get("_reset").reshape(self.num_envs).cpu().numpy()
