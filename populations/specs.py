@@ -35,6 +35,7 @@ import numpy as np
 
 import assistive_marl
 from assistive_marl.conditions import resolve_condition
+from learners.knobs import check_knobs, knob
 
 __all__ = ["CoOptBudget", "PopulationSpec", "RunSpec", "BUILTIN_SPECS", "load_spec", "draw_condition", "in_range"]
 
@@ -74,14 +75,14 @@ def in_range(condition: Any, ranges: Any) -> bool:
 class CoOptBudget:
     """How much co-optimization each run gets."""
 
-    iterations: int = 300  #: collector batches (each one episode of every scene)
-    num_envs: int = 32  #: scenes stepped together (B)
-    phase_iterations: int = 10  #: iterations one agent trains while the other is frozen, then they swap
-    checkpoint_every: int = 20  #: iterations between checkpoints
-    lr: float = 3e-4  #: PPO learning rate of both agents
-    epochs: int = 10  #: PPO passes over each batch
-    entropy_coeff: float = 0.0  #: PPO entropy bonus
-    hidden: tuple[int, ...] = (64, 64)  #: hidden sizes of actors and critics
+    iterations: int = knob(300, low=1)  #: collector batches (each one episode of every scene)
+    num_envs: int = knob(32, low=1)  #: scenes stepped together (B)
+    phase_iterations: int = knob(10, low=1)  #: iterations one agent trains while the other is frozen, then they swap
+    checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
+    lr: float = knob(3e-4, low=0, low_open=True)  #: PPO learning rate of both agents
+    epochs: int = knob(10, low=1)  #: PPO passes over each batch
+    entropy_coeff: float = knob(0.0, low=0)  #: PPO entropy bonus
+    hidden: tuple[int, ...] = knob((64, 64), low=1, integer=True, each=True)  #: hidden sizes of actors and critics
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "CoOptBudget":
@@ -93,14 +94,10 @@ class CoOptBudget:
         if "hidden" in values:
             values["hidden"] = tuple(int(h) for h in values["hidden"])
         budget = cls(**values)
-        for name in ("iterations", "num_envs", "phase_iterations", "checkpoint_every", "epochs"):
-            value = getattr(budget, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise ValueError(f"spec coopt.{name}: expected a positive int, got {value!r}")
-        if not (isinstance(budget.lr, (int, float)) and math.isfinite(budget.lr) and budget.lr > 0):
-            raise ValueError(f"spec coopt.lr: expected a positive number, got {budget.lr!r}")
-        if not (isinstance(budget.entropy_coeff, (int, float)) and math.isfinite(budget.entropy_coeff) and budget.entropy_coeff >= 0):
-            raise ValueError(f"spec coopt.entropy_coeff: expected a number >= 0, got {budget.entropy_coeff!r}")
+        try:
+            check_knobs(budget)
+        except ValueError as err:
+            raise ValueError(f"spec coopt.{err}") from None
         return budget
 
 
