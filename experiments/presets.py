@@ -22,17 +22,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from learners.api import list_learners
+from learners.budgets import PAPER_BUDGET
 
-__all__ = ["PAPER_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "learner_of", "preset_archive", "preset_learners", "preset_spec"]
+__all__ = ["PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "learner_of", "preset_archive", "preset_learners", "preset_spec"]
 
 #: the standard preset's budget: 40 iterations of the quick budget (where its learning curves had flattened)
 STANDARD_BUDGET: dict[str, Any] = {"iterations": 40, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 10,
                                    "adapter_iterations": 20}
 
-#: the paper's training budget (its D.2): 200 iterations of 19,200 transitions (192 scenes of 100
-#: steps), each fed 30 times in 20 mini-batches, at a learning rate of 5e-5
-PAPER_BUDGET: dict[str, Any] = {"iterations": 200, "num_envs": 192, "epochs": 30, "minibatches": 20, "lr": 5e-5,
-                                "checkpoint_every": 10}
+#: the paper presets' budget: the paper's (``learners.budgets.PAPER_BUDGET``), a checkpoint every 10 iterations
+PAPER_PRESET_BUDGET: dict[str, Any] = {**PAPER_BUDGET, "checkpoint_every": 10}
 
 
 @dataclass(frozen=True)
@@ -74,12 +73,12 @@ PRESETS = {
     "paper": Preset(  # the paper's settings and budget; every learner and ablation, as the standard preset
         specs=("reacher", "itch-d1", "itch-d2", "itch-d3"),
         learners=None,
-        learner_config=PAPER_BUDGET,
+        learner_config=PAPER_PRESET_BUDGET,
         eval_episodes=5,
     ),
     "paper-core": Preset(  # the paper's claims at its budget: the zoo's reacher and itch D1 (the quick preset's builds)
         specs=("reacher", "itch-d1"),
-        learner_config=PAPER_BUDGET,
+        learner_config=PAPER_PRESET_BUDGET,
         archives={"reacher": "zoo:reacher", "itch-d1": "zoo:itch-d1"},
         eval_episodes=5,
     ),

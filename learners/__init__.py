@@ -11,6 +11,7 @@
 - ``learners.evaluation`` / ``learners.references``: normalized reward, the evaluation protocol, the
   zero / scripted / expert reference robots;
 - ``learners.knobs``: a config field's valid range, declared with it and checked when a config is made;
+  ``learners.budgets``: training budgets named once (the paper's);
 - one folder per learner (networks, loss module, config): ``palm`` (with its ablations and its
   test-time adaptation), ``rnn``, ``mlp``, ``vrnn``, ``rma``, ``lili``, ``rili``, ``oracle``.
 

@@ -19,12 +19,11 @@ from typing import Any, Callable
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, get_learner, make_config
 from learners.rl.resources import peak_rss_mb, reset_peak_rss
+from learners.budgets import PAPER_BUDGET
 from learners.trainer import SamplingRobot, TrainedLearner, collect, training_setup, update
 
 __all__ = ["PAPER_BUDGET", "LearnerBench", "bench_learner", "format_learner_table"]
 
-#: the paper's per-iteration budget (section E)
-PAPER_BUDGET = {"num_envs": 192, "epochs": 30, "minibatches": 20, "lr": 5e-5}
 
 
 @dataclass

@@ -143,12 +143,17 @@ def test_paper_core_evaluates_on_the_zoo_and_builds_nothing(tmp_path, monkeypatc
 
     import populations.build
     from experiments import pipeline
-    from experiments.presets import PAPER_BUDGET, PRESETS, Preset, preset_archive
+    from experiments.presets import PAPER_PRESET_BUDGET, PRESETS, preset_archive
+    from learners.learner_bench import PAPER_BUDGET as BENCH_BUDGET
+    from learners.budgets import PAPER_BUDGET
     from populations.zoo import zoo_path
 
     preset = PRESETS["paper-core"]
     assert preset_archive(preset, "itch-d1", str(tmp_path)) == os.path.abspath(zoo_path("itch-d1"))
-    assert preset.learner_config == PAPER_BUDGET and PRESETS["paper"].learner_config == PAPER_BUDGET
+    assert preset.learner_config == PAPER_PRESET_BUDGET == {**PAPER_BUDGET, "checkpoint_every": 10}
+    assert PRESETS["paper"].learner_config is PAPER_PRESET_BUDGET and BENCH_BUDGET is PAPER_BUDGET  # one declaration
+    assert (PAPER_BUDGET["iterations"], PAPER_BUDGET["num_envs"] * 100, PAPER_BUDGET["epochs"], PAPER_BUDGET["minibatches"],
+            PAPER_BUDGET["lr"]) == (200, 19_200, 30, 20, 5e-5)  # the paper's D.2
     monkeypatch.setattr(populations.build, "build_populations", lambda *a, **k: pytest.fail("built a population"))
     out = pipeline.run_preset("paper-core", str(tmp_path / "run"), tables_only=True)
     assert out["rows"] == []
