@@ -21,6 +21,5 @@ def missing_extra(error: ModuleNotFoundError, needed_by: str) -> ModuleNotFoundE
     if top not in EXTRAS:
         return error
     extra = EXTRAS[top]
-    found = ModuleNotFoundError(f"{needed_by} needs {top!r}, which comes with the {extra!r} extra: "
-                                f"pip install 'assistive-marl[{extra}]'", name=error.name)
-    return found
+    return ModuleNotFoundError(f"{needed_by} needs {top!r}, which comes with the {extra!r} extra: "
+                               f"pip install 'assistive-marl[{extra}]'", name=error.name)

@@ -14,7 +14,7 @@ counted half, over every pair of their runs; its interval comes from the same bo
 resampled independently). For paired rows (one policy before and after adaptation on the same
 humans) use :func:`paired_difference`: the same resampled runs and members for both.
 
-Numpy only; the seed of the resampling is fixed, so a table is reproducible.
+The arithmetic is numpy; the seed of the resampling is fixed, so a table is reproducible.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from __future__ import annotations
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
+
+from learners.evaluation import normalized_mean_return
 
 __all__ = ["CONFIDENCE", "REPS", "Run", "bootstrap", "interval", "normalized_mean_return_score", "paired_difference",
            "probability_of_improvement", "resampled_scores", "superiority"]
@@ -34,9 +36,8 @@ Score = Callable[[Run], np.ndarray]
 
 
 def normalized_mean_return_score(run: Run, learned: str = "learned") -> np.ndarray:
-    """(mean learned - mean zero) / (mean expert - mean zero) over the members (the last axis)."""
-    zero = run["zero"].mean(-1)
-    return (run[learned].mean(-1) - zero) / (run["expert"].mean(-1) - zero)
+    """:func:`learners.evaluation.normalized_mean_return` of a run's ``learned`` returns (last axis: members)."""
+    return normalized_mean_return(run[learned], run["zero"], run["expert"])
 
 
 def _check(runs: Sequence[Run], what: str) -> list[dict[str, np.ndarray]]:
@@ -73,10 +74,6 @@ def resampled_scores(runs: Sequence[Run], score: Score, *, reps: int = REPS, see
 
 def interval(values: np.ndarray, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """The percentile interval of bootstrap ``values`` (the non-finite ones left out)."""
-    return _interval(values, confidence)
-
-
-def _interval(values: np.ndarray, confidence: float) -> tuple[float, float]:
     tail = (1.0 - confidence) / 2
     finite = values[np.isfinite(values)]
     if len(finite) == 0:
@@ -90,7 +87,7 @@ def bootstrap(runs: Sequence[Run], score: Score, *, reps: int = REPS, confidence
     checked = _check(runs, "bootstrap")
     estimate = float(np.mean([score(run) for run in checked]))
     values = _draw(checked, score, reps, np.random.default_rng(seed)).mean(1)
-    return (estimate, *_interval(values, confidence))
+    return (estimate, *interval(values, confidence))
 
 
 def paired_difference(runs: Sequence[Run], score_a: Score, score_b: Score, *, reps: int = REPS,
@@ -113,4 +110,4 @@ def probability_of_improvement(runs_x: Sequence[Run], runs_y: Sequence[Run], sco
     estimate = float(superiority(np.array([score(r) for r in x], dtype=float), np.array([score(r) for r in y], dtype=float)))
     rng = np.random.default_rng(seed)
     values = superiority(_draw(x, score, reps, rng), _draw(y, score, reps, rng))
-    return (estimate, *_interval(values, confidence))
+    return (estimate, *interval(values, confidence))

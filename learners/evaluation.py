@@ -104,10 +104,13 @@ def normalized_rewards(
     return float(np.mean((learned[keep] - zero[keep]) / gap[keep])), int((~keep).sum())
 
 
-def normalized_mean_return(learned: np.ndarray, zero: np.ndarray, expert: np.ndarray) -> float:
-    """(mean learned - mean zero) / (mean expert - mean zero) over the members: the pooled measure,
-    not swayed by members whose expert barely beats the idle robot."""
-    return float((learned.mean() - zero.mean()) / (expert.mean() - zero.mean()))
+def normalized_mean_return(learned: np.ndarray, zero: np.ndarray, expert: np.ndarray) -> Any:
+    """(mean learned - mean zero) / (mean expert - mean zero) over the members (the last axis): the
+    pooled measure, not swayed by members whose expert barely beats the idle robot. A float for
+    1-D returns; an array over any leading axes (the bootstrap's resamples) otherwise."""
+    floor = np.mean(zero, axis=-1)
+    score = (np.mean(learned, axis=-1) - floor) / (np.mean(expert, axis=-1) - floor)
+    return float(score) if np.ndim(score) == 0 else score
 
 
 def scores(evaluation: MemberEvaluation) -> dict[str, Any]:

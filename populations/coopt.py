@@ -146,8 +146,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
             done = iteration + 1
             if done % budget.checkpoint_every == 0 or done == budget.iterations:
                 extra = {
-                    "sampler_rng": env._rng.bit_generator.state,
-                    "env_random_state": env.random_state_before_last_reset(),
+                    "env_random_state": env.random_state_before_last_reset(),  # holds the condition sampler's too
                     "generator": generator.get_state().tolist(),
                     "elapsed_s": elapsed_before + time.perf_counter() - t0,
                     "run": run.run_id,

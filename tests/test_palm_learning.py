@@ -265,7 +265,7 @@ def test_the_step_count_is_chosen_on_data_the_steps_did_not_fit(trained_palm, mo
 
     population, learner, run_dir = trained_palm
     held_out = []
-    real_collect, real_value, real_snapshot = (adaptation.collect_prediction_data, PredictionAdapter.value,
+    real_collect, real_value, real_snapshot = (adaptation.collect_prediction_data, adaptation.loss_value,
                                                PredictionAdapter.snapshot)
 
     def collect(policy, population, member, episodes, seed):
@@ -276,16 +276,16 @@ def test_the_step_count_is_chosen_on_data_the_steps_did_not_fit(trained_palm, mo
 
     def snapshot(self):
         out = real_snapshot(self)
-        out.model.steps_taken = self.steps  # travels with the copy the scorer makes
+        out.model.steps_taken = self.steps  # travels with the copy that is scored
         return out
 
-    def value(self, data):
+    def value(model, data, *args, **kwargs):
         if any(data is d for d in held_out):
-            return float((getattr(self.policy.model, "steps_taken", 0) - 3) ** 2)
-        return real_value(self, data)
+            return float((getattr(model, "steps_taken", 0) - 3) ** 2)
+        return real_value(model, data, *args, **kwargs)
 
     monkeypatch.setattr(adaptation, "collect_prediction_data", collect)
-    monkeypatch.setattr(PredictionAdapter, "value", value)
+    monkeypatch.setattr(adaptation, "loss_value", value)
     monkeypatch.setattr(PredictionAdapter, "snapshot", snapshot)
     config = make_config("palm", {**TINY, "adapt_episodes": 2, "adapt_lr_candidates": [1e-2], "adapt_select_members": 2})
     choice = adaptation.select_adaptation(load_policy(run_dir), population, config)
