@@ -12,6 +12,10 @@ Three passes per env, each on a fresh instance seeded alike:
    ``scenes`` scenes is built, reset and stepped 20 times, divided by ``scenes`` (the freed heap of the
    passes before is given back to the OS first, so the new scenes cannot hide in it). This is what
    the scene budget of a job multiplies.
+
+``bench --packing`` (:func:`packing_figures`) measures instead, per env, a :class:`VectorEnv` of 16 scenes
+with a PyBullet client each against the same scenes packed into one client (``assistive_marl.packing``):
+memory per scene as in pass 4 and vector steps/s, the two layouts alternated over rounds in one process.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from assistive_marl.physics import release_freed_memory
 from assistive_marl.registration import make
 from assistive_marl.vector import VectorEnv
 
-__all__ = ["BenchResult", "bench_env", "format_table", "rss_mb"]
+__all__ = ["BenchResult", "bench_env", "format_table", "format_packing_table", "packing_figures", "rss_mb"]
 
 
 @dataclass
@@ -77,12 +81,12 @@ def _run_steps(env, actions: list[dict[str, np.ndarray]], steps: int, tick: Call
     return time.perf_counter() - start
 
 
-def scene_memory_mb(env_id: str, scenes: int = 16) -> float:
+def scene_memory_mb(env_id: str, scenes: int = 16, scenes_per_client: int | None = None) -> float:
     """Resident memory one more scene of ``env_id`` costs, MB (pass 4 of the module docstring)."""
     gc.collect()
     release_freed_memory()
     before = rss_mb()
-    vector = VectorEnv(env_id, scenes)
+    vector = VectorEnv(env_id, scenes, scenes_per_client=scenes_per_client)
     vector.reset(seed=0)
     zeros = {a: np.zeros((scenes, vector.single_action_spaces[a].shape[0])) for a in AGENTS}
     for _ in range(20):
@@ -151,6 +155,47 @@ def bench_env(
         rss_per_scene_mb=per_scene,
         scenes=scenes,
     )
+
+
+def _vector_steps_per_s(env_id: str, scenes: int, scenes_per_client: int, steps: int) -> float:
+    """Scene-steps per second of a VectorEnv under random actions (auto-reset included)."""
+    vector = VectorEnv(env_id, scenes, scenes_per_client=scenes_per_client)
+    vector.reset(seed=0)
+    rng = np.random.default_rng(0)
+    pool = [{a: rng.uniform(-1, 1, (scenes, vector.single_action_spaces[a].shape[0])) for a in AGENTS} for _ in range(64)]
+    for i in range(20):  # warm caches
+        vector.step(pool[i % 64])
+    start = time.perf_counter()
+    batches = max(1, steps // scenes)
+    for i in range(batches):
+        vector.step(pool[i % 64])
+    elapsed = time.perf_counter() - start
+    vector.close()
+    return batches * scenes / elapsed
+
+
+def packing_figures(env_id: str, scenes: int = 16, steps: int = 8_000, rounds: int = 3) -> dict[str, float | str]:
+    """A client per scene against ``scenes`` packed in one client, side by side: medians over ``rounds``
+    alternated rounds of memory per scene (MB) and vector steps/s."""
+    figures: dict[str, list[float]] = {k: [] for k in ("mb_alone", "mb_packed", "sps_alone", "sps_packed")}
+    for _ in range(rounds):
+        for layout, per_client in (("alone", 1), ("packed", scenes)):
+            figures[f"mb_{layout}"].append(scene_memory_mb(env_id, scenes, per_client))
+            figures[f"sps_{layout}"].append(_vector_steps_per_s(env_id, scenes, per_client, steps))
+    result: dict[str, float | str] = {"env_id": env_id, "scenes": scenes, "rounds": rounds}
+    result.update({k: float(np.median(v)) for k, v in figures.items()})
+    result["speed_ratio"] = float(np.median(np.array(figures["sps_packed"]) / np.array(figures["sps_alone"])))
+    return result
+
+
+def format_packing_table(rows: Iterable[dict[str, float | str]]) -> str:
+    """A Markdown table of :func:`packing_figures` results."""
+    lines = ["| env | MB a scene, a client each | MB a scene, packed | vector steps/s, a client each | "
+             "vector steps/s, packed | packed / alone speed |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['env_id']} | {r['mb_alone']:.1f} | {r['mb_packed']:.1f} | {r['sps_alone']:,.0f} | "
+                     f"{r['sps_packed']:,.0f} | {r['speed_ratio']:.2f} |")
+    return "\n".join(lines)
 
 
 def format_table(results: Iterable[BenchResult]) -> str:

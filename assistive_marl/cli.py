@@ -71,11 +71,15 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from assistive_marl.bench import bench_env, format_table
+    from assistive_marl.bench import bench_env, format_packing_table, format_table, packing_figures
 
     env_ids = args.env or list_envs()
     for env_id in env_ids:
         spec(env_id)
+    if args.packing:
+        rows = [packing_figures(env_id) for env_id in tqdm(env_ids, desc="bench --packing", leave=False)]
+        print(json.dumps(rows, indent=2) if args.json else format_packing_table(rows))
+        return 0
     results = []
     for env_id in env_ids:
         with tqdm(total=args.steps // 1000 * 1000 + args.resets // 100 * 100, desc=f"bench {env_id}", leave=False) as bar:
@@ -121,6 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=positive_int, default=20_000, help="random-action steps per pass")
     bench.add_argument("--resets", type=positive_int, default=2_000, help="resets timed (and memory growth over them)")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a Markdown table")
+    bench.add_argument("--packing", action="store_true",
+                       help="memory a scene and vector steps/s, a PyBullet client per scene against 16 scenes in one")
     bench.set_defaults(func=_cmd_bench)
 
     docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")

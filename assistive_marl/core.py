@@ -37,7 +37,8 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from assistive_marl.conditions import Schema, resolve_condition
-from assistive_marl.physics import clip, norm
+from assistive_marl.packing import SharedWorld, confine_collisions
+from assistive_marl.physics import clip, configure_world, disable_collisions, norm
 
 __all__ = ["AssistiveEnv", "HUMAN", "ROBOT", "AGENTS", "EPISODE_REDUCTIONS", "check_actions", "env_functions", "reduce_episode"]
 
@@ -106,7 +107,11 @@ class AssistiveEnv(ParallelEnv):
     - ``render_mode`` (None, "rgb_array" or "human"), ``render_width`` (320), ``render_height`` (240);
       "human" opens PyBullet's GUI: it needs a display (without ``DISPLAY`` the constructor refuses, where
       PyBullet would end the process) and PyBullet allows one per process (a second, or a copy of a GUI
-      env in the same process, is refused with a RuntimeError).
+      env in the same process, is refused with a RuntimeError);
+    - ``world`` (None): a :class:`~assistive_marl.packing.SharedWorld` to build the scene in, beside other
+      scenes of the same id (what :class:`~assistive_marl.vector.VectorEnv` packs); None, a client of the
+      env's own. A packed scene steps only with its vector (``step`` refuses) and does not render; a
+      copy of one gets a client of its own.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -137,6 +142,11 @@ class AssistiveEnv(ParallelEnv):
     #: What a rollout summary reports of an episode: {name: (info key, reduction)}, reductions as
     #: ``task_metric``'s (see :func:`reduce_episode`). Co-optimization logs and pair evaluations read it.
     episode_metrics: ClassVar[dict[str, tuple[str, str]]] = {}
+
+    #: Whether a scene steps to the same bits packed into a shared client as alone (``assistive_marl.packing``):
+    #: true only where no two bodies ever touch, since Bullet orders a world's contact manifolds by the
+    #: history of all its scenes. :class:`~assistive_marl.vector.VectorEnv` packs such envs by default.
+    packs_bit_exact: ClassVar[bool] = False
 
     #: What the env's goal-blind scripted robot does ("" for none); see :meth:`goal_blind_robot`.
     goal_blind_reference: ClassVar[str] = ""
@@ -171,7 +181,12 @@ class AssistiveEnv(ParallelEnv):
         render_mode: str | None = None,
         render_width: int = 320,
         render_height: int = 240,
+        world: SharedWorld | None = None,
     ) -> None:
+        if world is not None and not isinstance(world, SharedWorld):
+            raise ValueError(f"world: expected an assistive_marl.packing.SharedWorld or None, got {world!r}")
+        if world is not None and render_mode is not None:
+            raise ValueError(f"render_mode: a scene packed in a shared world does not render, got {render_mode!r}")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode: expected one of {list(RENDER_MODES)} or None, got {render_mode!r}")
         if isinstance(max_steps, bool) or not (isinstance(max_steps, int) and max_steps > 0):
@@ -200,12 +215,34 @@ class AssistiveEnv(ParallelEnv):
         self.task = np.zeros(self.task_dim, dtype=np.float32)
         self.step_count = 0
 
-        self._client = _connect_gui() if render_mode == "human" else p.connect(p.DIRECT)
-        if self._client < 0:
-            raise RuntimeError("could not connect to a PyBullet physics server")
-        if render_mode == "human":
-            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self._client)
-        self._scene_build()
+        self._world = world
+        self._no_collision: set[tuple[int, int]] = set()
+        if world is None:
+            self._client = _connect_gui() if render_mode == "human" else p.connect(p.DIRECT)
+            if self._client < 0:
+                raise RuntimeError("could not connect to a PyBullet physics server")
+            if render_mode == "human":
+                p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self._client)
+            self._scene_build()
+        else:
+            slot = world.claim_slot()
+            self._client = world.client
+            first = p.getNumBodies(physicsClientId=self._client)
+            self._scene_build()
+            confine_collisions(self._client, range(first, p.getNumBodies(physicsClientId=self._client)), slot,
+                               self._no_collision)
+
+    def _configure_world(self, **configuration: float) -> None:
+        """``physics.configure_world`` for this scene's client (or its shared world's first scene)."""
+        if self._world is None:
+            configure_world(self._client, **configuration)
+        else:
+            self._world.configure(**configuration)
+
+    def _disable_collisions(self, body: int, links: list[int]) -> None:
+        """Take links out of collision entirely (kept out when the scene is packed)."""
+        disable_collisions(self._client, body, links)
+        self._no_collision.update((body, link) for link in links)
 
     def _store_parameters(self, **parameters: float) -> None:
         """Check that each physical or reward parameter is a finite number >= 0 and keep it as a float."""
@@ -218,7 +255,8 @@ class AssistiveEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ hooks for subclasses
     def _scene_build(self) -> None:
-        """Create every body once."""
+        """Create every body once, after ``self._configure_world(...)``; bodies taken out of collision
+        go through ``self._disable_collisions`` (so that packing keeps them out)."""
         raise NotImplementedError
 
     def _scene_task_vector(self, condition: dict[str, Any]) -> np.ndarray:
@@ -229,8 +267,12 @@ class AssistiveEnv(ParallelEnv):
         """Place the scene for ``condition``; may draw start noise from ``rng``."""
         raise NotImplementedError
 
-    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        """Apply the two clipped actions and advance the physics by one env step."""
+    def _scene_act(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        """Apply the two clipped actions (motor targets, forces) for the physics step that follows."""
+        raise NotImplementedError
+
+    def _scene_sense(self) -> None:
+        """Read the state the physics step left (called after ``stepSimulation``)."""
         raise NotImplementedError
 
     def _scene_observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -311,9 +353,24 @@ class AssistiveEnv(ParallelEnv):
 
         Returns (human observation, robot observation, reward, truncated, shared info dict).
         """
+        if self._world is not None:
+            raise RuntimeError("a scene packed in a shared world steps with its vector (VectorEnv.step), not alone")
+        self.act_arrays(human_action, robot_action)
+        p.stepSimulation(physicsClientId=self._client)
+        return self.sense_arrays(human_action, robot_action)
+
+    def act_arrays(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        """The first half of :meth:`step_arrays`: apply the actions; the caller then steps the physics
+        (this scene's client, or its shared world once for all its scenes) and calls :meth:`sense_arrays`."""
         if not self.agents:
             raise RuntimeError("the episode is over (or reset() was never called): call reset() first")
-        self._scene_step(human_action, robot_action)
+        self._scene_act(human_action, robot_action)
+
+    def sense_arrays(
+        self, human_action: np.ndarray, robot_action: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, float, bool, dict[str, Any]]:
+        """The second half of :meth:`step_arrays`, after the physics step: what :meth:`step_arrays` returns."""
+        self._scene_sense()
         self.step_count += 1
 
         terms = {f"reward_{k}": float(v) for k, v in self._scene_rewards().items()}
@@ -359,7 +416,8 @@ class AssistiveEnv(ParallelEnv):
         SuperSuit and others make keep only the constructor's arguments, and the copy is a new env built
         from them in a world of its own, to be reset before use (as Gymnasium's ``EzPickle`` envs).
         Copying the attributes instead would leave every copy driving the one world of the original."""
-        return {"constructor_arguments": self.__dict__["_constructor_arguments"]}
+        args, kwargs = self.__dict__["_constructor_arguments"]
+        return {"constructor_arguments": (args, {k: v for k, v in kwargs.items() if k != "world"})}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         args, kwargs = state["constructor_arguments"]
@@ -368,6 +426,10 @@ class AssistiveEnv(ParallelEnv):
         fresh.__dict__["_client"] = -1  # the world is this env's now: the builder's __del__ must not close it
 
     def close(self) -> None:
+        """End the env's client; a packed scene only lets go of its shared world (the vector closes that)."""
+        if getattr(self, "_world", None) is not None:
+            self._client = -1
+            return
         if getattr(self, "_client", -1) >= 0:
             try:
                 p.disconnect(physicsClientId=self._client)

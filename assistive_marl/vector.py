@@ -1,8 +1,15 @@
 """Batched stepping: B scenes of one env id per call, arrays shaped [B, ...], for training.
 
-Each scene is its own env instance (its own PyBullet client), so scene ``i`` of
-``VectorEnv(id, B).reset(seed=s)`` behaves exactly like ``make(id).reset(seed=s + i)`` followed by
-the same actions (tested); ``reset(seed=[s_0, ..., s_{B-1}])`` seeds each scene itself, as
+Each scene is its own env instance. Scenes of an env whose bodies never touch (``packs_bit_exact``: the
+reachers) share PyBullet clients, 16 to a client by default (:mod:`assistive_marl.packing`: each built
+at the origin, kept apart by collision filter bits, one ``stepSimulation`` a step for all), which takes
+a reacher scene from 30 MB to about 2; they step to the same bits as alone. Scenes with contacts (itch
+scratching, bed bathing) keep a client each unless ``scenes_per_client`` asks otherwise: packed, they
+agree with lone scenes only statistically (Bullet orders a client's contact manifolds by the history of
+all its scenes; measured: the first differences, about 1e-3 in a joint angle, within 15-60 steps), so
+their numbers would depend on which scenes share a client. Either way scene ``i`` of
+``VectorEnv(id, B).reset(seed=s)`` behaves exactly like ``make(id).reset(seed=s + i)`` followed by the
+same actions by default (tested); ``reset(seed=[s_0, ..., s_{B-1}])`` seeds each scene itself, as
 Gymnasium's vector envs take a list. A scene's reset depends on its seed and condition alone, not on
 what it played before (tested), so :meth:`VectorEnv.view` can lend the first n scenes to a smaller
 batch without building new ones. Actions are checked once for the whole batch (shape [B, dim], finite),
@@ -24,21 +31,30 @@ from __future__ import annotations
 from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
+import pybullet
 
 from assistive_marl.core import AGENTS, HUMAN, ROBOT, AssistiveEnv, check_actions
+from assistive_marl.packing import MAX_SCENES_PER_CLIENT, SharedWorld
 from assistive_marl.physics import release_freed_memory
-from assistive_marl.registration import make
+from assistive_marl.registration import make, spec
 
-__all__ = ["DEFAULT_SCENE_BUDGET", "SCENE_BUDGET_VARIABLE", "VectorEnv"]
+__all__ = ["DEFAULT_SCENE_BUDGET", "DEFAULT_SCENES_PER_CLIENT", "SCENE_BUDGET_VARIABLE", "VectorEnv"]
 
 #: the environment variable that bounds the scenes a job keeps alive at once (``learners.rollout.scene_budget``)
 SCENE_BUDGET_VARIABLE = "ASSISTIVE_MARL_MAX_SCENES"
 #: scenes a job keeps alive at once unless told otherwise: 32 x 30-37 MB, about 1.1 GB of PyBullet worlds
 DEFAULT_SCENE_BUDGET = 32
+#: scenes of a bit-exactly packing env that share one PyBullet client unless told otherwise (the most its
+#: collision filter bits hold)
+DEFAULT_SCENES_PER_CLIENT = MAX_SCENES_PER_CLIENT
 
 
 class VectorEnv:
-    """B scenes of ``env_id`` stepped together; keyword arguments go to every scene's constructor."""
+    """B scenes of ``env_id`` stepped together; keyword arguments go to every scene's constructor.
+
+    ``scenes_per_client``: scenes packed into one PyBullet client (1 to 16; 1, a client each). Default:
+    16 for envs that pack bit-exactly, else 1, and 1 with a ``render_mode`` (a packed scene does not render).
+    """
 
     #: a vector of at least this many scenes gives their PyBullet heap (30-37 MB a scene) back to the OS
     #: when it closes; a smaller one leaves it for the next vector to reuse, since giving it back makes the
@@ -46,17 +62,31 @@ class VectorEnv:
     #: 25-scene vectors would pay over and over. So a closed vector leaves at most ~2.4 GB held.
     release_memory_at: ClassVar[int] = 64
 
-    def __init__(self, env_id: str, num_envs: int, *, autoreset: bool = True, **env_kwargs: Any) -> None:
+    def __init__(self, env_id: str, num_envs: int, *, autoreset: bool = True, scenes_per_client: int | None = None,
+                 **env_kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and num_envs > 0):
             raise ValueError(f"num_envs: expected a positive int, got {num_envs!r}")
+        if scenes_per_client is None:
+            exact = spec(env_id).load().packs_bit_exact and env_kwargs.get("render_mode") is None
+            scenes_per_client = DEFAULT_SCENES_PER_CLIENT if exact else 1
+        if isinstance(scenes_per_client, bool) or not isinstance(scenes_per_client, int) or not (
+                1 <= scenes_per_client <= MAX_SCENES_PER_CLIENT):
+            raise ValueError(f"scenes_per_client: expected an int in [1, {MAX_SCENES_PER_CLIENT}], got {scenes_per_client!r}")
         self.env_id = env_id
         self.num_envs = num_envs
         self.autoreset = bool(autoreset)
+        self.scenes_per_client = scenes_per_client
         self.envs: list[AssistiveEnv] = []
+        self._worlds: list[SharedWorld] = []
         self._owns_scenes = True
         try:
-            for _ in range(num_envs):
-                self.envs.append(make(env_id, **env_kwargs))
+            for i in range(num_envs):
+                if scenes_per_client == 1:
+                    self.envs.append(make(env_id, **env_kwargs))
+                    continue
+                if not self._worlds or self._worlds[-1].full:
+                    self._worlds.append(SharedWorld(min(scenes_per_client, num_envs - i)))
+                self.envs.append(make(env_id, world=self._worlds[-1], **env_kwargs))
         except BaseException:
             self.close()
             raise
@@ -69,6 +99,7 @@ class VectorEnv:
             raise ValueError(f"num_envs: expected an int in [1, {self.num_envs}], got {num_envs!r}")
         view = object.__new__(VectorEnv)
         view.env_id, view.num_envs, view.autoreset = self.env_id, num_envs, self.autoreset
+        view.scenes_per_client, view._worlds = self.scenes_per_client, []
         view.envs, view._owns_scenes = self.envs[:num_envs], False
         view._setup()
         return view
@@ -85,6 +116,9 @@ class VectorEnv:
         self._obs = {a: np.zeros((num_envs, *first.observation_space(a).shape), np.float32) for a in AGENTS}
         self._info: dict[str, np.ndarray] = {}
         self._started = False
+        # the clients to step, each once a step: a packed client advances all its scenes (in a view, also
+        # those past its end, which their owner resets before it plays them again)
+        self._clients = list(dict.fromkeys(scene._client for scene in self.envs))
 
     # ------------------------------------------------------------------ API
     def reset(
@@ -117,7 +151,11 @@ class VectorEnv:
         rewards = np.empty(self.num_envs)
         truncations = np.zeros(self.num_envs, dtype=bool)
         for i, scene in enumerate(self.envs):
-            human_obs, robot_obs, reward, truncated, info = scene.step_arrays(human_actions[i], robot_actions[i])
+            scene.act_arrays(human_actions[i], robot_actions[i])
+        for client in self._clients:
+            pybullet.stepSimulation(physicsClientId=client)
+        for i, scene in enumerate(self.envs):
+            human_obs, robot_obs, reward, truncated, info = scene.sense_arrays(human_actions[i], robot_actions[i])
             self._store(i, human_obs, robot_obs, info)
             rewards[i] = reward
             truncations[i] = truncated
@@ -138,7 +176,9 @@ class VectorEnv:
         large = len(self.envs) >= self.release_memory_at
         for scene in self.envs:
             scene.close()
-        self.envs = []
+        for world in self._worlds:
+            world.close()
+        self.envs, self._worlds = [], []
         if large:
             release_freed_memory()
 

@@ -107,9 +107,9 @@ def test_closing_a_vector_env_returns_its_memory(monkeypatch):
             return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
     monkeypatch.setattr(VectorEnv, "release_memory_at", 20)  # the default (64 scenes) takes 2.4 GB to test
-    VectorEnv("ItchScratching-v0", 20).close()  # a first round leaves the heap fragmented
+    VectorEnv("ItchScratching-v0", 20, scenes_per_client=1).close()  # a first round leaves the heap fragmented
     base = rss_mb()
-    vec = VectorEnv("ItchScratching-v0", 20)
+    vec = VectorEnv("ItchScratching-v0", 20, scenes_per_client=1)  # a client each (packed scenes: tests/test_packing.py)
     vec.reset(seed=0)
     peak = rss_mb()
     vec.close()

@@ -93,13 +93,14 @@ class ArmCareEnv(AssistiveEnv):
         self._contact_force = float(sum(c[9] for c in contacts))
         self._contacts = contacts
 
-    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+    def _scene_act(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
         limits_h, limits_r = self._arm.limits, self._robot.limits
         human_target = clip(self._q_human + self.human_max_delta * human_action, limits_h[:, 0], limits_h[:, 1])
         robot_target = clip(self._q_robot + self.robot_max_delta * robot_action, limits_r[:, 0], limits_r[:, 1])
         self._hold(self._arm.body, self._arm.joints, human_target, HUMAN_FORCE)
         self._hold(self._robot.body, self._robot.joints, robot_target, ROBOT_FORCE)
-        p.stepSimulation(physicsClientId=self._client)
+
+    def _scene_sense(self) -> None:
         self._read_state()
         self._after_step()
 

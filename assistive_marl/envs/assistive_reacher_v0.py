@@ -91,7 +91,7 @@ import pybullet as p
 
 from assistive_marl.conditions import Interval
 from assistive_marl.core import AssistiveEnv, env_functions
-from assistive_marl.physics import clip, configure_world, disable_collisions, joint_positions, norm, visual_body
+from assistive_marl.physics import clip, joint_positions, norm, visual_body
 
 __all__ = ["AssistiveReacherEnv", "parallel_env", "env"]
 
@@ -152,6 +152,9 @@ class AssistiveReacherEnv(AssistiveEnv):
         reached = np.linalg.norm(offset, axis=-1, keepdims=True) < 0.05
         return np.where(reached, 0.0, offset)
 
+    #: nothing collides (every body is out of collision detection), so packed scenes step alone's bits
+    packs_bit_exact = True
+
     def __init__(
         self,
         *,
@@ -182,7 +185,7 @@ class AssistiveReacherEnv(AssistiveEnv):
     # ------------------------------------------------------------------ scene
     def _scene_build(self) -> None:
         cid = self._client
-        configure_world(cid, gravity=0.0, env_dt=ENV_DT, substeps=SUBSTEPS)
+        self._configure_world(gravity=0.0, env_dt=ENV_DT, substeps=SUBSTEPS)
         visual_body(cid, p.GEOM_BOX, (0.93, 0.93, 0.9, 1), (0, 0.35, -0.01), halfExtents=[0.9, 0.75, 0.01])
         # Capsules are built along z: turn them to lie along each link's x axis, from joint to tip.
         along_x = p.getQuaternionFromEuler((0, np.pi / 2, 0))
@@ -212,7 +215,7 @@ class AssistiveReacherEnv(AssistiveEnv):
             linkJointAxis=[[0, 0, 1]] * 3,
             physicsClientId=cid,
         )
-        disable_collisions(cid, self._robot, [-1, 0, 1, 2])
+        self._disable_collisions(self._robot, [-1, 0, 1, 2])
         self._limits = np.array([[-np.pi, np.pi], [-2.6, 2.6]])
         for j, (lo, hi) in zip(ARM_JOINTS, self._limits):
             p.changeDynamics(self._robot, j, jointLowerLimit=lo, jointUpperLimit=hi, physicsClientId=cid)
@@ -228,7 +231,7 @@ class AssistiveReacherEnv(AssistiveEnv):
             basePosition=[GOAL_CENTRE[0], GOAL_CENTRE[1], HEIGHT],
             physicsClientId=cid,
         )
-        disable_collisions(cid, self._human, [-1])
+        self._disable_collisions(self._human, [-1])
         p.changeDynamics(
             self._human, -1, linearDamping=0.0, angularDamping=0.99, physicsClientId=cid
         )
@@ -277,7 +280,7 @@ class AssistiveReacherEnv(AssistiveEnv):
             force = force + self.grip_damping * (self._hand_vel - self._human_vel)
         return force, self.robot_max_delta * robot_action
 
-    def _scene_step(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+    def _scene_act(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
         cid = self._client
         force, delta = self._grip(human_action, robot_action)
         p.applyExternalForce(
@@ -289,7 +292,8 @@ class AssistiveReacherEnv(AssistiveEnv):
             self._robot, ARM_JOINTS, p.POSITION_CONTROL, targetPositions=target, forces=[50.0, 50.0], positionGains=[0.5, 0.5],
             physicsClientId=cid,
         )
-        p.stepSimulation(physicsClientId=cid)
+
+    def _scene_sense(self) -> None:
         self._read_state()
 
     def _scene_observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -91,7 +91,7 @@ from assistive_marl.conditions import Interval
 from assistive_marl.core import env_functions
 from assistive_marl.envs.arm_care import ARM_LINKS, HUMAN_ACTION_PENALTY, ArmCareEnv
 from assistive_marl.envs.bodies import FOREARM, build_human_arm, load_tool_arm, surface_point
-from assistive_marl.physics import configure_world, norm, rotate, static_body, visual_body
+from assistive_marl.physics import norm, rotate, static_body, visual_body
 
 __all__ = ["BedBathingEnv", "parallel_env", "env"]
 
@@ -157,7 +157,7 @@ class BedBathingEnv(ArmCareEnv):
     # ------------------------------------------------------------------ scene
     def _scene_build(self) -> None:
         cid = self._client
-        configure_world(cid, gravity=9.81, env_dt=ENV_DT, substeps=SUBSTEPS)
+        self._configure_world(gravity=9.81, env_dt=ENV_DT, substeps=SUBSTEPS)
         sheet, gown, skin = (0.85, 0.88, 0.92, 1), (0.45, 0.6, 0.75, 1), (0.92, 0.72, 0.6, 1)
         mattress = static_body(cid, p.GEOM_BOX, sheet, (0.45, 0.0, 0.45), halfExtents=[0.85, 0.45, 0.1])
         tilt = p.getQuaternionFromEuler((0.0, -np.deg2rad(30.0), 0.0))

@@ -98,7 +98,7 @@ from assistive_marl.conditions import Choice, Interval
 from assistive_marl.core import env_functions
 from assistive_marl.envs.arm_care import ARM_LINKS, HUMAN_ACTION_PENALTY, ArmCareEnv
 from assistive_marl.envs.bodies import build_human_arm, load_tool_arm, surface_point
-from assistive_marl.physics import configure_world, norm, rotate, static_body, visual_body
+from assistive_marl.physics import norm, rotate, static_body, visual_body
 
 __all__ = ["ItchScratchingEnv", "parallel_env", "env"]
 
@@ -165,7 +165,7 @@ class ItchScratchingEnv(ArmCareEnv):
     # ------------------------------------------------------------------ scene
     def _scene_build(self) -> None:
         cid = self._client
-        configure_world(cid, gravity=9.81, env_dt=ENV_DT, substeps=SUBSTEPS)
+        self._configure_world(gravity=9.81, env_dt=ENV_DT, substeps=SUBSTEPS)
         cloth = (0.3, 0.4, 0.55, 1.0)
         static_body(cid, p.GEOM_BOX, (0.55, 0.4, 0.3, 1), (-0.05, 0, 0.22), halfExtents=[0.25, 0.25, 0.22])
         self._torso = static_body(cid, p.GEOM_BOX, cloth, (0.0, 0.0, 0.72), halfExtents=[0.1, 0.17, 0.28])
