@@ -174,9 +174,9 @@ def _vector_steps_per_s(env_id: str, scenes: int, scenes_per_client: int, steps:
     return batches * scenes / elapsed
 
 
-def packing_figures(env_id: str, scenes: int = 16, steps: int = 8_000, rounds: int = 3) -> dict[str, float | str]:
+def packing_figures(env_id: str, scenes: int = 16, steps: int = 20_000, rounds: int = 3) -> dict[str, float | str]:
     """A client per scene against ``scenes`` packed in one client, side by side: medians over ``rounds``
-    alternated rounds of memory per scene (MB) and vector steps/s."""
+    alternated rounds of memory per scene (MB) and vector steps/s (``steps`` scene-steps timed a round)."""
     figures: dict[str, list[float]] = {k: [] for k in ("mb_alone", "mb_packed", "sps_alone", "sps_packed")}
     for _ in range(rounds):
         for layout, per_client in (("alone", 1), ("packed", scenes)):

@@ -77,7 +77,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     for env_id in env_ids:
         spec(env_id)
     if args.packing:
-        rows = [packing_figures(env_id) for env_id in tqdm(env_ids, desc="bench --packing", leave=False)]
+        rows = [packing_figures(env_id, steps=args.steps) for env_id in tqdm(env_ids, desc="bench --packing", leave=False)]
         print(json.dumps(rows, indent=2) if args.json else format_packing_table(rows))
         return 0
     results = []

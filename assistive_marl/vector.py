@@ -1,9 +1,9 @@
 """Batched stepping: B scenes of one env id per call, arrays shaped [B, ...], for training.
 
 Each scene is its own env instance. Scenes of an env whose bodies never touch (``packs_bit_exact``: the
-reachers) share PyBullet clients, 16 to a client by default (:mod:`assistive_marl.packing`: each built
+reachers) share PyBullet clients, 8 to a client by default (:mod:`assistive_marl.packing`: each built
 at the origin, kept apart by collision filter bits, one ``stepSimulation`` a step for all), which takes
-a reacher scene from 30 MB to about 2; they step to the same bits as alone. Scenes with contacts (itch
+a reacher scene from 30 MB to about 4; they step to the same bits as alone. Scenes with contacts (itch
 scratching, bed bathing) keep a client each unless ``scenes_per_client`` asks otherwise: packed, they
 agree with lone scenes only statistically (Bullet orders a client's contact manifolds by the history of
 all its scenes; measured: the first differences, about 1e-3 in a joint angle, within 15-60 steps), so
@@ -44,16 +44,17 @@ __all__ = ["DEFAULT_SCENE_BUDGET", "DEFAULT_SCENES_PER_CLIENT", "SCENE_BUDGET_VA
 SCENE_BUDGET_VARIABLE = "ASSISTIVE_MARL_MAX_SCENES"
 #: scenes a job keeps alive at once unless told otherwise: 32 x 30-37 MB, about 1.1 GB of PyBullet worlds
 DEFAULT_SCENE_BUDGET = 32
-#: scenes of a bit-exactly packing env that share one PyBullet client unless told otherwise (the most its
-#: collision filter bits hold)
-DEFAULT_SCENES_PER_CLIENT = MAX_SCENES_PER_CLIENT
+#: scenes of a bit-exactly packing env that share one PyBullet client unless told otherwise: 8 reacher
+#: scenes a client step as fast as 8 clients (16 are ~8 % slower: their overlapping bounding boxes
+#: make the broad phase test every pair) at 3.9 MB a scene (docs/performance.md)
+DEFAULT_SCENES_PER_CLIENT = 8
 
 
 class VectorEnv:
     """B scenes of ``env_id`` stepped together; keyword arguments go to every scene's constructor.
 
     ``scenes_per_client``: scenes packed into one PyBullet client (1 to 16; 1, a client each). Default:
-    16 for envs that pack bit-exactly, else 1, and 1 with a ``render_mode`` (a packed scene does not render).
+    8 for envs that pack bit-exactly, else 1, and 1 with a ``render_mode`` (a packed scene does not render).
     """
 
     #: a vector of at least this many scenes gives their PyBullet heap (30-37 MB a scene) back to the OS

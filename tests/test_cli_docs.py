@@ -43,6 +43,13 @@ def test_bench_small(capsys):
     assert 0.0 < result["reset_median_ms"] <= result["reset_p99_ms"]
 
 
+def test_bench_packing_compares_the_two_layouts(capsys):
+    assert main(["bench", "--packing", "--env", "AssistiveReacher-v1", "--steps", "160", "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["mb_alone"] > 20 and row["mb_packed"] < row["mb_alone"] / 4  # a client is ~28 MB, a reacher's bodies ~0.1
+    assert row["sps_alone"] > 100 and row["sps_packed"] > 100
+
+
 def test_doc_pages_match_docstrings():
     for env_id in assistive_marl.list_envs():
         with open(os.path.join(ROOT, "docs", "envs", f"{env_id}.md"), encoding="utf-8") as handle:

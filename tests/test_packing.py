@@ -30,7 +30,7 @@ WITH_CONTACTS = [e for e in list_envs() if e not in EXACT]
 
 def test_the_envs_without_contacts_pack():
     assert EXACT == ["AssistiveReacher-v0", "AssistiveReacher-v1"]
-    assert len({scene._client for scene in VectorEnv("AssistiveReacher-v1", 20).envs}) == 2
+    assert len({scene._client for scene in VectorEnv("AssistiveReacher-v1", 20).envs}) == 3  # 8 a client
     assert len({scene._client for scene in VectorEnv("ItchScratching-v0", 3).envs}) == 3  # a client each
 
 
@@ -39,7 +39,7 @@ def test_packed_scenes_step_to_the_same_bits_as_alone(env_id):
     # 17 scenes in clients of 16 and 1, against 17 envs of their own; resets staggered so that scenes
     # start episodes while their client-mates are mid-episode
     count, steps = 17, 110
-    packed = VectorEnv(env_id, count, autoreset=False)
+    packed = VectorEnv(env_id, count, autoreset=False, scenes_per_client=16)  # the most: slot 15 sets bit 31
     alone = [assistive_marl.make(env_id) for _ in range(count)]
     assert len({scene._client for scene in packed.envs}) == 2
     obs, info = packed.reset(seed=[100 + i for i in range(count)])
