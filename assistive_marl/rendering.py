@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from typing import Callable
 
 import numpy as np
 from PIL import Image
 
 from assistive_marl.core import AGENTS
+from assistive_marl.files import atomic_path
 from assistive_marl.registration import make
 from assistive_marl.scripted import demo_controller
 
@@ -57,17 +56,6 @@ def save_gif(frames: list[np.ndarray], path: str, fps: int = 10) -> None:
     if not frames:
         raise ValueError("save_gif: expected at least one frame")
     images = [Image.fromarray(f) for f in frames]
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, partial = tempfile.mkstemp(dir=directory, suffix=".gif.partial")
-    os.close(fd)
-    try:
+    with atomic_path(path) as partial:
         images[0].save(partial, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(partial, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        os.replace(partial, path)
-    except BaseException:
-        if os.path.exists(partial):
-            os.remove(partial)
         raise

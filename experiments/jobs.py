@@ -19,6 +19,7 @@ import os
 import tempfile
 from typing import Any, Callable
 
+from assistive_marl.files import PARTIAL_SUFFIX, write_atomic
 from learners.rl.job_progress import JobProgress
 from learners.rl.ray_session import BACKENDS, ray_session
 
@@ -35,7 +36,7 @@ def read_tree(path: str) -> dict[str, bytes]:
     files = {}
     for root, _, names in os.walk(path):
         for name in names:
-            if name.endswith(".partial"):
+            if name.endswith(PARTIAL_SUFFIX):
                 continue
             full = os.path.join(root, name)
             with open(full, "rb") as handle:
@@ -46,11 +47,7 @@ def read_tree(path: str) -> dict[str, bytes]:
 def write_tree(path: str, files: dict[str, bytes]) -> None:
     """Write ``files`` (as :func:`read_tree` gives them) under ``path``, each file atomically."""
     for relative, blob in files.items():
-        target = os.path.join(path, relative) if relative else path
-        os.makedirs(os.path.dirname(target) or ".", exist_ok=True)
-        with open(target + ".partial", "wb") as handle:
-            handle.write(blob)
-        os.replace(target + ".partial", target)
+        write_atomic(os.path.join(path, relative) if relative else path, blob)
 
 
 def _shipped(function: Callable[..., Any], args: tuple, out_arg: int, archive: dict[str, bytes],

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import csv
 import itertools
-import json
 import logging
 import os
 from typing import Any, Sequence
@@ -31,6 +30,7 @@ import zlib
 
 import numpy as np
 
+from assistive_marl.files import write_json_atomic
 from experiments.intervals import interval, normalized_mean_return_score, paired_difference, resampled_scores, superiority
 from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
@@ -46,10 +46,8 @@ PEAK_PREFIX = "peak RSS MB"
 
 
 def write_json(path: str, data: Any) -> None:
-    """JSON written whole or not at all (a partial file, then a rename)."""
-    with open(path + ".partial", "w", encoding="utf-8") as handle:
-        json.dump(data, handle, indent=2)
-    os.replace(path + ".partial", path)
+    """JSON written whole or not at all (``assistive_marl.files``)."""
+    write_json_atomic(path, data)
 
 
 def _std(values: list[float]) -> float:

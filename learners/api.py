@@ -33,6 +33,7 @@ from typing import Any, Callable, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from assistive_marl.files import write_json_atomic
 from learners.knobs import check_knobs, knob
 
 __all__ = [
@@ -191,10 +192,7 @@ def make_config(name: str, overrides: dict[str, Any] | None = None) -> LearnerCo
 def write_run_info(run_dir: str, learner: Learner) -> None:
     """``learner.json`` in ``run_dir``: the learner's name and config, which ``load_policy`` reads."""
     os.makedirs(run_dir, exist_ok=True)
-    path = os.path.join(run_dir, RUN_INFO)
-    with open(path + ".partial", "w", encoding="utf-8") as handle:
-        json.dump({"learner": learner.name, "config": dataclasses.asdict(learner.config)}, handle, indent=2)
-    os.replace(path + ".partial", path)
+    write_json_atomic(os.path.join(run_dir, RUN_INFO), {"learner": learner.name, "config": dataclasses.asdict(learner.config)})
 
 
 def read_run_info(run_dir: str) -> tuple[Learner, dict[str, Any]]:

@@ -26,7 +26,6 @@ import numpy as np
 import assistive_marl
 from assistive_marl.core import reduce_episode
 from learners.api import HumanPopulation, Learner, RobotPolicy
-from learners.frozen import FrozenHumanVectorEnv
 from learners.references import REFERENCES, reference_policy
 from learners.rollout import Step, interactions_of, play_scenes
 

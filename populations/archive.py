@@ -29,6 +29,7 @@ import numpy as np
 
 import assistive_marl
 from assistive_marl.extras import missing_extra
+from assistive_marl.files import write_json_atomic
 
 try:
     import torch
@@ -189,12 +190,7 @@ def write_archive(directory: str, spec: PopulationSpec, runs: Iterable[RunResult
 
 
 def _write_json_atomic(path: str, data: Any) -> None:
-    fd, partial = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".partial")
-    with os.fdopen(fd, "w", encoding="utf-8") as handle:
-        json.dump(data, handle, indent=2, sort_keys=True)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(partial, path)
+    write_json_atomic(path, data, sort_keys=True, fsync=True)
 
 
 # ---------------------------------------------------------------------------------------------- reading

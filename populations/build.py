@@ -18,6 +18,7 @@ import os
 import shutil
 from typing import Any, Callable, Sequence
 
+from assistive_marl.files import write_atomic, write_json_atomic
 from learners.rl.job_progress import JobProgress
 from learners.rl.ray_session import BACKENDS, ray_session
 from populations.archive import DONE_FILE, RunResult, write_archive
@@ -101,9 +102,7 @@ def build_populations(
         for role, blob in blobs.items():
             path = os.path.join(local_dir, f"{role}.safetensors")
             if not os.path.exists(path):
-                with open(path + ".partial", "wb") as handle:
-                    handle.write(blob)
-                os.replace(path + ".partial", path)
+                write_atomic(path, blob)
             data[f"{role}_file"] = path
         result = RunResult(**data)
         results[owner[job]].append(result)
@@ -160,9 +159,7 @@ def _claim_run_dir(run_dir: str, spec: dict[str, Any], overwrite: bool) -> None:
             shutil.rmtree(run_dir)
     os.makedirs(run_dir, exist_ok=True)
     if not os.path.isfile(path):
-        with open(path + ".partial", "w", encoding="utf-8") as handle:
-            json.dump(wanted, handle, indent=2)
-        os.replace(path + ".partial", path)
+        write_json_atomic(path, wanted)
 
 
 def write_build_report(archive: str) -> dict[str, Any]:
@@ -175,7 +172,5 @@ def write_build_report(archive: str) -> dict[str, Any]:
     report = probe_population(Population.load(archive))
     for name, text in (("report.json", json.dumps(report, indent=2)),
                        ("report.md", f"# Build report: {report['population']} ({report['env_id']})\n\n{probe_table(report)}\n")):
-        with open(os.path.join(archive, name + ".partial"), "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(os.path.join(archive, name + ".partial"), os.path.join(archive, name))
+        write_atomic(os.path.join(archive, name), text)
     return report

@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 import assistive_marl
 from assistive_marl.core import reduce_episode
+from assistive_marl.files import write_json_atomic
 from assistive_marl.randomness import derive_seed
 from learners.rl.torch_env import AssistiveTorchEnv
 from learners.rl.checkpoint import load_checkpoint, save_checkpoint
@@ -174,9 +175,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
                   "frames": budget.iterations * frames_per_batch})
     result = RunResult(run.run_id, run.human_action_penalty, run.seed, files["human"], files["robot"],
                        configs["human"], configs["robot"], stats)
-    with open(done_path + ".partial", "w", encoding="utf-8") as handle:
-        json.dump(result.__dict__, handle, indent=2)
-    os.replace(done_path + ".partial", done_path)
+    write_json_atomic(done_path, result.__dict__)
     return result
 
 

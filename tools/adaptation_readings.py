@@ -23,6 +23,8 @@ import time
 
 import numpy as np
 
+from assistive_marl.files import write_json_atomic
+
 SETTINGS = {  # name: (what it is, the config changes)
     "letter": ("batch schedule, encoder, plain gradient steps, step count chosen on held-out data (the default)", {}),
     "letter-1e-4": ("the letter with the paper's rate alone (1e-4; the step count still chosen on held-out data)",
@@ -77,9 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             found[key] = {"before": out["adapted_before"]["returns"], "after": out["adapted"]["returns"],
                           "choice": out["adaptation"], "records": out["adaptation_records"], "seconds": time.perf_counter() - t0}
             logging.info("%s: %.0f s, chosen %s", key, found[key]["seconds"], {k: out["adaptation"].get(k) for k in ("lr", "steps")})
-            with open(args.out + ".partial", "w", encoding="utf-8") as handle:
-                json.dump(found, handle, indent=1)
-            os.replace(args.out + ".partial", args.out)
+            write_json_atomic(args.out, found, indent=1)
     for run_dir in runs:  # the yardstick of a latent shift: how far apart the train members' latent means are
         key = f"spread|{os.path.basename(run_dir)}"
         if key not in found:
@@ -88,9 +88,7 @@ def main(argv: list[str] | None = None) -> int:
             points = latent_points(population, type(read_run_info(run_dir)[0]).load(run_dir), episodes=args.episodes)
             train = points["train"]["latents"].reshape(len(population.members("train")), args.episodes, -1).mean(1)
             found[key] = {"spread": float(np.sqrt(((train - train.mean(0)) ** 2).sum(-1).mean())), "latent_dim": int(train.shape[-1])}
-            with open(args.out + ".partial", "w", encoding="utf-8") as handle:
-                json.dump(found, handle, indent=1)
-            os.replace(args.out + ".partial", args.out)
+            write_json_atomic(args.out, found, indent=1)
     spread = float(np.mean([found[f"spread|{os.path.basename(r)}"]["spread"] for r in runs]))
     sys.stdout.write(f"{args.spec} | spread of the train members' latent means (RMS distance from their centre, mean over "
                      f"seeds): {spread:.4f}\n")

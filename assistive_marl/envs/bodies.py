@@ -23,6 +23,8 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
+from assistive_marl.files import write_atomic
+
 __all__ = ["HumanArm", "build_human_arm", "ToolArm", "load_tool_arm", "UPPER_ARM", "FOREARM"]
 
 UPPER_ARM = dict(length=0.27, radius=0.04, mass=2.0)
@@ -145,10 +147,7 @@ def _tool_arm_urdf(tool_length: float, tool_radius: float, tool_rgba: tuple[floa
     os.makedirs(directory, exist_ok=True)
     path = os.path.join(directory, f"iiwa_tool_{digest}.urdf")
     if not os.path.exists(path):
-        fd, partial = tempfile.mkstemp(dir=directory, suffix=".partial")
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(partial, path)
+        write_atomic(path, text)
     return path
 
 

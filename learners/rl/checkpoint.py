@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from typing import Any, Mapping
 
 import torch
 from safetensors.torch import load_file, save_file
+
+from assistive_marl.files import atomic_path, write_json_atomic
 
 __all__ = ["save_checkpoint", "load_checkpoint", "checkpoint_extra"]
 
@@ -60,8 +61,8 @@ def save_checkpoint(
             tensors[f"module.{name}.{key}"] = value.detach().cpu().contiguous()
     optim_meta = {name: _flatten_optimizer(f"optim.{name}", opt, tensors) for name, opt in optimizers.items()}
     base = os.path.join(directory, f"ckpt-{step:08d}")
-    save_file(tensors, base + ".safetensors.partial")
-    os.replace(base + ".safetensors.partial", base + ".safetensors")
+    with atomic_path(base + ".safetensors") as partial:
+        save_file(tensors, partial)
     _write_json(base + ".json", {"step": step, "optimizers": optim_meta, "extra": dict(extra)})
     _write_json(os.path.join(directory, LATEST), {"step": step, "name": os.path.basename(base)})
     old = sorted(f for f in os.listdir(directory) if f.startswith("ckpt-") and f.endswith(".json"))[:-keep]
@@ -117,9 +118,4 @@ def load_checkpoint(
 
 
 def _write_json(path: str, data: Any) -> None:
-    fd, partial = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".partial")
-    with os.fdopen(fd, "w", encoding="utf-8") as handle:
-        json.dump(data, handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(partial, path)
+    write_json_atomic(path, data, indent=None, fsync=True)

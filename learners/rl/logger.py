@@ -16,6 +16,8 @@ import logging
 import os
 from typing import Mapping
 
+from assistive_marl.files import atomic_path
+
 __all__ = ["MetricLog", "read_log"]
 
 logger = logging.getLogger(__name__)
@@ -52,12 +54,10 @@ class MetricLog:
             self._tensorboard = SummaryWriter(tensorboard_dir)
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:
-        partial = self.path + ".partial"
-        with open(partial, "w", encoding="utf-8", newline="") as handle:
+        with atomic_path(self.path) as partial, open(partial, "w", encoding="utf-8", newline="") as handle:
             writer = csv.DictWriter(handle, fieldnames=self.columns)
             writer.writeheader()
             writer.writerows(rows)
-        os.replace(partial, self.path)
 
     def log(self, step: int, values: Mapping[str, float]) -> None:
         """Append the row of ``step`` (floats written with 6 significant digits)."""
