@@ -218,11 +218,13 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
         assert (run_dir / name).read_bytes() == (straight / name).read_bytes(), name
 
 
-def test_ray_backend_builds_the_same_archive_shape(tmp_path):
+def test_ray_backend_builds_the_same_archive(tmp_path, mini_archive):
     pytest.importorskip("ray")
     path = build_population(load_spec("itch-mini"), str(tmp_path / "ray-pop"), backend="ray", workers=1)
     population = Population.load(path)
     assert len(population.members()) == 4
+    # the same weights as the session's local build of the spec (Ray workers get the pinned CPU paths)
+    assert population.manifest["files"] == Population.load(mini_archive).manifest["files"]
     member = population.members("test")[0]
     action = population.human(member)(np.zeros((2, population.human(member).obs_dim), np.float32))
     assert action.shape == (2, 4)

@@ -36,8 +36,16 @@ def test_probe_of_a_real_population(mini_archive):
     report = probe_population(population, episodes=1, window=5)
     run = report["runs"]["p3.5-s0"]
     assert set(run) >= {"train", "test", "decoding_r2", "test_margin_share"}
+    assert np.isnan(run["decoding_r2"])  # one test itch (0.9): the R^2 of a constant target is undefined, not 1 or 0
     for split in ("train", "test"):
         assert run[split]["human_action_norm"] > 0
+        assert all(np.isfinite(value) for value in run[split].values()), run[split]
+    # 4 co-optimization iterations make no expert: a train margin <= 0 gives no share (NaN), never a ratio of noise
+    margins = [run[s]["expert_return"] - run[s]["zero_return"] for s in ("train", "test")]
+    if margins[0] > 1e-9:
+        assert run["test_margin_share"] == pytest.approx(margins[1] / margins[0])
+    else:
+        assert np.isnan(run["test_margin_share"])
         assert "task_cosine" not in run[split]  # the itch human acts in joint space: no task direction
         assert "expert_scratches" in run[split] and "zero_scratches" in run[split]
     assert report["runs"]["all"]["train"]["expert_return"] == pytest.approx(run["train"]["expert_return"])
