@@ -145,7 +145,9 @@ class AssistiveEnv(ParallelEnv):
 
     #: Whether a scene steps to the same bits packed into a shared client as alone (``assistive_marl.packing``):
     #: true only where no two bodies ever touch, since Bullet orders a world's contact manifolds by the
-    #: history of all its scenes. :class:`~assistive_marl.vector.VectorEnv` packs such envs by default.
+    #: history of all its scenes. :class:`~assistive_marl.vector.VectorEnv` packs such envs by default. A
+    #: packed scene's links get its collision bits, so links taken out of collision must go through
+    #: ``_disable_collisions`` (a direct ``setCollisionFilterGroupMask`` would be undone by packing).
     packs_bit_exact: ClassVar[bool] = False
 
     #: What the env's goal-blind scripted robot does ("" for none); see :meth:`goal_blind_robot`.
