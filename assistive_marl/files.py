@@ -20,10 +20,17 @@ __all__ = ["PARTIAL_SUFFIX", "atomic_path", "write_atomic", "write_json_atomic"]
 PARTIAL_SUFFIX = ".partial"
 
 
-def _usual_mode() -> int:
-    umask = os.umask(0)
+def _read_umask() -> int:
+    umask = os.umask(0)  # the only way to read it is to set it: done once, at import, not beside other threads' writes
     os.umask(umask)
-    return 0o666 & ~umask
+    return umask
+
+
+_UMASK = _read_umask()
+
+
+def _usual_mode() -> int:
+    return 0o666 & ~_UMASK
 
 
 @contextmanager

@@ -58,4 +58,3 @@ def save_gif(frames: list[np.ndarray], path: str, fps: int = 10) -> None:
     images = [Image.fromarray(f) for f in frames]
     with atomic_path(path) as partial:
         images[0].save(partial, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-        raise
