@@ -95,7 +95,9 @@ class VectorEnv:
 
     def view(self, num_envs: int) -> "VectorEnv":
         """A vector of this one's first ``num_envs`` scenes (the same PyBullet worlds, no new ones);
-        closing the view leaves them open. Play one of the two at a time."""
+        closing the view leaves them open. Play one of the two at a time, and reset a scene before its
+        parent plays it again: stepping a view steps whole clients, so packed scenes past the view's end
+        move too (every rollout chunk resets first)."""
         if isinstance(num_envs, bool) or not (isinstance(num_envs, int) and 0 < num_envs <= self.num_envs):
             raise ValueError(f"num_envs: expected an int in [1, {self.num_envs}], got {num_envs!r}")
         view = object.__new__(VectorEnv)
