@@ -33,6 +33,7 @@ the table in :mod:`experiments.tables`, the figures in :mod:`experiments.charts`
 from __future__ import annotations
 
 import dataclasses
+import glob
 import itertools
 import json
 import logging
@@ -40,18 +41,45 @@ import os
 import time
 from typing import Any
 
+import numpy as np
+
 from experiments.charts import write_bar_chart, write_learning_curve
 from experiments.jobs import run_jobs
 from experiments.presets import PRESETS, learner_of, preset_archive, preset_learners, preset_spec
 from experiments.tables import PEAK_PREFIX, adaptation_gains, summarize, write_json, write_results
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
-from learners.references import REFERENCES, SCRIPTED
+from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.resources import PeakMemory
 
 __all__ = ["run_preset"]
 
 logger = logging.getLogger(__name__)
+
+
+def reference_path(out: str, spec_name: str, reference: str) -> str:
+    """Where a results directory keeps a reference robot's evaluation on a population."""
+    return os.path.join(out, "populations", f"{spec_name}.{reference}.json")
+
+
+def run_path(out: str, spec_name: str, label: str, seed: int | str) -> str:
+    """Where a results directory keeps the run of row ``label`` with ``seed`` on a population."""
+    return os.path.join(out, "runs", spec_name, f"{label}-s{seed}")
+
+
+def learner_runs(out: str, spec_name: str, label: str) -> list[str]:
+    """The finished or running runs of row ``label`` on a population, every seed, sorted."""
+    return sorted(glob.glob(run_path(out, spec_name, label, "*")))
+
+
+def reference_returns(out: str, spec_name: str, split: str) -> dict[str, np.ndarray]:
+    """The zero and expert robots' returns per member of ``split`` (``"train"`` or ``"test"``), as the
+    pipeline wrote them: what a normalized score of a learner on those members is measured against."""
+    returns = {}
+    for name in (ZERO, EXPERT):
+        with open(reference_path(out, spec_name, name), encoding="utf-8") as handle:
+            returns[name] = np.asarray(json.load(handle)[split]["returns"], dtype=float)
+    return returns
 
 
 def _reference_job(archive: str, reference: str, episodes: int, path: str) -> dict[str, Any]:
@@ -225,12 +253,12 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         env_class = assistive_marl.spec(population.env_id).load()
         references = [r for r in REFERENCES if r != SCRIPTED or env_class.goal_blind_reference]
         for reference in references:
-            path = os.path.join(out, "populations", f"{spec_name}.{reference}.json")
+            path = reference_path(out, spec_name, reference)
             jobs.append((f"{spec_name}|{reference}|-", _reference_job, (archive, reference, preset.eval_episodes, path)))
             costs[jobs[-1][0]] = float("inf")
         for label, seed in itertools.product(names, preset.seeds):
             name, config = _job_config(preset, spec_name, label, seed)
-            run_dir = os.path.join(out, "runs", spec_name, f"{label}-s{seed}")
+            run_dir = run_path(out, spec_name, label, seed)
             jobs.append((f"{spec_name}|{label}|{seed}", _learner_job,
                          (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members, alone)))
             full = make_config(name, config)

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import glob
-import json
 import logging
 import os
 import sys
@@ -37,15 +35,13 @@ SETTINGS = {  # name: (what it is, the config changes)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from assistive_marl.determinism import pin_cpu_paths
+    from readings_common import measured, results_population, start
 
-    pin_cpu_paths()
-    import torch
-
+    start()
     from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
     from learners.api import read_run_info
+    from experiments.pipeline import learner_runs, reference_returns
     from learners.evaluation import evaluate_learner
-    from populations.archive import Population
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results")
@@ -55,15 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated names of SETTINGS")
     parser.add_argument("--out", required=True, help="JSON of every measurement (resumes: settings already there are kept)")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    torch.set_num_threads(1)
-    population = Population.load(os.path.join(args.results, "populations", args.spec))
-    refs = {}
-    for name in ("zero", "expert"):
-        with open(os.path.join(args.results, "populations", f"{args.spec}.{name}.json"), encoding="utf-8") as handle:
-            refs[name] = np.array(json.load(handle)["test"]["returns"][: args.members])
-    found = json.load(open(args.out)) if os.path.isfile(args.out) else {}
-    runs = sorted(glob.glob(os.path.join(args.results, "runs", args.spec, "palm-s*")))
+    population = results_population(args.results, args.spec)
+    refs = {name: returns[: args.members] for name, returns in reference_returns(args.results, args.spec, "test").items()}
+    found = measured(args.out)
+    runs = learner_runs(args.results, args.spec, "palm")
     for setting in args.settings.split(","):
         for run_dir in runs:
             key = f"{setting}|{os.path.basename(run_dir)}"

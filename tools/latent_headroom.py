@@ -15,8 +15,6 @@ Run: ``python tools/latent_headroom.py RESULTS --spec itch-d1 --out headroom-itc
 from __future__ import annotations
 
 import argparse
-import glob
-import json
 import logging
 import os
 import sys
@@ -70,12 +68,10 @@ def headroom(run_dir: str, population, episodes: int = 2, seed: int = 0) -> dict
 
 
 def main(argv: list[str] | None = None) -> int:
-    from assistive_marl.determinism import pin_cpu_paths
+    from readings_common import measured, results_population, start
 
-    pin_cpu_paths()
-    import torch
-
-    from populations.archive import Population
+    start()
+    from experiments.pipeline import learner_runs
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results")
@@ -83,11 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=2, help="episodes per member (the probe fits on the first)")
     parser.add_argument("--out", required=True, help="JSON of every run's rows (resumes: runs already there are kept)")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    torch.set_num_threads(1)
-    population = Population.load(os.path.join(args.results, "populations", args.spec))
-    found = json.load(open(args.out)) if os.path.isfile(args.out) else {}
-    for run_dir in sorted(glob.glob(os.path.join(args.results, "runs", args.spec, "palm-s*"))):
+    population = results_population(args.results, args.spec)
+    found = measured(args.out)
+    for run_dir in learner_runs(args.results, args.spec, "palm"):
         name = os.path.basename(run_dir)
         if name not in found:
             found[name] = headroom(run_dir, population, args.episodes)

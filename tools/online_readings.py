@@ -14,8 +14,6 @@ Run: ``python tools/online_readings.py RESULTS --spec itch-d1 --out online-itch-
 from __future__ import annotations
 
 import argparse
-import glob
-import json
 import logging
 import os
 import sys
@@ -41,15 +39,13 @@ def episode_returns(population, policy, split: str, episodes: int, seed: int = 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    from assistive_marl.determinism import pin_cpu_paths
+    from readings_common import measured, results_population, start
 
-    pin_cpu_paths()
-    import torch
-
+    start()
     from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
     from learners.api import read_run_info
+    from experiments.pipeline import learner_runs, reference_returns
     from learners.palm.online import LatentOffsetPolicy
-    from populations.archive import Population
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results")
@@ -62,16 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-norm", type=float, default=None, help="cap on the offset's norm")
     parser.add_argument("--out", required=True, help="JSON of every run's returns (resumes)")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    torch.set_num_threads(1)
-    population = Population.load(os.path.join(args.results, "populations", args.spec))
-    refs = {}
-    for name in ("zero", "expert"):
-        with open(os.path.join(args.results, "populations", f"{args.spec}.{name}.json"), encoding="utf-8") as handle:
-            refs[name] = np.array(json.load(handle)[args.split]["returns"])
-    found = json.load(open(args.out)) if os.path.isfile(args.out) else {}
+    population = results_population(args.results, args.spec)
+    refs = reference_returns(args.results, args.spec, args.split)
+    found = measured(args.out)
     settings = {"prior_weight": args.prior_weight, "lr": args.lr, "steps": args.steps, "max_norm": args.max_norm}
-    for run_dir in sorted(glob.glob(os.path.join(args.results, "runs", args.spec, "palm-s*"))):
+    for run_dir in learner_runs(args.results, args.spec, "palm"):
         name = os.path.basename(run_dir)
         if name in found:
             continue
