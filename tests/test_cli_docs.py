@@ -72,3 +72,22 @@ def test_env_library_imports_without_torch():
         "    importlib.import_module(info.name)  # every module of the env library, not only the package\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+def test_site_shows_sphinx_roles_as_code():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_roles", os.path.join(ROOT, "tools", "docs_roles.py"))
+    roles = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(roles)
+    text = "See :class:`~learners.api.Learner`, :func:`learners.api.make_config` and :py:meth:`~a.B.c` (``x``)."
+    assert roles.plain_roles(text) == "See `Learner`, `learners.api.make_config` and `c` (``x``)."
+
+
+def test_every_doc_page_is_in_the_site():
+    """mkdocs.yml's nav lists every page under docs/ (the strict build warns of the others; this says which)."""
+    with open(os.path.join(ROOT, "mkdocs.yml"), encoding="utf-8") as handle:
+        nav = handle.read().split("\nnav:", 1)[1]
+    pages = {os.path.relpath(os.path.join(root, name), os.path.join(ROOT, "docs"))
+             for root, _, names in os.walk(os.path.join(ROOT, "docs")) for name in names if name.endswith(".md")}
+    assert sorted(p for p in pages if f": {p}" not in nav) == []

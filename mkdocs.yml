@@ -1,0 +1,79 @@
+# The documentation site: `mkdocs build --strict` (the dev extra installs it); `mkdocs serve` to read it.
+# The env pages (docs/envs) are made from the envs' docstrings by `assistive-marl docs`; the API pages
+# (docs/api) by mkdocstrings from the code's docstrings at build time.
+site_name: assistive-marl
+site_description: Assistive human-robot tasks on PyBullet as PettingZoo environments, synthetic human populations, and the paper's PALM robot with its baselines.
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - md_in_html
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: sphinx
+            extensions:
+              - tools/docs_roles.py:SphinxRolesAsCode
+            show_source: false
+            show_root_heading: true
+            show_signature_annotations: true
+            separate_signature: true
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 2
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+nav:
+  - Home: index.md
+  - Environments:
+      - AssistiveReacher-v0: envs/AssistiveReacher-v0.md
+      - AssistiveReacher-v1: envs/AssistiveReacher-v1.md
+      - ItchScratching-v0: envs/ItchScratching-v0.md
+      - BedBathing-v0: envs/BedBathing-v0.md
+      - Speed and memory: performance.md
+  - Guides:
+      - Architecture: architecture.md
+      - Populations: populations.md
+      - Learners: learners.md
+      - Other trainers and play: trainers.md
+      - Reproduction: reproduction.md
+  - Results:
+      - Results: results.md
+      - The paper's claims: paper-claims.md
+      - Online adaptation: online-adaptation.md
+      - Quick preset intervals: data/quick-results-intervals.md
+  - API reference:
+      - assistive_marl: api/assistive_marl.md
+      - assistive_marl.vector: api/vector.md
+      - populations: api/populations.md
+      - learners.api: api/learners.api.md
+      - learners.evaluation: api/learners.evaluation.md
+      - learners.knobs: api/learners.knobs.md
+      - experiments: api/experiments.md
