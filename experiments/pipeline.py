@@ -19,7 +19,7 @@
 
 Every training job (spec, learner, seed) is independent: it trains, evaluates and, for PALM, adapts
 to each OOD human, in a worker process of its own (``workers``; ``spawn``, one torch thread each) or
-a Ray task (``backend="ray"``, ``address`` of a cluster; no shared disk: :mod:`experiments.jobs`),
+a Ray task (``backend="ray"``, ``address`` of a cluster; no shared disk: :mod:`learners.rl.jobs`),
 and writes its ``evaluation.json`` atomically. A killed ``reproduce`` run again skips the finished
 jobs and resumes the others from their checkpoints; seeded jobs give the same numbers whatever
 the order or the number of workers.
@@ -44,17 +44,19 @@ from typing import Any
 import numpy as np
 
 from experiments.charts import write_bar_chart, write_learning_curve
-from experiments.jobs import run_jobs
 from experiments.presets import PRESETS, learner_of, preset_archive, preset_learners, preset_spec
 from experiments.tables import PEAK_PREFIX, adaptation_gains, summarize, write_json, write_results
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
+from learners.rl.jobs import Job, JobKey, run_jobs
 from learners.rl.resources import PeakMemory
 
 __all__ = ["run_preset"]
 
 logger = logging.getLogger(__name__)
+
+EVALUATION = "evaluation.json"  #: in a run directory: the job's evaluation, written last (so the job is done)
 
 
 def reference_path(out: str, spec_name: str, reference: str) -> str:
@@ -82,20 +84,17 @@ def reference_returns(out: str, spec_name: str, split: str) -> dict[str, np.ndar
     return returns
 
 
-def _reference_job(archive: str, reference: str, episodes: int, path: str) -> dict[str, Any]:
+def _reference_job(archive: str, path: str, reference: str, episodes: int) -> dict[str, Any]:
     """One reference robot on every member of both splits (evaluation seed 0)."""
     from populations.archive import Population
 
-    if os.path.isfile(path):
-        with open(path, encoding="utf-8") as handle:
-            return json.load(handle)
     with PeakMemory() as peak:
         out = evaluate_reference(Population.load(archive), reference, episodes)
     write_json(path, {**out, **peak.record()})
     return out
 
 
-def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, episodes: int,
+def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,
                  adapt_members: int | None, progress: bool = True) -> dict[str, Any]:
     """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol
     (``progress``: the training run's own bar, for a job run alone)."""
@@ -104,10 +103,6 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
     from learners.rl.job_progress import run_bars
     from populations.archive import Population
 
-    path = os.path.join(run_dir, "evaluation.json")
-    if os.path.isfile(path):
-        with open(path, encoding="utf-8") as handle:
-            return json.load(handle)
     torch.set_num_threads(1)
     with PeakMemory() as peak:  # this job's peak resident memory, training and evaluation (what the scene budget bounds)
         population = Population.load(archive)
@@ -119,7 +114,7 @@ def _learner_job(archive: str, name: str, config: dict[str, Any], run_dir: str, 
             write_learning_curve(run_dir)
         out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
     out.update(peak.record())
-    write_json(path, out)
+    write_json(os.path.join(run_dir, EVALUATION), out)
     return out
 
 
@@ -145,7 +140,7 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
             with open(path, encoding="utf-8") as handle:
                 found[name] = json.load(handle)
             continue
-        if not draw or not os.path.isfile(os.path.join(run_dir, "evaluation.json")):
+        if not draw or not os.path.isfile(os.path.join(run_dir, EVALUATION)):
             continue
         policy = load_policy(run_dir)  # the run's own learner (a variant's label is not a registered name)
         if not has_latent(policy, population):
@@ -168,25 +163,12 @@ def _job_config(preset: Any, spec_name: str, label: str, seed: int) -> tuple[str
     return name, {**{k: v for k, v in merged.items() if k in accepted}, **changes, "seed": seed}
 
 
-def _is_finished(job: tuple[str, Any, tuple]) -> bool:
-    """Whether a reference or learner job's output is on disk (written atomically, so whole)."""
-    _, function, args = job
-    return os.path.isfile(args[3] if function is _reference_job else os.path.join(args[3], "evaluation.json"))
-
-
 def seconds_per_frame(manifest: dict[str, Any]) -> float:
     """The population's co-optimization wall seconds per frame (median over its runs; 1.0 when the
     archive records no timing): how heavy a step of its env is, to order the jobs."""
     rates = sorted(run["stats"]["train_seconds"] / run["stats"]["frames"] for run in manifest["runs"]
                    if run.get("stats", {}).get("train_seconds") and run["stats"].get("frames"))
     return rates[len(rates) // 2] if rates else 1.0
-
-
-def longest_first(jobs: list[tuple[str, Any, tuple]], costs: dict[str, float]) -> list[tuple[str, Any, tuple]]:
-    """The jobs by estimated cost, largest first (stable): with more jobs than workers, starting the
-    long ones first and leaving the short ones to fill the end keeps every worker busy to the last
-    (the itch jobs last left one of two workers idle for a whole job). A cost of ``inf`` goes first."""
-    return sorted(jobs, key=lambda job: -costs[job[0]])
 
 
 def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
@@ -244,45 +226,41 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     import assistive_marl
     from populations.archive import Population
 
-    jobs: list[tuple[str, Any, tuple]] = []
+    jobs: list[Job] = []
     alone = backend == "local" and workers <= 1  # a job's own bar would write over the pool's and the others'
-    costs: dict[str, float] = {}  # relative; the references first: seconds each, and every row is normalized by them
     for spec_name, archive in archives.items():
         population = Population.load(archive)
         frame_seconds = seconds_per_frame(population.manifest)
         env_class = assistive_marl.spec(population.env_id).load()
         references = [r for r in REFERENCES if r != SCRIPTED or env_class.goal_blind_reference]
-        for reference in references:
-            path = reference_path(out, spec_name, reference)
-            jobs.append((f"{spec_name}|{reference}|-", _reference_job, (archive, reference, preset.eval_episodes, path)))
-            costs[jobs[-1][0]] = float("inf")
+        for reference in references:  # first (seconds each, and every row is normalized by them)
+            jobs.append(Job(JobKey(spec_name, reference), _reference_job, reference_path(out, spec_name, reference),
+                            inputs=(archive,), args=(reference, preset.eval_episodes), cost=float("inf")))
         for label, seed in itertools.product(names, preset.seeds):
             name, config = _job_config(preset, spec_name, label, seed)
-            run_dir = run_path(out, spec_name, label, seed)
-            jobs.append((f"{spec_name}|{label}|{seed}", _learner_job,
-                         (archive, name, config, run_dir, preset.eval_episodes, preset.adapt_members, alone)))
             full = make_config(name, config)
-            costs[jobs[-1][0]] = frame_seconds * getattr(full, "iterations", 1) * getattr(full, "num_envs", 1)
-    jobs = longest_first(jobs, costs)
+            jobs.append(Job(JobKey(spec_name, label, seed), _learner_job, run_path(out, spec_name, label, seed),
+                            inputs=(archive,), args=(name, config, preset.eval_episodes, preset.adapt_members, alone),
+                            result=EVALUATION,
+                            cost=frame_seconds * getattr(full, "iterations", 1) * getattr(full, "num_envs", 1)))
     t0 = time.perf_counter()
-    # the jobs finished by an earlier invocation are read here, not handed to the pool: the bar and its
-    # ETA then count only the jobs that run (a resume's finished jobs took no time and made it far too short)
-    finished = [job for job in jobs if _is_finished(job)]
-    results = run_jobs(finished, 1, "read finished jobs") if finished else {}
+    before = sum(job.done() for job in jobs)
     if tables_only:
-        logger.info("tables of %d of %d jobs", len(finished), len(jobs))
+        logger.info("tables of %d of %d jobs", before, len(jobs))
+    elif before:
+        logger.info("%d of %d jobs finished before; running the other %d", before, len(jobs), len(jobs) - before)
+
+    def on_result(key: JobKey, value: Any) -> None:  # as jobs finish: a killed invocation counts to its last job
+        results[key] = value
+        record({**timing, "training and evaluation": time.perf_counter() - t0, **_peak(results)})
+
+    results: dict[JobKey, Any] = {}
+    # the jobs finished by an earlier invocation are read, not run: the bar's ETA counts only the jobs that run
+    results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address, read_only=tables_only,
+                       on_result=on_result)
+    if tables_only:
         timing = {}
     else:
-        left = [job for job in jobs if job[0] not in results]
-        if finished:
-            logger.info("%d of %d jobs finished before; running the other %d", len(finished), len(jobs), len(left))
-        if left:
-            def on_result(key: str) -> None:
-                record({**timing, "training and evaluation": time.perf_counter() - t0, **_peak(results)})
-
-            results.update(run_jobs(left, workers, "train + evaluate", backend=backend, address=address,
-                                    out_arg=3,  # reference and learner jobs write their argument 3
-                                    on_result=on_result))
         timing["training and evaluation"] = time.perf_counter() - t0
         timing.update(_peak(results))
     rows, differences = summarize(results)

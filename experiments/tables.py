@@ -34,6 +34,7 @@ from assistive_marl.files import write_json_atomic
 from experiments.intervals import interval, normalized_mean_return_score, paired_difference, resampled_scores, superiority
 from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
+from learners.rl.jobs import JobKey
 
 logger = logging.getLogger(__name__)
 
@@ -54,7 +55,7 @@ def _std(values: list[float]) -> float:
     return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
 
 
-def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Rows per (spec, robot, split) with normalized reward and task metric over seeds; and the
     difference of every pair of learners' means with the pooled std, per spec and split."""
     per_seed: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
@@ -62,15 +63,15 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
     metric_names: dict[str, str] = {}
     by_spec: dict[str, dict[str, Any]] = {}
     for key, value in results.items():
-        spec, robot, _ = key.split("|")
+        spec, robot, _ = key
         by_spec.setdefault(spec, {})[key] = value
     for spec, entries in by_spec.items():
-        if f"{spec}|{ZERO}|-" not in entries or f"{spec}|{EXPERT}|-" not in entries:  # a snapshot taken early
+        if JobKey(spec, ZERO) not in entries or JobKey(spec, EXPERT) not in entries:  # a snapshot taken early
             logger.warning("%s: the zero and expert references are not finished; its %d jobs are left out of the table", spec, len(entries))
             continue
-        zero, expert = entries[f"{spec}|{ZERO}|-"], entries[f"{spec}|{EXPERT}|-"]
+        zero, expert = entries[JobKey(spec, ZERO)], entries[JobKey(spec, EXPERT)]
         for key, value in sorted(entries.items()):
-            _, robot, _ = key.split("|")
+            _, robot, _ = key
             sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
             if "adapted_before" in value:  # measured as the adapted ones were: one member at a time
                 sources.append(("test", "adapted_before", robot + SAME_MEMBERS_SUFFIX, None))
@@ -121,13 +122,13 @@ def summarize(results: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[
     return rows, differences
 
 
-def adaptation_gains(results: dict[str, Any]) -> list[dict[str, Any]]:
+def adaptation_gains(results: dict[JobKey, Any]) -> list[dict[str, Any]]:
     """Per (spec, learner that adapted): after - before adaptation on the same test humans, in
     normalized mean return, with its paired two-level bootstrap interval (seeds, then members)."""
     gains = []
     for key, value in sorted(results.items()):
-        spec, robot, _ = key.split("|")
-        zero, expert = results.get(f"{spec}|{ZERO}|-"), results.get(f"{spec}|{EXPERT}|-")
+        spec, robot, _ = key
+        zero, expert = results.get(JobKey(spec, ZERO)), results.get(JobKey(spec, EXPERT))
         if robot in REFERENCES or zero is None or expert is None or "adapted_before" not in value:
             continue
         n = len(value["adapted"]["returns"])

@@ -1,8 +1,8 @@
 """Build a population archive: run every co-optimization job of a spec, then assemble the archive.
 
-Jobs are independent: locally they are separate processes (``concurrent.futures`` with the
-``spawn`` start method, so PyBullet and torch start clean in each), on Ray they are Ray tasks
-(``ray.init()`` on this machine, or ``ray.init(address=...)`` to join a cluster). Each job works in
+Jobs are independent; they run on the one job runner (:mod:`learners.rl.jobs`: ``spawn`` worker
+processes here, or Ray tasks, ``ray.init()`` on this machine or ``ray.init(address=...)`` to join a
+cluster, longest first). Each job works in
 ``<out>.runs/<run_id>/``; a job killed half-way resumes from its checkpoint when ``populate`` is run
 again, and finished jobs are not run twice. The archive at ``<out>`` appears only when every job
 has finished (atomically, see :mod:`populations.archive`).
@@ -10,17 +10,15 @@ has finished (atomically, see :mod:`populations.archive`).
 
 from __future__ import annotations
 
-import concurrent.futures
+import dataclasses
 import json
 import logging
-import multiprocessing
 import os
 import shutil
 from typing import Any, Callable, Sequence
 
 from assistive_marl.files import write_atomic, write_json_atomic
-from learners.rl.job_progress import JobProgress
-from learners.rl.ray_session import BACKENDS, ray_session
+from learners.rl.jobs import BACKENDS, Job, JobKey, run_jobs
 from populations.archive import DONE_FILE, RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec
 
@@ -29,19 +27,13 @@ __all__ = ["build_population", "build_populations", "write_build_report", "BACKE
 logger = logging.getLogger(__name__)
 
 
-def _job(spec_data: dict[str, Any], run_data: dict[str, Any], run_dir: str, progress: bool) -> dict[str, Any]:
-    """One co-optimization run, in a worker process or Ray task (arguments and result are plain data)."""
+def _coopt_job(run_dir: str, spec_data: dict[str, Any], run_data: dict[str, Any], progress: bool) -> dict[str, Any]:
+    """One co-optimization run, in a worker process or Ray task (arguments and result are plain data;
+    its files travel back with it, see :mod:`learners.rl.jobs`)."""
     from populations.coopt import run_coopt  # imported in the worker: torch starts there
 
     spec = PopulationSpec.from_dict(spec_data)
-    result = run_coopt(spec, RunSpec(**run_data), run_dir, progress=progress)
-    data = dict(result.__dict__)
-    # The weights travel back with the result, so a Ray worker on another machine needs no shared disk.
-    data["blobs"] = {}
-    for role, path in (("human", result.human_file), ("robot", result.robot_file)):
-        with open(path, "rb") as handle:
-            data["blobs"][role] = handle.read()
-    return data
+    return dict(run_coopt(spec, RunSpec(**run_data), run_dir, progress=progress).__dict__)
 
 
 def build_population(
@@ -70,7 +62,7 @@ def build_populations(
 ) -> list[str]:
     """Several archives at once: every co-optimization run of every spec is one job of one pool, so
     a spec with one run does not leave the other workers idle. Returns the archives' paths."""
-    if backend not in BACKENDS:
+    if backend not in BACKENDS:  # refused before any run directory is claimed (run_jobs checks them too)
         raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers: expected a positive int, got {workers!r}")
@@ -80,55 +72,31 @@ def build_populations(
     for out in outs:
         if os.path.exists(out) and not overwrite:
             raise ValueError(f"{out}: already exists (choose another --out or remove it)")
-    jobs, owner = [], []
+    jobs, owner = [], {}
     for index, ((spec, _), out) in enumerate(zip(targets, outs)):
         for run in spec.runs():
             run_dir = os.path.join(out + ".runs", run.run_id)
             _claim_run_dir(run_dir, spec.to_dict(), overwrite)
-            jobs.append((spec.to_dict(), run.__dict__, run_dir))
-            owner.append(index)
-    # Longest first (frames per run), so the pool's tail is short.
-    frames = [targets[i][0].coopt.iterations * targets[i][0].coopt.num_envs for i in owner]
-    order = sorted(range(len(jobs)), key=lambda j: -frames[j])
+            jobs.append(Job(JobKey(spec.name, run.run_id, run.seed), _coopt_job, run_dir, args=(spec.to_dict(), run.__dict__),
+                            result=DONE_FILE, cost=spec.coopt.iterations * spec.coopt.num_envs))  # frames
+            owner[jobs[-1].key] = index
     count = workers or min(len(jobs), os.cpu_count() or 1)
-    progress = len(jobs) == 1  # one job: its own progress bar; several: one bar over the runs
-    bar = JobProgress(len(jobs), count, "co-optimization runs", disable=progress)
+    alone = len(jobs) == 1  # one job: its own progress bar; several: one bar over the runs
+    jobs = [dataclasses.replace(job, args=(*job.args, alone)) for job in jobs]
+    by_key = {job.key: job for job in jobs}
     results: list[list[RunResult]] = [[] for _ in targets]
 
-    def done(job: int, data: dict[str, Any], ran: bool = True) -> None:
-        blobs = data.pop("blobs")
-        local_dir = jobs[job][2]
-        os.makedirs(local_dir, exist_ok=True)
-        for role, blob in blobs.items():
-            path = os.path.join(local_dir, f"{role}.safetensors")
-            if not os.path.exists(path):
-                write_atomic(path, blob)
-            data[f"{role}_file"] = path
+    def done(key: JobKey, data: dict[str, Any]) -> None:
+        data = dict(data)
+        for role in ("human", "robot"):  # here, not on the node that ran it
+            data[f"{role}_file"] = os.path.join(by_key[key].output, f"{role}.safetensors")
         result = RunResult(**data)
-        results[owner[job]].append(result)
-        logger.info("run %s of %s finished", result.run_id, targets[owner[job]][0].name)
-        bar.finished(ran)
+        results[owner[key]].append(result)
+        logger.info("run %s of %s finished", result.run_id, targets[owner[key]][0].name)
         if on_run_done:
             on_run_done(result)
 
-    before = [j for j in order if os.path.isfile(os.path.join(jobs[j][2], DONE_FILE))]
-    for j in before:  # finished by an earlier invocation: read here, so the bar's ETA counts only the runs that run
-        done(j, _job(*jobs[j], False), ran=False)
-    order = [j for j in order if j not in before]
-    if order and backend == "local":
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(max_workers=count, mp_context=context) as pool:
-            futures = {pool.submit(_job, *jobs[j], progress): j for j in order}
-            for future in concurrent.futures.as_completed(futures):
-                done(futures[future], future.result())
-    elif order:
-        with ray_session(count, address) as ray:
-            remote = ray.remote(num_cpus=1)(_job)
-            pending = {remote.remote(*jobs[j], False): j for j in order}
-            while pending:
-                finished, _ = ray.wait(list(pending), num_returns=1)
-                done(pending.pop(finished[0]), ray.get(finished[0]))
-    bar.close()
+    run_jobs(jobs, count, "co-optimization runs", backend=backend, address=address, on_result=done, progress=not alone)
     paths = []
     for (spec, _), out, runs in zip(targets, outs, results):
         position = {run.run_id: i for i, run in enumerate(spec.runs())}

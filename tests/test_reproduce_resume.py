@@ -29,7 +29,7 @@ def _finished(out):
 
 
 def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_path, monkeypatch):
-    import experiments.pipeline
+    import learners.rl.jobs
     from experiments.pipeline import run_preset
 
     whole = _results_dir(tmp_path, "whole", mini_archive)
@@ -65,17 +65,16 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     assert _finished(killed) == done
     assert {r["robot"] for r in snapshot["rows"]} & {"palm", "rnn", "mlp"} == {name.rsplit("-s", 1)[0] for name in done}
 
-    pooled = []  # the jobs handed to the pool: the finished ones are read here, so the bar's ETA counts work only
-    real_run_jobs = experiments.pipeline.run_jobs
+    pooled = []  # the jobs handed to the pool: the finished ones are read, so the bar's ETA counts work only
+    real_call = learners.rl.jobs._call
 
-    def recording_run_jobs(jobs, workers, desc, **kwargs):
-        if workers > 1:
-            pooled.extend(key for key, _, _ in jobs)
-        return real_run_jobs(jobs, workers, desc, **kwargs)
+    def recording_call(job):
+        pooled.append(job.key)
+        return real_call(job)
 
-    monkeypatch.setattr(experiments.pipeline, "run_jobs", recording_run_jobs)
-    resumed = run_preset("smoke", str(killed), workers=2)
-    assert sorted(key.split("|")[1] for key in pooled if not key.endswith("|-")) == sorted(
+    monkeypatch.setattr(learners.rl.jobs, "_call", recording_call)
+    resumed = run_preset("smoke", str(killed), workers=1)
+    assert sorted(key.robot for key in pooled if key.seed is not None) == sorted(
         {"palm", "rnn", "mlp"} - {name.rsplit("-s", 1)[0] for name in done})
     assert _finished(killed) == ["mlp-s0", "palm-s0", "rnn-s0"]
     for name in done:  # finished jobs were not run again
@@ -89,7 +88,7 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
 
 def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path):
     pytest.importorskip("ray")
-    from experiments.jobs import read_tree, write_tree
+    from learners.rl.jobs import read_tree, write_tree
     from experiments.pipeline import run_preset
 
     tree = {"a.txt": b"1", "sub/b.bin": b"\x00\x01"}

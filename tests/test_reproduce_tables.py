@@ -8,6 +8,7 @@ import pytest
 pytest.importorskip("torchrl")
 
 from experiments.tables import summarize  # noqa: E402
+from learners.rl.jobs import JobKey as K  # noqa: E402
 
 
 def _scores(returns, metric):
@@ -16,14 +17,14 @@ def _scores(returns, metric):
 
 def test_summarize_by_hand():
     results = {
-        "s|zero|-": {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
-        "s|expert|-": {"train": _scores([10.0, 30.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
+        K("s", "zero"): {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
+        K("s", "expert"): {"train": _scores([10.0, 30.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
         # seed 0: test per member (5 - 0) / 10 = 0.5 and (11 - 10) / 2 = 0.5 -> 0.5; pooled (8 - 5) / (11 - 5) = 0.5
-        "s|palm|0": {"train": _scores([10.0, 30.0], [5, 5]), "test": _scores([5.0, 11.0], [2, 3])},
+        K("s", "palm", 0): {"train": _scores([10.0, 30.0], [5, 5]), "test": _scores([5.0, 11.0], [2, 3])},
         # seed 1: test per member 1.0 and (10 - 10) / 2 = 0 -> 0.5; pooled (10 - 5) / 6 = 0.8333
-        "s|palm|1": {"train": _scores([5.0, 20.0], [1, 3]), "test": _scores([10.0, 10.0], [4, 0])},
+        K("s", "palm", 1): {"train": _scores([5.0, 20.0], [1, 3]), "test": _scores([10.0, 10.0], [4, 0])},
         # one seed: test per member 0 and -1 -> -0.5; pooled (4 - 5) / 6 = -0.1667
-        "s|mlp|0": {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 8.0], [0, 1])},
+        K("s", "mlp", 0): {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 8.0], [0, 1])},
     }
     rows, differences = summarize(results)
     by = {(r["robot"], r["split"]): r for r in rows}
@@ -54,9 +55,9 @@ def test_adaptation_gain_is_paired_by_hand():
     from experiments.tables import adaptation_gains
 
     ref = {"train": _scores([0.0], [0]), "test": _scores([0.0, 0.0], [0, 0])}
-    results = {"s|zero|-": ref, "s|expert|-": {"train": _scores([10.0], [0]), "test": _scores([10.0, 10.0], [0, 0])}}
+    results = {K("s", "zero"): ref, K("s", "expert"): {"train": _scores([10.0], [0]), "test": _scores([10.0, 10.0], [0, 0])}}
     for seed, after in ((0, [6.0, 6.0]), (1, [5.0, 5.0])):
-        results[f"s|palm|{seed}"] = {"test": _scores([4.0, 4.0], [0, 0]), "adapted": _scores(after, [0, 0]),
+        results[K("s", "palm", seed)] = {"test": _scores([4.0, 4.0], [0, 0]), "adapted": _scores(after, [0, 0]),
                                      "adapted_before": _scores([4.0, 4.0], [0, 0])}
     (gain,) = adaptation_gains(results)
     assert (gain["robot"], gain["seeds"], gain["members"]) == ("palm", 2, 4)
@@ -65,10 +66,10 @@ def test_adaptation_gain_is_paired_by_hand():
 
 def test_adapted_rows_are_compared_on_the_same_members():
     results = {
-        "s|zero|-": {"train": _scores([0.0, 0.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
-        "s|expert|-": {"train": _scores([10.0, 10.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
+        K("s", "zero"): {"train": _scores([0.0, 0.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
+        K("s", "expert"): {"train": _scores([10.0, 10.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
         # adapted to the first test member only: before 6 / 10 = 0.6 on it, after 8 / 10 = 0.8
-        "s|palm|0": {"train": _scores([5.0, 5.0], [1, 1]), "test": _scores([6.0, 11.0], [3, 1]),
+        K("s", "palm", 0): {"train": _scores([5.0, 5.0], [1, 1]), "test": _scores([6.0, 11.0], [3, 1]),
                      "adapted": _scores([8.0], [2])},
     }
     rows, _ = summarize(results)
@@ -76,15 +77,15 @@ def test_adapted_rows_are_compared_on_the_same_members():
     assert by[("palm+adapt", "OOD")]["mean"] == pytest.approx(0.8)
     assert by[("palm@adapted", "OOD")]["mean"] == pytest.approx(0.6) and by[("palm@adapted", "OOD")]["metric_mean"] == 3
     assert by[("palm", "OOD")]["mean"] == pytest.approx((0.6 + 0.5) / 2)  # the whole split
-    results["s|palm|0"]["adapted"] = _scores([8.0, 11.0], [2, 1])  # every test member adapted: no extra row
+    results[K("s", "palm", 0)]["adapted"] = _scores([8.0, 11.0], [2, 1])  # every test member adapted: no extra row
     assert ("palm@adapted", "OOD") not in {(r["robot"], r["split"]) for r in summarize(results)[0]}
 
 
 def test_adapted_rows_use_the_same_way_of_evaluating_when_recorded():
     results = {
-        "s|zero|-": {"train": _scores([0.0, 0.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
-        "s|expert|-": {"train": _scores([10.0, 10.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
-        "s|palm|0": {"train": _scores([5.0, 5.0], [1, 1]), "test": _scores([6.0, 11.0], [3, 1]),
+        K("s", "zero"): {"train": _scores([0.0, 0.0], [0, 0]), "test": _scores([0.0, 10.0], [0, 0])},
+        K("s", "expert"): {"train": _scores([10.0, 10.0], [5, 5]), "test": _scores([10.0, 12.0], [4, 4])},
+        K("s", "palm", 0): {"train": _scores([5.0, 5.0], [1, 1]), "test": _scores([6.0, 11.0], [3, 1]),
                      "adapted": _scores([8.0, 11.0], [2, 1]), "adapted_before": _scores([4.0, 12.0], [1, 4])},
     }
     by = {(r["robot"], r["split"]): r for r in summarize(results)[0]}
@@ -93,24 +94,27 @@ def test_adapted_rows_use_the_same_way_of_evaluating_when_recorded():
 
 
 def test_jobs_run_longest_first():
-    from experiments.pipeline import longest_first, seconds_per_frame
+    from experiments.pipeline import seconds_per_frame
+    from learners.rl.jobs import Job, longest_first
 
     manifest = {"runs": [{"stats": {"frames": 1000, "train_seconds": 2.0}},
                          {"stats": {"frames": 1000, "train_seconds": 6.0}},
                          {"stats": {"frames": 2000, "train_seconds": 2.0}}]}
     assert seconds_per_frame(manifest) == pytest.approx(0.002)  # the median of 0.001, 0.002, 0.006
     assert seconds_per_frame({"runs": [{"stats": {"frames": 10}}]}) == 1.0  # no timing recorded
-    jobs = [(key, None, ()) for key in ("r|zero|-", "r|mlp|0", "i|zero|-", "i|mlp|0", "i|palm|0")]
-    costs = {"r|zero|-": float("inf"), "r|mlp|0": 1.0, "i|zero|-": float("inf"), "i|mlp|0": 2.0, "i|palm|0": 2.0}
-    assert [key for key, _, _ in longest_first(jobs, costs)] == ["r|zero|-", "i|zero|-", "i|mlp|0", "i|palm|0", "r|mlp|0"]
+    costs = {K("r", "zero"): float("inf"), K("r", "mlp", 0): 1.0, K("i", "zero"): float("inf"), K("i", "mlp", 0): 2.0,
+             K("i", "palm", 0): 2.0}
+    jobs = [Job(key, print, "unused", cost=cost) for key, cost in costs.items()]
+    assert [job.key for job in longest_first(jobs)] == [K("r", "zero"), K("i", "zero"), K("i", "mlp", 0), K("i", "palm", 0),
+                                                       K("r", "mlp", 0)]
 
 
 def test_a_spec_without_its_references_is_left_out():
     """A snapshot of a running directory may have a learner finished before the references."""
-    results = {"s|mlp|0": {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 8.0], [0, 1])},
-               "t|zero|-": {"train": _scores([0.0], [0]), "test": _scores([0.0], [0])},
-               "t|expert|-": {"train": _scores([10.0], [1]), "test": _scores([10.0], [1])},
-               "t|mlp|0": {"train": _scores([5.0], [0]), "test": _scores([5.0], [0])}}
+    results = {K("s", "mlp", 0): {"train": _scores([0.0, 10.0], [0, 0]), "test": _scores([0.0, 8.0], [0, 1])},
+               K("t", "zero"): {"train": _scores([0.0], [0]), "test": _scores([0.0], [0])},
+               K("t", "expert"): {"train": _scores([10.0], [1]), "test": _scores([10.0], [1])},
+               K("t", "mlp", 0): {"train": _scores([5.0], [0]), "test": _scores([5.0], [0])}}
     rows, _ = summarize(results)
     assert {r["spec"] for r in rows} == {"t"}
     assert next(r for r in rows if r["robot"] == "mlp" and r["split"] == "OOD")["mean"] == pytest.approx(0.5)

@@ -1,0 +1,183 @@
+"""The one job layer: typed jobs, and the one runner that serves ``populate`` and ``reproduce``.
+
+A :class:`Job` is a module-level function called as ``function(*inputs, output, *args)``: it reads the
+files or directories ``inputs``, writes ``output`` (a file or a directory) and, last and atomically,
+its result as JSON at :meth:`Job.result_path` (so a job whose result file exists is done, and
+:meth:`Job.read` gives what running it would return). Its :class:`JobKey` says what it is (population
+or spec, robot or co-optimization run, seed), its ``cost`` how long it takes relative to the others.
+
+:func:`run_jobs` reads the finished jobs without running them, then runs the rest longest first
+(so the pool's tail is short): inline (one worker), in ``spawn`` worker processes of this machine
+(PyBullet and torch start clean in each), or as Ray tasks (``backend="ray"``; ``address`` joins a
+running cluster, else one is started here). On Ray no shared disk is assumed: each input's files
+travel through Ray's object store (one copy per input), the output's files so far go with the task
+(a half-done job resumes from its checkpoint on whichever node takes it), the task runs in a
+temporary directory there, and every file it wrote comes back with its result and is written here,
+each file atomically, before the job counts as done. One bar shows jobs done, running and left,
+with an ETA that counts only the jobs that ran.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import multiprocessing
+import os
+import tempfile
+from dataclasses import dataclass
+from typing import Any, Callable, NamedTuple, Sequence
+
+from assistive_marl.files import PARTIAL_SUFFIX, write_atomic
+from learners.rl.job_progress import JobProgress
+from learners.rl.ray_session import BACKENDS, ray_session
+
+__all__ = ["BACKENDS", "Job", "JobKey", "read_tree", "run_jobs", "write_tree"]
+
+
+class JobKey(NamedTuple):
+    """What a job is: its population (``spec``), the robot it trains or evaluates (a row label, a
+    reference's name, or a co-optimization run's id) and its seed (None for a reference robot)."""
+
+    spec: str
+    robot: str
+    seed: int | None = None
+
+    def __str__(self) -> str:
+        return f"{self.spec}/{self.robot}" + ("" if self.seed is None else f"-s{self.seed}")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of work: ``function(*inputs, output, *args)``, with its result JSON at ``result_path``."""
+
+    key: JobKey
+    function: Callable[..., Any]  #: module-level (picklable: it runs in another process or node)
+    output: str  #: the file or directory the job writes
+    inputs: tuple[str, ...] = ()  #: files or directories it reads (shipped to a Ray node)
+    args: tuple[Any, ...] = ()  #: plain data after the paths
+    result: str = ""  #: the result file, relative to ``output`` ("" when the output is the result file)
+    cost: float = 1.0  #: relative running time (``inf`` first): the runner starts the longest jobs first
+
+    @property
+    def result_path(self) -> str:
+        return os.path.join(self.output, self.result) if self.result else self.output
+
+    def done(self) -> bool:
+        """Whether the job finished (its result file is written last, atomically: whole if there)."""
+        return os.path.isfile(self.result_path)
+
+    def read(self) -> Any:
+        """A finished job's result, as running it returned it."""
+        with open(self.result_path, encoding="utf-8") as handle:
+            return json.load(handle)
+
+
+def read_tree(path: str) -> dict[str, bytes]:
+    """Every file under ``path`` ({"": bytes} for a file; {} where nothing exists), by relative path."""
+    if os.path.isfile(path):
+        with open(path, "rb") as handle:
+            return {"": handle.read()}
+    files = {}
+    for root, _, names in os.walk(path):
+        for name in names:
+            if name.endswith(PARTIAL_SUFFIX):
+                continue
+            full = os.path.join(root, name)
+            with open(full, "rb") as handle:
+                files[os.path.relpath(full, path)] = handle.read()
+    return files
+
+
+def write_tree(path: str, files: dict[str, bytes]) -> None:
+    """Write ``files`` (as :func:`read_tree` gives them) under ``path``, each file atomically."""
+    for relative, blob in files.items():
+        write_atomic(os.path.join(path, relative) if relative else path, blob)
+
+
+def longest_first(jobs: Sequence[Job]) -> list[Job]:
+    """The jobs by cost, largest first (stable): with more jobs than workers, starting the long ones
+    first and leaving the short ones to fill the end keeps every worker busy to the last."""
+    return sorted(jobs, key=lambda job: -job.cost)
+
+
+def _call(job: Job) -> Any:
+    return job.function(*job.inputs, job.output, *job.args)
+
+
+def _shipped(function: Callable[..., Any], names: list[str], output_name: str, output: dict[str, bytes], args: tuple,
+             *inputs: dict[str, bytes]) -> tuple[Any, dict[str, bytes]]:
+    """Run a job in a temporary directory of the node that took it; returns its result and output files
+    (the inputs come last and each alone: Ray resolves object references only at the top level)."""
+    with tempfile.TemporaryDirectory(prefix="assistive-marl-job-") as tmp:
+        local_inputs = []
+        for index, (files, name) in enumerate(zip(inputs, names)):
+            local_inputs.append(os.path.join(tmp, f"in{index}", name))
+            write_tree(local_inputs[-1], files)
+        out = os.path.join(tmp, "out", output_name)
+        os.makedirs(os.path.dirname(out))
+        write_tree(out, output)
+        result = function(*local_inputs, out, *args)
+        return result, read_tree(out)
+
+
+def run_jobs(jobs: Sequence[Job], workers: int, desc: str, *, backend: str = "local", address: str | None = None,
+             read_only: bool = False, on_result: Callable[[JobKey, Any], None] | None = None,
+             progress: bool = True) -> dict[JobKey, Any]:
+    """Run the jobs (the finished ones are read, not run); results by key. ``read_only``: read the
+    finished ones and run nothing. ``on_result(key, result)`` is called as each result comes in;
+    ``progress=False`` hides the bar (a job run alone shows its own)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {list(BACKENDS)}, got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError("address: only with backend='ray'")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: expected a positive int, got {workers!r}")
+    if len({job.key for job in jobs}) != len(jobs):
+        raise ValueError("jobs: two jobs have the same key")
+    ordered = longest_first(jobs)
+    finished = [job for job in ordered if job.done()]
+    left = [] if read_only else [job for job in ordered if not job.done()]
+    results: dict[JobKey, Any] = {}
+    bar = JobProgress(len(finished) + len(left), workers, desc, disable=not progress)
+
+    def record(key: JobKey, value: Any, ran: bool = True) -> None:
+        results[key] = value
+        if on_result is not None:
+            on_result(key, value)
+        bar.finished(ran)
+
+    for job in finished:
+        record(job.key, job.read(), ran=False)
+    if left and backend == "ray":
+        _run_on_ray(left, workers, address, record)
+    elif left and workers > 1:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(_call, job): job.key for job in left}
+            for future in concurrent.futures.as_completed(futures):
+                record(futures[future], future.result())
+    else:
+        for job in left:
+            record(job.key, _call(job))
+    bar.close()
+    return results
+
+
+def _run_on_ray(jobs: list[Job], workers: int, address: str | None, record: Callable[[JobKey, Any], None]) -> None:
+    with ray_session(workers, address) as ray:
+        remote = ray.remote(num_cpus=1)(_shipped)
+        shipped: dict[str, Any] = {}  # one object-store copy per input path
+        pending: dict[Any, Job] = {}
+        for job in jobs:
+            for path in job.inputs:
+                if path not in shipped:
+                    shipped[path] = ray.put(read_tree(path))
+            output = read_tree(job.output) if os.path.exists(job.output) else {}
+            names = [os.path.basename(os.path.normpath(path)) for path in job.inputs]
+            pending[remote.remote(job.function, names, os.path.basename(os.path.normpath(job.output)), output, job.args,
+                                  *[shipped[p] for p in job.inputs])] = job
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(ready[0])
+            result, files = ray.get(ready[0])
+            write_tree(job.output, files)
+            record(job.key, result)
