@@ -6,8 +6,10 @@
   interfaces, the :class:`~learners.api.HumanPopulation` protocol and the registry;
 - ``learners.frozen`` / ``learners.frozen_torch``: robot-only views of an env whose human is a frozen
   member (numpy, Gymnasium, TorchRL); ``learners.rollout``: the one rollout loop;
-- ``learners.trainer``: the one training loop, run by every trained learner; ``learners.objectives``:
-  PPO + behaviour cloning as a loss module; ``learners.history``: the history window;
+- ``learners.model``: a learner's networks (``RobotModel``, ``FeatureActor``); ``learners.policy``: a
+  trained model as a robot policy, and the training rollout's sampling robot; ``learners.trainer``: the
+  one training loop, run by every trained learner (with hooks: the bench times it through them);
+  ``learners.objectives``: PPO + behaviour cloning as a loss module; ``learners.history``: the history window;
 - ``learners.evaluation`` / ``learners.references``: normalized reward, the evaluation protocol, the
   zero / scripted / expert reference robots;
 - ``learners.knobs``: a config field's valid range, declared with it and checked when a config is made;

@@ -15,9 +15,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
-__all__ = ["Range", "check_knobs", "knob"]
+__all__ = ["Range", "check_knobs", "knob", "knob_defaults"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,33 @@ def knob(default: Any, **valid: Any) -> Any:
     """A dataclass field with ``default`` whose values must satisfy ``Range(**valid)``."""
     integer = valid.pop("integer", isinstance(default, int) and not isinstance(default, bool) and "choices" not in valid)
     return dataclasses.field(default=default, metadata={"range": Range(integer=integer, **valid)})
+
+
+def knob_defaults(**defaults: Any) -> Callable[[type], type]:
+    """A class decorator, placed under ``@dataclass``: the class inherits the named knobs of its base
+    with other defaults (the declaration, its doc and its range stay the base's, so a knob is declared
+    once however many configs embed it)::
+
+        @dataclasses.dataclass
+        @knob_defaults(max_grad_norm=1.0, epochs=10)
+        class TrainerConfig(PPOConfig): ...
+    """
+
+    def decorate(cls: type) -> type:
+        inherited = {f.name: f for base in cls.__mro__[1:] if dataclasses.is_dataclass(base) for f in dataclasses.fields(base)}
+        unknown = sorted(set(defaults) - set(inherited))
+        if unknown:
+            raise TypeError(f"{cls.__name__}: knob_defaults for {unknown}, which no base declares")
+        annotations = dict(cls.__dict__.get("__annotations__", {}))
+        for name, value in defaults.items():
+            if name in annotations:
+                raise TypeError(f"{cls.__name__}.{name}: declared here and given a default by knob_defaults")
+            annotations[name] = inherited[name].type
+            setattr(cls, name, dataclasses.field(default=value, metadata=inherited[name].metadata))
+        cls.__annotations__ = annotations
+        return cls
+
+    return decorate
 
 
 def check_knobs(config: Any) -> None:

@@ -11,19 +11,20 @@ functions (one wrapper per policy, so scenes that share a policy are still batch
 
 from __future__ import annotations
 
+import tempfile
 import time
 from collections import defaultdict
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
-from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, get_learner, make_config
-from learners.rl.resources import peak_rss_mb, reset_peak_rss
 from learners.budgets import PAPER_BUDGET
-from learners.trainer import SamplingRobot, TrainedLearner, collect, training_setup, update
+from learners.policy import SamplingRobot
+from learners.rl.resources import peak_rss_mb, reset_peak_rss
+from learners.rollout import ScenePool
+from learners.trainer import TrainedLearner, TrainingHooks, train_robot
 
 __all__ = ["PAPER_BUDGET", "LearnerBench", "bench_learner", "format_learner_table"]
-
 
 
 @dataclass
@@ -91,29 +92,30 @@ def _timed_method(owner: Any, name: str, timers: dict[str, float], key: str) -> 
 def bench_learner(name: str, population: HumanPopulation, overrides: dict[str, Any] | None = None, iterations: int = 1,
                   seed: int = 0) -> LearnerBench:
     """Mean times of ``iterations`` training iterations of learner ``name`` (the paper's budget, with
-    ``overrides``) against ``population``'s train humans; nothing is written to disk."""
-    learner = get_learner(name)(make_config(name, {**PAPER_BUDGET, **(overrides or {}), "seed": seed}))
+    ``overrides``) against ``population``'s train humans: the trainer's own loop
+    (:func:`~learners.trainer.train_robot`, timed through its hooks) in a temporary run directory."""
+    learner = get_learner(name)(make_config(name, {**PAPER_BUDGET, **(overrides or {}), "iterations": iterations, "seed": seed}))
     if not isinstance(learner, TrainedLearner):
         raise ValueError(f"bench --learner: {name!r} is not trained by the shared trainer (learners.trainer); nothing to time")
     timers: dict[str, float] = defaultdict(float)
-    config = learner.config
+    scenes: dict[str, int] = {}
+
+    def on_setup(pool: ScenePool, robot: SamplingRobot) -> None:
+        _timed_method(pool.env.vector, "step", timers, "physics")  # a smaller last chunk's view is not timed
+        _timed_method(robot, "act", timers, "policy")
+        scenes.update(transitions=learner.config.num_envs * pool.env.max_steps, budget=pool.env.num_envs)
+
+    def on_iteration(iteration: int, seconds: dict[str, float]) -> None:
+        for part, value in seconds.items():
+            timers[part] += value
+
     reset_peak_rss()
-    pool, model, loss, optimizer = training_setup(learner, _TimedPopulation(population, timers))
-    _timed_method(pool.env.vector, "step", timers, "physics")  # a smaller last chunk's view is not timed
-    robot = SamplingRobot(model)
-    _timed_method(robot, "act", timers, "policy")
-    for iteration in range(iterations):
-        t0 = time.perf_counter()
-        batch = collect(pool, robot, derive_seed(seed, "train-rollout", iteration), config.gamma, config.lmbda).reshape(-1)
-        timers["rollout"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        update(model, loss, batch, optimizer, config)
-        timers["update"] += time.perf_counter() - t0
-    transitions = config.num_envs * pool.env.max_steps
-    pool.close()
+    with tempfile.TemporaryDirectory(prefix="assistive-marl-bench-") as run_dir:  # the real loop; its files thrown away
+        train_robot(learner, _TimedPopulation(population, timers), run_dir, progress=False,
+                    hooks=TrainingHooks(on_setup=on_setup, on_iteration=on_iteration))
     per = {k: v / iterations for k, v in timers.items()}
-    return LearnerBench(name, population.env_id, transitions, per["physics"], per["humans"], per["experts"], per["policy"],
-                        per["rollout"], per["update"], peak_rss_mb(), pool.env.num_envs)
+    return LearnerBench(name, population.env_id, scenes["transitions"], per["physics"], per["humans"], per["experts"],
+                        per["policy"], per["rollout"], per["update"], peak_rss_mb(), scenes["budget"])
 
 
 def format_learner_table(results: list[LearnerBench]) -> str:

@@ -119,6 +119,10 @@ def _claim_run_dir(run_dir: str, spec: dict[str, Any], overwrite: bool) -> None:
     if os.path.isfile(path):
         with open(path, encoding="utf-8") as handle:
             found = json.load(handle)
+        try:  # as this version writes it (a spec written before a knob existed has its default)
+            found = json.loads(json.dumps(PopulationSpec.from_dict(found).to_dict()))
+        except (TypeError, ValueError, KeyError):
+            pass
         if found != wanted:
             changed = sorted(k for k in set(found) | set(wanted) if found.get(k) != wanted.get(k))
             if not overwrite:

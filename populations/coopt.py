@@ -37,7 +37,7 @@ from learners.rl.torch_env import AssistiveTorchEnv
 from learners.rl.checkpoint import load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
 from learners.rl.networks import SamplingPolicy, actor_mlp
-from learners.rl.ppo import GroupPPO, PPOConfig
+from learners.rl.ppo import GroupPPO
 from learners.rl.resources import peak_rss_mb, reset_peak_rss
 from populations.archive import DONE_FILE, FrozenPolicy, RunResult, save_policy
 from populations.pairs import evaluate_pair, zero_policy
@@ -97,9 +97,9 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
     env = AssistiveTorchEnv(
         spec.env_id, budget.num_envs, seed=run.seed, condition_sampler=sampler, robot_observes_task=True, **spec.env_kwargs
     )
-    ppo_config = PPOConfig(lr=budget.lr, epochs=budget.epochs, entropy_coeff=budget.entropy_coeff, hidden=tuple(budget.hidden))
     agents = {
-        g: GroupPPO(g, env.observation_spec[g, "observation"].shape[-1], env.action_spec[g, "action"].shape[-1], ppo_config)
+        g: GroupPPO(g, env.observation_spec[g, "observation"].shape[-1], env.action_spec[g, "action"].shape[-1], budget,
+                    hidden=budget.hidden, minibatch_size=budget.minibatch_size)
         for g in GROUPS
     }
     modules = {f"{g}.{k}": m for g, a in agents.items() for k, m in a.modules().items()}

@@ -35,7 +35,8 @@ import numpy as np
 
 import assistive_marl
 from assistive_marl.conditions import resolve_condition
-from learners.knobs import check_knobs, knob
+from learners.knobs import knob, knob_defaults
+from learners.rl.ppo_config import PPOConfig
 
 __all__ = ["CoOptBudget", "PopulationSpec", "RunSpec", "BUILTIN_SPECS", "load_spec", "draw_condition", "in_range"]
 
@@ -71,17 +72,17 @@ def in_range(condition: Any, ranges: Any) -> bool:
     return condition == ranges
 
 
-@dataclass(frozen=True)
-class CoOptBudget:
-    """How much co-optimization each run gets."""
+@dataclass
+@knob_defaults(epochs=10, entropy_coeff=0.0)
+class CoOptBudget(PPOConfig):
+    """How much co-optimization each run gets: PPO's knobs (:class:`~learners.rl.ppo.PPOConfig`, for both
+    agents; here 10 epochs and no entropy bonus by default) and the loop's."""
 
     iterations: int = knob(300, low=1)  #: collector batches (each one episode of every scene)
     num_envs: int = knob(32, low=1)  #: scenes stepped together (B)
     phase_iterations: int = knob(10, low=1)  #: iterations one agent trains while the other is frozen, then they swap
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
-    lr: float = knob(3e-4, low=0, low_open=True)  #: PPO learning rate of both agents
-    epochs: int = knob(10, low=1)  #: PPO passes over each batch
-    entropy_coeff: float = knob(0.0, low=0)  #: PPO entropy bonus
+    minibatch_size: int = knob(1024, low=1)  #: transitions per PPO gradient step
     hidden: tuple[int, ...] = knob((64, 64), low=1, integer=True, each=True)  #: hidden sizes of actors and critics
 
     @classmethod
@@ -93,12 +94,10 @@ class CoOptBudget:
         values = dict(data)
         if "hidden" in values:
             values["hidden"] = tuple(int(h) for h in values["hidden"])
-        budget = cls(**values)
-        try:
-            check_knobs(budget)
+        try:  # the knobs are checked when it is made
+            return cls(**values)
         except ValueError as err:
             raise ValueError(f"spec coopt.{err}") from None
-        return budget
 
 
 @dataclass(frozen=True)

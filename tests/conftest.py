@@ -71,7 +71,8 @@ import dataclasses
 import torch
 from torch import nn
 
-from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
+from learners.model import FeatureActor, RobotModel
+from learners.trainer import TrainedLearner, TrainerConfig
 
 
 @dataclasses.dataclass

@@ -17,7 +17,7 @@ from learners.interactions import InteractionMemory  # noqa: E402
 from learners.lili import LILIConfig, LILILoss, LILIModel, LILINetConfig  # noqa: E402
 from learners.rili import RILIConfig, RILILoss, RILIModel, RILINetConfig  # noqa: E402
 from learners.rollout import play_interactions  # noqa: E402
-from learners.trainer import TrainedPolicy  # noqa: E402
+from learners.policy import TrainedPolicy  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
 OBS, HUMAN, ROBOT = 3, 2, 2

@@ -73,3 +73,28 @@ def test_a_missing_extra_is_named():
             "except ModuleNotFoundError as err:\n    print(err)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "needs 'torch', which comes with the 'train' extra: pip install 'assistive-marl[train]'" in out
+
+
+def test_ppo_knobs_are_declared_once():
+    """The trainer's config and the co-optimization budget take PPOConfig's fields (its ranges and docs)
+    with their own defaults; a default for a knob no base declares is refused."""
+    import dataclasses
+
+    from learners.knobs import knob_defaults
+    from learners.rl.ppo_config import PPOConfig
+    from learners.trainer import TrainerConfig
+    from populations.specs import CoOptBudget
+
+    declared = {f.name: f.metadata["range"] for f in dataclasses.fields(PPOConfig)}
+    for config in (TrainerConfig, CoOptBudget):
+        fields = {f.name: f for f in dataclasses.fields(config)}
+        assert {name: fields[name].metadata["range"] for name in declared} == declared
+    assert (TrainerConfig().epochs, TrainerConfig().max_grad_norm, PPOConfig().epochs, PPOConfig().max_grad_norm) == (10, 1.0, 4, 0.5)
+    assert (CoOptBudget().epochs, CoOptBudget().entropy_coeff, CoOptBudget().max_grad_norm) == (10, 0.0, 0.5)
+    with pytest.raises(ValueError, match="max_grad_norm: expected a number > 0, got 0"):
+        CoOptBudget(max_grad_norm=0)
+    with pytest.raises(TypeError, match="no base declares"):
+        @dataclasses.dataclass
+        @knob_defaults(learning_rate=1.0)
+        class Wrong(PPOConfig):
+            pass

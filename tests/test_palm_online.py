@@ -8,7 +8,7 @@ torch = pytest.importorskip("torch")
 
 from learners.palm.modules import PALMModel, PALMNetConfig  # noqa: E402
 from learners.palm.online import LatentOffsetPolicy, fit_offset  # noqa: E402
-from learners.trainer import TrainedPolicy  # noqa: E402
+from learners.policy import TrainedPolicy  # noqa: E402
 
 
 def _linear_decoder(weights: torch.Tensor) -> torch.nn.Module:

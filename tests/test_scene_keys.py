@@ -72,7 +72,8 @@ def test_vector_env_takes_a_seed_per_scene_and_lends_views():
 def _random_palm(population):
     from learners.api import get_learner, make_config
     from learners.frozen import FrozenHumanVectorEnv
-    from learners.trainer import RobotDims, TrainedPolicy
+    from learners.model import RobotDims
+    from learners.policy import TrainedPolicy
 
     env = FrozenHumanVectorEnv(population, "train", 1)
     dims = RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim, env.vector.envs[0].task_dim, len(env.members))

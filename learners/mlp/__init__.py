@@ -9,7 +9,8 @@ import torch
 from torch import nn
 
 from learners.api import register_learner
-from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
+from learners.model import FeatureActor, RobotModel
+from learners.trainer import TrainedLearner, TrainerConfig
 
 __all__ = ["MLPLearner", "MLPLearnerConfig", "MLPModel", "MLPNetConfig"]
 

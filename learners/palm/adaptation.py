@@ -43,7 +43,7 @@ from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation
 from learners.palm.losses import PredictionLoss
 from learners.rollout import Step, play_scenes
-from learners.trainer import TrainedPolicy
+from learners.policy import TrainedPolicy
 
 __all__ = ["OPTIMIZERS", "PARAMETERS", "SCHEDULES", "SELECTION_CRITERIA", "STEP_RULES", "PredictionAdapter",
            "adapt_encoder", "chosen_config", "collect_prediction_data", "latent_shift", "loss_value", "optimize_encoder",

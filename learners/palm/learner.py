@@ -12,7 +12,8 @@ from learners.palm.adaptation import (OPTIMIZERS, PARAMETERS, SCHEDULES, SELECTI
                                       chosen_config, select_adaptation)
 from learners.palm.losses import PALMLoss
 from learners.palm.modules import PALMModel
-from learners.trainer import TrainedLearner, TrainedPolicy, TrainerConfig
+from learners.policy import TrainedPolicy
+from learners.trainer import TrainedLearner, TrainerConfig
 
 __all__ = ["PALMConfig", "PALMLearner"]
 

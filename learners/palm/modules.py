@@ -15,7 +15,7 @@ from torch import nn
 
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.shared_passes import shared
-from learners.trainer import FeatureActor, RobotModel, count_parameters
+from learners.model import FeatureActor, RobotModel, count_parameters
 
 __all__ = ["PALMNetConfig", "HistoryEncoder", "ActionDecoder", "PALMFeatures", "PALMModel", "palm_actor_parameter_count"]
 

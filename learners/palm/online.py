@@ -22,7 +22,7 @@ import torch
 
 from learners.palm.modules import PALMModel
 from learners.rl.rows import by_blocks
-from learners.trainer import TrainedPolicy
+from learners.policy import TrainedPolicy
 
 __all__ = ["LatentOffsetPolicy", "fit_offset"]
 

@@ -28,7 +28,8 @@ from learners.api import register_learner
 from learners.interactions import StrategyEncoder, memory_entry_dim
 from learners.objectives import PPOBCLoss
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
+from learners.model import FeatureActor, RobotModel
+from learners.trainer import TrainedLearner, TrainerConfig
 
 __all__ = ["RILIConfig", "RILILoss", "RILIModel", "RILINetConfig"]
 

@@ -1,7 +1,7 @@
 """PPO on TorchRL, the one implementation of the project: the clipped loss, its mini-batch passes, and
 one agent group's actor-critic for co-optimization.
 
-- :class:`PPOConfig`: every PPO hyper-parameter, each with a one-line doc;
+- :class:`PPOConfig`: every PPO hyper-parameter, each with a one-line doc and its valid range;
 - :func:`clip_ppo_loss`: TorchRL's ``ClipPPOLoss`` built from a config (its value loss, entropy and
   critic weights);
 - :func:`ppo_objective`: L_clip + c_V L_V - c_H H from the loss's ``loss_*`` terms, summed in that order;
@@ -17,7 +17,6 @@ advantages (computed on the frozen-human rollout) and their own extra terms.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
 from typing import Callable, Sequence
 
 import torch
@@ -27,26 +26,9 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from learners.rl.networks import ActorCriticConfig, make_actor, make_critic
+from learners.rl.ppo_config import PPOConfig
 
 __all__ = ["PPOConfig", "GroupPPO", "clip_ppo_loss", "ppo_objective", "ppo_update"]
-
-
-@dataclass
-class PPOConfig:
-    lr: float = 3e-4  #: Adam learning rate of actor and critic
-    gamma: float = 0.99  #: discount factor
-    lmbda: float = 0.95  #: GAE's lambda
-    clip_epsilon: float = 0.2  #: PPO's clip on the probability ratio
-    epochs: int = 4  #: passes over each collected batch
-    minibatch_size: int = 1024  #: transitions per gradient step
-    entropy_coeff: float = 1e-3  #: weight of the entropy bonus
-    critic_coeff: float = 0.5  #: weight of the value loss
-    critic_loss: str = "smooth_l1"  #: value loss: "smooth_l1", "l2" or "l1" (TorchRL's names)
-    max_grad_norm: float = 0.5  #: gradient-norm clip
-    hidden: tuple[int, ...] = (64, 64)  #: hidden layer sizes of actor and critic
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def clip_ppo_loss(
@@ -104,12 +86,14 @@ def ppo_update(
 
 
 class GroupPPO:
-    """Actor, critic, loss and optimizer of one group (``"human"`` or ``"robot"``)."""
+    """Actor, critic, loss and optimizer of one group (``"human"`` or ``"robot"``): MLPs of ``hidden``
+    sizes, updated in mini-batches of ``minibatch_size`` transitions."""
 
-    def __init__(self, group: str, obs_dim: int, act_dim: int, config: PPOConfig) -> None:
+    def __init__(self, group: str, obs_dim: int, act_dim: int, config: PPOConfig, *, hidden: Sequence[int] = (64, 64),
+                 minibatch_size: int = 1024) -> None:
         self.group = group
-        self.config = config
-        self.net_config = ActorCriticConfig(obs_dim, act_dim, tuple(config.hidden))
+        self.config, self.minibatch_size = config.ppo(), minibatch_size
+        self.net_config = ActorCriticConfig(obs_dim, act_dim, tuple(hidden))
         self.actor = make_actor(group, self.net_config.actor())
         self.critic = make_critic(group, self.net_config.critic())
         self.advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=self.critic, average_gae=False)
@@ -134,6 +118,6 @@ class GroupPPO:
         with torch.no_grad():
             self.advantage(batch)
         means = ppo_update(self.loss, batch.reshape(-1), self.optimizer, epochs=self.config.epochs,
-                           minibatch_size=self.config.minibatch_size, max_grad_norm=self.config.max_grad_norm,
+                           minibatch_size=self.minibatch_size, max_grad_norm=self.config.max_grad_norm,
                            loss_keys=("loss_objective", "loss_critic", "loss_entropy"), generator=generator)
         return {key: means[key] for key in ("loss_objective", "loss_critic", "loss_entropy")}

@@ -32,7 +32,9 @@ from learners.rl.logger import MetricLog
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.rows import by_blocks
 from learners.rollout import ScenePool, Step, play_episode
-from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainedPolicy, TrainerConfig
+from learners.model import FeatureActor, RobotModel
+from learners.policy import TrainedPolicy
+from learners.trainer import TrainedLearner, TrainerConfig
 
 __all__ = ["RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "train_adapter"]
 

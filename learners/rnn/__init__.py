@@ -13,7 +13,8 @@ from torch import nn
 
 from learners.api import register_learner
 from learners.palm.modules import PALMNetConfig, palm_actor_parameter_count
-from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig, count_parameters
+from learners.model import FeatureActor, RobotModel, count_parameters
+from learners.trainer import TrainedLearner, TrainerConfig
 
 __all__ = ["RNNConfig", "RNNLearner", "RNNModel", "RNNNetConfig"]
 

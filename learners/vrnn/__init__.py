@@ -22,7 +22,8 @@ from torch import nn
 from learners.api import register_learner
 from learners.objectives import PPOBCLoss
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.trainer import FeatureActor, RobotModel, TrainedLearner, TrainerConfig
+from learners.model import FeatureActor, RobotModel
+from learners.trainer import TrainedLearner, TrainerConfig
 
 __all__ = ["VRNNConfig", "VRNNEncoder", "VRNNLoss", "VRNNModel", "VRNNNetConfig", "gaussian_kl_between"]
 
