@@ -195,6 +195,18 @@ def write_run_info(run_dir: str, learner: Learner) -> None:
     write_json_atomic(os.path.join(run_dir, RUN_INFO), {"learner": learner.name, "config": dataclasses.asdict(learner.config)})
 
 
+#: knobs a learner's config no longer has, with the value every run written before had: a stored config
+#: that holds exactly that value reads as if the knob were not there (any other value is refused)
+RETIRED_KNOBS: dict[str, Any] = {
+    "interactions": 1,  # TrainerConfig's; now declared by the learners with memory across episodes (LILI, RILI)
+}
+
+
+def _without_retired(name: str, config: dict[str, Any]) -> dict[str, Any]:
+    fields = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
+    return {k: v for k, v in config.items() if k in fields or k not in RETIRED_KNOBS or v != RETIRED_KNOBS[k]}
+
+
 def read_run_info(run_dir: str) -> tuple[Learner, dict[str, Any]]:
     """The learner (with its config) that wrote ``run_dir``, and the raw info; a clear error otherwise."""
     path = os.path.join(run_dir, RUN_INFO)
@@ -206,7 +218,7 @@ def read_run_info(run_dir: str) -> tuple[Learner, dict[str, Any]]:
         name, config = info["learner"], info["config"]
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise ValueError(f"{path}: unreadable run info ({err}); expected {{'learner': name, 'config': {{...}}}}") from None
-    return get_learner(name)(make_config(name, config)), info
+    return get_learner(name)(make_config(name, _without_retired(name, config))), info
 
 
 def load_policy(run_dir: str) -> RobotPolicy:

@@ -26,18 +26,33 @@ from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.networks import tanh_normal_actor
 from learners.rl.shared_passes import shared
 
-__all__ = ["DetachedCritic", "FeatureActor", "RobotDims", "RobotModel", "count_parameters"]
+__all__ = ["DetachedCritic", "FeatureActor", "RobotDims", "RobotModel", "count_parameters", "with_dims"]
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass
 class RobotDims:
     """Sizes a robot model is built for, read off the env."""
 
     obs_dim: int  #: robot observation size (without the task)
-    human_act_dim: int
-    robot_act_dim: int
+    human_act_dim: int  #: human action size (history entries, PALM's decoder output)
+    robot_act_dim: int  #: robot action size
     task_dim: int = 0  #: size of the privileged task vector
     members: int = 0  #: train members the learner meets (for one-hot member ids)
+
+    @property
+    def entry_dim(self) -> int:
+        """Size of one history entry (o, a^H, a^R)."""
+        return self.obs_dim + self.human_act_dim + self.robot_act_dim
+
+
+def with_dims(arch: type) -> type:
+    """The net config of a learner's architecture dataclass ``arch``: the env's sizes (RobotDims' fields,
+    first), then ``arch``'s fields. A model is built from one, and every checkpoint stores it, so a run
+    loads alone; the learner's config inherits ``arch``, so each architecture knob is declared once."""
+    name = arch.__name__.removesuffix("Arch") + "NetConfig"
+    net = dataclasses.make_dataclass(name, [], bases=(arch, RobotDims), namespace={"__module__": arch.__module__})
+    net.__doc__ = f"The env's sizes and {arch.__name__}'s fields."
+    return net
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -73,10 +88,18 @@ class DetachedCritic(nn.Module):
 
 
 class RobotModel(nn.Module):
-    """A trained learner's networks. Subclasses build ``actor_net`` (a :class:`FeatureActor`) and may
-    override ``latent``; this base wraps it as TorchRL's actor and critic."""
+    """A trained learner's networks. Subclasses name their architecture dataclass (``arch_class``, which
+    the learner's config inherits), build ``actor_net`` (a :class:`FeatureActor`) from a net config
+    (``with_dims(arch_class)``: the env's sizes and the architecture) and may override ``latent``; this
+    base wraps the actor as TorchRL's actor and critic."""
 
-    net_config_class: ClassVar[type]  #: the dataclass of ``net_config`` (saved in every checkpoint)
+    arch_class: ClassVar[type]  #: the learner's architecture knobs (a dataclass its config inherits)
+    net_config_class: ClassVar[type]  #: ``with_dims(arch_class)`` unless a subclass sets it (saved in every checkpoint)
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "arch_class" in cls.__dict__ and "net_config_class" not in cls.__dict__:
+            cls.net_config_class = with_dims(cls.arch_class)
 
     def __init__(self, net_config: Any, window: int, memory: int = 0) -> None:
         super().__init__()

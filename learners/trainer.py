@@ -73,7 +73,6 @@ class TrainerConfig(LearnerConfig, PPOConfig):
     lambda_ppo: float = knob(0.1, low=0)  #: weight of the PPO loss
     lambda_bc: float = knob(1.0, low=0)  #: weight of the behaviour-cloning loss
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
-    interactions: int = knob(1, low=1)  #: consecutive episodes each scene keeps its human (> 1 for learners with memory across episodes)
 
 
 def collect(pool: ScenePool, robot: SamplingRobot, seed: int | None, gamma: float, lmbda: float) -> TensorDict:
@@ -103,11 +102,13 @@ class TrainedLearner(Learner):
     loss_class: ClassVar[type[LossModule]] = PPOBCLoss
 
     def net_config(self, dims: RobotDims) -> Any:
-        """The model's net config: the env's sizes, and every field of the learner's config that the net
-        config also has (the others keep the net config's defaults)."""
-        fields = {f.name for f in dataclasses.fields(self.model_class.net_config_class)}
-        values = {**dataclasses.asdict(dims), **{k: v for k, v in dataclasses.asdict(self.config).items() if k in fields}}
-        return self.model_class.net_config_class(**{k: v for k, v in values.items() if k in fields})
+        """The model's net config: the env's sizes and the architecture's knobs as the config has them
+        (the config inherits the model's ``arch_class``)."""
+        arch = self.model_class.arch_class
+        if not isinstance(self.config, arch):
+            raise TypeError(f"learner {self.name!r}: its config {type(self.config).__name__} must inherit {arch.__name__}")
+        return self.model_class.net_config_class(**dataclasses.asdict(dims),
+                                                 **{f.name: getattr(self.config, f.name) for f in dataclasses.fields(arch)})
 
     def build_model(self, dims: RobotDims) -> RobotModel:
         return self.model_class(self.net_config(dims))
@@ -149,8 +150,9 @@ def training_pool(population: HumanPopulation, config: TrainerConfig) -> ScenePo
     """The train humans' scenes of a training rollout: ``config.num_envs`` of them, played in chunks under
     the scene budget (one chunk for learners with memory across episodes, whose scenes carry it). Expert
     labels only where the loss reads them (``lambda_bc`` > 0)."""
-    budget = config.num_envs if config.interactions > 1 else None
-    return ScenePool(population, "train", config.num_envs, budget=budget, seed=config.seed, episodes_per_member=config.interactions,
+    interactions = getattr(config, "interactions", 1)  # declared by the learners with memory across episodes
+    budget = config.num_envs if interactions > 1 else None
+    return ScenePool(population, "train", config.num_envs, budget=budget, seed=config.seed, episodes_per_member=interactions,
                      expert_labels=config.lambda_bc > 0)
 
 

@@ -68,7 +68,6 @@ def kill_after_checkpoint(code: str, args: list[str], run_dir, min_step: int = 2
 ACME_LEARNER = """
 import dataclasses
 
-import torch
 from torch import nn
 
 from learners.model import FeatureActor, RobotModel
@@ -76,18 +75,14 @@ from learners.trainer import TrainedLearner, TrainerConfig
 
 
 @dataclasses.dataclass
-class AcmeConfig(TrainerConfig):
+class AcmeArch:
     window: int = 2  #: history steps the policy reads, flattened
     hidden: int = 16  #: policy and critic hidden size
 
 
-@dataclasses.dataclass(frozen=True)
-class AcmeNetConfig:
-    obs_dim: int
-    human_act_dim: int
-    robot_act_dim: int
-    window: int = 2
-    hidden: int = 16
+@dataclasses.dataclass
+class AcmeConfig(AcmeArch, TrainerConfig):
+    pass
 
 
 class FlatWindow(nn.Module):
@@ -96,12 +91,12 @@ class FlatWindow(nn.Module):
 
 
 class AcmeModel(RobotModel):
-    net_config_class = AcmeNetConfig
+    arch_class = AcmeArch
 
     def __init__(self, config):
         super().__init__(config, config.window)
-        entry = config.obs_dim + config.human_act_dim + config.robot_act_dim
-        self._finish(FeatureActor(FlatWindow(), config.window * entry, config.hidden, config.robot_act_dim), config.hidden)
+        features = FeatureActor(FlatWindow(), config.window * config.entry_dim, config.hidden, config.robot_act_dim)
+        self._finish(features, config.hidden)
 
 
 class AcmeLearner(TrainedLearner):

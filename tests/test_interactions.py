@@ -13,7 +13,7 @@ from tensordict import TensorDict  # noqa: E402
 from learners.api import get_learner, make_config  # noqa: E402
 from learners.evaluation import member_evaluation  # noqa: E402
 from learners.frozen import FrozenHumanVectorEnv  # noqa: E402
-from learners.interactions import InteractionMemory  # noqa: E402
+from learners.interactions import InteractionMemory, memory_entry_dim  # noqa: E402
 from learners.lili import LILIConfig, LILILoss, LILIModel, LILINetConfig  # noqa: E402
 from learners.rili import RILIConfig, RILILoss, RILIModel, RILINetConfig  # noqa: E402
 from learners.rollout import play_interactions  # noqa: E402
@@ -88,8 +88,9 @@ def _batch(n, net, memory, reward, seed=0):
 
 
 def _memory(n, net, interactions, reward, present=True, seed=1, noise=1.0):
-    m = torch.zeros(n, interactions, net.memory_steps, net.memory_entry_dim)
-    m[..., :-2] = noise * torch.randn(n, interactions, net.memory_steps, net.memory_entry_dim - 2, generator=torch.Generator().manual_seed(seed))
+    entry = memory_entry_dim(net.obs_dim, net.human_act_dim, net.robot_act_dim)
+    m = torch.zeros(n, interactions, net.memory_steps, entry)
+    m[..., :-2] = noise * torch.randn(n, interactions, net.memory_steps, entry - 2, generator=torch.Generator().manual_seed(seed))
     m[..., -2] = reward.reshape(n, 1, 1)
     m[..., -1] = float(present)
     return m

@@ -98,3 +98,23 @@ def test_ppo_knobs_are_declared_once():
         @knob_defaults(learning_rate=1.0)
         class Wrong(PPOConfig):
             pass
+
+
+def test_a_run_written_before_a_knob_retired_still_loads(tmp_path):
+    """TrainerConfig.interactions (always 1 outside LILI / RILI) was retired: a stored config holding 1 reads
+    as before; any other value is refused by name rather than silently dropped."""
+    import json
+
+    from learners.api import read_run_info
+
+    run = tmp_path / "run"
+    run.mkdir()
+    for value, ok in ((1, True), (3, False)):
+        (run / "learner.json").write_text(json.dumps({"learner": "mlp", "config": {"seed": 2, "interactions": value}}))
+        if ok:
+            learner, _ = read_run_info(str(run))
+            assert learner.config.seed == 2 and not hasattr(learner.config, "interactions")
+        else:
+            with pytest.raises(ValueError, match="unknown config key 'interactions'"):
+                read_run_info(str(run))
+    assert make_config("lili", {}).interactions == 3 and make_config("rili", {}).interactions == 4

@@ -27,36 +27,28 @@ from learners.api import register_learner
 from learners.interactions import StrategyEncoder, memory_entry_dim
 from learners.objectives import PPOBCLoss
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.model import FeatureActor, RobotModel
+from learners.knobs import knob
+from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["LILIConfig", "LILILoss", "LILIModel", "LILINetConfig"]
+__all__ = ["LILIArch", "LILIConfig", "LILILoss", "LILIModel", "LILINetConfig"]
 
 
 @dataclasses.dataclass
-class LILIConfig(TrainerConfig):
-    interactions: int = 3  #: consecutive episodes with each human, in training and evaluation
-    memory_steps: int = 10  #: evenly spaced steps kept of the last interaction
-    latent_dim: int = 8  #: size of z (LILI's)
-    encoder_hidden: int = 128  #: hidden size of the strategy encoder and the decoder (LILI's 128-128)
-    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
-    lambda_pred: float = 0.1  #: weight of the decoder's loss (PALM's lambda_pred)
+class LILIArch:
+    interactions: int = knob(3, low=1)  #: consecutive episodes with each human, in training and evaluation
+    memory_steps: int = knob(10, low=1)  #: evenly spaced steps kept of the last interaction
+    latent_dim: int = knob(8, low=1)  #: size of z (LILI's)
+    encoder_hidden: int = knob(128, low=1)  #: hidden size of the strategy encoder and the decoder (LILI's 128-128)
+    policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
 
 
-@dataclasses.dataclass(frozen=True)
-class LILINetConfig:
-    obs_dim: int
-    human_act_dim: int
-    robot_act_dim: int
-    interactions: int = 3
-    memory_steps: int = 10
-    latent_dim: int = 8
-    encoder_hidden: int = 128
-    policy_hidden: int = 100
+@dataclasses.dataclass
+class LILIConfig(LILIArch, TrainerConfig):
+    lambda_pred: float = knob(0.1, low=0)  #: weight of the decoder's loss (PALM's lambda_pred)
 
-    @property
-    def memory_entry_dim(self) -> int:
-        return memory_entry_dim(self.obs_dim, self.human_act_dim, self.robot_act_dim)
+
+LILINetConfig = with_dims(LILIArch)
 
 
 class LILIFeatures(nn.Module):
@@ -69,12 +61,13 @@ class LILIFeatures(nn.Module):
 
 
 class LILIModel(RobotModel):
-    net_config_class = LILINetConfig
+    arch_class = LILIArch
 
     def __init__(self, config: LILINetConfig) -> None:
         super().__init__(config, window=0, memory=1)
         h = config.encoder_hidden
-        self.encoder = StrategyEncoder(config.memory_steps, config.memory_entry_dim, (h, h), config.latent_dim)
+        entry = memory_entry_dim(config.obs_dim, config.human_act_dim, config.robot_act_dim)
+        self.encoder = StrategyEncoder(config.memory_steps, entry, (h, h), config.latent_dim)
         self.decoder = build_mlp(MLPConfig(config.obs_dim + config.robot_act_dim + config.latent_dim, 1 + config.obs_dim, (h, h)))
         self._finish(FeatureActor(LILIFeatures(self.encoder), config.obs_dim + config.latent_dim, config.policy_hidden,
                                   config.robot_act_dim), config.policy_hidden)

@@ -9,23 +9,24 @@ import torch
 from torch import nn
 
 from learners.api import register_learner
-from learners.model import FeatureActor, RobotModel
+from learners.knobs import knob
+from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["MLPLearner", "MLPLearnerConfig", "MLPModel", "MLPNetConfig"]
+__all__ = ["MLPArch", "MLPLearner", "MLPLearnerConfig", "MLPModel", "MLPNetConfig"]
 
 
 @dataclasses.dataclass
-class MLPLearnerConfig(TrainerConfig):
-    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
+class MLPArch:
+    policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
 
 
-@dataclasses.dataclass(frozen=True)
-class MLPNetConfig:
-    obs_dim: int  #: robot observation size
-    human_act_dim: int  #: human action size (unused by the network; kept for the policy's bookkeeping)
-    robot_act_dim: int  #: robot action size
-    policy_hidden: int = 100  #: policy and critic hidden size
+@dataclasses.dataclass
+class MLPLearnerConfig(MLPArch, TrainerConfig):
+    pass
+
+
+MLPNetConfig = with_dims(MLPArch)
 
 
 class ObservationFeatures(nn.Module):
@@ -34,7 +35,7 @@ class ObservationFeatures(nn.Module):
 
 
 class MLPModel(RobotModel):
-    net_config_class = MLPNetConfig
+    arch_class = MLPArch
 
     def __init__(self, config: MLPNetConfig) -> None:
         super().__init__(config, window=0)

@@ -17,29 +17,34 @@ from __future__ import annotations
 import dataclasses
 
 from learners.api import register_learner
+from learners.knobs import knob_defaults
 from learners.palm.learner import PALMConfig, PALMLearner
 
 __all__ = ["PALMFrozenEncoder", "PALMGRU6", "PALMKL0", "PALMNoPred"]
 
 
 @dataclasses.dataclass
+@knob_defaults(lambda_pred=0.0)
 class PALMNoPredConfig(PALMConfig):
-    lambda_pred: float = 0.0  #: no prediction loss
+    """No prediction loss."""
 
 
 @dataclasses.dataclass
+@knob_defaults(kl_coeff=0.0)
 class PALMKL0Config(PALMConfig):
-    kl_coeff: float = 0.0  #: L_pred without its KL term
+    """L_pred without its KL term."""
 
 
 @dataclasses.dataclass
+@knob_defaults(latent_policy_gradients=False)
 class PALMFrozenEncoderConfig(PALMConfig):
-    latent_policy_gradients: bool = False  #: the encoder learns from L_pred only
+    """The encoder learns from L_pred only."""
 
 
 @dataclasses.dataclass
+@knob_defaults(encoder_layers=6)
 class PALMGRU6Config(PALMConfig):
-    encoder_layers: int = 6  #: the paper's six-layer recurrent encoder
+    """The paper's six-layer recurrent encoder."""
 
 
 @register_learner

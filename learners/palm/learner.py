@@ -11,7 +11,7 @@ from learners.knobs import knob
 from learners.palm.adaptation import (OPTIMIZERS, PARAMETERS, SCHEDULES, SELECTION_CRITERIA, STEP_RULES, adapt_encoder,
                                       chosen_config, select_adaptation)
 from learners.palm.losses import PALMLoss
-from learners.palm.modules import PALMModel
+from learners.palm.modules import PALMArch, PALMModel
 from learners.policy import TrainedPolicy
 from learners.trainer import TrainedLearner, TrainerConfig
 
@@ -19,16 +19,12 @@ __all__ = ["PALMConfig", "PALMLearner"]
 
 
 @dataclasses.dataclass
-class PALMConfig(TrainerConfig):
+class PALMConfig(PALMArch, TrainerConfig):
+    """PALM's settings: its networks' sizes (:class:`~learners.palm.modules.PALMArch`), the trainer's and
+    PPO's knobs, L_pred's weights and the test-time adaptation's settings."""
+
     lambda_pred: float = knob(0.1, low=0)  #: weight of the prediction loss L_pred (the paper: 0.1)
     kl_coeff: float = knob(0.1, low=0)  #: c_KL, weight of the KL in L_pred
-    window: int = knob(4, low=1)  #: history steps the encoder reads (the paper: 4)
-    latent_dim: int = knob(4, low=1)  #: size of z (the paper: 4)
-    encoder_hidden: int = knob(64, low=1)  #: GRU hidden size
-    encoder_layers: int = knob(1, low=1)  #: GRU layers
-    decoder_hidden: int = knob(12, low=1)  #: hidden size of the 3-layer decoder (the paper: 12)
-    policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (the paper: 100)
-    latent_policy_gradients: bool = True  #: whether the policy's loss trains the encoder too (False: L_pred alone)
     adapt_episodes: int = knob(25, low=1)  #: episodes with the new human before adapting (the paper: 25); also each mini train / eval set
     adapt_lr: float = knob(1e-4, low=0)  #: rate delta of the test-time steps (the paper: 1e-4); chosen anew when candidates are given
     adapt_steps: int = knob(5, low=0)  #: batch schedule: step counts 1..this are tried on train humans, the chosen one taken (the paper: 1 to 5)

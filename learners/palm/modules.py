@@ -8,39 +8,33 @@ linear heads, mu and log sigma (a sentence-VAE-style encoder, Bowman et al. 2016
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from learners.knobs import knob
+from learners.model import FeatureActor, RobotModel, count_parameters, with_dims
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.shared_passes import shared
-from learners.model import FeatureActor, RobotModel, count_parameters
 
-__all__ = ["PALMNetConfig", "HistoryEncoder", "ActionDecoder", "PALMFeatures", "PALMModel", "palm_actor_parameter_count"]
+__all__ = ["PALMArch", "PALMNetConfig", "HistoryEncoder", "ActionDecoder", "PALMFeatures", "PALMModel", "palm_actor_parameter_count"]
 
 
-@dataclass(frozen=True)
-class PALMNetConfig:
-    """Sizes of PALM's networks."""
+@dataclass
+class PALMArch:
+    """Sizes of PALM's networks (PALM's config inherits them; with the env's sizes, ``PALMNetConfig``)."""
 
-    obs_dim: int  #: robot observation size
-    human_act_dim: int  #: human action size (the decoder's output)
-    robot_act_dim: int  #: robot action size
-    window: int = 4  #: steps of history the encoder reads
-    latent_dim: int = 4  #: size of z
-    encoder_hidden: int = 64  #: GRU hidden size
-    encoder_layers: int = 1  #: GRU layers
-    decoder_hidden: int = 12  #: decoder hidden size (3 layers)
-    policy_hidden: int = 100  #: hidden size of the robot policy and critic
-    latent_policy_gradients: bool = True  #: whether the policy's loss trains the encoder (False: L_pred alone does)
+    window: int = knob(4, low=1)  #: history steps the encoder reads (the paper: 4)
+    latent_dim: int = knob(4, low=1)  #: size of z (the paper: 4)
+    encoder_hidden: int = knob(64, low=1)  #: GRU hidden size
+    encoder_layers: int = knob(1, low=1)  #: GRU layers
+    decoder_hidden: int = knob(12, low=1)  #: hidden size of the 3-layer decoder (the paper: 12)
+    policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (the paper: 100)
+    latent_policy_gradients: bool = True  #: whether the policy's loss trains the encoder too (False: L_pred alone)
 
-    @property
-    def entry_dim(self) -> int:
-        return self.obs_dim + self.human_act_dim + self.robot_act_dim
 
-    def as_dict(self) -> dict:
-        return asdict(self)
+PALMNetConfig = with_dims(PALMArch)
 
 
 class HistoryEncoder(nn.Module):
@@ -96,7 +90,7 @@ class PALMModel(RobotModel):
     """Encoder, decoder, the policy pi(o_t, z_t) and a critic on the same features (z detached, so only
     the actor's loss and L_pred shape the encoder)."""
 
-    net_config_class = PALMNetConfig
+    arch_class = PALMArch
 
     def __init__(self, config: PALMNetConfig) -> None:
         super().__init__(config, config.window)

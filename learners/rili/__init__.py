@@ -28,39 +28,30 @@ from learners.api import register_learner
 from learners.interactions import StrategyEncoder, memory_entry_dim
 from learners.objectives import PPOBCLoss
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.model import FeatureActor, RobotModel
+from learners.knobs import knob
+from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["RILIConfig", "RILILoss", "RILIModel", "RILINetConfig"]
+__all__ = ["RILIArch", "RILIConfig", "RILILoss", "RILIModel", "RILINetConfig"]
 
 
 @dataclasses.dataclass
-class RILIConfig(TrainerConfig):
-    interactions: int = 4  #: consecutive episodes with each human, in training and evaluation
-    memory_interactions: int = 4  #: past interactions the partner encoder reads (RILI's 4)
-    memory_steps: int = 10  #: evenly spaced steps kept of each interaction
-    latent_dim: int = 10  #: size of each z (RILI's)
-    encoder_hidden: int = 64  #: hidden size of the encoders, dynamics and decoder (RILI's)
-    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
-    lambda_pred: float = 0.1  #: weight of RILI's loss (PALM's lambda_pred)
-    kl_coeff: float = 0.5  #: weight of KL(p || N(0, I)) inside it (RILI's)
+class RILIArch:
+    interactions: int = knob(4, low=1)  #: consecutive episodes with each human, in training and evaluation
+    memory_interactions: int = knob(4, low=1)  #: past interactions the partner encoder reads (RILI's 4)
+    memory_steps: int = knob(10, low=1)  #: evenly spaced steps kept of each interaction
+    latent_dim: int = knob(10, low=1)  #: size of each z (RILI's)
+    encoder_hidden: int = knob(64, low=1)  #: hidden size of the encoders, dynamics and decoder (RILI's)
+    policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
 
 
-@dataclasses.dataclass(frozen=True)
-class RILINetConfig:
-    obs_dim: int
-    human_act_dim: int
-    robot_act_dim: int
-    interactions: int = 4
-    memory_interactions: int = 4
-    memory_steps: int = 10
-    latent_dim: int = 10
-    encoder_hidden: int = 64
-    policy_hidden: int = 100
+@dataclasses.dataclass
+class RILIConfig(RILIArch, TrainerConfig):
+    lambda_pred: float = knob(0.1, low=0)  #: weight of RILI's loss (PALM's lambda_pred)
+    kl_coeff: float = knob(0.5, low=0)  #: weight of KL(p || N(0, I)) inside it (RILI's)
 
-    @property
-    def memory_entry_dim(self) -> int:
-        return memory_entry_dim(self.obs_dim, self.human_act_dim, self.robot_act_dim)
+
+RILINetConfig = with_dims(RILIArch)
 
 
 def _gaussian(net: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -75,7 +66,8 @@ class RILIParts(nn.Module):
     def __init__(self, config: RILINetConfig) -> None:
         super().__init__()
         h, z = config.encoder_hidden, config.latent_dim
-        self.strategy = StrategyEncoder(config.memory_steps, config.memory_entry_dim, (h, h), z)
+        entry = memory_entry_dim(config.obs_dim, config.human_act_dim, config.robot_act_dim)
+        self.strategy = StrategyEncoder(config.memory_steps, entry, (h, h), z)
         self.partner = build_mlp(MLPConfig(config.memory_interactions * z, 2 * z, (h,)))
         self.dynamics = build_mlp(MLPConfig(2 * z, 2 * z, (h,)))
 
@@ -98,7 +90,7 @@ class RILIFeatures(nn.Module):
 
 
 class RILIModel(RobotModel):
-    net_config_class = RILINetConfig
+    arch_class = RILIArch
 
     def __init__(self, config: RILINetConfig) -> None:
         super().__init__(config, window=0, memory=config.memory_interactions)

@@ -32,39 +32,36 @@ from learners.rl.logger import MetricLog
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.rows import by_blocks
 from learners.rollout import ScenePool, Step, play_episode
-from learners.model import FeatureActor, RobotModel
+from learners.knobs import knob
+from learners.model import FeatureActor, RobotModel, with_dims
 from learners.policy import TrainedPolicy
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "train_adapter"]
+__all__ = ["RMAArch", "RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "train_adapter"]
 
 
 @dataclasses.dataclass
-class RMAConfig(TrainerConfig):
-    window: int = 4  #: history steps the adaptation module reads (PALM's window)
-    latent_dim: int = 4  #: size of z (PALM's)
-    factor_hidden: int = 64  #: hidden size of the factor encoder mu (two layers)
-    adapter_hidden: int = 64  #: GRU hidden size of the adaptation module phi
-    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
-    adapter_iterations: int = 50  #: phase-2 iterations, each one on-policy episode of num_envs scenes
-    adapter_epochs: int = 4  #: passes over each phase-2 iteration's data
-    adapter_minibatches: int = 8  #: mini-batches per pass
-    adapter_lr: float = 1e-3  #: Adam learning rate of phi
+class RMAArch:
+    window: int = knob(4, low=1)  #: history steps the adaptation module reads (PALM's window)
+    latent_dim: int = knob(4, low=1)  #: size of z (PALM's)
+    factor_hidden: int = knob(64, low=1)  #: hidden size of the factor encoder mu (two layers)
+    adapter_hidden: int = knob(64, low=1)  #: GRU hidden size of the adaptation module phi
+    policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
 
 
-@dataclasses.dataclass(frozen=True)
-class RMANetConfig:
-    obs_dim: int  #: robot observation size
-    human_act_dim: int  #: human action size (history entries)
-    robot_act_dim: int  #: robot action size
+@dataclasses.dataclass
+class RMAConfig(RMAArch, TrainerConfig):
+    adapter_iterations: int = knob(50, low=1)  #: phase-2 iterations, each one on-policy episode of num_envs scenes
+    adapter_epochs: int = knob(4, low=1)  #: passes over each phase-2 iteration's data
+    adapter_minibatches: int = knob(8, low=1)  #: mini-batches per pass
+    adapter_lr: float = knob(1e-3, low=0, low_open=True)  #: Adam learning rate of phi
+
+
+@dataclasses.dataclass
+class RMANetConfig(with_dims(RMAArch)):
+    """The env's sizes, RMAArch's fields, and which privileged factors the teacher reads (set by the learner)."""
+
     factors: str = "param"  #: "param" (task vector and C_H) or "onehot" (train member id)
-    task_dim: int = 0  #: size of the task vector (param factors)
-    members: int = 0  #: number of train members (one-hot factors)
-    window: int = 4
-    latent_dim: int = 4
-    factor_hidden: int = 64
-    adapter_hidden: int = 64
-    policy_hidden: int = 100
 
     @property
     def factor_dim(self) -> int:
@@ -98,6 +95,7 @@ class RMAFeatures(nn.Module):
 
 
 class RMAModel(RobotModel):
+    arch_class = RMAArch
     net_config_class = RMANetConfig
 
     def __init__(self, config: RMANetConfig) -> None:

@@ -13,35 +13,34 @@ from torch import nn
 
 from learners.api import register_learner
 from learners.palm.modules import PALMNetConfig, palm_actor_parameter_count
-from learners.model import FeatureActor, RobotModel, count_parameters
+from learners.knobs import knob
+from learners.model import FeatureActor, RobotModel, count_parameters, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["RNNConfig", "RNNLearner", "RNNModel", "RNNNetConfig"]
+__all__ = ["RNNArch", "RNNConfig", "RNNLearner", "RNNModel", "RNNNetConfig"]
 
 
 @dataclasses.dataclass
-class RNNConfig(TrainerConfig):
-    window: int = 4  #: history steps the GRU reads (PALM's)
-    encoder_hidden: int = 64  #: GRU hidden size (PALM's)
-    policy_hidden: int = 100  #: critic hidden size, and the policy's before widening (PALM's)
-    latent_dim: int = 4  #: PALM's latent size, for the parameter count the policy is widened to
+class RNNArch:
+    window: int = knob(4, low=1)  #: history steps the GRU reads (PALM's)
+    encoder_hidden: int = knob(64, low=1)  #: GRU hidden size (PALM's)
+    policy_hidden: int = knob(100, low=1)  #: critic hidden size, and the policy's before widening (PALM's)
+    latent_dim: int = knob(4, low=1)  #: PALM's latent size, for the parameter count the policy is widened to
+    actor_hidden: int = knob(0, low=0)  #: policy hidden size; 0: the narrowest multiple-of-4 step from policy_hidden up that matches PALM
 
 
-@dataclasses.dataclass(frozen=True)
-class RNNNetConfig:
-    obs_dim: int  #: robot observation size
-    human_act_dim: int  #: human action size (history entries)
-    robot_act_dim: int  #: robot action size
-    window: int = 4  #: history steps
-    encoder_hidden: int = 64  #: GRU hidden size
-    policy_hidden: int = 100  #: critic hidden size
-    latent_dim: int = 4  #: PALM's latent size (for the width match)
-    actor_hidden: int = 0  #: policy hidden size; 0: the narrowest multiple-of-4 step from policy_hidden up that matches PALM
+@dataclasses.dataclass
+class RNNConfig(RNNArch, TrainerConfig):
+    pass
 
-    def palm(self) -> PALMNetConfig:
-        """PALM's sizes for the same env (its defaults elsewhere)."""
-        return PALMNetConfig(self.obs_dim, self.human_act_dim, self.robot_act_dim, window=self.window, latent_dim=self.latent_dim,
-                             encoder_hidden=self.encoder_hidden, policy_hidden=self.policy_hidden)
+
+RNNNetConfig = with_dims(RNNArch)
+
+
+def palm_sizes(config: RNNNetConfig) -> PALMNetConfig:
+    """PALM's sizes for the same env (its defaults elsewhere)."""
+    return PALMNetConfig(config.obs_dim, config.human_act_dim, config.robot_act_dim, window=config.window, latent_dim=config.latent_dim,
+                         encoder_hidden=config.encoder_hidden, policy_hidden=config.policy_hidden)
 
 
 class RNNFeatures(nn.Module):
@@ -57,7 +56,7 @@ class RNNFeatures(nn.Module):
 
 
 class RNNModel(RobotModel):
-    net_config_class = RNNNetConfig
+    arch_class = RNNArch
 
     def __init__(self, config: RNNNetConfig) -> None:
         super().__init__(config, config.window)
@@ -65,7 +64,7 @@ class RNNModel(RobotModel):
         self.gru = nn.GRU(entry, config.encoder_hidden, batch_first=True)
         hidden = config.actor_hidden
         if hidden <= 0:  # widen until the actor has at least PALM's parameter count
-            reference, hidden = palm_actor_parameter_count(config.palm()), config.policy_hidden
+            reference, hidden = palm_actor_parameter_count(palm_sizes(config)), config.policy_hidden
             while count_parameters(FeatureActor(RNNFeatures(self.gru), config.encoder_hidden, hidden, config.robot_act_dim)) < reference:
                 hidden += 4
             self.net_config = config = dataclasses.replace(config, actor_hidden=hidden)

@@ -22,35 +22,28 @@ from torch import nn
 from learners.api import register_learner
 from learners.objectives import PPOBCLoss
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.model import FeatureActor, RobotModel
+from learners.knobs import knob
+from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["VRNNConfig", "VRNNEncoder", "VRNNLoss", "VRNNModel", "VRNNNetConfig", "gaussian_kl_between"]
+__all__ = ["VRNNArch", "VRNNConfig", "VRNNEncoder", "VRNNLoss", "VRNNModel", "VRNNNetConfig", "gaussian_kl_between"]
 
 
 @dataclasses.dataclass
-class VRNNConfig(TrainerConfig):
-    window: int = 4  #: history steps (PALM's)
-    latent_dim: int = 4  #: size of each step's z (PALM's)
-    encoder_hidden: int = 64  #: recurrent state and feature size
-    policy_hidden: int = 100  #: policy and critic hidden size (PALM's)
-    lambda_pred: float = 0.1  #: weight of the per-step ELBO loss (PALM's lambda_pred)
-    kl_coeff: float = 0.1  #: c_KL, weight of the per-step KL in it (PALM's)
+class VRNNArch:
+    window: int = knob(4, low=1)  #: history steps (PALM's)
+    latent_dim: int = knob(4, low=1)  #: size of each step's z (PALM's)
+    encoder_hidden: int = knob(64, low=1)  #: recurrent state and feature size
+    policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
 
 
-@dataclasses.dataclass(frozen=True)
-class VRNNNetConfig:
-    obs_dim: int
-    human_act_dim: int
-    robot_act_dim: int
-    window: int = 4
-    latent_dim: int = 4
-    encoder_hidden: int = 64
-    policy_hidden: int = 100
+@dataclasses.dataclass
+class VRNNConfig(VRNNArch, TrainerConfig):
+    lambda_pred: float = knob(0.1, low=0)  #: weight of the per-step ELBO loss (PALM's lambda_pred)
+    kl_coeff: float = knob(0.1, low=0)  #: c_KL, weight of the per-step KL in it (PALM's)
 
-    @property
-    def entry_dim(self) -> int:
-        return self.obs_dim + self.human_act_dim + self.robot_act_dim
+
+VRNNNetConfig = with_dims(VRNNArch)
 
 
 def gaussian_kl_between(mu_q: torch.Tensor, log_sigma_q: torch.Tensor, mu_p: torch.Tensor, log_sigma_p: torch.Tensor) -> torch.Tensor:
@@ -104,7 +97,7 @@ class VRNNFeatures(nn.Module):
 
 
 class VRNNModel(RobotModel):
-    net_config_class = VRNNNetConfig
+    arch_class = VRNNArch
 
     def __init__(self, config: VRNNNetConfig) -> None:
         super().__init__(config, config.window)
