@@ -2,7 +2,7 @@
 
 At step t the window is [e_{t-w+1}, ..., e_{t-1}, (o_t, 0, 0)]: past entries carry the actions both
 agents took at those steps; the current entry has zeros for the actions, which are not known yet
-(seed, section D). Before an episode's first steps the window is padded with zeros, and a reset
+(the paper's section D). Before an episode's first steps the window is padded with zeros, and a reset
 clears it, so nothing crosses from one episode (or one human) to the next.
 """
 

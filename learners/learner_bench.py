@@ -1,7 +1,7 @@
 """``assistive-marl bench --learner NAME``: where one training iteration's time goes.
 
 One iteration of the shared trainer (:mod:`learners.trainer`) at the paper's budget by default
-(192 scenes x 100 steps = 19,200 transitions, 30 passes x 20 mini-batches, seed section E): the
+(192 scenes x 100 steps = 19,200 transitions, 30 passes x 20 mini-batches, the paper's section E): the
 rollout, split into the env's physics (``VectorEnv.step``), the frozen humans' and the member
 experts' forward passes, the learner's own forward passes, and the rest (infos, GAE, stacking); then
 the PPO (+ the learner's terms) updates. Prints seconds of each and transitions per second of the

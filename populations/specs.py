@@ -20,7 +20,7 @@ Built in (:data:`BUILTIN_SPECS`), after the paper (its supplementary section A):
   the band of the upper arm just above the elbow (its last 3 rows along, all around): 36 / 12.
 - ``itch-d3``: D2's positions x penalties 3, 3.5, 4 x 2 seeds: 216 / 72.
 - ``bathing``: 24 patch centres along the forearm; the 6 in its last quarter (along 0.55-0.8 of the
-  length, the band no train human has) held out: 18 train / 6 test (seed section F).
+  length, the band no train human has) held out: 18 train / 6 test (the paper's section F).
 - ``itch-mini``: 4 forearm itches (3 train / 1 test), 1 run, a small budget: for tests and demos.
 """
 

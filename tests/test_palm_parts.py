@@ -11,15 +11,16 @@ from tensordict import TensorDict  # noqa: E402
 
 from learners.history import HistoryWindow  # noqa: E402
 from learners.objectives import BehaviourCloningLoss  # noqa: E402
-from learners.palm.losses import PredictionLoss, gaussian_kl  # noqa: E402
+from learners.palm.losses import PredictionLoss  # noqa: E402
+from learners.rl.gaussian import kl_between, kl_to_standard_normal  # noqa: E402
 from learners.palm.modules import ActionDecoder, HistoryEncoder, PALMNetConfig  # noqa: E402
 
 
 def test_kl_of_a_known_gaussian():
     # mu = (1, 0), sigma = (1, 2): 0.5 * [(1 + 1 - 1 - 0) + (0 + 4 - 1 - ln 4)] = 2 - ln 2
-    kl = gaussian_kl(torch.tensor([[1.0, 0.0]]), torch.tensor([[0.0, math.log(2.0)]]))
+    kl = kl_to_standard_normal(torch.tensor([[1.0, 0.0]]), torch.tensor([[0.0, math.log(2.0)]]))
     assert kl.item() == pytest.approx(2.0 - math.log(2.0), abs=1e-6)
-    assert gaussian_kl(torch.zeros(3, 4), torch.zeros(3, 4)).abs().max().item() == 0.0
+    assert kl_to_standard_normal(torch.zeros(3, 4), torch.zeros(3, 4)).abs().max().item() == 0.0
 
 
 def fixed_encoder_decoder(config):
@@ -128,12 +129,11 @@ def test_each_ablation_changes_one_setting_of_palm(name, field, value):
 
 
 def test_gaussian_kl_between_by_hand():
-    from learners.vrnn import gaussian_kl_between
 
     # KL(N(1, 1) || N(0, 4)) = log 2 + (1 + 1) / 8 - 0.5 = 0.4431...
-    value = gaussian_kl_between(torch.tensor([[1.0]]), torch.tensor([[0.0]]), torch.tensor([[0.0]]), torch.tensor([[math.log(2.0)]]))
+    value = kl_between(torch.tensor([[1.0]]), torch.tensor([[0.0]]), torch.tensor([[0.0]]), torch.tensor([[math.log(2.0)]]))
     assert float(value) == pytest.approx(math.log(2.0) + 2 / 8 - 0.5)
-    same = gaussian_kl_between(torch.zeros(3, 2), torch.zeros(3, 2), torch.zeros(3, 2), torch.zeros(3, 2))
+    same = kl_between(torch.zeros(3, 2), torch.zeros(3, 2), torch.zeros(3, 2), torch.zeros(3, 2))
     assert torch.equal(same, torch.zeros(3))
 
 

@@ -1,14 +1,21 @@
-"""Issue 23's first candidate measured: PALM with an online latent offset (``learners.palm.online``)
-against the same PALM without it, on the same OOD (or train) humans, same scene seeds.
+"""Issue 23's candidates measured: PALM with an online latent estimate (``learners.palm.online``) against
+the same PALM without it, on the same OOD (or train) humans, same scene seeds.
 
 For every PALM run of a results directory (``reproduce``'s layout) both policies play ``--episodes``
-consecutive episodes with every member of the split (the offset carried from one to the next). Per
-episode k: the normalized mean return of each policy against the split's zero and expert references,
-and the paired difference online - plain with its 95 % two-level bootstrap interval
-(``experiments.intervals``). Episode 0 is "the first episode, adapting as it goes"; episode 1 is
-"the next episode after one episode of the person".
+consecutive episodes with every member of the split (what the online policy learned carried from one
+to the next). Per episode k: the normalized mean return of each policy against the split's zero and
+expert references, and the paired difference online - plain with its 95 % two-level bootstrap
+interval (``experiments.intervals``). Episode 0 is "the first episode, adapting as it goes"; episode
+1 is "the next episode after one episode of the person".
 
-Run: ``python tools/online_readings.py RESULTS --spec itch-d1 --out online-itch-d1.json [--split test]``.
+Methods (``--method``): ``offset`` (candidate 1; ``--relative`` subtracts the train humans' mean offset
+after the same number of steps), ``pooled`` (the window's latent pooled over the steps with the
+person, ``--blend``), ``posterior`` (candidate 2: a filter over the train members' latents; the
+likelihood's width is the decoder's error on train humans, times ``--temperature``). What a method
+needs of the train humans (the bias, the members' latents, the decoder's error) is measured on one
+episode with each train member, never on the humans it is read on.
+
+Run: ``python tools/online_readings.py RESULTS --spec itch-d1 --out F.json [--split test] [--method M]``.
 """
 
 from __future__ import annotations
@@ -38,43 +45,108 @@ def episode_returns(population, policy, split: str, episodes: int, seed: int = 0
     return totals
 
 
+def train_offsets(population, model, settings: dict) -> "torch.Tensor":
+    """[T, k]: candidate 1's offset after t steps (row t - 1), averaged over one episode with every train member."""
+    import torch
+
+    from learners.palm.online import LatentOffsetPolicy
+
+    sums: dict[int, torch.Tensor] = {}
+    counts: dict[int, int] = {}
+
+    class Recording(LatentOffsetPolicy):
+        def learn(self) -> None:
+            super().learn()
+            t = int(self.history.counts().max())
+            sums[t] = sums.get(t, 0) + self.offset.sum(0)
+            counts[t] = counts.get(t, 0) + self.offset.shape[0]
+
+    episode_returns(population, Recording(model, **settings), "train", 1)
+    return torch.stack([sums[t] / counts[t] for t in sorted(sums)])
+
+
+def train_member_latents(population, model) -> tuple["torch.Tensor", float]:
+    """The train members' mean latents [K, k] (one episode each, steps 5 on) and the decoder's error
+    std per action entry on them (PALM acting as it would)."""
+    import torch
+
+    from learners.palm.online import OnlineLatentPolicy
+
+    members = population.members("train")
+    sums = torch.zeros(len(members), model.net_config.latent_dim)
+    counts = torch.zeros(len(members))
+    errors = []
+
+    class Recording(OnlineLatentPolicy):
+        def learn(self) -> None:
+            mu, action = self._last_mu, self.history.actions[:, self.history.size - 1]
+            with torch.no_grad():
+                errors.append((self.model.decoder(mu) - action).pow(2).mean().item())
+            if self.history.size > 4:
+                rows = torch.as_tensor(self.keys(mu.shape[0]))
+                sums.index_add_(0, rows, mu)
+                counts.index_add_(0, rows, torch.ones(len(rows)))
+
+    episode_returns(population, Recording(model), "train", 1)
+    return sums / counts.clamp(min=1.0)[:, None], float(np.sqrt(np.mean(errors)))
+
+
+def make_online(method: str, args, population, model) -> tuple["object", dict]:
+    """The online policy of ``method`` on ``model`` and its settings (as stored with the readings)."""
+    from learners.palm.online import LatentOffsetPolicy, MemberPosteriorPolicy, PooledLatentPolicy
+
+    if method == "offset":
+        settings = {"prior_weight": args.prior_weight, "lr": args.lr, "steps": args.steps, "max_norm": args.max_norm}
+        bias = train_offsets(population, model, settings) if args.relative else None
+        return LatentOffsetPolicy(model, bias=bias, **settings), {**settings, "relative": args.relative}
+    if method == "pooled":
+        return PooledLatentPolicy(model, blend=args.blend), {"blend": args.blend}
+    anchors, noise = train_member_latents(population, model)
+    return (MemberPosteriorPolicy(model, anchors, noise=noise, temperature=args.temperature),
+            {"temperature": args.temperature, "noise": noise, "members": len(anchors)})
+
+
 def main(argv: list[str] | None = None) -> int:
     from readings_common import measured, results_population, start
 
     start()
     from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
-    from learners.api import read_run_info
     from experiments.pipeline import learner_runs, reference_returns
-    from learners.palm.online import LatentOffsetPolicy
+    from learners.api import read_run_info
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results")
     parser.add_argument("--spec", required=True)
     parser.add_argument("--split", default="test", choices=("test", "train"))
     parser.add_argument("--episodes", type=int, default=2, help="consecutive episodes with each member")
-    parser.add_argument("--prior-weight", type=float, default=1.0)
-    parser.add_argument("--lr", type=float, default=0.1)
-    parser.add_argument("--steps", type=int, default=3, help="gradient steps on the offset after every env step")
-    parser.add_argument("--max-norm", type=float, default=None, help="cap on the offset's norm")
+    parser.add_argument("--method", default="offset", choices=("offset", "pooled", "posterior"))
+    parser.add_argument("--prior-weight", type=float, default=1.0, help="offset: weight of |delta|^2")
+    parser.add_argument("--lr", type=float, default=0.1, help="offset: step size")
+    parser.add_argument("--steps", type=int, default=3, help="offset: gradient steps after every env step")
+    parser.add_argument("--max-norm", type=float, default=None, help="offset: cap on its norm")
+    parser.add_argument("--relative", action="store_true", help="offset: minus the train humans' mean offset")
+    parser.add_argument("--blend", type=float, default=1.0, help="pooled: weight of the pooled latent")
+    parser.add_argument("--temperature", type=float, default=1.0, help="posterior: > 1 flattens it")
     parser.add_argument("--out", required=True, help="JSON of every run's returns (resumes)")
     args = parser.parse_args(argv)
     population = results_population(args.results, args.spec)
     refs = reference_returns(args.results, args.spec, args.split)
     found = measured(args.out)
-    settings = {"prior_weight": args.prior_weight, "lr": args.lr, "steps": args.steps, "max_norm": args.max_norm}
+    settings = {}
     for run_dir in learner_runs(args.results, args.spec, "palm"):
         name = os.path.basename(run_dir)
         if name in found:
             continue
         learner, _ = read_run_info(run_dir)
         plain = type(learner).load(run_dir)
-        online = LatentOffsetPolicy(plain.model, **settings)
+        online, settings = make_online(args.method, args, population, plain.model)
         found[name] = {"plain": episode_returns(population, plain, args.split, args.episodes).tolist(),
                        "online": episode_returns(population, online, args.split, args.episodes).tolist(),
-                       "settings": settings, "split": args.split}
+                       "method": args.method, "settings": settings, "split": args.split}
         write_json_atomic(args.out, found, indent=1)
         logging.info("%s done", name)
-    sys.stdout.write(f"{args.spec} {args.split}, {len(found)} runs, settings {settings}\n")
+    first = next(iter(found.values()))
+    sys.stdout.write(f"{args.spec} {args.split}, {len(found)} runs, {first.get('method', 'offset')} {first['settings']}\n")
     sys.stdout.write("| episode | plain | online | online - plain [95 % CI] |\n|---|---|---|---|\n")
     for k in range(args.episodes):
         runs = [{"plain": np.array(r["plain"][k]), "online": np.array(r["online"][k]), **refs} for r in found.values()]

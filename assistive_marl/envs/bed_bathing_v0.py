@@ -1,6 +1,6 @@
 """BedBathing-v0: a robot with a washcloth finds and washes a patch on the forearm that only the human knows.
 
-The seed's section F. A human lies on a bed tilted at the head (torso, head and legs as static
+The paper's section F. A human lies on a bed tilted at the head (torso, head and legs as static
 shapes on the mattress) and moves a right arm with a 3-DoF shoulder and an elbow (see
 ``assistive_marl.envs.bodies``), lying along the body. A 7-DoF KUKA LBR iiwa from ``pybullet_data``
 on a nightstand beside the bed holds a washcloth (a 6 cm pad of radius 2.5 cm). The patch to clean

@@ -1,4 +1,4 @@
-"""PALM's ablations (seed, Table 2) as registered learners: PALM with one setting changed.
+"""PALM's ablations (the paper's Table 2) as registered learners: PALM with one setting changed.
 
 | name | what changes | the paper's reacher OOD |
 |---|---|---|

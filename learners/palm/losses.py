@@ -1,8 +1,7 @@
 """PALM's loss terms as TorchRL loss modules: a TensorDict in, ``loss_*`` terms out.
 
-- :func:`gaussian_kl`: KL of a diagonal Gaussian from the standard normal, per sample;
 - :class:`PredictionLoss`: L_pred = E ||D(z) - a^H_t||^2 + c_KL * KL(q(z | window) || N(0, I)), with
-  z from the encoder over the robot's history window (seed, Eq. 2 and section D.2);
+  z from the encoder over the robot's history window (the paper's Eq. 2 and section D.2);
 - :class:`PALMLoss`: the training objective, lambda_PPO L_PPO + lambda_BC L_BC (from
   :class:`~learners.objectives.PPOBCLoss`) + lambda_pred L_pred (0.1 / 1 / 0.1 in the paper).
 """
@@ -11,19 +10,14 @@ from __future__ import annotations
 
 from typing import Any
 
-import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
 from learners.objectives import PPOBCLoss
 from learners.palm.modules import ActionDecoder, HistoryEncoder
+from learners.rl.gaussian import kl_to_standard_normal
 
-__all__ = ["gaussian_kl", "PredictionLoss", "PALMLoss"]
-
-
-def gaussian_kl(mu: torch.Tensor, log_sigma: torch.Tensor) -> torch.Tensor:
-    """KL(N(mu, sigma^2) || N(0, I)) summed over the last dim: 0.5 sum(mu^2 + sigma^2 - 1 - log sigma^2)."""
-    return 0.5 * (mu.pow(2) + (2 * log_sigma).exp() - 1.0 - 2 * log_sigma).sum(-1)
+__all__ = ["PredictionLoss", "PALMLoss"]
 
 
 class PredictionLoss(LossModule):
@@ -49,7 +43,7 @@ class PredictionLoss(LossModule):
         target = tensordict.get(self.target_key).reshape(window.shape[0], -1)
         mu, log_sigma, z = self.encoder(window)
         error = (self.decoder(z) - target).pow(2).sum(-1).mean()
-        kl = gaussian_kl(mu, log_sigma).mean()
+        kl = kl_to_standard_normal(mu, log_sigma).mean()
         return TensorDict({"loss_pred": error, "loss_kl": self.kl_coeff * kl, "kl": kl.detach()}, batch_size=[])
 
 

@@ -15,6 +15,7 @@ from torch import nn
 
 from learners.knobs import knob
 from learners.model import FeatureActor, RobotModel, count_parameters, with_dims
+from learners.rl.gaussian import LOG_SIGMA_RANGE, reparameterize
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.shared_passes import shared
 
@@ -49,9 +50,9 @@ class HistoryEncoder(nn.Module):
     def forward(self, window: torch.Tensor, sample: bool | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         _, hidden = shared(self.gru, window)  # one GRU pass for the policy's features and L_pred
         final = hidden[-1]
-        mu, log_sigma = self.mu(final), self.log_sigma(final).clamp(-10.0, 2.0)
+        mu, log_sigma = self.mu(final), self.log_sigma(final).clamp(*LOG_SIGMA_RANGE)
         sample = self.training if sample is None else sample
-        z = mu + log_sigma.exp() * torch.randn_like(mu) if sample else mu
+        z = reparameterize(mu, log_sigma) if sample else mu
         return mu, log_sigma, z
 
 

@@ -1,18 +1,26 @@
-"""Within-episode adaptation of a trained PALM robot: an online latent offset (issue 23, candidate 1 of
-docs/online-adaptation.md).
+"""Within-episode adaptation of a trained PALM robot (issue 23; the candidates of docs/online-adaptation.md).
 
-The encoder, decoder and policy head stay frozen. The policy acts on ``mu_t + delta``: ``mu_t`` the
-encoder's mean latent of the 4-step window (what PALM acts on), ``delta`` one offset per person,
-fitted after every step to every action of the person seen so far under the decoder, which predicts
-the person's action at step t from the latent:
+The encoder, decoder and policy head stay frozen; only the latent the head reads changes. Each
+policy here acts on ``z_t = estimate(mu_1..mu_t, a_H,1..a_H,t-1)``, ``mu_s`` the encoder's mean latent
+of the 4-step window at step s (what PALM acts on), from what the robot has seen of the person so far:
+its own observations and the person's actions, never the reward. What a policy knows of a person is
+kept across consecutive episodes with them (``start_episode``) and forgotten for a new one.
 
-    delta <- argmin_delta  mean_s |D(mu_s + delta) - a_H,s|^2  +  prior_weight |delta|^2
+- :class:`LatentOffsetPolicy` (candidate 1): ``z_t = mu_t + delta - bias_t``, one ``delta`` per person
+  fitted after every step to every action of the person so far under the decoder (which predicts the
+  person's action at step t from the latent),
 
-by ``steps`` gradient steps of size ``lr`` from the last offset (a warm start: the sum changes by one
-term a step). ``max_norm`` caps ``|delta|``, e.g. at the train members' latent spread, so the head never
-sees a latent far from where it was trained. The offset and the person's actions are kept across
-consecutive episodes with the same person (``start_episode``) and forgotten for a new one. It reads
-only what the robot sees: the person's actions and its own observations, never the reward.
+      delta <- argmin_delta  mean_s |D(mu_s + delta) - a_H,s|^2  +  prior_weight |delta|^2
+
+  by ``steps`` gradient steps of size ``lr`` from the last offset (a warm start: the sum changes by one
+  term a step); ``max_norm`` caps ``|delta|``. ``bias_t`` (optional, [T, k]) is what the same fit gives on
+  train humans after t steps, on average: a person like the train ones then gets no offset at all.
+- :class:`PooledLatentPolicy`: ``z_t = (1 - blend) mu_t + blend * mean(mu_1..mu_t)``: the window's
+  evidence pooled over every step with the person.
+- :class:`MemberPosteriorPolicy` (candidate 2): a Bayesian filter over the K train members: weights
+  ``w_k`` updated after every step by the decoder's likelihood of the person's action under member k's
+  latent offset ``m_k - m`` (member k's mean latent minus the members' mean), ``z_t = mu_t + sum_k w_k
+  (m_k - m)``. The offset never leaves the train members' hull.
 """
 
 from __future__ import annotations
@@ -21,10 +29,10 @@ import numpy as np
 import torch
 
 from learners.palm.modules import PALMModel
-from learners.rl.rows import by_blocks
 from learners.policy import TrainedPolicy
+from learners.rl.rows import by_blocks
 
-__all__ = ["LatentOffsetPolicy", "fit_offset"]
+__all__ = ["LatentOffsetPolicy", "MemberPosteriorPolicy", "OnlineLatentPolicy", "PooledLatentPolicy", "fit_offset"]
 
 
 def fit_offset(decoder: torch.nn.Module, latents: torch.Tensor, actions: torch.Tensor, offset: torch.Tensor, *,
@@ -47,35 +55,73 @@ def fit_offset(decoder: torch.nn.Module, latents: torch.Tensor, actions: torch.T
     return offset.detach()
 
 
-class LatentOffsetPolicy(TrainedPolicy):
-    """A trained PALM model acting on ``mu_t + delta`` with ``delta`` fitted online (module docstring)."""
+class _History:
+    """Per scene, the mean latents and the person's actions of every step seen, in one preallocated
+    buffer ([B, capacity, .], doubled when full: appending is O(1), not a re-stack of every step)."""
 
-    def __init__(self, model: PALMModel, *, prior_weight: float = 1.0, lr: float = 0.1, steps: int = 3,
-                 max_norm: float | None = None, interactions: int = 1) -> None:
+    def __init__(self, num_envs: int, latent_dim: int, action_dim: int) -> None:
+        self.latents = torch.zeros(num_envs, 128, latent_dim)
+        self.actions = torch.zeros(num_envs, 128, action_dim)
+        self.size = 0
+        self.since = torch.zeros(num_envs, dtype=torch.long)  #: per scene: index of its person's first entry
+
+    def append(self, latent: torch.Tensor, action: torch.Tensor) -> None:
+        if self.size == self.latents.shape[1]:
+            self.latents = torch.cat((self.latents, torch.zeros_like(self.latents)), 1)
+            self.actions = torch.cat((self.actions, torch.zeros_like(self.actions)), 1)
+        self.latents[:, self.size], self.actions[:, self.size] = latent, action
+        self.size += 1
+
+    def forget(self, rows: torch.Tensor) -> None:
+        """A new person in ``rows``: their earlier entries no longer count."""
+        self.since[rows] = self.size
+
+    def seen(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Latents [B, S, k], actions [B, S, a] and the mask [B, S] of the entries of each scene's person."""
+        mask = torch.arange(self.size)[None, :] >= self.since[:, None]
+        return self.latents[:, : self.size], self.actions[:, : self.size], mask
+
+    def counts(self) -> torch.Tensor:
+        """[B] steps seen of each scene's person."""
+        return self.size - self.since
+
+
+class OnlineLatentPolicy(TrainedPolicy):
+    """A trained PALM model whose head acts on ``self.estimate(mu_t)`` instead of ``mu_t``; subclasses
+    say how the estimate is made and what they learn from each step (``learn``)."""
+
+    def __init__(self, model: PALMModel, *, interactions: int = 1) -> None:
         super().__init__(model)
-        self.prior_weight, self.lr, self.steps, self.max_norm = prior_weight, lr, steps, max_norm
         self.interactions = interactions  #: consecutive episodes with one person the evaluation plays
-        self.offset = torch.zeros(0, model.net_config.latent_dim)
-        self._latents: list[torch.Tensor] = []  # mu_s of every step seen, [B, k] each
-        self._actions: list[torch.Tensor] = []  # the person's action at that step, [B, a] each
-        self._since = torch.zeros(0, dtype=torch.long)  # per scene: index of its person's first entry
+        self.history = _History(0, model.net_config.latent_dim, model.net_config.human_act_dim)
         self._last_mu: torch.Tensor | None = None
+        self._last_z: torch.Tensor | None = None
 
     def reset(self, num_envs: int) -> None:
         super().reset(num_envs)
-        self.offset = torch.zeros(num_envs, self.model.net_config.latent_dim)
-        self._latents, self._actions, self._last_mu = [], [], None
-        self._since = torch.zeros(num_envs, dtype=torch.long)
+        self.history = _History(num_envs, self.model.net_config.latent_dim, self.model.net_config.human_act_dim)
+        self._last_mu = self._last_z = None
+        self.forget(torch.ones(num_envs, dtype=torch.bool))
 
     def start_episode(self, new_human: np.ndarray) -> None:
         new_human = np.asarray(new_human, bool)
-        if new_human.shape[0] != self.num_envs or not self._latents:
+        if new_human.shape[0] != self.num_envs or self.history.size == 0:
             self.reset(new_human.shape[0])
             return
         fresh = torch.as_tensor(new_human)
-        self.offset[fresh] = 0.0
-        self._since[fresh] = len(self._latents)  # a new person: forget the last one's actions
+        self.history.forget(fresh)
+        self.forget(fresh)
         self.window.reset()
+
+    def forget(self, rows: torch.Tensor) -> None:
+        """A new person in ``rows`` (a bool mask): drop what was learned of the last one."""
+
+    def estimate(self, mu: torch.Tensor) -> torch.Tensor:
+        """The latent the head acts on at this step, from the window's mean latent ``mu`` [B, k]."""
+        return mu
+
+    def learn(self) -> None:
+        """Called after each step's entry was added to ``self.history``."""
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -83,25 +129,111 @@ class LatentOffsetPolicy(TrainedPolicy):
         keys = self.keys(observation.shape[0])
         mu = by_blocks(self.model.latent, inputs, keys)
         self._last_mu = mu
+        self._last_z = self.estimate(mu)
         head = self.model.actor_net
 
         def shifted(observation: torch.Tensor, latent: torch.Tensor) -> torch.Tensor:
             loc, _ = head.extract(head.body(torch.cat((observation, latent), dim=-1)))
             return torch.tanh(loc)
 
-        return by_blocks(shifted, (inputs[-1], mu + self.offset), keys).numpy()
+        return by_blocks(shifted, (inputs[-1], self._last_z), keys).numpy()
 
     def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
         super().observe(human_action, robot_action)
         if self._last_mu is None:
             return
-        self._latents.append(self._last_mu)
-        self._actions.append(torch.as_tensor(human_action, dtype=torch.float32))
-        latents, actions = torch.stack(self._latents, 1), torch.stack(self._actions, 1)
-        mask = torch.arange(latents.shape[1])[None, :] >= self._since[:, None]
-        self.offset = fit_offset(self.model.decoder, latents, actions, self.offset, prior_weight=self.prior_weight,
-                                 lr=self.lr, steps=self.steps, max_norm=self.max_norm, mask=mask)
+        self.history.append(self._last_mu, torch.as_tensor(human_action, dtype=torch.float32))
+        self.learn()
 
     @torch.no_grad()
     def latent(self) -> np.ndarray | None:
-        return None if self._last_mu is None else (self._last_mu + self.offset).numpy()
+        return None if self._last_z is None else self._last_z.numpy()
+
+
+class LatentOffsetPolicy(OnlineLatentPolicy):
+    """Candidate 1: ``z_t = mu_t + delta - bias_t``, ``delta`` fitted online (module docstring)."""
+
+    def __init__(self, model: PALMModel, *, prior_weight: float = 1.0, lr: float = 0.1, steps: int = 3,
+                 max_norm: float | None = None, bias: torch.Tensor | None = None, interactions: int = 1) -> None:
+        self.prior_weight, self.lr, self.steps, self.max_norm = prior_weight, lr, steps, max_norm
+        self.bias = bias  #: [T, k]: the train humans' mean offset after t steps (row t - 1), subtracted; None: none
+        self.offset = torch.zeros(0, model.net_config.latent_dim)
+        super().__init__(model, interactions=interactions)
+
+    def forget(self, rows: torch.Tensor) -> None:
+        if self.offset.shape[0] != rows.shape[0]:
+            self.offset = torch.zeros(rows.shape[0], self.model.net_config.latent_dim)
+        self.offset[rows] = 0.0
+
+    def estimate(self, mu: torch.Tensor) -> torch.Tensor:
+        if self.bias is None:
+            return mu + self.offset
+        seen = self.history.counts().clamp(max=self.bias.shape[0])
+        bias = torch.where((seen > 0)[:, None], self.bias[(seen - 1).clamp(min=0)], torch.zeros_like(self.offset))
+        return mu + self.offset - bias
+
+    def learn(self) -> None:
+        latents, actions, mask = self.history.seen()
+        self.offset = fit_offset(self.model.decoder, latents, actions, self.offset, prior_weight=self.prior_weight,
+                                 lr=self.lr, steps=self.steps, max_norm=self.max_norm, mask=mask)
+
+
+class PooledLatentPolicy(OnlineLatentPolicy):
+    """``z_t = (1 - blend) mu_t + blend * mean(mu_1..mu_t)`` over the steps with this person."""
+
+    def __init__(self, model: PALMModel, *, blend: float = 1.0, interactions: int = 1) -> None:
+        if not 0.0 <= blend <= 1.0:
+            raise ValueError(f"blend: expected a number in [0, 1], got {blend!r}")
+        self.blend = blend
+        self.total = torch.zeros(0, model.net_config.latent_dim)
+        self.count = torch.zeros(0)
+        super().__init__(model, interactions=interactions)
+
+    def forget(self, rows: torch.Tensor) -> None:
+        if self.total.shape[0] != rows.shape[0]:
+            self.total, self.count = torch.zeros(rows.shape[0], self.model.net_config.latent_dim), torch.zeros(rows.shape[0])
+        self.total[rows], self.count[rows] = 0.0, 0.0
+
+    def estimate(self, mu: torch.Tensor) -> torch.Tensor:
+        pooled = (self.total + mu) / (self.count + 1.0)[:, None]  # this step's window counts too
+        return (1.0 - self.blend) * mu + self.blend * pooled
+
+    def learn(self) -> None:
+        self.total = self.total + self._last_mu
+        self.count = self.count + 1.0
+
+
+class MemberPosteriorPolicy(OnlineLatentPolicy):
+    """Candidate 2: a filter over the train members' latent offsets (module docstring). ``anchors`` [K, k]:
+    the members' mean latents; ``noise``: the std of the decoder's error per action entry (the
+    likelihood's width, e.g. measured on train humans); ``temperature`` > 1 flattens the posterior."""
+
+    def __init__(self, model: PALMModel, anchors: torch.Tensor, *, noise: float, temperature: float = 1.0,
+                 interactions: int = 1) -> None:
+        if anchors.ndim != 2 or anchors.shape[1] != model.net_config.latent_dim or anchors.shape[0] < 1:
+            raise ValueError(f"anchors: expected [K >= 1, {model.net_config.latent_dim}], got {tuple(anchors.shape)}")
+        if not noise > 0 or not temperature > 0:
+            raise ValueError(f"noise and temperature: expected numbers > 0, got {noise!r} and {temperature!r}")
+        self.offsets = (anchors - anchors.mean(0)).float()  #: [K, k] member k's offset from the members' mean
+        self.noise, self.temperature = noise, temperature
+        self.log_weights = torch.zeros(0, anchors.shape[0])
+        super().__init__(model, interactions=interactions)
+
+    def forget(self, rows: torch.Tensor) -> None:
+        if self.log_weights.shape[0] != rows.shape[0]:
+            self.log_weights = torch.zeros(rows.shape[0], self.offsets.shape[0])
+        self.log_weights[rows] = 0.0  # a uniform prior over the members
+
+    def weights(self) -> torch.Tensor:
+        """[B, K] the posterior over the members."""
+        return torch.softmax(self.log_weights, dim=-1)
+
+    def estimate(self, mu: torch.Tensor) -> torch.Tensor:
+        return mu + self.weights() @ self.offsets
+
+    @torch.no_grad()
+    def learn(self) -> None:
+        mu, action = self._last_mu, self.history.actions[:, self.history.size - 1]
+        predicted = self.model.decoder(mu[:, None, :] + self.offsets[None])  # [B, K, a]
+        error = (predicted - action[:, None, :]).pow(2).sum(-1)
+        self.log_weights = torch.log_softmax(self.log_weights - error / (2 * self.noise**2 * self.temperature), dim=-1)

@@ -27,6 +27,7 @@ from torch import nn
 from learners.api import register_learner
 from learners.interactions import StrategyEncoder, memory_entry_dim
 from learners.objectives import PPOBCLoss
+from learners.rl.gaussian import gaussian_params, kl_to_standard_normal, reparameterize
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.knobs import knob
 from learners.model import FeatureActor, RobotModel, with_dims
@@ -54,11 +55,6 @@ class RILIConfig(RILIArch, TrainerConfig):
 RILINetConfig = with_dims(RILIArch)
 
 
-def _gaussian(net: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    mu, log_sigma = net(x).chunk(2, dim=-1)
-    return mu, log_sigma.clamp(-10.0, 2.0)
-
-
 class RILIParts(nn.Module):
     """Memory [N, n, steps, entry + 1] -> (z of each interaction [N, n, z], partner (mu_p, log_sigma_p),
     next-interaction (mu_next, log_sigma_next)); ``sample`` draws p before the dynamics."""
@@ -73,9 +69,9 @@ class RILIParts(nn.Module):
 
     def forward(self, memory: torch.Tensor, sample: bool = False):
         latents = self.strategy(memory)
-        mu_p, log_sigma_p = _gaussian(self.partner, latents.flatten(-2))
-        p = mu_p + log_sigma_p.exp() * torch.randn_like(mu_p) if sample else mu_p
-        mu_next, log_sigma_next = _gaussian(self.dynamics, torch.cat((latents[:, -1], p), dim=-1))
+        mu_p, log_sigma_p = gaussian_params(self.partner(latents.flatten(-2)))
+        p = reparameterize(mu_p, log_sigma_p) if sample else mu_p
+        mu_next, log_sigma_next = gaussian_params(self.dynamics(torch.cat((latents[:, -1], p), dim=-1)))
         return latents, (mu_p, log_sigma_p), (mu_next, log_sigma_next)
 
 
@@ -131,10 +127,10 @@ class RILILoss(PPOBCLoss):
         decoded = self.decoder(torch.cat((last[..., self._obs], last[..., self._robot], z_last), dim=-1)).squeeze(-1)
         present = last[..., -1]
         recon = ((decoded - last[..., -2]).pow(2) * present).sum() / present.sum().clamp(min=1.0)
-        z_next = mu_next + log_sigma_next.exp() * torch.randn_like(mu_next)
+        z_next = reparameterize(mu_next, log_sigma_next)
         predicted = self.decoder(torch.cat((tensordict.get("observation"), tensordict.get("action"), z_next), dim=-1))
         pred = (predicted - tensordict.get("reward").reshape(-1, 1)).pow(2).mean()
-        kl = (0.5 * (mu_p.pow(2) + (2 * log_sigma_p).exp() - 1.0) - log_sigma_p).sum(-1).mean()
+        kl = kl_to_standard_normal(mu_p, log_sigma_p).mean()
         out.set("loss_rili", self.lambda_pred * (recon + pred + self.kl_coeff * kl))
         out.update({"recon": recon.detach(), "pred": pred.detach(), "kl": kl.detach()})
         return out

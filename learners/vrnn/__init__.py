@@ -21,12 +21,13 @@ from torch import nn
 
 from learners.api import register_learner
 from learners.objectives import PPOBCLoss
+from learners.rl.gaussian import gaussian_params, kl_between, reparameterize
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.knobs import knob
 from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["VRNNArch", "VRNNConfig", "VRNNEncoder", "VRNNLoss", "VRNNModel", "VRNNNetConfig", "gaussian_kl_between"]
+__all__ = ["VRNNArch", "VRNNConfig", "VRNNEncoder", "VRNNLoss", "VRNNModel", "VRNNNetConfig"]
 
 
 @dataclasses.dataclass
@@ -44,12 +45,6 @@ class VRNNConfig(VRNNArch, TrainerConfig):
 
 
 VRNNNetConfig = with_dims(VRNNArch)
-
-
-def gaussian_kl_between(mu_q: torch.Tensor, log_sigma_q: torch.Tensor, mu_p: torch.Tensor, log_sigma_p: torch.Tensor) -> torch.Tensor:
-    """KL(N(mu_q, sigma_q^2) || N(mu_p, sigma_p^2)) of diagonal Gaussians, summed over the last dim."""
-    var_q, var_p = (2 * log_sigma_q).exp(), (2 * log_sigma_p).exp()
-    return (log_sigma_p - log_sigma_q + (var_q + (mu_q - mu_p).pow(2)) / (2 * var_p) - 0.5).sum(-1)
 
 
 class VRNNEncoder(nn.Module):
@@ -73,13 +68,12 @@ class VRNNEncoder(nn.Module):
         for t in range(window.shape[1]):
             x = window[:, t]
             features = self.phi_x(x)
-            mu_p, log_sigma_p = self.prior(state).chunk(2, dim=-1)
-            mu_q, log_sigma_q = self.posterior(torch.cat((features, state), dim=-1)).chunk(2, dim=-1)
-            log_sigma_p, log_sigma_q = log_sigma_p.clamp(-10.0, 2.0), log_sigma_q.clamp(-10.0, 2.0)
-            z = mu_q + log_sigma_q.exp() * torch.randn_like(mu_q) if sample else mu_q
+            mu_p, log_sigma_p = gaussian_params(self.prior(state))
+            mu_q, log_sigma_q = gaussian_params(self.posterior(torch.cat((features, state), dim=-1)))
+            z = reparameterize(mu_q, log_sigma_q) if sample else mu_q
             z_features = self.phi_z(z)
             error = error + (self.decoder(torch.cat((z_features, state), dim=-1)) - x).pow(2).sum(-1)
-            kl = kl + gaussian_kl_between(mu_q, log_sigma_q, mu_p, log_sigma_p)
+            kl = kl + kl_between(mu_q, log_sigma_q, mu_p, log_sigma_p)
             prior_means.append(mu_p)
             state = self.cell(torch.cat((features, z_features), dim=-1), state)
         steps = window.shape[1]
