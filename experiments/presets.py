@@ -119,7 +119,7 @@ def preset_archive(preset: Preset, name: str, out: str) -> str:
 
 def preset_spec(preset: Preset, name: str):
     """The spec ``name`` as the preset changes it."""
-    from populations.specs import load_spec
+    from populations.builtin_specs import load_spec
 
     spec = load_spec(name)
     if preset.population_overrides:

@@ -13,7 +13,7 @@ __all__ = ["add_commands"]
 
 def _cmd_populate(args: argparse.Namespace) -> int:
     from populations.build import build_population
-    from populations.specs import load_spec
+    from populations.builtin_specs import load_spec
 
     spec = load_spec(args.spec)
     runs = spec.runs()

@@ -7,7 +7,7 @@ import os
 from typing import Any, Sequence
 
 from populations.build import build_populations
-from populations.specs import load_spec
+from populations.builtin_specs import load_spec
 from populations.zoo import ZOO, zoo_path, zoo_spec_path
 
 __all__ = ["compare_hashes", "rebuild_zoo"]

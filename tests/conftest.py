@@ -37,7 +37,7 @@ def mini_archive(tmp_path_factory):
     """The small itch population, built once per test session (local backend, a few seconds)."""
     pytest.importorskip("torchrl")
     from populations.build import build_population
-    from populations.specs import load_spec
+    from populations.builtin_specs import load_spec
 
     out = tmp_path_factory.mktemp("pop") / "itch-mini"
     return build_population(load_spec("itch-mini"), str(out), backend="local", workers=1)

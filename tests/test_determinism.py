@@ -19,7 +19,7 @@ AVX2_ONLY_CPU = {"MKL_ENABLE_INSTRUCTIONS": "AVX2", "NPY_DISABLE_CPU_FEATURES": 
 BUILD = """
 import hashlib, json, sys
 from populations.build import build_population
-from populations.specs import load_spec
+from populations.builtin_specs import load_spec
 if __name__ == "__main__":
     path = build_population(load_spec(sys.argv[1]), sys.argv[2], backend="local", workers=1)
     manifest = json.load(open(path + "/manifest.json"))
@@ -34,7 +34,7 @@ def test_pinning_sets_what_is_unset_and_can_be_skipped():
 
 
 def _build(tmp_path, name: str, extra: dict[str, str], pinned: bool) -> dict[str, str]:
-    from populations.specs import load_spec
+    from populations.builtin_specs import load_spec
 
     spec = dataclasses.asdict(load_spec("itch-mini"))
     spec["coopt"].update(iterations=12, num_envs=8, phase_iterations=3, checkpoint_every=12)  # enough steps to move the bits

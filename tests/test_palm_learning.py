@@ -79,7 +79,7 @@ def test_encoder_separates_humans_that_behave_differently(trained_palm, tmp_path
     import dataclasses
 
     from populations.build import build_population
-    from populations.specs import load_spec
+    from populations.builtin_specs import load_spec
 
     _, _, run_dir = trained_palm
     spec = load_spec("itch-mini")

@@ -147,3 +147,28 @@ def test_the_member_posterior_concentrates_on_the_member_a_synthetic_person_is()
     assert torch.allclose(policy.weights()[1], torch.full((4,), 0.25)) and (policy.weights()[[0, 2], 2] > 0.99).all()
     with pytest.raises(ValueError, match="anchors"):
         MemberPosteriorPolicy(model, torch.zeros(4, 3), noise=0.1)
+
+
+def test_the_recentred_posterior_finds_the_member_whose_mean_latent_the_person_has():
+    # the person acts as D(mu_t - mean_t + m_1): their latent's movement, at member 1's level (mean_t: the
+    # mean of mu_1..mu_t, worked out here from the latents the policy read)
+    model = _model()
+    gen = torch.Generator().manual_seed(5)
+    model.decoder = _linear_decoder(torch.randn(2, 4, generator=gen))
+    anchors = torch.randn(3, 4, generator=gen)
+    policy = MemberPosteriorPolicy(model, anchors, noise=0.1, recentre=True)
+    rng = np.random.default_rng(6)
+    policy.reset(2)
+    seen = []
+    for _ in range(30):
+        policy.act(rng.uniform(-1, 1, (2, 6)).astype(np.float32))
+        seen.append(policy._last_mu)
+        mean = torch.stack(seen).mean(0)
+        with torch.no_grad():
+            person = model.decoder(policy._last_mu - mean + anchors[1]) + 0.1 * torch.randn(2, 2, generator=gen)
+        policy.observe(person.numpy(), np.zeros((2, 3), np.float32))
+    assert (policy.weights()[:, 1] > 0.99).all()
+    policy.act(rng.uniform(-1, 1, (2, 6)).astype(np.float32))
+    seen.append(policy._last_mu)
+    expected = policy._last_mu - torch.stack(seen).mean(0) + anchors[1]
+    torch.testing.assert_close(torch.as_tensor(policy.latent()), expected, atol=1e-2, rtol=0)

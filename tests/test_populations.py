@@ -11,7 +11,8 @@ import assistive_marl  # noqa: E402
 from conftest import kill_after_checkpoint  # noqa: E402
 from populations.archive import ArchiveError, Population  # noqa: E402
 from populations.build import build_population  # noqa: E402
-from populations.specs import BUILTIN_SPECS, PopulationSpec, load_spec  # noqa: E402
+from populations.builtin_specs import BUILTIN_SPECS, load_spec  # noqa: E402
+from populations.specs import PopulationSpec  # noqa: E402
 
 
 
@@ -190,7 +191,7 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
     run_dir = tmp_path / "run"
     code = (
         "import sys\n"
-        "from populations.specs import load_spec\n"
+        "from populations.builtin_specs import load_spec\n"
         "from populations.coopt import run_coopt\n"
         "spec = load_spec(sys.argv[1]); run_coopt(spec, spec.runs()[0], sys.argv[2], progress=False)\n"
     )

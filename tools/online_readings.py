@@ -102,8 +102,8 @@ def make_online(method: str, args, population, model) -> tuple["object", dict]:
     if method == "pooled":
         return PooledLatentPolicy(model, blend=args.blend), {"blend": args.blend}
     anchors, noise = train_member_latents(population, model)
-    return (MemberPosteriorPolicy(model, anchors, noise=noise, temperature=args.temperature),
-            {"temperature": args.temperature, "noise": noise, "members": len(anchors)})
+    return (MemberPosteriorPolicy(model, anchors, noise=noise, temperature=args.temperature, recentre=args.recentre),
+            {"temperature": args.temperature, "noise": noise, "members": len(anchors), "recentre": args.recentre})
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -127,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--relative", action="store_true", help="offset: minus the train humans' mean offset")
     parser.add_argument("--blend", type=float, default=1.0, help="pooled: weight of the pooled latent")
     parser.add_argument("--temperature", type=float, default=1.0, help="posterior: > 1 flattens it")
+    parser.add_argument("--recentre", action="store_true", help="posterior: move the person's mean latent onto the member's")
     parser.add_argument("--out", required=True, help="JSON of every run's returns (resumes)")
     args = parser.parse_args(argv)
     population = results_population(args.results, args.spec)

@@ -204,36 +204,51 @@ class PooledLatentPolicy(OnlineLatentPolicy):
 
 
 class MemberPosteriorPolicy(OnlineLatentPolicy):
-    """Candidate 2: a filter over the train members' latent offsets (module docstring). ``anchors`` [K, k]:
-    the members' mean latents; ``noise``: the std of the decoder's error per action entry (the
-    likelihood's width, e.g. measured on train humans); ``temperature`` > 1 flattens the posterior."""
+    """Candidate 2: a filter over the train members (module docstring). ``anchors`` [K, k]: the members'
+    mean latents; ``noise``: the std of the decoder's error per action entry (the likelihood's width,
+    e.g. measured on train humans); ``temperature`` > 1 flattens the posterior. Hypothesis k moves the
+    latent by member k's offset from the members' mean; with ``recentre``, it moves the person's mean
+    latent so far onto member k's (``mu_t - mean_t + m_k``: the window's movement kept, its level the
+    member's), which does not count a person's own offset twice."""
 
     def __init__(self, model: PALMModel, anchors: torch.Tensor, *, noise: float, temperature: float = 1.0,
-                 interactions: int = 1) -> None:
+                 recentre: bool = False, interactions: int = 1) -> None:
         if anchors.ndim != 2 or anchors.shape[1] != model.net_config.latent_dim or anchors.shape[0] < 1:
             raise ValueError(f"anchors: expected [K >= 1, {model.net_config.latent_dim}], got {tuple(anchors.shape)}")
         if not noise > 0 or not temperature > 0:
             raise ValueError(f"noise and temperature: expected numbers > 0, got {noise!r} and {temperature!r}")
-        self.offsets = (anchors - anchors.mean(0)).float()  #: [K, k] member k's offset from the members' mean
-        self.noise, self.temperature = noise, temperature
+        self.anchors = anchors.float()
+        self.offsets = self.anchors - self.anchors.mean(0)  #: [K, k] member k's offset from the members' mean
+        self.noise, self.temperature, self.recentre = noise, temperature, recentre
         self.log_weights = torch.zeros(0, anchors.shape[0])
+        self.total, self.count = torch.zeros(0, anchors.shape[1]), torch.zeros(0)
         super().__init__(model, interactions=interactions)
 
     def forget(self, rows: torch.Tensor) -> None:
         if self.log_weights.shape[0] != rows.shape[0]:
             self.log_weights = torch.zeros(rows.shape[0], self.offsets.shape[0])
+            self.total, self.count = torch.zeros(rows.shape[0], self.anchors.shape[1]), torch.zeros(rows.shape[0])
         self.log_weights[rows] = 0.0  # a uniform prior over the members
+        self.total[rows], self.count[rows] = 0.0, 0.0
 
     def weights(self) -> torch.Tensor:
         """[B, K] the posterior over the members."""
         return torch.softmax(self.log_weights, dim=-1)
 
+    def _hypotheses(self, mu: torch.Tensor) -> torch.Tensor:
+        """[B, K, k]: the latent under each member hypothesis at this step."""
+        if not self.recentre:
+            return mu[:, None, :] + self.offsets[None]
+        mean = (self.total + mu) / (self.count + 1.0)[:, None]  # the person's mean latent, this step's window included
+        return (mu - mean)[:, None, :] + self.anchors[None]
+
     def estimate(self, mu: torch.Tensor) -> torch.Tensor:
-        return mu + self.weights() @ self.offsets
+        return (self.weights()[:, :, None] * self._hypotheses(mu)).sum(1)
 
     @torch.no_grad()
     def learn(self) -> None:
         mu, action = self._last_mu, self.history.actions[:, self.history.size - 1]
-        predicted = self.model.decoder(mu[:, None, :] + self.offsets[None])  # [B, K, a]
+        predicted = self.model.decoder(self._hypotheses(mu))  # [B, K, a]
         error = (predicted - action[:, None, :]).pow(2).sum(-1)
         self.log_weights = torch.log_softmax(self.log_weights - error / (2 * self.noise**2 * self.temperature), dim=-1)
+        self.total, self.count = self.total + mu, self.count + 1.0
