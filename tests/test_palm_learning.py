@@ -52,8 +52,12 @@ def test_loaded_policy_acts_and_matches(trained_palm):
     np.testing.assert_allclose(returns, again)  # deterministic policy, seeded scenes
     zero = member_returns(population, members, ZERO, episodes=1)
     expert = member_returns(population, members, EXPERT, episodes=1)
-    score, _ = normalized_rewards(expert, zero, expert)
-    assert score == pytest.approx(1.0)
+    # the score of the loaded policy, worked out member by member from the three rollouts' returns
+    # (every member whose expert beats the idle robot by more than 1e-3 counts; the others are left out)
+    kept = [(r - z) / (e - z) for r, z, e in zip(returns, zero, expert) if e - z > 1e-3]
+    score, left_out = normalized_rewards(returns, zero, expert)
+    assert left_out == len(members) - len(kept) and score == pytest.approx(sum(kept) / len(kept))
+    assert not np.array_equal(zero, expert)  # the two references are different robots
 
 
 def latents_with(policy, population, member, episodes=2):
