@@ -106,6 +106,26 @@ def make_online(method: str, args, population, model) -> tuple["object", dict]:
             {"temperature": args.temperature, "noise": noise, "members": len(anchors), "recentre": args.recentre})
 
 
+def posterior_accuracy(population, policy) -> dict[str, float]:
+    """The member posterior on the train members themselves after one episode: how often its largest
+    weight is the member's own, and the mean weight it gives the member's own (a check of whether the
+    decoder's likelihood of a person's actions tells the train members apart at all)."""
+    from learners.rollout import play_scenes
+
+    members = population.members("train")
+    own = np.zeros(len(members))
+    top = np.zeros(len(members), dtype=bool)
+
+    def keep(step, part: slice) -> None:
+        if step.truncated.all():
+            weights = policy.weights().numpy()
+            rows = np.arange(part.start, part.stop)
+            own[rows], top[rows] = weights[np.arange(len(rows)), rows], weights.argmax(1) == rows
+
+    play_scenes(population, members, policy, np.arange(len(members)), seed=0, on_step=keep)
+    return {"top_is_own": float(top.mean()), "own_weight": float(own.mean()), "chance": 1.0 / len(members)}
+
+
 def main(argv: list[str] | None = None) -> int:
     from readings_common import measured, results_population, start
 
@@ -128,8 +148,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--blend", type=float, default=1.0, help="pooled: weight of the pooled latent")
     parser.add_argument("--temperature", type=float, default=1.0, help="posterior: > 1 flattens it")
     parser.add_argument("--recentre", action="store_true", help="posterior: move the person's mean latent onto the member's")
+    parser.add_argument("--diagnose", action="store_true",
+                        help="posterior: only check it on the train members themselves (prints, writes nothing)")
     parser.add_argument("--out", required=True, help="JSON of every run's returns (resumes)")
     args = parser.parse_args(argv)
+    if args.diagnose:
+        population = results_population(args.results, args.spec)
+        for run_dir in learner_runs(args.results, args.spec, "palm"):
+            learner, _ = read_run_info(run_dir)
+            model = type(learner).load(run_dir).model
+            online, settings = make_online("posterior", args, population, model)
+            sys.stdout.write(f"{os.path.basename(run_dir)} {settings} {posterior_accuracy(population, online)}\n")
+        return 0
     population = results_population(args.results, args.spec)
     refs = reference_returns(args.results, args.spec, args.split)
     found = measured(args.out)
