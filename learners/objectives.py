@@ -11,53 +11,79 @@ weighted ``loss_*`` terms out (the trainer sums the names in ``loss_keys``, in t
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torch import nn
 from torchrl.objectives import LossModule
 
 from learners.rl.ppo import clip_ppo_loss, ppo_objective
 
 __all__ = ["BehaviourCloningLoss", "PPOBCLoss"]
 
-
 class BehaviourCloningLoss(LossModule):
-    """Squared distance between the policy's deterministic action and the expert's."""
+    """Squared distance between the policy's deterministic action (tanh of its Gaussian's mean, from
+    ``actor`` on the model's inputs, read under the model's own ``in_keys``, as its TorchRL actor reads
+    them) and the expert's."""
 
-    def __init__(self, action_key: Any = ("robot", "loc"), expert_key: Any = ("robot", "expert_action")) -> None:
+    @dataclass
+    class _AcceptedKeys:
+        expert_action: NestedKey = "expert_action"  #: the member expert's action on the visited state (DAgger labels)
+
+    default_keys = _AcceptedKeys
+
+    def __init__(self, actor: nn.Module, in_keys: list[str]) -> None:
         super().__init__()
-        self.action_key, self.expert_key = action_key, expert_key
+        self.actor, self.inputs = actor, tuple(in_keys)
+
+    def _forward_value_estimator_keys(self, **kwargs: Any) -> None:
+        pass  # no value estimator
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        # the policy's mode-like action is tanh of its Gaussian's mean (see learners.rl.mlp)
-        action = torch.tanh(tensordict.get(self.action_key))
-        expert = tensordict.get(self.expert_key).reshape(action.shape)
+        loc, _ = self.actor(*(tensordict.get(key) for key in self.inputs))
+        action = torch.tanh(loc)  # the policy's mode-like action (see learners.rl.mlp)
+        expert = tensordict.get(self.tensor_keys.expert_action).reshape(action.shape)
         return TensorDict({"loss_bc": (expert - action).pow(2).sum(-1).mean()}, batch_size=[])
 
 
 class PPOBCLoss(LossModule):
-    """lambda_PPO L_PPO + lambda_BC L_BC on a robot model's rollout (keys: ``observation``,
-    ``history`` where the model reads one, ``action``, ``action_log_prob``, ``advantage``,
-    ``value_target``, ``state_value``, ``expert_action``)."""
+    """lambda_PPO L_PPO + lambda_BC L_BC on a robot model's rollout. The model's inputs and its critic's
+    output are under the model's names (``in_keys``, ``state_value``: its actor and critic were built with
+    them); every other entry is read under the loss's ``_AcceptedKeys`` (``set_keys`` renames those, for
+    the PPO and BC parts alike)."""
 
+    @dataclass
+    class _AcceptedKeys:
+        action: NestedKey = "action"  #: the robot's sampled action
+        action_log_prob: NestedKey = "action_log_prob"  #: its log-probability when sampled
+        advantage: NestedKey = "advantage"  #: GAE's advantage
+        value_target: NestedKey = "value_target"  #: GAE's value target
+        expert_action: NestedKey = "expert_action"  #: the member expert's action (DAgger labels)
+
+    default_keys = _AcceptedKeys
     loss_keys: ClassVar[tuple[str, ...]] = ("loss_ppo", "loss_bc")
 
     def __init__(self, model: Any, config: Any) -> None:
         super().__init__()
         self.ppo = clip_ppo_loss(model.actor, model.critic, clip_epsilon=config.clip_epsilon, entropy_coeff=config.entropy_coeff,
                                  critic_coeff=config.critic_coeff, critic_loss=config.critic_loss)
-        self.ppo.set_keys(sample_log_prob="action_log_prob", action="action", value="state_value")
-        self.bc = BehaviourCloningLoss(action_key="loc", expert_key="expert_action")
-        self._model = [model]  # a reference: its parameters are the PPO loss's, registered once there
+        self.bc = BehaviourCloningLoss(model.actor_net, model.in_keys)
         self.lambda_ppo, self.lambda_bc = config.lambda_ppo, config.lambda_bc
+        self._forward_value_estimator_keys()
+
+    def _forward_value_estimator_keys(self, **kwargs: Any) -> None:
+        keys = self.tensor_keys
+        # "state_value" is the critic's output key (the model's, as its inputs are), not a loss input
+        self.ppo.set_keys(sample_log_prob=keys.action_log_prob, action=keys.action, value="state_value",
+                          advantage=keys.advantage, value_target=keys.value_target)
+        self.bc.set_keys(expert_action=keys.expert_action)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        model = self._model[0]
         terms = self.ppo(tensordict)
         loss_ppo = self.lambda_ppo * ppo_objective(terms)
-        loc, _ = model.actor_net(*(tensordict.get(key) for key in model.in_keys))
-        tensordict.set("loc", loc)
         loss_bc = self.bc(tensordict)["loss_bc"]
         return TensorDict({
             "loss_ppo": loss_ppo, "loss_bc": self.lambda_bc * loss_bc,

@@ -239,7 +239,8 @@ def test_a_plain_gradient_step_is_theta_minus_rate_times_the_gradient(trained_pa
     delta = 0.05
     for parameters in ("encoder", "decoder"):
         reference = load_policy(run_dir).model  # the gradient by hand: the same loss, the same samples
-        loss = PredictionLoss(reference.encoder, reference.decoder, 0.1, history_key="history", target_key="human_action")
+        loss = PredictionLoss(reference.encoder, reference.decoder, 0.1)
+        loss.set_keys(history="history", human_action="human_action")
         reference.encoder.train()
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(derive_seed(7, "adaptation-steps", 0))

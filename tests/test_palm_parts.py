@@ -109,7 +109,8 @@ def test_frozen_encoder_gets_no_policy_gradient_but_still_learns_from_prediction
         reached = any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.encoder.parameters())
         assert reached == policy_gradients
         model.zero_grad()
-        loss = PredictionLoss(model.encoder, model.decoder, history_key="history", target_key="human_action")
+        loss = PredictionLoss(model.encoder, model.decoder)
+        loss.set_keys(history="history", human_action="human_action")
         out = loss(TensorDict({"history": history, "human_action": torch.randn(5, 2)}, [5]))
         (out["loss_pred"] + out["loss_kl"]).backward()
         assert any(p.grad.abs().sum() > 0 for p in model.encoder.parameters())

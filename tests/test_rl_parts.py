@@ -133,3 +133,36 @@ def test_run_bars_turn_a_jobs_own_bar_off_inside_the_context(mini_archive, tmp_p
     assert run_bars_enabled()
     get_learner("mlp")(config).train(population, str(tmp_path / "alone"))
     assert disabled == [True, False]
+
+
+def test_losses_read_the_keys_they_declare_and_set_keys_renames_them():
+    """PPOBCLoss (and its subclasses) reads only its _AcceptedKeys; renamed with set_keys, the same batch
+    under other names gives the same terms, bit for bit; an undeclared name is refused."""
+    from learners.api import get_learner, make_config
+    from learners.model import RobotDims
+
+    learner = get_learner("palm")(make_config("palm", {}))
+    torch.manual_seed(0)
+    model = learner.build_model(RobotDims(5, 2, 3))
+    loss = learner.loss_module(model)
+    n = 8
+    gen = torch.Generator().manual_seed(1)
+    batch = TensorDict({
+        "history": torch.randn(n, 4, 10, generator=gen), "observation": torch.randn(n, 5, generator=gen),
+        "action": torch.rand(n, 3, generator=gen) * 1.8 - 0.9, "action_log_prob": torch.randn(n, generator=gen),
+        "state_value": torch.randn(n, 1, generator=gen), "advantage": torch.randn(n, 1, generator=gen),
+        "value_target": torch.randn(n, 1, generator=gen), "expert_action": torch.rand(n, 3, generator=gen) - 0.5,
+        "human_action": torch.randn(n, 2, generator=gen),
+    }, batch_size=[n])
+    torch.manual_seed(2)
+    plain = loss(batch.clone())
+    declared = ("action", "action_log_prob", "advantage", "value_target", "expert_action", "human_action")
+    renamed = TensorDict({f"my_{k}" if k in declared else k: v for k, v in batch.items()}, batch_size=[n])
+    loss.set_keys(**{k: f"my_{k}" for k in declared})  # the model's inputs and its critic's output keep their names
+    torch.manual_seed(2)
+    other = loss(renamed)
+    for key in ("loss_ppo", "loss_bc", "loss_pred", "bc", "pred"):
+        assert torch.equal(plain[key], other[key]), key
+    assert set(renamed.keys()) == set(TensorDict({f"my_{k}" if k in declared else k: 0 for k in batch.keys()}, []).keys())  # nothing written into the input
+    with pytest.raises(ValueError, match="not an accepted tensordict key"):
+        loss.set_keys(reward="r")

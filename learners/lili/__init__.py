@@ -21,6 +21,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
 from torch import nn
 
 from learners.api import register_learner
@@ -83,6 +84,12 @@ class LILILoss(PPOBCLoss):
     """PPO + BC, and ``loss_lili`` = lambda_pred * MSE of the decoder's (r_t, o_{t+1}) from
     (o_t, a^R_t, z); ``reward_error`` is the reward part alone (unweighted)."""
 
+    @dataclasses.dataclass
+    class _AcceptedKeys(PPOBCLoss._AcceptedKeys):
+        reward: NestedKey = "reward"  #: r_t, the decoder's first target
+        next_observation: NestedKey = "next_observation"  #: o_{t+1}, the rest of its target
+
+    default_keys = _AcceptedKeys
     loss_keys = ("loss_ppo", "loss_bc", "loss_lili")
 
     def __init__(self, model: Any, config: Any) -> None:
@@ -92,10 +99,11 @@ class LILILoss(PPOBCLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         out = super().forward(tensordict)
-        z = self.encoder(tensordict.get("memory")[:, -1])
-        observation, action = tensordict.get("observation"), tensordict.get("action")
+        keys = self.tensor_keys
+        z = self.encoder(tensordict.get("memory")[:, -1])  # the model's inputs, under its in_keys
+        observation, action = tensordict.get("observation"), tensordict.get(keys.action)
         prediction = self.decoder(torch.cat((observation, action, z), dim=-1))
-        target = torch.cat((tensordict.get("reward").reshape(-1, 1), tensordict.get("next_observation")), dim=-1)
+        target = torch.cat((tensordict.get(keys.reward).reshape(-1, 1), tensordict.get(keys.next_observation)), dim=-1)
         squared = (prediction - target).pow(2)
         out.set("loss_lili", self.lambda_pred * squared.mean())
         out.set("reward_error", squared[:, 0].mean().detach())

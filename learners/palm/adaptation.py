@@ -108,7 +108,9 @@ def latent_shift(base: torch.nn.Module, encoder: torch.nn.Module, data: TensorDi
 
 
 def _prediction_loss(model: Any, kl_coeff: float) -> PredictionLoss:
-    return PredictionLoss(model.encoder, model.decoder, kl_coeff, history_key="history", target_key="human_action")
+    loss = PredictionLoss(model.encoder, model.decoder, kl_coeff)
+    loss.set_keys(history="history", human_action="human_action")  # the robot rollout's flat keys
+    return loss
 
 
 def _objective(loss: PredictionLoss, data: TensorDict, base: torch.nn.Module | None, anchor_coeff: float) -> torch.Tensor:

@@ -8,9 +8,11 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from learners.objectives import PPOBCLoss
@@ -24,23 +26,25 @@ class PredictionLoss(LossModule):
     """Predict the human's action at step t from the window ending at o_t (``loss_pred``: the squared
     error; ``loss_kl``: c_KL times the KL; ``kl``: the KL, detached)."""
 
-    def __init__(
-        self,
-        encoder: HistoryEncoder,
-        decoder: ActionDecoder,
-        kl_coeff: float = 0.1,
-        history_key: Any = ("robot", "history"),
-        target_key: Any = ("human", "action"),
-    ) -> None:
+    @dataclass
+    class _AcceptedKeys:
+        history: NestedKey = ("robot", "history")  #: the robot's history window ending at o_t
+        human_action: NestedKey = ("human", "action")  #: the human's action at step t (the target)
+
+    default_keys = _AcceptedKeys
+
+    def __init__(self, encoder: HistoryEncoder, decoder: ActionDecoder, kl_coeff: float = 0.1) -> None:
         super().__init__()
         self.encoder, self.decoder = encoder, decoder
         self.kl_coeff = kl_coeff
-        self.history_key, self.target_key = history_key, target_key
+
+    def _forward_value_estimator_keys(self, **kwargs: Any) -> None:
+        pass  # no value estimator
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        window = tensordict.get(self.history_key)
+        window = tensordict.get(self.tensor_keys.history)
         window = window.reshape(-1, *window.shape[-2:])
-        target = tensordict.get(self.target_key).reshape(window.shape[0], -1)
+        target = tensordict.get(self.tensor_keys.human_action).reshape(window.shape[0], -1)
         mu, log_sigma, z = self.encoder(window)
         error = (self.decoder(z) - target).pow(2).sum(-1).mean()
         kl = kl_to_standard_normal(mu, log_sigma).mean()
@@ -51,13 +55,24 @@ class PALMLoss(PPOBCLoss):
     """PPO + BC on the policy, and the prediction loss on the encoder and decoder (``loss_pred`` =
     lambda_pred (L_pred + c_KL KL)); ``pred`` and ``kl`` are the unweighted parts."""
 
+    @dataclass
+    class _AcceptedKeys(PPOBCLoss._AcceptedKeys):
+        human_action: NestedKey = "human_action"  #: the human's action at step t (L_pred's target)
+
+    default_keys = _AcceptedKeys
     loss_keys = ("loss_ppo", "loss_bc", "loss_pred")
 
     def __init__(self, model: Any, config: Any) -> None:
         super().__init__(model, config)
-        self.prediction = PredictionLoss(model.encoder, model.decoder, config.kl_coeff, history_key="history",
-                                         target_key="human_action")
+        self.prediction = PredictionLoss(model.encoder, model.decoder, config.kl_coeff)
         self.lambda_pred = config.lambda_pred
+        self._forward_value_estimator_keys()
+
+    def _forward_value_estimator_keys(self, **kwargs: Any) -> None:
+        super()._forward_value_estimator_keys(**kwargs)
+        prediction = getattr(self, "prediction", None)  # not made yet when the base sets its parts' keys
+        if prediction is not None:
+            prediction.set_keys(history="history", human_action=self.tensor_keys.human_action)  # history: a model input
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         out = super().forward(tensordict)

@@ -22,6 +22,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
 from torch import nn
 
 from learners.api import register_learner
@@ -109,6 +110,11 @@ class RILILoss(PPOBCLoss):
     present), ``pred`` that of the current reward decoded from a sampled next latent, ``kl`` the
     partner Gaussian's KL to N(0, I) (summed over its dimensions, averaged over the batch)."""
 
+    @dataclasses.dataclass
+    class _AcceptedKeys(PPOBCLoss._AcceptedKeys):
+        reward: NestedKey = "reward"  #: r_t, what the sampled next latent decodes to
+
+    default_keys = _AcceptedKeys
     loss_keys = ("loss_ppo", "loss_bc", "loss_rili")
 
     def __init__(self, model: Any, config: Any) -> None:
@@ -120,7 +126,8 @@ class RILILoss(PPOBCLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         out = super().forward(tensordict)
-        memory = tensordict.get("memory")
+        keys = self.tensor_keys
+        memory = tensordict.get("memory")  # the model's inputs, under its in_keys
         latents, (mu_p, log_sigma_p), (mu_next, log_sigma_next) = self.parts(memory, sample=True)
         last = memory[:, -1]  # [N, steps, entry + 1]
         z_last = latents[:, -1:].expand(-1, last.shape[1], -1)
@@ -128,8 +135,8 @@ class RILILoss(PPOBCLoss):
         present = last[..., -1]
         recon = ((decoded - last[..., -2]).pow(2) * present).sum() / present.sum().clamp(min=1.0)
         z_next = reparameterize(mu_next, log_sigma_next)
-        predicted = self.decoder(torch.cat((tensordict.get("observation"), tensordict.get("action"), z_next), dim=-1))
-        pred = (predicted - tensordict.get("reward").reshape(-1, 1)).pow(2).mean()
+        predicted = self.decoder(torch.cat((tensordict.get("observation"), tensordict.get(keys.action), z_next), dim=-1))
+        pred = (predicted - tensordict.get(keys.reward).reshape(-1, 1)).pow(2).mean()
         kl = kl_to_standard_normal(mu_p, log_sigma_p).mean()
         out.set("loss_rili", self.lambda_pred * (recon + pred + self.kl_coeff * kl))
         out.update({"recon": recon.detach(), "pred": pred.detach(), "kl": kl.detach()})

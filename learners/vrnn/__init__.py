@@ -116,7 +116,7 @@ class VRNNLoss(PPOBCLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         out = super().forward(tensordict)
-        _, kl, error, _, _ = self.encoder(tensordict.get("history"), sample=True)
+        _, kl, error, _, _ = self.encoder(tensordict.get("history"), sample=True)  # a model input
         kl, error = kl.mean(), error.mean()
         out.set("loss_vrnn", self.lambda_pred * (error + self.kl_coeff * kl))
         out.set("recon", error.detach())
