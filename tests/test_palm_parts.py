@@ -50,10 +50,16 @@ def test_prediction_loss_by_hand():
 
 
 def test_behaviour_cloning_loss_by_hand():
-    loc = torch.atanh(torch.tensor([[0.5, -0.5], [0.0, 0.0]]))
-    batch = TensorDict({"robot": {"loc": loc, "expert_action": torch.tensor([[1.0, 0.0], [0.0, 0.0]])}}, batch_size=[2])
+    class Atanh(torch.nn.Module):  # an actor whose Gaussian mean is atanh of its input: its action is the input
+        def forward(self, observation):
+            return torch.atanh(observation), torch.ones_like(observation)
+
+    batch = TensorDict({"observation": torch.tensor([[0.5, -0.5], [0.0, 0.0]]),
+                        "robot": {"expert": torch.tensor([[1.0, 0.0], [0.0, 0.0]])}}, batch_size=[2])
+    loss = BehaviourCloningLoss(Atanh(), ["observation"])
+    loss.set_keys(expert_action=("robot", "expert"))
     # (0.5^2 + 0.5^2) = 0.5 and 0 -> mean 0.25
-    assert BehaviourCloningLoss()(batch)["loss_bc"].item() == pytest.approx(0.25, abs=1e-6)
+    assert loss(batch)["loss_bc"].item() == pytest.approx(0.25, abs=1e-6)
 
 
 def test_prediction_loss_trains_the_encoder_and_decoder():
