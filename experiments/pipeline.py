@@ -250,11 +250,12 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     elif before:
         logger.info("%d of %d jobs finished before; running the other %d", before, len(jobs), len(jobs) - before)
 
-    def on_result(key: JobKey, value: Any) -> None:  # as jobs finish: a killed invocation counts to its last job
-        results[key] = value
-        record({**timing, "training and evaluation": time.perf_counter() - t0, **_peak(results)})
+    so_far: dict[JobKey, Any] = {}
 
-    results: dict[JobKey, Any] = {}
+    def on_result(key: JobKey, value: Any) -> None:  # as jobs finish: a killed invocation counts to its last job
+        so_far[key] = value
+        record({**timing, "training and evaluation": time.perf_counter() - t0, **_peak(so_far)})
+
     # the jobs finished by an earlier invocation are read, not run: the bar's ETA counts only the jobs that run
     results = run_jobs(jobs, workers, "train + evaluate", backend=backend, address=address, read_only=tables_only,
                        on_result=on_result)

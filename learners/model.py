@@ -69,7 +69,11 @@ class FeatureActor(nn.Module):
         self.extract = NormalParamExtractor()
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.extract(self.body(shared(self.features, *inputs)))
+        return self.head(shared(self.features, *inputs))
+
+    def head(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(loc, scale) from given features (what adapting the latent online acts through)."""
+        return self.extract(self.body(features))
 
 
 class DetachedCritic(nn.Module):

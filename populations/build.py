@@ -10,7 +10,6 @@ has finished (atomically, see :mod:`populations.archive`).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import os
@@ -72,17 +71,17 @@ def build_populations(
     for out in outs:
         if os.path.exists(out) and not overwrite:
             raise ValueError(f"{out}: already exists (choose another --out or remove it)")
+    alone = sum(len(spec.runs()) for spec, _ in targets) == 1  # one job: its own progress bar; several: one bar over the runs
     jobs, owner = [], {}
     for index, ((spec, _), out) in enumerate(zip(targets, outs)):
         for run in spec.runs():
             run_dir = os.path.join(out + ".runs", run.run_id)
             _claim_run_dir(run_dir, spec.to_dict(), overwrite)
-            jobs.append(Job(JobKey(spec.name, run.run_id, run.seed), _coopt_job, run_dir, args=(spec.to_dict(), run.__dict__),
-                            result=DONE_FILE, cost=spec.coopt.iterations * spec.coopt.num_envs))  # frames
+            jobs.append(Job(JobKey(spec.name, run.run_id, run.seed), _coopt_job, run_dir,
+                            args=(spec.to_dict(), run.__dict__, alone), result=DONE_FILE,
+                            cost=spec.coopt.iterations * spec.coopt.num_envs))  # frames
             owner[jobs[-1].key] = index
     count = workers or min(len(jobs), os.cpu_count() or 1)
-    alone = len(jobs) == 1  # one job: its own progress bar; several: one bar over the runs
-    jobs = [dataclasses.replace(job, args=(*job.args, alone)) for job in jobs]
     by_key = {job.key: job for job in jobs}
     results: list[list[RunResult]] = [[] for _ in targets]
 

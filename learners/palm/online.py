@@ -130,10 +130,8 @@ class OnlineLatentPolicy(TrainedPolicy):
         mu = by_blocks(self.model.latent, inputs, keys)
         self._last_mu = mu
         self._last_z = self.estimate(mu)
-        head = self.model.actor_net
-
         def shifted(observation: torch.Tensor, latent: torch.Tensor) -> torch.Tensor:
-            loc, _ = head.extract(head.body(torch.cat((observation, latent), dim=-1)))
+            loc, _ = self.model.actor_net.head(torch.cat((observation, latent), dim=-1))  # PALM's features: (o_t, z)
             return torch.tanh(loc)
 
         return by_blocks(shifted, (inputs[-1], self._last_z), keys).numpy()

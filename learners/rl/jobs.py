@@ -135,8 +135,9 @@ def run_jobs(jobs: Sequence[Job], workers: int, desc: str, *, backend: str = "lo
     if len({job.key for job in jobs}) != len(jobs):
         raise ValueError("jobs: two jobs have the same key")
     ordered = longest_first(jobs)
-    finished = [job for job in ordered if job.done()]
-    left = [] if read_only else [job for job in ordered if not job.done()]
+    done = [job.done() for job in ordered]
+    finished = [job for job, ok in zip(ordered, done) if ok]
+    left = [] if read_only else [job for job, ok in zip(ordered, done) if not ok]
     results: dict[JobKey, Any] = {}
     bar = JobProgress(len(finished) + len(left), workers, desc, disable=not progress)
 
