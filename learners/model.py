@@ -1,8 +1,13 @@
 """A trained learner's networks: the sizes read off the env, the actor (a learner's feature module,
-then an MLP head) and the detached critic, wrapped as TorchRL's actor and value operator.
+then an MLP head) and the detached critic, wrapped as TorchRL modules that read and write a TensorDict.
 
-A learner subclasses :class:`RobotModel`, builds its feature module and calls ``_finish``; the
-shared trainer (:mod:`learners.trainer`) trains it and :mod:`learners.policy` acts with it.
+A learner subclasses :class:`RobotModel`, names its inputs (``in_keys``), builds its feature module
+and calls ``_finish``; the shared trainer (:mod:`learners.trainer`) trains it and
+:mod:`learners.policy` acts with it. On a TensorDict the model makes one feature pass
+(``features_op``: the inputs to ``"features"``, and a learner's own intermediate outputs, e.g. PALM's
+``"encoder_state"`` and ``"latent"``); the policy head (``head``: ``"features"`` to ``"loc"`` and
+``"scale"``; ``policy_head``: the TanhNormal actor over it) and the critic (``"features"``, detached, to
+``"state_value"``) read that pass, so a loss runs the feature module once per mini-batch.
 """
 
 from __future__ import annotations
@@ -10,23 +15,23 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, ClassVar
 
-import numpy as np
-
 from assistive_marl.extras import missing_extra
 
 try:
     import torch
-    from tensordict.nn import NormalParamExtractor
+    from tensordict import TensorDictBase
+    from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModuleBase
     from torch import nn
-    from torchrl.modules import ValueOperator
+    from torchrl.modules import ProbabilisticActor, ValueOperator
 except ModuleNotFoundError as err:  # the env library alone was installed
     raise missing_extra(err, "learners (the shared trainer)") from err
 
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.rl.networks import tanh_normal_actor
-from learners.rl.shared_passes import shared
+from learners.rl.networks import tanh_normal, tanh_normal_actor
 
-__all__ = ["DetachedCritic", "FeatureActor", "RobotDims", "RobotModel", "count_parameters", "with_dims"]
+__all__ = ["FEATURES", "DetachedCritic", "FeatureActor", "RobotDims", "RobotModel", "count_parameters", "with_dims"]
+
+FEATURES = "features"  #: the TensorDict entry of a model's feature pass (what its policy head and critic read)
 
 
 @dataclasses.dataclass
@@ -68,11 +73,15 @@ class FeatureActor(nn.Module):
         self.body = build_mlp(MLPConfig(feature_dim, 2 * act_dim, (hidden, hidden)))
         self.extract = NormalParamExtractor()
 
+    @property
+    def feature_dim(self) -> int:
+        return self.body[0].in_features
+
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.head(shared(self.features, *inputs))
+        return self.head(self.features(*inputs))
 
     def head(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(loc, scale) from given features (what adapting the latent online acts through)."""
+        """(loc, scale) from given features (what the TensorDict path and adapting the latent online act through)."""
         return self.extract(self.body(features))
 
 
@@ -80,54 +89,67 @@ class DetachedCritic(nn.Module):
     """State value from the actor's features, detached: only the actor's loss (and a learner's own
     terms) shape the features."""
 
-    def __init__(self, actor: FeatureActor, hidden: int) -> None:
+    def __init__(self, feature_dim: int, hidden: int) -> None:
         super().__init__()
-        self.actor = [actor]  # a reference, not a submodule: the critic owns no feature weights
-        self.body = build_mlp(MLPConfig(actor.body[0].in_features, 1, (hidden, hidden)))
+        self.body = build_mlp(MLPConfig(feature_dim, 1, (hidden, hidden)))
 
-    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        with torch.no_grad():
-            features = shared(self.actor[0].features, *inputs)
-        return self.body(features)
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.body(features.detach())
 
 
 class RobotModel(nn.Module):
     """A trained learner's networks. Subclasses name their architecture dataclass (``arch_class``, which
-    the learner's config inherits), build ``actor_net`` (a :class:`FeatureActor`) from a net config
-    (``with_dims(arch_class)``: the env's sizes and the architecture) and may override ``latent``; this
-    base wraps the actor as TorchRL's actor and critic."""
+    the learner's config inherits) and their inputs (``in_keys``), build ``actor_net`` (a
+    :class:`FeatureActor`) from a net config (``with_dims(arch_class)``: the env's sizes and the
+    architecture) and may override ``latent``; this base wraps the actor and the critic as TorchRL
+    modules (see the module's docstring).
+
+    The inputs a policy keeps for a model follow its ``in_keys``: ``"history"``, the last
+    ``net_config.window`` steps (:class:`~learners.history.HistoryWindow`); ``"memory"``, the last
+    ``net_config.memory_interactions`` episodes (:class:`~learners.interactions.InteractionMemory`);
+    ``"observation"``, o_t. Any other key is a training-time privileged input, which the model makes
+    from the env's privileged infos with a ``privileged_inputs(privileged)`` method of its own (RMA's
+    factors)."""
 
     arch_class: ClassVar[type]  #: the learner's architecture knobs (a dataclass its config inherits)
     net_config_class: ClassVar[type]  #: ``with_dims(arch_class)`` unless a subclass sets it (saved in every checkpoint)
+    in_keys: ClassVar[tuple[str, ...]] = ("observation",)  #: the model's inputs, in the order its feature module takes them
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if "arch_class" in cls.__dict__ and "net_config_class" not in cls.__dict__:
             cls.net_config_class = with_dims(cls.arch_class)
 
-    def __init__(self, net_config: Any, window: int, memory: int = 0) -> None:
+    def __init__(self, net_config: Any) -> None:
         super().__init__()
-        self.net_config, self.window = net_config, window  #: window: history steps read (0: none)
-        self.memory = memory  #: past interactions read (0: none; ``net_config.memory_steps`` steps each)
+        self.net_config = net_config
 
-    @property
-    def in_keys(self) -> list[str]:
-        return ["history"] * bool(self.window) + ["memory"] * bool(self.memory) + ["observation"]
-
-    def _finish(self, actor_net: FeatureActor, critic_hidden: int) -> None:
-        """Wrap ``actor_net`` as the ProbabilisticActor (TanhNormal on [-1, 1]) and add the critic."""
+    def _finish(self, actor_net: FeatureActor, critic_hidden: int, features_op: TensorDictModuleBase | None = None) -> None:
+        """Wrap ``actor_net``: ``actor``, the ProbabilisticActor (TanhNormal on [-1, 1]) from the inputs
+        (what checkpoints store); ``features_op``, the feature pass (``actor_net.features`` unless a
+        learner writes more entries); ``head`` and ``policy_head``, the actor from ``"features"``; and
+        ``critic``, the detached critic from ``"features"``."""
         self.actor_net = actor_net
         self.actor = tanh_normal_actor(actor_net, self.in_keys)
-        self.critic = ValueOperator(DetachedCritic(actor_net, critic_hidden), in_keys=self.in_keys)
+        self.features_op = features_op or TensorDictModule(actor_net.features, in_keys=list(self.in_keys), out_keys=[FEATURES])
+        self.head = TensorDictModule(actor_net, in_keys=[FEATURES], out_keys=["loc", "scale"], method="head")
+        self.policy_head: ProbabilisticActor = tanh_normal(self.head)
+        self.critic = ValueOperator(DetachedCritic(actor_net.feature_dim, critic_hidden), in_keys=[FEATURES])
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The model's outputs on ``tensordict`` (its ``in_keys``), written into it: the feature pass's
+        entries, ``loc`` and ``scale`` (the policy's Gaussian before the tanh), ``state_value`` and,
+        for a model with one, ``latent``."""
+        self.features_op(tensordict)
+        self.head(tensordict)
+        self.critic(tensordict)
+        if "latent" not in self.features_op.out_keys and type(self).latent is not RobotModel.latent:
+            tensordict.set("latent", self.latent(*(tensordict.get(key) for key in self.in_keys)))
+        return tensordict
 
     def latent(self, *inputs: torch.Tensor) -> torch.Tensor | None:
         """The latent the policy acts on, for the inputs of one step; None without one."""
         return None
-
-    def privileged_inputs(self, privileged: dict[str, np.ndarray]) -> tuple[torch.Tensor, ...]:
-        """Training-time inputs beyond (history, observation), from the env's privileged infos, in the
-        order of ``in_keys`` after them (a model whose ``in_keys`` list more keys must override this)."""
-        raise NotImplementedError(f"{type(self).__name__} reads {self.in_keys} but defines no privileged_inputs")
 
     def checkpoint_modules(self) -> dict[str, nn.Module]:
         """What a checkpoint stores (and ``load`` restores)."""

@@ -16,8 +16,8 @@ from typing import Any, ClassVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
-from torch import nn
 from torchrl.objectives import LossModule
 
 from learners.rl.ppo import clip_ppo_loss, ppo_objective
@@ -25,9 +25,8 @@ from learners.rl.ppo import clip_ppo_loss, ppo_objective
 __all__ = ["BehaviourCloningLoss", "PPOBCLoss"]
 
 class BehaviourCloningLoss(LossModule):
-    """Squared distance between the policy's deterministic action (tanh of its Gaussian's mean, from
-    ``actor`` on the model's inputs, read under the model's own ``in_keys``, as its TorchRL actor reads
-    them) and the expert's."""
+    """Squared distance between the policy's deterministic action (tanh of its Gaussian's mean ``loc``,
+    which ``actor``, a TensorDict module, writes from its ``in_keys``) and the expert's."""
 
     @dataclass
     class _AcceptedKeys:
@@ -35,25 +34,27 @@ class BehaviourCloningLoss(LossModule):
 
     default_keys = _AcceptedKeys
 
-    def __init__(self, actor: nn.Module, in_keys: list[str]) -> None:
+    def __init__(self, actor: TensorDictModuleBase) -> None:
         super().__init__()
-        self.actor, self.inputs = actor, tuple(in_keys)
+        self.actor = actor
 
     def _forward_value_estimator_keys(self, **kwargs: Any) -> None:
         pass  # no value estimator
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        loc, _ = self.actor(*(tensordict.get(key) for key in self.inputs))
+        loc = self.actor(tensordict.select(*self.actor.in_keys)).get("loc")
         action = torch.tanh(loc)  # the policy's mode-like action (see learners.rl.mlp)
         expert = tensordict.get(self.tensor_keys.expert_action).reshape(action.shape)
         return TensorDict({"loss_bc": (expert - action).pow(2).sum(-1).mean()}, batch_size=[])
 
 
 class PPOBCLoss(LossModule):
-    """lambda_PPO L_PPO + lambda_BC L_BC on a robot model's rollout. The model's inputs and its critic's
-    output are under the model's names (``in_keys``, ``state_value``: its actor and critic were built with
-    them); every other entry is read under the loss's ``_AcceptedKeys`` (``set_keys`` renames those, for
-    the PPO and BC parts alike)."""
+    """lambda_PPO L_PPO + lambda_BC L_BC on a robot model's rollout. The model's feature pass runs once
+    (``model.features_op`` on a shallow copy of the mini-batch: the caller's TensorDict is not written);
+    PPO's actor and critic and BC read its ``features``. The model's inputs and outputs are under the
+    model's names (``in_keys``, ``features``, ``loc``, ``state_value``: its modules were built with them);
+    every other entry is read under the loss's ``_AcceptedKeys`` (``set_keys`` renames those, for the PPO
+    and BC parts alike). A subclass's own terms read the copy that :meth:`model_outputs` returns."""
 
     @dataclass
     class _AcceptedKeys:
@@ -68,9 +69,10 @@ class PPOBCLoss(LossModule):
 
     def __init__(self, model: Any, config: Any) -> None:
         super().__init__()
-        self.ppo = clip_ppo_loss(model.actor, model.critic, clip_epsilon=config.clip_epsilon, entropy_coeff=config.entropy_coeff,
+        self.features = model.features_op  # first, so the loss's parameters come in the model's order
+        self.ppo = clip_ppo_loss(model.policy_head, model.critic, clip_epsilon=config.clip_epsilon, entropy_coeff=config.entropy_coeff,
                                  critic_coeff=config.critic_coeff, critic_loss=config.critic_loss)
-        self.bc = BehaviourCloningLoss(model.actor_net, model.in_keys)
+        self.bc = BehaviourCloningLoss(model.head)
         self.lambda_ppo, self.lambda_bc = config.lambda_ppo, config.lambda_bc
         self._forward_value_estimator_keys()
 
@@ -81,10 +83,18 @@ class PPOBCLoss(LossModule):
                           advantage=keys.advantage, value_target=keys.value_target)
         self.bc.set_keys(expert_action=keys.expert_action)
 
+    def model_outputs(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """A shallow copy of ``tensordict`` with the model's feature pass written into it."""
+        return self.features(tensordict.copy())
+
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        terms = self.ppo(tensordict)
+        return self.ppo_bc_terms(self.model_outputs(tensordict))
+
+    def ppo_bc_terms(self, outputs: TensorDictBase) -> TensorDict:
+        """The PPO and BC terms on ``outputs`` (a mini-batch with the feature pass written)."""
+        terms = self.ppo(outputs)
         loss_ppo = self.lambda_ppo * ppo_objective(terms)
-        loss_bc = self.bc(tensordict)["loss_bc"]
+        loss_bc = self.bc(outputs)["loss_bc"]
         return TensorDict({
             "loss_ppo": loss_ppo, "loss_bc": self.lambda_bc * loss_bc,
             "objective": terms["loss_objective"].detach(), "critic": terms["loss_critic"].detach(),

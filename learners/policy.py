@@ -24,7 +24,6 @@ from learners.interactions import InteractionMemory
 from learners.model import RobotModel
 from learners.rl.mlp import sample_tanh_normal
 from learners.rl.rows import by_blocks
-from learners.rl.shared_passes import shared_passes
 from learners.rollout import Step
 
 __all__ = ["SamplingRobot", "TrainedPolicy"]
@@ -43,8 +42,11 @@ class TrainedPolicy:
         self.memory: InteractionMemory | None = None
         self.inputs: tuple[torch.Tensor, ...] = ()  #: the model's inputs at the last ``act``, in ``in_keys`` order
         self.num_envs = 0
+        #: history steps kept (``"history"`` in the model's in_keys), past interactions remembered (``"memory"``)
+        self.window_steps = model.net_config.window if "history" in model.in_keys else 0
+        self.memory_interactions = model.net_config.memory_interactions if "memory" in model.in_keys else 0
         #: consecutive episodes with one human the policy is meant for (evaluation plays that many)
-        self.interactions = int(getattr(model.net_config, "interactions", 1)) if model.memory else 1
+        self.interactions = int(getattr(model.net_config, "interactions", 1)) if self.memory_interactions else 1
 
     def attach(self, env: FrozenHumanVectorEnv) -> None:
         """The scenes it is about to play: the policy computes each scene's row at the scene's key."""
@@ -58,9 +60,10 @@ class TrainedPolicy:
     def reset(self, num_envs: int) -> None:
         c = self.model.net_config
         self.num_envs = num_envs
-        self.window = HistoryWindow(num_envs, self.model.window, c.obs_dim, c.human_act_dim, c.robot_act_dim) if self.model.window else None
-        self.memory = (InteractionMemory(num_envs, self.model.memory, c.memory_steps, c.obs_dim, c.human_act_dim, c.robot_act_dim)
-                       if self.model.memory else None)
+        self.window = (HistoryWindow(num_envs, self.window_steps, c.obs_dim, c.human_act_dim, c.robot_act_dim)
+                       if self.window_steps else None)
+        self.memory = (InteractionMemory(num_envs, self.memory_interactions, c.memory_steps, c.obs_dim, c.human_act_dim, c.robot_act_dim)
+                       if self.memory_interactions else None)
 
     def start_episode(self, new_human: np.ndarray) -> None:
         """A new episode in every scene; the memory of past episodes stays where the human did not change."""
@@ -111,7 +114,8 @@ class TrainedPolicy:
 
 class SamplingRobot(TrainedPolicy):
     """The training rollout's robot: samples from the actor and keeps each step's TensorDict. A model
-    that trains on privileged inputs (``RobotModel.privileged_inputs``) gets them from the env here.
+    that trains on privileged inputs (in its ``in_keys`` beyond history, memory and observation) gets
+    them from the env here, through its ``privileged_inputs`` method.
     Its noise is keyed by scene (``policy-noise`` of :mod:`assistive_marl.randomness`): each scene draws
     its episode's standard normals from its own stream, so a chunked rollout samples the same actions."""
 
@@ -136,7 +140,11 @@ class SamplingRobot(TrainedPolicy):
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         inputs = super()._inputs(observation)
         if len(self.model.in_keys) > len(inputs):  # the rest are privileged, training-time inputs
-            inputs = inputs + tuple(self.model.privileged_inputs(self.env.privileged()))
+            privileged_inputs = getattr(self.model, "privileged_inputs", None)
+            if privileged_inputs is None:
+                raise TypeError(f"{type(self.model).__name__} reads {list(self.model.in_keys)} but defines no privileged_inputs "
+                                "(a model's inputs beyond history, memory and observation come from the env's privileged infos)")
+            inputs = inputs + tuple(privileged_inputs(self.env.privileged()))
             self.inputs = inputs
         return inputs
 
@@ -151,9 +159,9 @@ class SamplingRobot(TrainedPolicy):
 
         def sample(*block: torch.Tensor) -> tuple[torch.Tensor, ...]:
             *x, eps = block
-            with shared_passes(self.model):  # the critic reads the actor's feature pass
-                loc, scale = self.model.actor_net(*x)
-                value = self.model.critic.module(*x)
+            features = self.model.actor_net.features(*x)  # one feature pass for the actor and the critic
+            loc, scale = self.model.actor_net.head(features)
+            value = self.model.critic.module(features)
             return (loc, scale, *sample_tanh_normal(loc, scale, noise=eps), value)
 
         loc, scale, action, log_prob, value = by_blocks(sample, (*inputs, noise), self.keys(rows))

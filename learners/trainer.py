@@ -53,7 +53,6 @@ from learners.rl.job_progress import run_bars_enabled
 from learners.rl.logger import MetricLog
 from learners.rl.ppo import ppo_update
 from learners.rl.ppo_config import PPOConfig
-from learners.rl.shared_passes import shared_passes
 from learners.rollout import ScenePool, play_episode
 
 __all__ = ["TrainedLearner", "TrainerConfig", "TrainingHooks", "collect", "train_robot", "training_setup", "update"]
@@ -134,15 +133,9 @@ class TrainedLearner(Learner):
 
 def update(model: RobotModel, loss: LossModule, batch: TensorDict, optimizer: torch.optim.Optimizer, config: TrainerConfig,
            generator: torch.Generator | None = None) -> dict[str, float]:
-    """One iteration's updates (:func:`~learners.rl.ppo.ppo_update`), each mini-batch's loss with the
-    model's feature passes shared (:func:`~learners.rl.shared_passes.shared_passes`): the actor, the
-    critic, BC and a learner's own terms read one encoder pass."""
-
-    def loss_of(minibatch: TensorDict) -> TensorDict:
-        with shared_passes(model):
-            return loss(minibatch)
-
-    return ppo_update(loss_of, batch, optimizer, epochs=config.epochs, minibatch_size=max(1, batch.shape[0] // config.minibatches),
+    """One iteration's updates (:func:`~learners.rl.ppo.ppo_update`) of the learner's loss module (which
+    runs the model's feature pass once per mini-batch: :class:`~learners.objectives.PPOBCLoss`)."""
+    return ppo_update(loss, batch, optimizer, epochs=config.epochs, minibatch_size=max(1, batch.shape[0] // config.minibatches),
                       max_grad_norm=config.max_grad_norm, loss_keys=loss.loss_keys, generator=generator)
 
 

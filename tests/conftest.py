@@ -92,9 +92,10 @@ class FlatWindow(nn.Module):
 
 class AcmeModel(RobotModel):
     arch_class = AcmeArch
+    in_keys = ("history", "observation")
 
     def __init__(self, config):
-        super().__init__(config, config.window)
+        super().__init__(config)
         features = FeatureActor(FlatWindow(), config.window * config.entry_dim, config.hidden, config.robot_act_dim)
         self._finish(features, config.hidden)
 

@@ -8,6 +8,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("torchrl")
 
 from tensordict import TensorDict  # noqa: E402
+from tensordict.nn import TensorDictModule  # noqa: E402
 
 from learners.history import HistoryWindow  # noqa: E402
 from learners.objectives import BehaviourCloningLoss  # noqa: E402
@@ -56,7 +57,7 @@ def test_behaviour_cloning_loss_by_hand():
 
     batch = TensorDict({"observation": torch.tensor([[0.5, -0.5], [0.0, 0.0]]),
                         "robot": {"expert": torch.tensor([[1.0, 0.0], [0.0, 0.0]])}}, batch_size=[2])
-    loss = BehaviourCloningLoss(Atanh(), ["observation"])
+    loss = BehaviourCloningLoss(TensorDictModule(Atanh(), in_keys=["observation"], out_keys=["loc", "scale"]))
     loss.set_keys(expert_action=("robot", "expert"))
     # (0.5^2 + 0.5^2) = 0.5 and 0 -> mean 0.25
     assert loss(batch)["loss_bc"].item() == pytest.approx(0.25, abs=1e-6)

@@ -43,47 +43,105 @@ def test_ppo_update_steps_and_means_by_hand():
     assert means["loss_b"] == pytest.approx((0.0 + 0.125) / 2)
 
 
-def test_shared_passes_compute_a_module_once_and_keep_the_gradients():
-    import torch
-    from torch import nn
+def _palm_batch(n: int = 8):
+    gen = torch.Generator().manual_seed(1)
+    return TensorDict({
+        "history": torch.randn(n, 4, 10, generator=gen), "observation": torch.randn(n, 5, generator=gen),
+        "action": torch.rand(n, 3, generator=gen) * 1.8 - 0.9, "action_log_prob": torch.randn(n, generator=gen),
+        "state_value": torch.randn(n, 1, generator=gen), "advantage": torch.randn(n, 1, generator=gen),
+        "value_target": torch.randn(n, 1, generator=gen), "expert_action": torch.rand(n, 3, generator=gen) - 0.5,
+        "human_action": torch.randn(n, 2, generator=gen),
+    }, batch_size=[n])
 
-    from learners.rl.shared_passes import shared, shared_passes
+
+@pytest.mark.parametrize("name,module", [("palm", "encoder.gru"), ("rnn", "gru"), ("mlp", None)])
+def test_a_loss_runs_the_feature_module_once_and_its_gradients_are_those_of_separate_passes(name, module):
+    """PALM's GRU (read by the policy, the critic, BC and L_pred) and the RNN's (policy, critic, BC) run
+    once per loss call; the gradients equal those of a loss that passes each term its own features."""
+    from learners.api import get_learner, make_config
+    from learners.model import FEATURES, RobotDims
+
+    learner = get_learner(name)(make_config(name, {}))
+    torch.manual_seed(0)
+    model = learner.build_model(RobotDims(5, 2, 3))
+    loss = learner.loss_module(model)
+    batch = _palm_batch()
+    calls = []
+    if module is not None:
+        model.get_submodule(module).register_forward_hook(lambda *a: calls.append(1))
+    torch.manual_seed(2)
+    out = loss(batch)
+    assert len(calls) == (1 if module else 0)
+    total = sum(out[key] for key in loss.loss_keys)
+    shared = torch.autograd.grad(total, list(model.actor_net.parameters()), allow_unused=True)
+
+    # by hand: the same terms, each reading a feature pass of its own
+    def own_features(td):
+        return model.features_op(td.copy())
+
+    torch.manual_seed(2)
+    ppo = loss.ppo(own_features(batch))
+    by_hand = loss.lambda_ppo * (ppo["loss_objective"] + ppo["loss_critic"] + ppo["loss_entropy"])
+    loc = model.head(own_features(batch)).get("loc")
+    by_hand = by_hand + loss.lambda_bc * (batch["expert_action"] - torch.tanh(loc)).pow(2).sum(-1).mean()
+    if name == "palm":
+        pred = loss.prediction(batch)  # its own encoder pass, from the history
+        by_hand = by_hand + loss.lambda_pred * (pred["loss_pred"] + pred["loss_kl"])
+    assert torch.allclose(total, by_hand, rtol=1e-6, atol=1e-7)
+    separate = torch.autograd.grad(by_hand, list(model.actor_net.parameters()), allow_unused=True)
+    for a, b in zip(shared, separate):
+        assert (a is None) == (b is None)
+        if a is not None:
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    assert FEATURES not in batch.keys()  # the caller's batch is not written
+
+
+@pytest.mark.parametrize("name", ["palm", "vrnn", "rnn", "mlp"])
+def test_a_model_writes_its_outputs_into_the_tensordict_as_its_plain_calls_give_them(name):
+    from learners.api import get_learner, make_config
+    from learners.model import RobotDims
+
+    learner = get_learner(name)(make_config(name, {}))
+    torch.manual_seed(0)
+    model = learner.build_model(RobotDims(5, 2, 3)).eval()
+    batch = _palm_batch()
+    inputs = [batch[key] for key in model.in_keys]
+    out = model(batch.select(*model.in_keys))
+    loc, scale = model.actor_net(*inputs)
+    torch.testing.assert_close(out["loc"], loc, rtol=0, atol=0)
+    torch.testing.assert_close(out["scale"], scale, rtol=0, atol=0)
+    features = model.actor_net.features(*inputs)
+    torch.testing.assert_close(out["features"], features, rtol=0, atol=0)
+    # the critic: its own MLP on the features (no gradient reaches them)
+    torch.testing.assert_close(out["state_value"], model.critic.module.body(features), rtol=0, atol=0)
+    latent = model.latent(*inputs)
+    if latent is None:
+        assert "latent" not in out.keys()
+    else:
+        torch.testing.assert_close(out["latent"], latent, rtol=0, atol=0)
+    out["state_value"].sum().backward()
+    assert all(p.grad is None for p in model.actor_net.features.parameters())  # the critic's value stops at the features
+
+
+def test_prediction_loss_reads_the_feature_pass_encoder_state_or_computes_it():
+    from learners.palm.losses import PredictionLoss
+    from learners.palm.modules import PALMModel, PALMNetConfig
 
     torch.manual_seed(0)
-    inner = nn.Linear(3, 2)
-    outer = nn.Sequential(inner)
-    calls = []
-    inner.register_forward_hook(lambda *a: calls.append(1))
-    x = torch.randn(5, 3)
-
-    def loss() -> torch.Tensor:
-        with torch.no_grad():
-            detached = shared(inner, x)  # the critic's way: no gradients
-        a = shared(inner, x)
-        b = shared(inner, x.reshape(5, 3))  # a view of the same storage is the same input
-        return (a.pow(2).sum() + b.sum() + detached.sum()), detached
-
-    inner.zero_grad()
-    plain, _ = loss()
-    plain.backward()
-    plain_grad = inner.weight.grad.clone()
-    assert len(calls) == 3  # outside the context: a plain call each time
-    calls.clear()
-    inner.zero_grad()
-    with shared_passes(outer):
-        total, detached = loss()
-    total.backward()
-    assert len(calls) == 2  # the no-grad pass, then one pass with gradients shared by both callers
-    assert not detached.requires_grad
-    assert total.item() == plain.item()
-    torch.testing.assert_close(inner.weight.grad, plain_grad)
-    calls.clear()
-    with shared_passes(outer):
-        shared(inner, x)
-        shared(inner, x + 0)  # other values: another pass
-        with torch.no_grad():
-            assert not shared(inner, x).requires_grad  # a graded output handed out detached
-    assert len(calls) == 2
+    model = PALMModel(PALMNetConfig(5, 2, 3)).eval()  # eval: z = mu, no sampling to line up
+    loss = PredictionLoss(model.encoder, model.decoder)
+    loss.set_keys(history="history", human_action="human_action")
+    batch = _palm_batch()
+    computed = loss(batch)
+    written = model.features_op(batch.copy())
+    assert "encoder_state" in written.keys()
+    written["encoder_state"] = written["encoder_state"] * 0  # a planted state is what it reads
+    planted = loss(written)
+    zeros = model.decoder(model.encoder.mu(torch.zeros(1, model.net_config.encoder_hidden)))
+    expected = (zeros - batch["human_action"]).pow(2).sum(-1).mean()
+    torch.testing.assert_close(planted["loss_pred"], expected)
+    assert not torch.equal(planted["loss_pred"], computed["loss_pred"])
+    torch.testing.assert_close(loss(model.features_op(batch.copy()))["loss_pred"], computed["loss_pred"], rtol=0, atol=0)
 
 
 def test_job_progress_eta_counts_the_workers_once():

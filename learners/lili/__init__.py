@@ -17,7 +17,7 @@ scores the mean, first meeting included.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -42,6 +42,7 @@ class LILIArch:
     latent_dim: int = knob(8, low=1)  #: size of z (LILI's)
     encoder_hidden: int = knob(128, low=1)  #: hidden size of the strategy encoder and the decoder (LILI's 128-128)
     policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
+    memory_interactions: ClassVar[int] = 1  #: interactions remembered: the last one (LILI's; not a knob)
 
 
 @dataclasses.dataclass
@@ -63,9 +64,10 @@ class LILIFeatures(nn.Module):
 
 class LILIModel(RobotModel):
     arch_class = LILIArch
+    in_keys = ("memory", "observation")
 
     def __init__(self, config: LILINetConfig) -> None:
-        super().__init__(config, window=0, memory=1)
+        super().__init__(config)
         h = config.encoder_hidden
         entry = memory_entry_dim(config.obs_dim, config.human_act_dim, config.robot_act_dim)
         self.encoder = StrategyEncoder(config.memory_steps, entry, (h, h), config.latent_dim)

@@ -38,7 +38,7 @@ class MLPModel(RobotModel):
     arch_class = MLPArch
 
     def __init__(self, config: MLPNetConfig) -> None:
-        super().__init__(config, window=0)
+        super().__init__(config)
         self._finish(FeatureActor(ObservationFeatures(), config.obs_dim, config.policy_hidden, config.robot_act_dim), config.policy_hidden)
 
 

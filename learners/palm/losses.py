@@ -24,11 +24,14 @@ __all__ = ["PredictionLoss", "PALMLoss"]
 
 class PredictionLoss(LossModule):
     """Predict the human's action at step t from the window ending at o_t (``loss_pred``: the squared
-    error; ``loss_kl``: c_KL times the KL; ``kl``: the KL, detached)."""
+    error; ``loss_kl``: c_KL times the KL; ``kl``: the KL, detached). The encoder's summary of the window
+    is read from ``encoder_state`` where the model's feature pass wrote it (one GRU pass for the policy
+    and L_pred), else computed from ``history``."""
 
     @dataclass
     class _AcceptedKeys:
         history: NestedKey = ("robot", "history")  #: the robot's history window ending at o_t
+        encoder_state: NestedKey = "encoder_state"  #: the encoder's summary of it, where already computed
         human_action: NestedKey = ("human", "action")  #: the human's action at step t (the target)
 
     default_keys = _AcceptedKeys
@@ -42,10 +45,14 @@ class PredictionLoss(LossModule):
         pass  # no value estimator
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        window = tensordict.get(self.tensor_keys.history)
-        window = window.reshape(-1, *window.shape[-2:])
-        target = tensordict.get(self.tensor_keys.human_action).reshape(window.shape[0], -1)
-        mu, log_sigma, z = self.encoder(window)
+        keys = self.tensor_keys
+        summary = tensordict.get(keys.encoder_state, None)
+        if summary is None:
+            window = tensordict.get(keys.history)
+            summary = self.encoder.summary(window.reshape(-1, *window.shape[-2:]))
+        summary = summary.reshape(-1, summary.shape[-1])
+        target = tensordict.get(keys.human_action).reshape(summary.shape[0], -1)
+        mu, log_sigma, z = self.encoder.heads(summary)
         error = (self.decoder(z) - target).pow(2).sum(-1).mean()
         kl = kl_to_standard_normal(mu, log_sigma).mean()
         return TensorDict({"loss_pred": error, "loss_kl": self.kl_coeff * kl, "kl": kl.detach()}, batch_size=[])
@@ -72,11 +79,13 @@ class PALMLoss(PPOBCLoss):
         super()._forward_value_estimator_keys(**kwargs)
         prediction = getattr(self, "prediction", None)  # not made yet when the base sets its parts' keys
         if prediction is not None:
-            prediction.set_keys(history="history", human_action=self.tensor_keys.human_action)  # history: a model input
+            # history and encoder_state: the model's input and its feature pass's output, under its names
+            prediction.set_keys(history="history", encoder_state="encoder_state", human_action=self.tensor_keys.human_action)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        out = super().forward(tensordict)
-        prediction = self.prediction(tensordict)
+        outputs = self.model_outputs(tensordict)
+        out = self.ppo_bc_terms(outputs)
+        prediction = self.prediction(outputs)
         out.set("loss_pred", self.lambda_pred * (prediction["loss_pred"] + prediction["loss_kl"]))
         out.set("pred", prediction["loss_pred"].detach())
         out.set("kl", prediction["kl"])

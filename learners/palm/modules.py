@@ -11,13 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
 from learners.knobs import knob
-from learners.model import FeatureActor, RobotModel, count_parameters, with_dims
+from learners.model import FEATURES, FeatureActor, RobotModel, count_parameters, with_dims
 from learners.rl.gaussian import LOG_SIGMA_RANGE, reparameterize
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.rl.shared_passes import shared
 
 __all__ = ["PALMArch", "PALMNetConfig", "HistoryEncoder", "ActionDecoder", "PALMFeatures", "PALMModel", "palm_actor_parameter_count"]
 
@@ -39,7 +39,9 @@ PALMNetConfig = with_dims(PALMArch)
 
 
 class HistoryEncoder(nn.Module):
-    """Window [N, w, entry] -> (mu, log_sigma, z), each [N, latent]; z is sampled in training mode."""
+    """Window [N, w, entry] -> (mu, log_sigma, z), each [N, latent]; z is sampled in training mode. In
+    two parts, as the model's feature pass writes them: ``summary`` (the GRU's final hidden state,
+    ``"encoder_state"``) and ``heads`` (the Gaussian read off it)."""
 
     def __init__(self, config: PALMNetConfig) -> None:
         super().__init__()
@@ -48,9 +50,20 @@ class HistoryEncoder(nn.Module):
         self.log_sigma = nn.Linear(config.encoder_hidden, config.latent_dim)
 
     def forward(self, window: torch.Tensor, sample: bool | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        _, hidden = shared(self.gru, window)  # one GRU pass for the policy's features and L_pred
-        final = hidden[-1]
-        mu, log_sigma = self.mu(final), self.log_sigma(final).clamp(*LOG_SIGMA_RANGE)
+        return self.heads(self.summary(window), sample)
+
+    def summary(self, window: torch.Tensor) -> torch.Tensor:
+        """The GRU's final hidden state over the window [N, hidden]."""
+        _, hidden = self.gru(window)
+        return hidden[-1]
+
+    def mean(self, summary: torch.Tensor) -> torch.Tensor:
+        """mu, the policy's latent, from the summary."""
+        return self.mu(summary)
+
+    def heads(self, summary: torch.Tensor, sample: bool | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(mu, log_sigma, z) from the summary; z sampled when ``sample`` (default: in training mode)."""
+        mu, log_sigma = self.mu(summary), self.log_sigma(summary).clamp(*LOG_SIGMA_RANGE)
         sample = self.training if sample is None else sample
         z = reparameterize(mu, log_sigma) if sample else mu
         return mu, log_sigma, z
@@ -78,8 +91,20 @@ class PALMFeatures(nn.Module):
         self.encoder, self.policy_gradients = encoder, policy_gradients
 
     def forward(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
-        mu, _, _ = self.encoder(history, sample=False)
-        return torch.cat((observation, mu if self.policy_gradients else mu.detach()), dim=-1)
+        return self.from_latent(observation, self.encoder(history, sample=False)[0])
+
+    def from_latent(self, observation: torch.Tensor, latent: torch.Tensor) -> torch.Tensor:
+        """concat(o_t, mu_t) from a given mean latent."""
+        return torch.cat((observation, latent if self.policy_gradients else latent.detach()), dim=-1)
+
+    def pass_op(self) -> TensorDictSequential:
+        """The feature pass on a TensorDict: ``history`` to ``encoder_state`` (the GRU's, which L_pred
+        reads too), to ``latent`` (mu), with ``observation`` to ``features``."""
+        return TensorDictSequential(
+            TensorDictModule(self.encoder, in_keys=["history"], out_keys=["encoder_state"], method="summary"),
+            TensorDictModule(self.encoder, in_keys=["encoder_state"], out_keys=["latent"], method="mean"),
+            TensorDictModule(self, in_keys=["observation", "latent"], out_keys=[FEATURES], method="from_latent"),
+        )
 
 
 def _palm_actor(config: PALMNetConfig, encoder: HistoryEncoder) -> FeatureActor:
@@ -92,12 +117,14 @@ class PALMModel(RobotModel):
     the actor's loss and L_pred shape the encoder)."""
 
     arch_class = PALMArch
+    in_keys = ("history", "observation")
 
     def __init__(self, config: PALMNetConfig) -> None:
-        super().__init__(config, config.window)
+        super().__init__(config)
         self.encoder = HistoryEncoder(config)
         self.decoder = ActionDecoder(config)
-        self._finish(_palm_actor(config, self.encoder), config.policy_hidden)
+        actor = _palm_actor(config, self.encoder)
+        self._finish(actor, config.policy_hidden, features_op=actor.features.pass_op())
 
     def latent(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
         return self.encoder(history, sample=False)[0]

@@ -88,9 +88,10 @@ class RILIFeatures(nn.Module):
 
 class RILIModel(RobotModel):
     arch_class = RILIArch
+    in_keys = ("memory", "observation")
 
     def __init__(self, config: RILINetConfig) -> None:
-        super().__init__(config, window=0, memory=config.memory_interactions)
+        super().__init__(config)
         h, z = config.encoder_hidden, config.latent_dim
         self.parts = RILIParts(config)
         self.decoder = build_mlp(MLPConfig(config.obs_dim + config.robot_act_dim + z, 1, (h, h)))

@@ -19,7 +19,7 @@ from learners.rl.mlp import ACTIVATIONS, MLPConfig, build_mlp, deterministic_act
 
 __all__ = [
     "ACTIVATIONS", "ActorCriticConfig", "MLPConfig", "SamplingPolicy", "actor_mlp", "build_mlp",
-    "deterministic_action", "make_actor", "make_critic", "tanh_normal_actor",
+    "deterministic_action", "make_actor", "make_critic", "tanh_normal", "tanh_normal_actor",
 ]
 
 
@@ -38,13 +38,12 @@ class ActorCriticConfig:
         return MLPConfig(self.obs_dim, 1, self.hidden)
 
 
-def tanh_normal_actor(net: nn.Module, in_keys: Sequence[Any], prefix: tuple[str, ...] = ()) -> ProbabilisticActor:
-    """A stochastic actor: ``net`` maps ``in_keys`` to (loc, scale) of a TanhNormal on [-1, 1]; it writes
-    ``action`` and ``action_log_prob`` (under ``prefix``, e.g. a group, when given)."""
+def tanh_normal(module: TensorDictModuleBase, prefix: tuple[str, ...] = ()) -> ProbabilisticActor:
+    """A stochastic actor over ``module``, which writes ``loc`` and ``scale`` (under ``prefix``, e.g. a
+    group, when given): a TanhNormal on [-1, 1] that writes ``action`` and ``action_log_prob``."""
     def key(name: str) -> Any:
         return (*prefix, name) if prefix else name
 
-    module = TensorDictModule(net, in_keys=list(in_keys), out_keys=[key("loc"), key("scale")])
     return ProbabilisticActor(
         module,
         in_keys=[key("loc"), key("scale")],
@@ -54,6 +53,12 @@ def tanh_normal_actor(net: nn.Module, in_keys: Sequence[Any], prefix: tuple[str,
         return_log_prob=True,
         log_prob_key=key("action_log_prob"),
     )
+
+
+def tanh_normal_actor(net: nn.Module, in_keys: Sequence[Any], prefix: tuple[str, ...] = ()) -> ProbabilisticActor:
+    """:func:`tanh_normal` over ``net``, which maps ``in_keys`` to (loc, scale)."""
+    out_keys = [(*prefix, "loc"), (*prefix, "scale")] if prefix else ["loc", "scale"]
+    return tanh_normal(TensorDictModule(net, in_keys=list(in_keys), out_keys=out_keys), prefix)
 
 
 def make_actor(group: str, config: MLPConfig) -> ProbabilisticActor:

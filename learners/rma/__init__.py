@@ -99,7 +99,7 @@ class RMAModel(RobotModel):
     net_config_class = RMANetConfig
 
     def __init__(self, config: RMANetConfig) -> None:
-        super().__init__(config, config.window)
+        super().__init__(config)
         if config.factors not in ("param", "onehot"):
             raise ValueError(f"RMA factors: expected 'param' or 'onehot', got {config.factors!r}")
         if config.factor_dim <= 0:

@@ -57,9 +57,10 @@ class RNNFeatures(nn.Module):
 
 class RNNModel(RobotModel):
     arch_class = RNNArch
+    in_keys = ("history", "observation")
 
     def __init__(self, config: RNNNetConfig) -> None:
-        super().__init__(config, config.window)
+        super().__init__(config)
         entry = config.obs_dim + config.human_act_dim + config.robot_act_dim
         self.gru = nn.GRU(entry, config.encoder_hidden, batch_first=True)
         hidden = config.actor_hidden

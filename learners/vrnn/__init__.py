@@ -92,9 +92,10 @@ class VRNNFeatures(nn.Module):
 
 class VRNNModel(RobotModel):
     arch_class = VRNNArch
+    in_keys = ("history", "observation")
 
     def __init__(self, config: VRNNNetConfig) -> None:
-        super().__init__(config, config.window)
+        super().__init__(config)
         self.encoder = VRNNEncoder(config)
         self._finish(FeatureActor(VRNNFeatures(self.encoder), config.obs_dim + config.encoder_hidden, config.policy_hidden,
                                   config.robot_act_dim), config.policy_hidden)
