@@ -162,7 +162,7 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                 robot_action = policy.act(obs[robot_agent][None].astype(np.float32))[0]
                 latent = policy.latent() if hasattr(policy, "latent") else None
                 predicted = _predicted_human_action(policy)
-                if getattr(policy, "inputs", None) and getattr(getattr(policy, "model", None), "window", 0):
+                if getattr(policy, "inputs", None) and getattr(policy, "window_steps", 0):  # a robot that reads a history window
                     windows.append(policy.inputs[0].clone())
                     actions.append(torch.as_tensor(human_action[None]))
                 obs, rewards, _, _, infos = env.step({human_agent: human_action, robot_agent: robot_action})

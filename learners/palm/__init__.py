@@ -1,7 +1,8 @@
 """PALM (Prediction-based Assistive Latent eMbedding), He et al., CoRL 2022, registered as ``palm``.
 
 ``modules`` (the encoder, decoder and PALM's robot model), ``losses`` (L_pred and PALM's training
-objective as TorchRL loss modules), ``adaptation`` (test-time optimization, Algorithm 2), ``online``
+objective as TorchRL loss modules), ``adaptation`` (test-time optimization, Algorithm 2: the protocol), ``prediction_steps`` (its gradient
+steps on L_pred), ``online``
 (within-episode adaptation: an online latent offset, issue 23, measured by ``tools/online_readings.py``) and
 ``learner`` (its config and the learner), ``ablations`` (PALM with one setting changed, registered
 as ``palm-no-pred``, ``palm-kl0``, ``palm-frozen-encoder`` and ``palm-gru6``). The training loop is the shared :mod:`learners.trainer`.

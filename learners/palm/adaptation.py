@@ -27,6 +27,9 @@ L_pred on the data it fit); ``adapt_select_by="return"`` (choose by the adapted 
 the mini evaluation episodes, not adapting among the candidates); ``adapt_accept`` (keep an
 adaptation only if the next ``adapt_episodes`` episodes' return is not lower: reads the reward at
 test time, which Algorithm 2 does not); ``adapt_anchor_coeff`` (a trust region on the latent mean).
+
+This module is the protocol (what is played, chosen and kept); the gradient steps themselves are
+:mod:`learners.palm.prediction_steps`.
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ from tensordict import TensorDict
 
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation
-from learners.palm.losses import PredictionLoss
+from learners.palm.prediction_steps import (OPTIMIZERS, PARAMETERS, PredictionAdapter, copy_policy, descend, latent_shift,
+                                            loss_value, optimize_encoder)
 from learners.rollout import Step, play_scenes
 from learners.policy import TrainedPolicy
 
@@ -49,9 +53,7 @@ __all__ = ["OPTIMIZERS", "PARAMETERS", "SCHEDULES", "SELECTION_CRITERIA", "STEP_
            "adapt_encoder", "chosen_config", "collect_prediction_data", "latent_shift", "loss_value", "optimize_encoder",
            "play_with_member", "select_adaptation"]
 
-OPTIMIZERS = ("sgd", "adam")  #: "sgd": theta - delta * grad (Algorithm 2); "adam": a fresh Adam per adaptation
 SCHEDULES = ("batch", "per-episode")  #: after all the episodes (D.2) / one step after each (Algorithm 2's loop)
-PARAMETERS = ("encoder", "decoder", "both")  #: what the steps change
 STEP_RULES = ("held-out", "fit")  #: the step count chosen on held-out train-human data / the lowest loss on the data fit
 SELECTION_CRITERIA = ("pred_loss", "return")  #: what the settings are chosen by on train humans
 
@@ -84,140 +86,6 @@ def play_with_member(policy: TrainedPolicy, population: HumanPopulation, member:
 def collect_prediction_data(policy: TrainedPolicy, population: HumanPopulation, member: Any, episodes: int, seed: int) -> TensorDict:
     """:func:`play_with_member`'s windows and human actions alone."""
     return play_with_member(policy, population, member, episodes, seed)[0]
-
-
-def loss_value(model: Any, data: TensorDict, kl_coeff: float, base: torch.nn.Module | None = None,
-               anchor_coeff: float = 0.0) -> float:
-    """The adaptation loss of ``model``'s prediction network on ``data``, with z = mu (no sampling):
-    L_pred + its KL, plus ``anchor_coeff`` times the latent mean's squared drift from ``base``'s."""
-    was_training = model.encoder.training
-    model.encoder.eval()
-    with torch.no_grad():
-        value = float(_objective(_prediction_loss(model, kl_coeff), data, base, anchor_coeff))
-    model.encoder.train(was_training)
-    return value
-
-
-def latent_shift(base: torch.nn.Module, encoder: torch.nn.Module, data: TensorDict) -> dict[str, float]:
-    """How far ``encoder``'s latent mean is from ``base``'s on ``data``'s windows (mean Euclidean norm),
-    and ``base``'s posterior sigma (its mean over windows and dims)."""
-    with torch.no_grad():
-        mu_0, log_sigma_0, _ = base(data["history"], sample=False)
-        mu, _, _ = encoder(data["history"], sample=False)
-    return {"latent_shift": float((mu - mu_0).norm(dim=-1).mean()), "sigma": float(log_sigma_0.exp().mean())}
-
-
-def _prediction_loss(model: Any, kl_coeff: float) -> PredictionLoss:
-    loss = PredictionLoss(model.encoder, model.decoder, kl_coeff)
-    loss.set_keys(history="history", human_action="human_action")  # the robot rollout's flat keys
-    return loss
-
-
-def _objective(loss: PredictionLoss, data: TensorDict, base: torch.nn.Module | None, anchor_coeff: float) -> torch.Tensor:
-    out = loss(data)
-    total = out["loss_pred"] + out["loss_kl"]
-    if base is not None and anchor_coeff > 0:
-        with torch.no_grad():
-            anchor, _, _ = base(data["history"], sample=False)
-        mu, _, _ = loss.encoder(data["history"], sample=False)
-        total = total + anchor_coeff * (mu - anchor).pow(2).sum(-1).mean()
-    return total
-
-
-def _copy(policy: TrainedPolicy, record: dict[str, Any] | None = None) -> TrainedPolicy:
-    """A copy of ``policy`` ready to play (its ``adaptation`` = ``record`` when given)."""
-    out = TrainedPolicy(copy.deepcopy(policy.model))
-    out.model.eval()
-    out.reset(1)
-    if record is not None:
-        out.adaptation = record
-    return out
-
-
-class PredictionAdapter:
-    """A copy of a policy whose prediction network takes gradient steps on L_pred (+ its KL, + the
-    latent anchor when ``anchor_coeff`` > 0); the original policy is left as it was.
-
-    Step k's latent samples come from torch seeded ``derive_seed(seed, "adaptation-steps", k)`` (the
-    global RNG is restored after), so an adaptation does not depend on what the process ran before."""
-
-    def __init__(self, policy: TrainedPolicy, *, lr: float, kl_coeff: float, optimizer: str = "sgd",
-                 parameters: str = "encoder", anchor_coeff: float = 0.0, seed: int = 0) -> None:
-        self.policy = _copy(policy)
-        self.loss = _prediction_loss(self.policy.model, kl_coeff)
-        chosen = {"encoder": [self.loss.encoder], "decoder": [self.loss.decoder], "both": [self.loss.encoder, self.loss.decoder]}
-        if parameters not in chosen:
-            raise ValueError(f"adapt_parameters: expected one of {PARAMETERS}, got {parameters!r}")
-        params = [p for module in chosen[parameters] for p in module.parameters()]
-        if optimizer == "sgd":  # no momentum, no weight decay: exactly theta - lr * grad
-            self.optimizer: torch.optim.Optimizer = torch.optim.SGD(params, lr=lr)
-        elif optimizer == "adam":
-            self.optimizer = torch.optim.Adam(params, lr=lr)
-        else:
-            raise ValueError(f"adapt_optimizer: expected one of {OPTIMIZERS}, got {optimizer!r}")
-        self.lr, self.kl_coeff, self.anchor_coeff, self.seed = lr, kl_coeff, anchor_coeff, seed
-        self.steps = 0
-        self.base = copy.deepcopy(policy.model.encoder).eval()  # the unadapted encoder: the anchor's and the shift's reference
-
-    def value(self, data: TensorDict) -> float:
-        """The adaptation loss on ``data`` with z = mu (no sampling)."""
-        return loss_value(self.policy.model, data, self.kl_coeff, self.base, self.anchor_coeff)
-
-    def step(self, data: TensorDict) -> None:
-        """One full-batch step on ``data``."""
-        if self.lr <= 0:
-            return
-        self.loss.encoder.train()
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(derive_seed(self.seed, "adaptation-steps", self.steps))
-            self.optimizer.zero_grad()
-            _objective(self.loss, data, self.base, self.anchor_coeff).backward()
-            self.optimizer.step()
-        self.steps += 1
-        self.loss.encoder.eval()
-
-    def latent_shift(self, data: TensorDict) -> dict[str, float]:
-        """:func:`latent_shift` of the adapted encoder from the unadapted one."""
-        return latent_shift(self.base, self.loss.encoder, data)
-
-    def snapshot(self) -> TrainedPolicy:
-        """A copy of the adapted policy as it is now, ready to play."""
-        return _copy(self.policy)
-
-
-def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float,
-                     anchor_coeff: float = 0.0, seed: int = 0, *, optimizer: str = "sgd", parameters: str = "encoder",
-                     keep: str = "lowest") -> TrainedPolicy:
-    """A copy of ``policy`` after ``steps`` full-batch steps on ``data``: the one after the last step
-    (``keep="last"``) or after the step with the lowest loss on ``data`` (``"lowest"``). ``lr`` 0
-    returns the copy unadapted. Its ``adaptation`` records the losses, the step kept and the shift."""
-    return _descend(policy, data, lr, steps, kl_coeff, anchor_coeff, seed, optimizer, parameters, keep)
-
-
-def _descend(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float, anchor_coeff: float,
-             seed: int, optimizer: str, parameters: str, keep: str,
-             each: Callable[[int, TrainedPolicy], None] | None = None) -> TrainedPolicy:
-    """:func:`optimize_encoder`, and ``each(k, policy after step k)`` for k = 1..steps."""
-    adapter = PredictionAdapter(policy, lr=lr, kl_coeff=kl_coeff, optimizer=optimizer, parameters=parameters,
-                                anchor_coeff=anchor_coeff, seed=seed)
-    before = adapter.value(data)
-    best, best_step, best_policy = before, 0, adapter.snapshot()
-    last = steps if lr > 0 else 0
-    for k in range(1, last + 1):
-        adapter.step(data)
-        value = adapter.value(data)
-        kept = keep == "last" or k == 1 or value < best
-        if each is None and not kept:
-            continue  # a copy only of what is scored or kept
-        current = adapter.snapshot()
-        current.adaptation = {"lr": lr, "steps": k, "loss_after": value}
-        if each is not None:
-            each(k, current)
-        if kept:
-            best, best_step, best_policy = value, k, current
-    best_policy.adaptation = {"loss_before": before, "loss_after": best, "steps": best_step, "lr": lr,
-                              **latent_shift(adapter.base, best_policy.model.encoder, data)}
-    return best_policy
 
 
 def _per_episode(policy: TrainedPolicy, population: HumanPopulation, member: Any, config: Any, lr: float,
@@ -257,7 +125,7 @@ def _adapt(policy: TrainedPolicy, population: HumanPopulation, member: Any, conf
                             steps_seed)
     data, before = play_with_member(policy, population, member, config.adapt_episodes, data_seed)
     keep = "last" if config.adapt_step_rule == "held-out" else "lowest"
-    adapted = _descend(policy, data, lr, steps, config.kl_coeff, config.adapt_anchor_coeff, steps_seed,
+    adapted = descend(policy, data, lr, steps, config.kl_coeff, config.adapt_anchor_coeff, steps_seed,
                           config.adapt_optimizer, config.adapt_parameters, keep)
     return adapted, before
 
@@ -269,7 +137,7 @@ def adapt_encoder(policy: TrainedPolicy, population: HumanPopulation, member: An
     and is kept only if their mean return is at least that of the adaptation episodes (else an
     unadapted copy is returned, with the rejected adaptation's record)."""
     if config.adapt_lr <= 0 or (config.adapt_schedule == "batch" and config.adapt_steps <= 0):  # chosen not to adapt
-        return _copy(policy, {"steps": 0, "lr": 0.0, **_settings(config)})
+        return copy_policy(policy, {"steps": 0, "lr": 0.0, **_settings(config)})
     adapted, before = _adapt(policy, population, member, config, config.adapt_lr, config.adapt_steps,
                              derive_seed(config.seed, "adaptation-data"), derive_seed(config.seed, "adaptation-steps"))
     adapted.adaptation.update(_settings(config))
@@ -277,7 +145,7 @@ def adapt_encoder(policy: TrainedPolicy, population: HumanPopulation, member: An
         _, after = play_with_member(adapted, population, member, config.adapt_episodes, derive_seed(config.seed, "adaptation-check"))
         adapted.adaptation.update(return_before=before, return_after=after, accepted=after >= before)
         if after < before:
-            return _copy(policy, {"steps": 0, "lr": 0.0, "rejected": adapted.adaptation})
+            return copy_policy(policy, {"steps": 0, "lr": 0.0, "rejected": adapted.adaptation})
     return adapted
 
 
@@ -321,11 +189,11 @@ def select_adaptation(policy: TrainedPolicy, population: HumanPopulation, config
         every_count = config.adapt_schedule == "batch" and config.adapt_step_rule == "held-out"
         mini_train = collect_prediction_data(policy, population, member, config.adapt_episodes, train_seed) if every_count else None
         if (0.0, 0) in scores:
-            score((0.0, 0), _copy(policy, {"lr": 0.0, "steps": 0}))
+            score((0.0, 0), copy_policy(policy, {"lr": 0.0, "steps": 0}))
         rates = sorted({lr for lr, _ in pairs if lr > 0})
         if every_count:
             for lr in rates:  # one descent per rate; every count scored on the mini evaluation set
-                _descend(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff, steps_seed,
+                descend(policy, mini_train, lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff, steps_seed,
                          config.adapt_optimizer, config.adapt_parameters, "last", each=lambda k, p, lr=lr: score((lr, k), p))
         else:
             for lr in rates:
