@@ -107,9 +107,9 @@ class RobotModel(nn.Module):
     The inputs a policy keeps for a model follow its ``in_keys``: ``"history"``, the last
     ``net_config.window`` steps (:class:`~learners.history.HistoryWindow`); ``"memory"``, the last
     ``net_config.memory_interactions`` episodes (:class:`~learners.interactions.InteractionMemory`);
-    ``"observation"``, o_t. Any other key is a training-time privileged input, which the model makes
-    from the env's privileged infos with a ``privileged_inputs(privileged)`` method of its own (RMA's
-    factors)."""
+    ``"observation"``, o_t. Any other key is an input of the training rollout alone, which the model
+    makes from the training env with a ``training_inputs(env)`` method of its own (RMA's privileged
+    factors; PALM's sampled latent offsets); a deployed policy acts without them."""
 
     arch_class: ClassVar[type]  #: the learner's architecture knobs (a dataclass its config inherits)
     net_config_class: ClassVar[type]  #: ``with_dims(arch_class)`` unless a subclass sets it (saved in every checkpoint)

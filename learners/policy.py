@@ -115,7 +115,7 @@ class TrainedPolicy:
 class SamplingRobot(TrainedPolicy):
     """The training rollout's robot: samples from the actor and keeps each step's TensorDict. A model
     that trains on privileged inputs (in its ``in_keys`` beyond history, memory and observation) gets
-    them from the env here, through its ``privileged_inputs`` method.
+    them from the env here, through its ``training_inputs(env)`` method.
     Its noise is keyed by scene (``policy-noise`` of :mod:`assistive_marl.randomness`): each scene draws
     its episode's standard normals from its own stream, so a chunked rollout samples the same actions."""
 
@@ -140,11 +140,11 @@ class SamplingRobot(TrainedPolicy):
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         inputs = super()._inputs(observation)
         if len(self.model.in_keys) > len(inputs):  # the rest are privileged, training-time inputs
-            privileged_inputs = getattr(self.model, "privileged_inputs", None)
-            if privileged_inputs is None:
-                raise TypeError(f"{type(self.model).__name__} reads {list(self.model.in_keys)} but defines no privileged_inputs "
-                                "(a model's inputs beyond history, memory and observation come from the env's privileged infos)")
-            inputs = inputs + tuple(privileged_inputs(self.env.privileged()))
+            training_inputs = getattr(self.model, "training_inputs", None)
+            if training_inputs is None:
+                raise TypeError(f"{type(self.model).__name__} reads {list(self.model.in_keys)} but defines no training_inputs "
+                                "(a model's inputs beyond history, memory and observation come from the training env)")
+            inputs = inputs + tuple(training_inputs(self.env))
             self.inputs = inputs
         return inputs
 

@@ -430,3 +430,33 @@ def test_adaptation_acceptance_keeps_the_trained_encoder_when_the_return_falls(t
     monkeypatch.setattr(adaptation, "play_with_member", lambda *a: (real(*a)[0], 1.0))  # equal returns: accepted
     accepted = adaptation.adapt_encoder(policy, population, population.members("test")[0], config)
     assert accepted.adaptation["accepted"] is True and accepted.adaptation["steps"] >= 1
+
+
+def test_latent_offsets_are_drawn_per_episode_stored_and_read_by_the_loss(mini_archive, tmp_path):
+    """``latent_offset_std`` > 0 (issue 23's candidate 3): each training scene's episode gets one offset,
+    the batch keeps it, the loss's features are (o_t, mu_t + offset); a deployed policy acts without it."""
+    from learners.trainer import TrainingHooks, train_robot
+
+    population = Population.load(mini_archive)
+    learner = get_learner("palm")(make_config("palm", {**TINY, "iterations": 1, "latent_offset_std": 0.5}))
+    seen = {}
+    policy = train_robot(learner, population, str(tmp_path / "run"), progress=False,
+                         hooks=TrainingHooks(on_setup=lambda pool, robot: seen.update(robot=robot)))
+    steps = seen["robot"].steps
+    offsets = torch.stack([step["latent_offset"] for step in steps])  # [T, scenes, latent]
+    assert offsets.shape == (len(steps), 4, 4)
+    assert torch.equal(offsets, offsets[:1].expand_as(offsets))  # one offset a scene for the whole episode
+    assert len({tuple(row.tolist()) for row in offsets[0]}) == 4 and 0.1 < float(offsets.std()) < 1.5  # the scenes' own draws
+    model = policy.model
+    step = steps[10].clone()
+    features = model.features_op(step.select(*model.in_keys))["features"]
+    mu = model.encoder(step["history"], sample=False)[0]
+    torch.testing.assert_close(features, torch.cat((step["observation"], mu + step["latent_offset"]), dim=-1))
+    # deployed: the loaded policy reads (history, observation) alone; its features carry mu itself
+    loaded = get_learner("palm").load(str(tmp_path / "run"))
+    assert loaded.model.in_keys == ("history", "observation", "latent_offset")
+    plain = loaded.model.actor_net.features(step["history"], step["observation"])
+    torch.testing.assert_close(plain, torch.cat((step["observation"], mu), dim=-1))
+    from learners.palm.modules import PALMModel, PALMNetConfig
+
+    assert make_config("palm", {}).latent_offset_std == 0 and PALMModel(PALMNetConfig(5, 2, 3)).in_keys == ("history", "observation")

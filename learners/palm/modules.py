@@ -9,7 +9,9 @@ linear heads, mu and log sigma (a sentence-VAE-style encoder, Bowman et al. 2016
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
@@ -33,6 +35,9 @@ class PALMArch:
     decoder_hidden: int = knob(12, low=1)  #: hidden size of the 3-layer decoder (the paper: 12)
     policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (the paper: 100)
     latent_policy_gradients: bool = True  #: whether the policy's loss trains the encoder too (False: L_pred alone)
+    #: std (per dimension) of an offset drawn per training episode and scene and added to the latent the
+    #: policy and critic read, so the head is trained for shifted latents (issue 23's candidate 3); 0: the paper's PALM
+    latent_offset_std: float = knob(0.0, low=0)
 
 
 PALMNetConfig = with_dims(PALMArch)
@@ -82,28 +87,32 @@ class ActionDecoder(nn.Module):
 
 
 class PALMFeatures(nn.Module):
-    """(window, o_t) -> concat(o_t, mu_t): the policy and critic read the encoder's mean latent (z = mu,
-    so PPO's ratios are exact; the VAE's sampling lives in the prediction loss). With
+    """(window, o_t[, offset]) -> concat(o_t, mu_t [+ offset]): the policy and critic read the encoder's
+    mean latent (z = mu, so PPO's ratios are exact; the VAE's sampling lives in the prediction loss),
+    shifted by the episode's offset in training rollouts that draw one (``latent_offset_std`` > 0; the
+    offset is an input the batch stores, so the loss reads the latent the rollout acted on). With
     ``policy_gradients=False`` the latent is detached: only L_pred trains the encoder."""
 
     def __init__(self, encoder: HistoryEncoder, policy_gradients: bool = True) -> None:
         super().__init__()
         self.encoder, self.policy_gradients = encoder, policy_gradients
 
-    def forward(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
-        return self.from_latent(observation, self.encoder(history, sample=False)[0])
+    def forward(self, history: torch.Tensor, observation: torch.Tensor, latent_offset: torch.Tensor | None = None) -> torch.Tensor:
+        return self.from_latent(observation, self.encoder(history, sample=False)[0], latent_offset)
 
-    def from_latent(self, observation: torch.Tensor, latent: torch.Tensor) -> torch.Tensor:
-        """concat(o_t, mu_t) from a given mean latent."""
-        return torch.cat((observation, latent if self.policy_gradients else latent.detach()), dim=-1)
+    def from_latent(self, observation: torch.Tensor, latent: torch.Tensor, latent_offset: torch.Tensor | None = None) -> torch.Tensor:
+        """concat(o_t, mu_t [+ offset]) from a given mean latent."""
+        latent = latent if self.policy_gradients else latent.detach()
+        return torch.cat((observation, latent if latent_offset is None else latent + latent_offset), dim=-1)
 
-    def pass_op(self) -> TensorDictSequential:
+    def pass_op(self, offset: bool = False) -> TensorDictSequential:
         """The feature pass on a TensorDict: ``history`` to ``encoder_state`` (the GRU's, which L_pred
-        reads too), to ``latent`` (mu), with ``observation`` to ``features``."""
+        reads too), to ``latent`` (mu), with ``observation`` (and ``latent_offset``) to ``features``."""
         return TensorDictSequential(
             TensorDictModule(self.encoder, in_keys=["history"], out_keys=["encoder_state"], method="summary"),
             TensorDictModule(self.encoder, in_keys=["encoder_state"], out_keys=["latent"], method="mean"),
-            TensorDictModule(self, in_keys=["observation", "latent"], out_keys=[FEATURES], method="from_latent"),
+            TensorDictModule(self, in_keys=["observation", "latent"] + ["latent_offset"] * offset, out_keys=[FEATURES],
+                             method="from_latent"),
         )
 
 
@@ -121,13 +130,24 @@ class PALMModel(RobotModel):
 
     def __init__(self, config: PALMNetConfig) -> None:
         super().__init__(config)
+        offset = config.latent_offset_std > 0
+        if offset:  # the training rollout's offsets are an input of its own (training_inputs)
+            self.in_keys = (*type(self).in_keys, "latent_offset")
         self.encoder = HistoryEncoder(config)
         self.decoder = ActionDecoder(config)
         actor = _palm_actor(config, self.encoder)
-        self._finish(actor, config.policy_hidden, features_op=actor.features.pass_op())
+        self._finish(actor, config.policy_hidden, features_op=actor.features.pass_op(offset))
 
-    def latent(self, history: torch.Tensor, observation: torch.Tensor) -> torch.Tensor:
+    def latent(self, history: torch.Tensor, observation: torch.Tensor, latent_offset: torch.Tensor | None = None) -> torch.Tensor:
         return self.encoder(history, sample=False)[0]
+
+    def training_inputs(self, env: Any) -> tuple[torch.Tensor, ...]:
+        """Each training scene's latent offset for its episode: ``latent_offset_std`` times standard
+        normals from the scene's own ``latent-offset`` stream (the same all episode; a chunked rollout
+        draws the same)."""
+        std, size = self.net_config.latent_offset_std, self.net_config.latent_dim
+        offsets = np.stack([rng.standard_normal(size) for rng in env.episode_generators("latent-offset")])
+        return (torch.as_tensor(std * offsets, dtype=torch.float32),)
 
     def checkpoint_modules(self) -> dict[str, nn.Module]:
         return {**super().checkpoint_modules(), "decoder": self.decoder}

@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -125,8 +125,9 @@ class RMAModel(RobotModel):
             return torch.as_tensor(values, dtype=torch.float32)
         return torch.nn.functional.one_hot(torch.as_tensor(privileged["member"]), self.net_config.members).float()
 
-    def privileged_inputs(self, privileged: dict[str, np.ndarray]) -> tuple[torch.Tensor, ...]:
-        return (self.factors(privileged),)
+    def training_inputs(self, env: Any) -> tuple[torch.Tensor, ...]:
+        """The teacher's factors, from the training env's privileged infos."""
+        return (self.factors(env.privileged()),)
 
     def latent(self, history: torch.Tensor, observation: torch.Tensor, factors: torch.Tensor | None = None) -> torch.Tensor:
         return self.adapter(history) if self.features.student else self.factor_encoder(factors)
