@@ -204,14 +204,7 @@ def test_losses_read_the_keys_they_declare_and_set_keys_renames_them():
     model = learner.build_model(RobotDims(5, 2, 3))
     loss = learner.loss_module(model)
     n = 8
-    gen = torch.Generator().manual_seed(1)
-    batch = TensorDict({
-        "history": torch.randn(n, 4, 10, generator=gen), "observation": torch.randn(n, 5, generator=gen),
-        "action": torch.rand(n, 3, generator=gen) * 1.8 - 0.9, "action_log_prob": torch.randn(n, generator=gen),
-        "state_value": torch.randn(n, 1, generator=gen), "advantage": torch.randn(n, 1, generator=gen),
-        "value_target": torch.randn(n, 1, generator=gen), "expert_action": torch.rand(n, 3, generator=gen) - 0.5,
-        "human_action": torch.randn(n, 2, generator=gen),
-    }, batch_size=[n])
+    batch = _palm_batch(n)
     torch.manual_seed(2)
     plain = loss(batch.clone())
     declared = ("action", "action_log_prob", "advantage", "value_target", "expert_action", "human_action")
