@@ -66,6 +66,7 @@ nav:
       - Reproduction: reproduction.md
   - Results:
       - Results: results.md
+      - The standard preset: results-standard.md
       - The paper's claims: paper-claims.md
       - Online adaptation: online-adaptation.md
       - Quick preset intervals: data/quick-results-intervals.md
