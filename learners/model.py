@@ -97,6 +97,19 @@ class DetachedCritic(nn.Module):
         return self.body(features.detach())
 
 
+INPUT_ORDER = ("history", "memory", "observation")  #: the inputs a policy keeps, in the order it passes them
+
+
+def check_in_keys(in_keys: tuple[str, ...]) -> None:
+    """A model's ``in_keys``: those of ``INPUT_ORDER`` it reads, in that order, ``"observation"`` among them,
+    then its training-only inputs (the policy builds its inputs in this order, so another would mislabel them)."""
+    known = [key for key in in_keys if key in INPUT_ORDER]
+    extra = in_keys[len(known):]
+    if "observation" not in known or known != [key for key in INPUT_ORDER if key in known] or any(k in INPUT_ORDER for k in extra):
+        raise ValueError(f"in_keys {tuple(in_keys)}: expected {INPUT_ORDER}'s keys that the model reads, in that order and with "
+                         "'observation', then its training-only inputs")
+
+
 class RobotModel(nn.Module):
     """A trained learner's networks. Subclasses name their architecture dataclass (``arch_class``, which
     the learner's config inherits) and their inputs (``in_keys``), build ``actor_net`` (a
@@ -113,7 +126,7 @@ class RobotModel(nn.Module):
 
     arch_class: ClassVar[type]  #: the learner's architecture knobs (a dataclass its config inherits)
     net_config_class: ClassVar[type]  #: ``with_dims(arch_class)`` unless a subclass sets it (saved in every checkpoint)
-    in_keys: ClassVar[tuple[str, ...]] = ("observation",)  #: the model's inputs, in the order its feature module takes them
+    in_keys: tuple[str, ...] = ("observation",)  #: the model's inputs, in the order its feature module takes them
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -129,10 +142,12 @@ class RobotModel(nn.Module):
         (what checkpoints store); ``features_op``, the feature pass (``actor_net.features`` unless a
         learner writes more entries); ``head`` and ``policy_head``, the actor from ``"features"``; and
         ``critic``, the detached critic from ``"features"``."""
+        check_in_keys(self.in_keys)
         self.actor_net = actor_net
         self.actor = tanh_normal_actor(actor_net, self.in_keys)
         self.features_op = features_op or TensorDictModule(actor_net.features, in_keys=list(self.in_keys), out_keys=[FEATURES])
-        self.head = TensorDictModule(actor_net, in_keys=[FEATURES], out_keys=["loc", "scale"], method="head")
+        # the head's own parameters only (the features reach it through the TensorDict): ClipPPOLoss's actor owns no encoder
+        self.head = TensorDictModule(nn.Sequential(actor_net.body, actor_net.extract), in_keys=[FEATURES], out_keys=["loc", "scale"])
         self.policy_head: ProbabilisticActor = tanh_normal(self.head)
         self.critic = ValueOperator(DetachedCritic(actor_net.feature_dim, critic_hidden), in_keys=[FEATURES])
 
@@ -148,7 +163,8 @@ class RobotModel(nn.Module):
         return tensordict
 
     def latent(self, *inputs: torch.Tensor) -> torch.Tensor | None:
-        """The latent the policy acts on, for the inputs of one step; None without one."""
+        """The latent the deployed policy acts on (without training-time inputs such as PALM's latent
+        offsets), for the inputs of one step; None without one."""
         return None
 
     def checkpoint_modules(self) -> dict[str, nn.Module]:

@@ -457,6 +457,9 @@ def test_latent_offsets_are_drawn_per_episode_stored_and_read_by_the_loss(mini_a
     assert loaded.model.in_keys == ("history", "observation", "latent_offset")
     plain = loaded.model.actor_net.features(step["history"], step["observation"])
     torch.testing.assert_close(plain, torch.cat((step["observation"], mu), dim=-1))
+    # on a TensorDict without the offset (a deployed rollout's) the feature pass reads mu alone
+    deployed = loaded.model(step.select("history", "observation"))
+    torch.testing.assert_close(deployed["features"], plain)
     from learners.palm.modules import PALMModel, PALMNetConfig
 
     assert make_config("palm", {}).latent_offset_std == 0 and PALMModel(PALMNetConfig(5, 2, 3)).in_keys == ("history", "observation")

@@ -123,13 +123,23 @@ def test_a_model_writes_its_outputs_into_the_tensordict_as_its_plain_calls_give_
     assert all(p.grad is None for p in model.actor_net.features.parameters())  # the critic's value stops at the features
 
 
+def test_in_keys_must_follow_the_order_the_policy_builds_its_inputs_in():
+    from learners.model import check_in_keys
+
+    for good in [("observation",), ("history", "observation"), ("memory", "observation"), ("history", "observation", "factors")]:
+        check_in_keys(good)
+    for bad in [("observation", "history"), ("history",), ("factors", "observation"), ("observation", "memory")]:
+        with pytest.raises(ValueError, match="in_keys"):
+            check_in_keys(bad)
+
+
 def test_prediction_loss_reads_the_feature_pass_encoder_state_or_computes_it():
     from learners.palm.losses import PredictionLoss
     from learners.palm.modules import PALMModel, PALMNetConfig
 
     torch.manual_seed(0)
     model = PALMModel(PALMNetConfig(5, 2, 3)).eval()  # eval: z = mu, no sampling to line up
-    loss = PredictionLoss(model.encoder, model.decoder)
+    loss = PredictionLoss(model.encoder, model.decoder, read_encoder_state=True)
     loss.set_keys(history="history", human_action="human_action")
     batch = _palm_batch()
     computed = loss(batch)
@@ -137,6 +147,9 @@ def test_prediction_loss_reads_the_feature_pass_encoder_state_or_computes_it():
     assert "encoder_state" in written.keys()
     written["encoder_state"] = written["encoder_state"] * 0  # a planted state is what it reads
     planted = loss(written)
+    adapting = PredictionLoss(model.encoder, model.decoder)  # by default (adaptation's) it runs the encoder itself
+    adapting.set_keys(history="history", human_action="human_action")
+    torch.testing.assert_close(adapting(written)["loss_pred"], computed["loss_pred"], rtol=0, atol=0)
     zeros = model.decoder(model.encoder.mu(torch.zeros(1, model.net_config.encoder_hidden)))
     expected = (zeros - batch["human_action"]).pow(2).sum(-1).mean()
     torch.testing.assert_close(planted["loss_pred"], expected)

@@ -62,7 +62,7 @@ def test_the_deployed_policy_never_reads_the_factors(mini_archive, tmp_path):
     run_dir = str(tmp_path / "rma1")
     get_learner("rma-onehot")(make_config("rma-onehot", {**TINY, "adapter_iterations": 1})).train(Population.load(mini_archive), run_dir)
     policy = load_policy(run_dir)
-    assert policy.model.in_keys == ["history", "observation"]
+    assert policy.model.in_keys == ("history", "observation")
     policy.reset(2)
     assert policy.act(np.zeros((2, 25), dtype=np.float32)).shape == (2, 7)  # acts from the window alone
     assert policy.latent().shape == (2, 4)

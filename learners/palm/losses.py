@@ -24,29 +24,31 @@ __all__ = ["PredictionLoss", "PALMLoss"]
 
 class PredictionLoss(LossModule):
     """Predict the human's action at step t from the window ending at o_t (``loss_pred``: the squared
-    error; ``loss_kl``: c_KL times the KL; ``kl``: the KL, detached). The encoder's summary of the window
-    is read from ``encoder_state`` where the model's feature pass wrote it (one GRU pass for the policy
-    and L_pred), else computed from ``history``."""
+    error; ``loss_kl``: c_KL times the KL; ``kl``: the KL, detached). With ``read_encoder_state`` (PALM's
+    training loss, which has just run the model's feature pass) the encoder's summary of the window is
+    read from ``encoder_state`` (one GRU pass for the policy and L_pred); otherwise, and always in
+    adaptation, whose encoder changes every step, it is computed from ``history``."""
 
     @dataclass
     class _AcceptedKeys:
         history: NestedKey = ("robot", "history")  #: the robot's history window ending at o_t
-        encoder_state: NestedKey = "encoder_state"  #: the encoder's summary of it, where already computed
+        encoder_state: NestedKey = "encoder_state"  #: the encoder's summary of it (read with ``read_encoder_state``)
         human_action: NestedKey = ("human", "action")  #: the human's action at step t (the target)
 
     default_keys = _AcceptedKeys
 
-    def __init__(self, encoder: HistoryEncoder, decoder: ActionDecoder, kl_coeff: float = 0.1) -> None:
+    def __init__(self, encoder: HistoryEncoder, decoder: ActionDecoder, kl_coeff: float = 0.1, *,
+                 read_encoder_state: bool = False) -> None:
         super().__init__()
         self.encoder, self.decoder = encoder, decoder
-        self.kl_coeff = kl_coeff
+        self.kl_coeff, self.read_encoder_state = kl_coeff, read_encoder_state
 
     def _forward_value_estimator_keys(self, **kwargs: Any) -> None:
         pass  # no value estimator
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         keys = self.tensor_keys
-        summary = tensordict.get(keys.encoder_state, None)
+        summary = tensordict.get(keys.encoder_state, None) if self.read_encoder_state else None
         if summary is None:
             window = tensordict.get(keys.history)
             summary = self.encoder.summary(window.reshape(-1, *window.shape[-2:]))
@@ -71,7 +73,7 @@ class PALMLoss(PPOBCLoss):
 
     def __init__(self, model: Any, config: Any) -> None:
         super().__init__(model, config)
-        self.prediction = PredictionLoss(model.encoder, model.decoder, config.kl_coeff)
+        self.prediction = PredictionLoss(model.encoder, model.decoder, config.kl_coeff, read_encoder_state=True)
         self.lambda_pred = config.lambda_pred
         self._forward_value_estimator_keys()
 

@@ -107,15 +107,18 @@ class RMAModel(RobotModel):
         self.factor_encoder = build_mlp(MLPConfig(config.factor_dim, config.latent_dim, (config.factor_hidden, config.factor_hidden)))
         self.adapter = WindowAdapter(config)
         self.features = RMAFeatures(self.factor_encoder, self.adapter)
-        self._teacher_keys = ["history", "observation", "factors"]
+        self._teacher_keys = ("history", "observation", "factors")
         self._finish(FeatureActor(self.features, config.obs_dim + config.latent_dim, config.policy_hidden, config.robot_act_dim),
                      config.policy_hidden)
 
     @property
-    def in_keys(self) -> list[str]:
-        return ["history", "observation"] if getattr(self, "features", None) is not None and self.features.student else self._teacher_keys
+    def in_keys(self) -> tuple[str, ...]:
+        return ("history", "observation") if getattr(self, "features", None) is not None and self.features.student else self._teacher_keys
 
     def set_student(self, student: bool) -> None:
+        """Act through phi(window) (True) or the factor encoder (False). The TensorDict modules keep the
+        teacher's keys: only phase 1 trains through them; the student acts through ``actor_net``'s plain
+        calls, which take (history, observation) (``factors`` left out reaches RMAFeatures as None)."""
         self.features.student = student
 
     def factors(self, privileged: dict[str, np.ndarray]) -> torch.Tensor:
