@@ -5,7 +5,8 @@
 - ``learners.api``: the :class:`~learners.api.Learner` / :class:`~learners.api.RobotPolicy`
   interfaces, the :class:`~learners.api.HumanPopulation` protocol and the registry;
 - ``learners.frozen`` / ``learners.frozen_torch``: robot-only views of an env whose human is a frozen
-  member (numpy, Gymnasium, TorchRL); ``learners.rollout``: the one rollout loop;
+  member (numpy, Gymnasium, TorchRL); ``learners.rollout``: the robot learners' rollout loop (training,
+  evaluation, adaptation, RMA's phase 2; co-optimization runs TorchRL's collector);
 - ``learners.model``: a learner's networks (``RobotModel``, ``FeatureActor``); ``learners.policy``: a
   trained model as a robot policy, and the training rollout's sampling robot; ``learners.trainer``: the
   one training loop, run by every trained learner (with hooks: the bench times it through them);
