@@ -120,8 +120,9 @@ class RobotModel(nn.Module):
     The inputs a policy keeps for a model follow its ``in_keys``: ``"history"``, the last
     ``net_config.window`` steps (:class:`~learners.history.HistoryWindow`); ``"memory"``, the last
     ``net_config.memory_interactions`` episodes (:class:`~learners.interactions.InteractionMemory`);
-    ``"observation"``, o_t. Any other key is an input of the training rollout alone, which the model
-    makes from the training env with a ``training_inputs(env)`` method of its own (RMA's privileged
+    ``"observation"``, o_t. Any other key is an input of the training rollout alone, fixed for an
+    episode, which the model makes from the training env at the episode's first step with a
+    ``training_inputs(env)`` method of its own (RMA's privileged
     factors; PALM's sampled latent offsets); a deployed policy acts without them."""
 
     arch_class: ClassVar[type]  #: the learner's architecture knobs (a dataclass its config inherits)

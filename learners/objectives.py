@@ -24,6 +24,7 @@ from learners.rl.ppo import clip_ppo_loss, ppo_objective
 
 __all__ = ["BehaviourCloningLoss", "PPOBCLoss"]
 
+
 class BehaviourCloningLoss(LossModule):
     """Squared distance between the policy's deterministic action (tanh of its Gaussian's mean ``loc``,
     which ``actor``, a TensorDict module, writes from its ``in_keys``) and the expert's."""

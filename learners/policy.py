@@ -130,8 +130,9 @@ class SamplingRobot(TrainedPolicy):
         self._draw_noise(len(new_human))
 
     def _draw_noise(self, num_envs: int) -> None:
-        """[B, T, act] standard normals for the episode, one stream per scene (none unattached)."""
-        self.noise = None
+        """[B, T, act] standard normals for the episode, one stream per scene (none unattached); the
+        episode's training inputs are made anew at its first step."""
+        self.noise, self._episode_inputs = None, None
         if self.env is not None and self.env.num_envs == num_envs:
             shape = (self.env.max_steps, self.model.net_config.robot_act_dim)
             self.noise = torch.as_tensor(np.stack([rng.standard_normal(shape) for rng in self.env.episode_generators("policy-noise")]),
@@ -139,12 +140,14 @@ class SamplingRobot(TrainedPolicy):
 
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         inputs = super()._inputs(observation)
-        if len(self.model.in_keys) > len(inputs):  # the rest are privileged, training-time inputs
-            training_inputs = getattr(self.model, "training_inputs", None)
-            if training_inputs is None:
-                raise TypeError(f"{type(self.model).__name__} reads {list(self.model.in_keys)} but defines no training_inputs "
-                                "(a model's inputs beyond history, memory and observation come from the training env)")
-            inputs = inputs + tuple(training_inputs(self.env))
+        if len(self.model.in_keys) > len(inputs):  # the rest are training-time inputs, fixed for an episode
+            if self._episode_inputs is None:  # once an episode, not every step (the env's member and task hold)
+                training_inputs = getattr(self.model, "training_inputs", None)
+                if training_inputs is None:
+                    raise TypeError(f"{type(self.model).__name__} reads {list(self.model.in_keys)} but defines no training_inputs "
+                                    "(a model's inputs beyond history, memory and observation come from the training env)")
+                self._episode_inputs = tuple(training_inputs(self.env))
+            inputs = inputs + self._episode_inputs
             self.inputs = inputs
         return inputs
 

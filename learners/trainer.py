@@ -131,7 +131,7 @@ class TrainedLearner(Learner):
         return TrainedPolicy(model)
 
 
-def update(model: RobotModel, loss: LossModule, batch: TensorDict, optimizer: torch.optim.Optimizer, config: TrainerConfig,
+def update(loss: LossModule, batch: TensorDict, optimizer: torch.optim.Optimizer, config: TrainerConfig,
            generator: torch.Generator | None = None) -> dict[str, float]:
     """One iteration's updates (:func:`~learners.rl.ppo.ppo_update`) of the learner's loss module (which
     runs the model's feature pass once per mini-batch: :class:`~learners.objectives.PPOBCLoss`)."""
@@ -197,7 +197,7 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
         t0 = time.perf_counter()
         batch = collect(pool, robot, derive_seed(config.seed, "train-rollout", iteration), config.gamma, config.lmbda).reshape(-1)
         t1 = time.perf_counter()
-        means = update(model, loss, batch, optimizer, config, generator)
+        means = update(loss, batch, optimizer, config, generator)
         t2 = time.perf_counter()
         episode_return = float(batch["reward"].sum()) / config.num_envs
         log.log(iteration, {"return": episode_return, **means, "seconds": t2 - t0})
