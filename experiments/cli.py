@@ -63,6 +63,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     where = "OOD" if args.adapt_split == "test" else "IND"
     rows += [(f"{where} before adaptation (same members)", args.adapt_split, "adapted_before"),
              (f"{where} adapted", args.adapt_split, "adapted")] if "adapted" in result else []
+    for split, name in (("train", "IND"), ("test", "OOD")):  # within-episode adaptation (e.g. --set adapt_online=offset)
+        rows += [(f"{name} without adapting, episodes 2+ with each person", split, f"online_{split}_before"),
+                 (f"{name} adapting online, episodes 2+ with each person", split, f"online_{split}")] if f"online_{split}" in result else []
     for label, split, key in rows:
         learned = np.array(result[key]["returns"])
         n = len(learned)
@@ -75,6 +78,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
               f"{result[key]['metric_name']} {metric:.3f}")
     if "adaptation" in result:
         print(f"adaptation settings chosen on train humans: {json.dumps(result['adaptation'])}")
+    if "online" in result:
+        print(f"within-episode adaptation: {json.dumps(result['online'])}")
     if args.json:
         write_json(args.json, {"run": args.run, "config": dataclasses.asdict(learner.config), "adapt_split": args.adapt_split, **result})
     return 0
@@ -198,7 +203,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                           help="with --adapt: the humans adapted to (train: a diagnostic of the adaptation in distribution)")
     evaluate.add_argument("--episodes", type=positive_int, default=2, help="evaluation episodes per member")
     evaluate.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                          help="override an evaluation-time config field, e.g. adapt_select_by=return")
+                          help="override an evaluation-time config field, e.g. adapt_select_by=return, or "
+                               "adapt_online=offset (PALM: also adapt within the episode, on both splits)")
     evaluate.add_argument("--json", default=None, metavar="PATH", help="also write the evaluation (per-member returns, scores) here")
     evaluate.set_defaults(func=_cmd_eval)
 

@@ -52,14 +52,15 @@ class Preset:
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
         specs=("reacher", "itch-d1"),
-        learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
+        learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20,
+                        "adapt_online": "offset"},  # PALM's within-episode adaptation too: palm+online rows
         spec_overrides={"reacher": {"seeds": (0,)}},
     ),
     "smoke": Preset(  # for tests: the tiny itch population, a few iterations, one seed
         specs=("itch-mini",),
         seeds=(0,),
         learner_config={"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1,
-                        "adapt_episodes": 2},
+                        "adapt_episodes": 2, "adapt_online": "offset"},
         eval_episodes=1,
         adapt_members=1,
     ),

@@ -38,10 +38,18 @@ from learners.rl.jobs import JobKey
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "adaptation_gains", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "GAIN_SOURCES", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
+ONLINE_SUFFIX = "+online"  #: adapting within the episode: the episodes after the first with each person
+ONLINE_SAME_SUFFIX = "@online"  #: the unadapted policy on the same consecutive episodes
+#: the paired after - before readings: (what, after, before (evaluation keys), split, which returns)
+GAIN_SOURCES = (("adapt", "adapted", "adapted_before", "test", "returns"),
+                ("online", "online_test", "online_test_before", "test", "returns"),
+                ("online, first episode", "online_test", "online_test_before", "test", "first_returns"),
+                ("online", "online_train", "online_train_before", "train", "returns"),
+                ("online, first episode", "online_train", "online_train_before", "train", "first_returns"))
 #: timing.json's keys that hold a peak resident memory (the largest over jobs and invocations), not a time
 PEAK_PREFIX = "peak RSS MB"
 
@@ -73,6 +81,8 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
         for key, value in sorted(entries.items()):
             _, robot, _ = key
             sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
+            sources += [(split, f"online_{split}{before}", robot + suffix, None) for split in ("train", "test")
+                        for before, suffix in (("", ONLINE_SUFFIX), ("_before", ONLINE_SAME_SUFFIX))]
             if "adapted_before" in value:  # measured as the adapted ones were: one member at a time
                 sources.append(("test", "adapted_before", robot + SAME_MEMBERS_SUFFIX, None))
             elif "adapted" in value and len(value["adapted"]["returns"]) < len(value["test"]["returns"]):
@@ -123,24 +133,32 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
 
 
 def adaptation_gains(results: dict[JobKey, Any]) -> list[dict[str, Any]]:
-    """Per (spec, learner that adapted): after - before adaptation on the same test humans, in
-    normalized mean return, with its paired two-level bootstrap interval (seeds, then members)."""
+    """Per (spec, learner that adapted, reading of :data:`GAIN_SOURCES`): after - before on the same
+    humans (test-time adaptation to OOD humans; within-episode adaptation to both splits' humans, after
+    the first episode and in it), in normalized mean return, with its paired two-level bootstrap
+    interval (seeds, then members)."""
     gains = []
     for key, value in sorted(results.items()):
         spec, robot, _ = key
         zero, expert = results.get(JobKey(spec, ZERO)), results.get(JobKey(spec, EXPERT))
-        if robot in REFERENCES or zero is None or expert is None or "adapted_before" not in value:
+        if robot in REFERENCES or zero is None or expert is None:
             continue
-        n = len(value["adapted"]["returns"])
-        gains.append((spec, robot, {"after": np.array(value["adapted"]["returns"]), "before": np.array(value["adapted_before"]["returns"]),
-                                    "zero": np.array(zero["test"]["returns"][:n]), "expert": np.array(expert["test"]["returns"][:n])}))
+        for what, after, before, split, field in GAIN_SOURCES:
+            if before not in value:
+                continue
+            n = len(value[after][field])
+            gains.append(((spec, robot, what, split), {"after": np.array(value[after][field]), "before": np.array(value[before][field]),
+                                                       "zero": np.array(zero[split]["returns"][:n]),
+                                                       "expert": np.array(expert[split]["returns"][:n])}))
     out = []
-    for spec, robot in sorted({(s, r) for s, r, _ in gains}):
-        runs = [run for s, r, run in gains if (s, r) == (spec, robot)]
+    for spec, robot, what, split in sorted({k for k, _ in gains}, key=lambda k: (k[0], k[1], k[3] == "train", k[2])):
+        runs = [run for k, run in gains if k == (spec, robot, what, split)]
+        label = "gain" if what == "adapt" else f"{what}|{split}"  # the adapt reading's seed as before the others existed
         estimate, low, high = paired_difference(runs, lambda r: normalized_mean_return_score(r, "after"),
                                                 lambda r: normalized_mean_return_score(r, "before"),
-                                                seed=zlib.crc32(f"{spec}|{robot}|gain".encode()))
-        out.append({"spec": spec, "robot": robot, "seeds": len(runs), "members": sum(len(r["after"]) for r in runs),
+                                                seed=zlib.crc32(f"{spec}|{robot}|{label}".encode()))
+        out.append({"spec": spec, "robot": robot, "what": what, "split": "IND" if split == "train" else "OOD",
+                    "seeds": len(runs), "members": sum(len(r["after"]) for r in runs),
                     "gain": estimate, "gain_low": low, "gain_high": high})
     return out
 
@@ -148,12 +166,14 @@ def adaptation_gains(results: dict[JobKey, Any]) -> list[dict[str, Any]]:
 def _about(difference: dict[str, Any], focus: str) -> bool:
     """Whether a difference compares ``focus`` (or its adapted rows) with another robot."""
     names = {difference["better"], difference["worse"]}
-    return any(n in names for n in (focus, focus + ADAPTED_SUFFIX, focus + SAME_MEMBERS_SUFFIX))
+    return any(n in names for n in (focus, focus + ADAPTED_SUFFIX, focus + SAME_MEMBERS_SUFFIX, focus + ONLINE_SUFFIX,
+                                    focus + ONLINE_SAME_SUFFIX))
 
 
 def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
     """Learners in the order given (each followed by its adapted row), the others by name, then the references."""
-    order = [x for name in learners for x in (name, name + SAME_MEMBERS_SUFFIX, name + ADAPTED_SUFFIX)]
+    order = [x for name in learners
+             for x in (name, name + SAME_MEMBERS_SUFFIX, name + ADAPTED_SUFFIX, name + ONLINE_SAME_SUFFIX, name + ONLINE_SUFFIX)]
     rest = sorted((n for n in names if n not in REFERENCES), key=lambda n: (order.index(n) if n in order else len(order), n))
     return rest + [r for r in (ZERO, SCRIPTED, EXPERT) if r in names]
 
@@ -178,7 +198,9 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
              "its 95 % interval in brackets (two-level bootstrap: seeds, then members within each; read the "
              "conclusions from these). `<learner>+adapt`: after "
              "test-time adaptation to each OOD human; `<learner>@adapted`: the same policy before adaptation on the "
-             "same OOD humans, where only the first few were adapted to.", ""]
+             "same OOD humans, where only the first few were adapted to. `<learner>+online`: adapting within the "
+             "episode, the episodes after the first with each person; `<learner>@online`: the same policy without "
+             "adapting on the same consecutive episodes.", ""]
     focus = "palm" if "palm" in learners else (learners[0] if learners else None)
     for spec in sorted({r["spec"] for r in rows}):
         metric = next(r["metric"] for r in rows if r["spec"] == spec)
@@ -210,12 +232,13 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                          f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} | {poi} |")
         spec_gains = [g for g in gains if g["spec"] == spec]
         if spec_gains:
-            lines += ["", "What adaptation did: after - before on the same test humans (normalized mean return, paired "
-                      "95 % interval over seeds and members):", "", "| learner | seeds | humans | after - before [95 % CI] |",
-                      "|---|---|---|---|"]
+            lines += ["", "What adaptation did: after - before on the same humans (normalized mean return, paired "
+                      "95 % interval over seeds and members; adapt: Algorithm 2 on OOD humans; online: within the episode, "
+                      "the episodes after the first, or the first itself):", "",
+                      "| learner | adaptation | split | seeds | humans | after - before [95 % CI] |", "|---|---|---|---|---|---|"]
             for g in spec_gains:
-                lines.append(f"| {g['robot']} | {g['seeds']} | {g['members']} | {g['gain']:+.3f} [{g['gain_low']:+.3f}, "
-                             f"{g['gain_high']:+.3f}] |")
+                lines.append(f"| {g['robot']} | {g.get('what', 'adapt')} | {g.get('split', 'OOD')} | {g['seeds']} | {g['members']} | "
+                             f"{g['gain']:+.3f} [{g['gain_low']:+.3f}, {g['gain_high']:+.3f}] |")
         if latents and latents.get(spec):
             lines += ["", "How well each latent carries the task (decoding R^2 of the task vector from the latent, "
                       "ridge fit on train members, scored on test members; first seed; figure in the run's latents.png):", "",

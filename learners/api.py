@@ -119,6 +119,12 @@ class Learner(abc.ABC):
         by default, no change."""
         return policy
 
+    def online_policy(self, policy: RobotPolicy, population: HumanPopulation) -> RobotPolicy | None:
+        """A policy that adapts to each person within the episode, as it plays (its ``interactions``
+        consecutive episodes with one person; prepared on ``population``'s train humans only), when the
+        learner's config asks for one (tables add "<name>+online" rows); by default None."""
+        return None
+
 
 _REGISTERED: dict[str, type[Learner]] = {}
 

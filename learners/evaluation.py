@@ -13,7 +13,9 @@ robot is any :class:`~learners.api.RobotPolicy`, or a reference by name (``zero`
 
 :func:`evaluate_learner` is the one evaluation protocol, of ``reproduce`` and of ``eval`` alike: the
 policy on every member of both splits, then, for a learner that adapts, the adaptation's settings
-chosen on train humans and the policy adapted to each test human and evaluated with it.
+chosen on train humans and the policy adapted to each test human and evaluated with it; and, for a
+learner whose config asks for adaptation within the episode (``Learner.online_policy``), that policy
+and the unadapted one on the same consecutive episodes with every member of both splits.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from learners.api import HumanPopulation, Learner, RobotPolicy
 from learners.references import REFERENCES, reference_policy
 from learners.rollout import Step, interactions_of, play_scenes
 
-__all__ = ["MemberEvaluation", "evaluate_learner", "member_evaluation", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
+__all__ = ["MemberEvaluation", "evaluate_learner", "evaluate_online", "member_evaluation", "online_scores", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
 
 
 @dataclass
@@ -43,6 +45,7 @@ class MemberEvaluation:
     human_observations: np.ndarray | None = None  #: [scenes, T, human_obs], the observation each action answered
     tasks: np.ndarray | None = None  #: [scenes, task_dim] privileged task vectors
     interaction_returns: np.ndarray | None = None  #: [members, K] mean return of each consecutive episode (K > 1 only)
+    interaction_metric: np.ndarray | None = None  #: [members, K] the task metric of each (K > 1 only)
 
 
 def member_evaluation(
@@ -79,6 +82,7 @@ def member_evaluation(
     result = MemberEvaluation(per_member(totals.mean(axis=0)), per_member(metrics.mean(axis=0)), name)
     if count > 1:
         result.interaction_returns = np.stack([per_member(t) for t in totals], axis=1)
+        result.interaction_metric = np.stack([per_member(m) for m in metrics], axis=1)
     if trace:
         result.human_actions = np.stack([traced[t][0] for t in steps], axis=1)
         result.human_observations = np.stack([traced[t][1] for t in steps], axis=1)
@@ -129,6 +133,42 @@ def evaluate_reference(population: HumanPopulation, name: str, episodes: int,
     return {split: scores(member_evaluation(population, population.members(split), name, episodes)) for split in splits}
 
 
+def online_scores(evaluation: MemberEvaluation) -> dict[str, Any]:
+    """An evaluation of K > 1 consecutive episodes per member as JSON: ``returns`` and ``metric`` are
+    the means of episodes 1..K-1 (after at least one episode with the person), ``first_returns`` and
+    ``first_metric`` episode 0's (adapting as it goes), and every episode's per member."""
+    returns, metric = evaluation.interaction_returns, evaluation.interaction_metric
+    if returns is None or returns.shape[1] < 2:
+        raise ValueError("online_scores: expected an evaluation of at least 2 consecutive episodes per member")
+    return {"returns": returns[:, 1:].mean(1).tolist(), "metric": metric[:, 1:].mean(1).tolist(),
+            "first_returns": returns[:, 0].tolist(), "first_metric": metric[:, 0].tolist(), "metric_name": evaluation.metric_name,
+            "interaction_returns": returns.tolist(), "interaction_metric": metric.tolist()}
+
+
+def evaluate_online(learner: Learner, policy: RobotPolicy, population: HumanPopulation,
+                    splits: Sequence[str] = ("train", "test")) -> dict[str, Any]:
+    """The learner's within-episode adaptation (``online_policy``; nothing when it has none): with each
+    member of each split, one scene of the online policy's K consecutive episodes (what it learned of
+    the person carried over), and the unadapted ``policy`` on the same episodes and scene seeds
+    (``online_<split>`` and ``online_<split>_before``, as :func:`online_scores`), seeded by the
+    learner's seed; ``online``: the settings."""
+    online = learner.online_policy(policy, population)
+    if online is None:
+        return {}
+    seed, count = learner.config.seed, interactions_of(online)
+    out: dict[str, Any] = {"online": dict(getattr(online, "settings", {}), episodes=count)}
+    plain_count = interactions_of(policy)
+    try:
+        policy.interactions = count  # the same consecutive episodes, without adapting
+        for split in splits:
+            members = population.members(split)
+            out[f"online_{split}"] = online_scores(member_evaluation(population, members, online, 1, seed=seed))
+            out[f"online_{split}_before"] = online_scores(member_evaluation(population, members, policy, 1, seed=seed))
+    finally:
+        policy.interactions = plain_count
+    return out
+
+
 def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPopulation, episodes: int, *,
                      adapt: bool = True, adapt_members: int | None = None,
                      splits: Sequence[str] = ("train", "test"), adapt_split: str = "test") -> dict[str, Any]:
@@ -137,7 +177,9 @@ def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPop
     chosen on train humans, then one adapted policy per test human (the first ``adapt_members``, or
     all) evaluated with that human, and the unadapted policy evaluated the same way on the same
     humans (``adapted_before``). ``adapt_split="train"`` adapts to train humans instead: a diagnostic
-    of the adaptation itself, in distribution (the protocol's tables use the test humans)."""
+    of the adaptation itself, in distribution (the protocol's tables use the test humans). A
+    learner's within-episode adaptation, when its config asks for one, on ``splits`` too
+    (:func:`evaluate_online`)."""
     seed = learner.config.seed
     out: dict[str, Any] = {split: scores(member_evaluation(population, population.members(split), policy, episodes, seed=seed))
                            for split in splits}
@@ -157,4 +199,6 @@ def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPop
         for key, evaluations in (("adapted", adapted), ("adapted_before", before)):
             out[key] = {"returns": [float(a.returns[0]) for a in evaluations], "metric": [float(a.metric[0]) for a in evaluations],
                         "metric_name": evaluations[0].metric_name}
+    if splits:  # the config asks for it (``adapt`` is Algorithm 2's switch)
+        out.update(evaluate_online(learner, policy, population, splits))
     return out

@@ -25,6 +25,10 @@ def test_train_then_eval_with_adaptation(mini_archive, tmp_path, capsys):
     assert "IND: normalized reward" in out and "OOD: normalized reward" in out and "scratches" in out
     assert "OOD adapted: normalized reward" in out  # the same protocol as reproduce: the rate chosen on train humans
     assert "adaptation settings chosen on train humans" in out and "eval_loss" in out
+    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--set", "adapt_online=offset"]) == 0
+    out = capsys.readouterr().out
+    assert "OOD adapting online, episodes 2+ with each person: normalized reward" in out and "OOD adapted" not in out
+    assert "IND without adapting, episodes 2+ with each person" in out and 'within-episode adaptation: {"method": "offset"' in out
 
 
 def test_eval_adapt_only_with_settings_writes_json(mini_archive, tmp_path, capsys):

@@ -132,7 +132,8 @@ def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
     report = run_preset("smoke", str(out), workers=1)
     robots = {(r["robot"], r["split"]) for r in report["rows"]}
     assert {("palm", "IND"), ("palm", "OOD"), ("palm+adapt", "OOD"), ("rnn", "OOD"), ("mlp", "IND"), ("expert", "OOD"),
-            ("zero", "IND"), ("scripted", "OOD")} <= robots
+            ("zero", "IND"), ("scripted", "OOD"), ("palm+online", "OOD"), ("palm@online", "OOD"), ("palm+online", "IND")} <= robots
+    assert not any(robot.startswith("rnn+") for robot, _ in robots)  # only PALM has the online setting
     by_robot = {(r["robot"], r["split"]): r for r in report["rows"]}
     for split in ("IND", "OOD"):
         assert by_robot[("expert", split)]["mean"] == pytest.approx(1.0)
@@ -150,6 +151,7 @@ def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
     assert (out / "runs" / "itch-mini" / "palm-s0" / "evaluation.json").exists()
     text = (out / "results.md").read_text()
     assert "## itch-mini" in text and "| palm |" in text and "goal-blind scripted" in text and "test decoding R^2" in text
+    assert "| palm | online, first episode | IND |" in text and "| palm | adapt | OOD |" in text
 
     # a second run finds every job done and gives the same table
     again = run_preset("smoke", str(out), workers=1)
@@ -367,6 +369,27 @@ def test_latent_anchor_keeps_the_adapted_latent_near_the_trained_one(trained_pal
     drift_free = (latent(free) - start).pow(2).sum(-1).mean()
     drift_anchored = (latent(anchored) - start).pow(2).sum(-1).mean()
     assert drift_free > 0 and drift_anchored < 0.5 * drift_free
+
+
+def test_online_adaptation_is_evaluated_beside_palm_on_the_same_episodes(trained_palm):
+    from learners.evaluation import evaluate_online
+
+    population, learner, run_dir = trained_palm
+    policy = load_policy(run_dir)
+    assert evaluate_online(learner, policy, population) == {}  # adapt_online "none": nothing to evaluate
+    config = {**TINY, "adapt_online": "offset", "online_episodes": 3}
+    still = evaluate_online(get_learner("palm")(make_config("palm", {**config, "online_lr": 0.0})), policy, population)
+    assert still["online"] == {"method": "offset", "episodes": 3, "prior_weight": 1.0, "lr": 0.0, "steps": 3}
+    for split in ("train", "test"):  # no steps on the offset: no offset, no bias, PALM's own returns on every episode
+        assert len(still[f"online_{split}"]["interaction_returns"][0]) == 3
+        assert still[f"online_{split}"]["interaction_returns"] == still[f"online_{split}_before"]["interaction_returns"]
+        assert len(still[f"online_{split}"]["returns"]) == len(population.members(split))
+    moving = evaluate_online(get_learner("palm")(make_config("palm", {**config, "online_lr": 0.5})), policy, population, ("test",))
+    assert "online_train" not in moving and moving["online_test_before"] == still["online_test_before"]
+    assert moving["online_test"]["interaction_returns"] != still["online_test"]["interaction_returns"]
+    assert policy.interactions == 1  # the plain policy played K episodes for the comparison and was given back as it was
+    with pytest.raises(ValueError, match="online_episodes"):
+        make_config("palm", {"online_episodes": 1})  # the rows read the episodes after the first
 
 
 def test_killed_training_resumes(mini_archive, tmp_path):

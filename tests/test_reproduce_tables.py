@@ -60,7 +60,7 @@ def test_adaptation_gain_is_paired_by_hand():
         results[K("s", "palm", seed)] = {"test": _scores([4.0, 4.0], [0, 0]), "adapted": _scores(after, [0, 0]),
                                      "adapted_before": _scores([4.0, 4.0], [0, 0])}
     (gain,) = adaptation_gains(results)
-    assert (gain["robot"], gain["seeds"], gain["members"]) == ("palm", 2, 4)
+    assert (gain["robot"], gain["what"], gain["split"], gain["seeds"], gain["members"]) == ("palm", "adapt", "OOD", 2, 4)
     assert gain["gain"] == pytest.approx(0.15) and gain["gain_low"] == pytest.approx(0.1) and gain["gain_high"] == pytest.approx(0.2)
 
 
@@ -91,6 +91,40 @@ def test_adapted_rows_use_the_same_way_of_evaluating_when_recorded():
     by = {(r["robot"], r["split"]): r for r in summarize(results)[0]}
     assert by[("palm@adapted", "OOD")]["mean"] == pytest.approx((0.4 + 1.0) / 2)  # adapted_before, not test
     assert by[("palm+adapt", "OOD")]["mean"] == pytest.approx((0.8 + 0.5) / 2)
+
+
+def _online(episodes):
+    """``online_scores`` of per-member consecutive episode returns (metric = return / 10)."""
+    rows = [list(map(float, e)) for e in episodes]
+    return {"returns": [sum(r[1:]) / (len(r) - 1) for r in rows], "metric": [sum(r[1:]) / (len(r) - 1) / 10 for r in rows],
+            "first_returns": [r[0] for r in rows], "first_metric": [r[0] / 10 for r in rows], "metric_name": "scratches",
+            "interaction_returns": rows}
+
+
+def test_online_rows_and_gains_by_hand():
+    """References zero 0 and expert 10 on both splits (normalized mean return = mean return / 10). One
+    seed, two test humans, 3 consecutive episodes each: without adapting 4, 4, 4 on both; adapting
+    online 3, 6, 8 and 5, 6, 6: the +online row reads episodes 2-3, (6 + 8 + 6 + 6) / 4 / 10 = 0.65, the
+    @online row 0.4, gain +0.25; the first episode (3 + 5) / 2 / 10 - 0.4 = 0.0."""
+    from experiments.tables import adaptation_gains
+
+    ref = {split: _scores([0.0, 0.0], [0, 0]) for split in ("train", "test")}
+    top = {split: _scores([10.0, 10.0], [0, 0]) for split in ("train", "test")}
+    results = {K("s", "zero"): ref, K("s", "expert"): top,
+               K("s", "palm", 0): {"train": _scores([5.0, 5.0], [0, 0]), "test": _scores([4.0, 4.0], [0, 0]),
+                                   "online_test": _online([[3, 6, 8], [5, 6, 6]]), "online_test_before": _online([[4, 4, 4], [4, 4, 4]]),
+                                   "online_train": _online([[5, 5, 5], [5, 5, 5]]), "online_train_before": _online([[5, 5, 5], [5, 5, 5]])}}
+    by = {(r["robot"], r["split"]): r for r in summarize(results)[0]}
+    assert by[("palm+online", "OOD")]["pooled_mean"] == pytest.approx(0.65)
+    assert by[("palm+online", "OOD")]["metric_mean"] == pytest.approx(0.65)
+    assert by[("palm@online", "OOD")]["pooled_mean"] == pytest.approx(0.4)
+    assert by[("palm+online", "IND")]["pooled_mean"] == pytest.approx(0.5) == by[("palm@online", "IND")]["pooled_mean"]
+    gains = {(g["what"], g["split"]): g for g in adaptation_gains(results)}
+    assert set(gains) == {("online", "OOD"), ("online, first episode", "OOD"), ("online", "IND"), ("online, first episode", "IND")}
+    assert gains[("online", "OOD")]["gain"] == pytest.approx(0.25) and gains[("online", "OOD")]["members"] == 2
+    assert gains[("online, first episode", "OOD")]["gain"] == pytest.approx(0.0, abs=1e-12)
+    assert gains[("online", "IND")]["gain"] == pytest.approx(0.0, abs=1e-12)
+    assert gains[("online", "OOD")]["gain_low"] <= 0.25 <= gains[("online", "OOD")]["gain_high"]
 
 
 def test_jobs_run_longest_first():

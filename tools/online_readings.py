@@ -45,26 +45,6 @@ def episode_returns(population, policy, split: str, episodes: int, seed: int = 0
     return totals
 
 
-def train_offsets(population, model, settings: dict) -> "torch.Tensor":
-    """[T, k]: candidate 1's offset after t steps (row t - 1), averaged over one episode with every train member."""
-    import torch
-
-    from learners.palm.online import LatentOffsetPolicy
-
-    sums: dict[int, torch.Tensor] = {}
-    counts: dict[int, int] = {}
-
-    class Recording(LatentOffsetPolicy):
-        def learn(self) -> None:
-            super().learn()
-            t = int(self.history.counts().max())
-            sums[t] = sums.get(t, 0) + self.offset.sum(0)
-            counts[t] = counts.get(t, 0) + self.offset.shape[0]
-
-    episode_returns(population, Recording(model, **settings), "train", 1)
-    return torch.stack([sums[t] / counts[t] for t in sorted(sums)])
-
-
 def train_member_latents(population, model) -> tuple["torch.Tensor", float]:
     """The train members' mean latents [K, k] (one episode each, steps 5 on) and the decoder's error
     std per action entry on them (PALM acting as it would)."""
@@ -93,7 +73,7 @@ def train_member_latents(population, model) -> tuple["torch.Tensor", float]:
 
 def make_online(method: str, args, population, model) -> tuple["object", dict]:
     """The online policy of ``method`` on ``model`` and its settings (as stored with the readings)."""
-    from learners.palm.online import LatentOffsetPolicy, MemberPosteriorPolicy, PooledLatentPolicy
+    from learners.palm.online import LatentOffsetPolicy, MemberPosteriorPolicy, PooledLatentPolicy, train_offsets
 
     if method == "offset":
         settings = {"prior_weight": args.prior_weight, "lr": args.lr, "steps": args.steps, "max_norm": args.max_norm}

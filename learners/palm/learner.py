@@ -6,12 +6,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from learners.api import HumanPopulation, register_learner
+from learners.api import HumanPopulation, RobotPolicy, register_learner
 from learners.knobs import knob
 from learners.palm.adaptation import (OPTIMIZERS, PARAMETERS, SCHEDULES, SELECTION_CRITERIA, STEP_RULES, adapt_encoder,
                                       chosen_config, select_adaptation)
 from learners.palm.losses import PALMLoss
 from learners.palm.modules import PALMArch, PALMModel
+from learners.palm.online import ONLINE_METHODS, make_online_policy
 from learners.policy import TrainedPolicy
 from learners.trainer import TrainedLearner, TrainerConfig
 
@@ -37,6 +38,11 @@ class PALMConfig(PALMArch, TrainerConfig):
     adapt_select_by: str = knob("pred_loss", choices=SELECTION_CRITERIA)  #: how the settings are chosen: "pred_loss" (the paper's, lowest L_pred) or "return" (highest return, not adapting a candidate)
     adapt_accept: bool = False  #: keep an adapted encoder only if it does not lower the return with that human (reads the reward at test time)
     adapt_anchor_coeff: float = knob(0.0, low=0)  #: weight of the latent mean's squared drift from the unadapted encoder's during adaptation (0: the paper's loss)
+    adapt_online: str = knob("none", choices=ONLINE_METHODS)  #: within-episode adaptation evaluated beside Algorithm 2 ("<name>+online" rows): "offset", the relative latent offset of docs/online-adaptation.md; "none"
+    online_episodes: int = knob(2, low=2)  #: consecutive episodes the online policy plays with each person (the first adapts as it goes; the rows read the later ones)
+    online_prior_weight: float = knob(1.0, low=0)  #: weight of |offset|^2 in the online offset's fit to the person's actions
+    online_lr: float = knob(0.1, low=0)  #: step size of the online offset's gradient steps
+    online_steps: int = knob(3, low=0)  #: gradient steps on the online offset after every env step
 
 
 @register_learner
@@ -56,3 +62,6 @@ class PALMLearner(TrainedLearner):
 
     def adapt(self, policy: TrainedPolicy, population: HumanPopulation, member: Any) -> TrainedPolicy:
         return adapt_encoder(policy, population, member, self.config)
+
+    def online_policy(self, policy: TrainedPolicy, population: HumanPopulation) -> RobotPolicy | None:
+        return make_online_policy(policy, population, self.config)

@@ -31,8 +31,14 @@ import torch
 from learners.palm.modules import PALMModel
 from learners.policy import TrainedPolicy
 from learners.rl.rows import by_blocks
+from learners.rollout import Step, play_scenes
 
-__all__ = ["LatentOffsetPolicy", "MemberPosteriorPolicy", "OnlineLatentPolicy", "PooledLatentPolicy", "fit_offset"]
+__all__ = ["ONLINE_METHODS", "LatentOffsetPolicy", "MemberPosteriorPolicy", "OnlineLatentPolicy", "PooledLatentPolicy",
+           "fit_offset", "make_online_policy", "train_offsets"]
+
+#: PALM's ``adapt_online`` settings: no within-episode adaptation, or the kept candidate (1b: the relative
+#: latent offset; the other candidates stay classes here, measured in docs/online-adaptation.md)
+ONLINE_METHODS = ("none", "offset")
 
 
 def fit_offset(decoder: torch.nn.Module, latents: torch.Tensor, actions: torch.Tensor, offset: torch.Tensor, *,
@@ -93,6 +99,7 @@ class OnlineLatentPolicy(TrainedPolicy):
     def __init__(self, model: PALMModel, *, interactions: int = 1) -> None:
         super().__init__(model)
         self.interactions = interactions  #: consecutive episodes with one person the evaluation plays
+        self.settings: dict = {}  #: what it was made with (stored beside its evaluation)
         self.history = _History(0, model.net_config.latent_dim, model.net_config.human_act_dim)
         self._last_mu: torch.Tensor | None = None
         self._last_z: torch.Tensor | None = None
@@ -149,7 +156,8 @@ class OnlineLatentPolicy(TrainedPolicy):
 
 
 class LatentOffsetPolicy(OnlineLatentPolicy):
-    """Candidate 1: ``z_t = mu_t + delta - bias_t``, ``delta`` fitted online (module docstring)."""
+    """Candidate 1: ``z_t = mu_t + delta - bias_t``, ``delta`` fitted online (module docstring); with
+    ``bias`` (:func:`train_offsets`), candidate 1b, the form ``adapt_online="offset"`` runs."""
 
     def __init__(self, model: PALMModel, *, prior_weight: float = 1.0, lr: float = 0.1, steps: int = 3,
                  max_norm: float | None = None, bias: torch.Tensor | None = None, interactions: int = 1) -> None:
@@ -250,3 +258,33 @@ class MemberPosteriorPolicy(OnlineLatentPolicy):
         error = (predicted - action[:, None, :]).pow(2).sum(-1)
         self.log_weights = torch.log_softmax(self.log_weights - error / (2 * self.noise**2 * self.temperature), dim=-1)
         self.total, self.count = self.total + mu, self.count + 1.0
+
+
+def train_offsets(population, model: PALMModel, settings: dict, *, seed: int = 0) -> torch.Tensor:
+    """[T, k]: candidate 1's offset after t steps (row t - 1) with ``settings`` (LatentOffsetPolicy's
+    keywords), averaged over one episode with every train member (seeded by ``seed``): the bias
+    candidate 1b subtracts, so that a person like the train ones gets no offset."""
+    members = population.members("train")
+    policy = LatentOffsetPolicy(model, **settings)
+    sums: dict[int, torch.Tensor] = {}
+
+    def add(step: Step, part: slice) -> None:
+        sums[step.t] = sums.get(step.t, 0) + policy.offset.sum(0)  # the offset after this step's fit
+
+    play_scenes(population, members, policy, np.arange(len(members)), seed=seed, on_step=add)
+    return torch.stack([sums[t] / len(members) for t in sorted(sums)])
+
+
+def make_online_policy(policy: TrainedPolicy, population, config) -> LatentOffsetPolicy | None:
+    """The within-episode adaptation PALM's ``config.adapt_online`` names, on ``policy``'s frozen model,
+    its bias measured on ``population``'s train humans (never the humans it will meet); None for
+    ``"none"``. It plays ``config.online_episodes`` consecutive episodes with each person."""
+    if config.adapt_online == "none":
+        return None
+    if config.adapt_online != "offset":
+        raise ValueError(f"adapt_online: expected one of {ONLINE_METHODS}, got {config.adapt_online!r}")
+    settings = {"prior_weight": config.online_prior_weight, "lr": config.online_lr, "steps": config.online_steps}
+    bias = train_offsets(population, policy.model, settings, seed=config.seed)
+    online = LatentOffsetPolicy(policy.model, bias=bias, interactions=config.online_episodes, **settings)
+    online.settings = {"method": config.adapt_online, "episodes": config.online_episodes, **settings}
+    return online
