@@ -26,6 +26,17 @@ def parse_overrides(pairs: list[str]) -> dict:
     return overrides
 
 
+def with_settings(learner, pairs: list[str]):
+    """``learner`` with the evaluation-time settings ``pairs`` (``--set KEY=VALUE``) in its config."""
+    import dataclasses
+
+    from learners.api import make_config
+
+    if pairs:  # training fields change nothing after training
+        learner.config = make_config(learner.name, {**dataclasses.asdict(learner.config), **parse_overrides(pairs)})
+    return learner
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from learners.api import get_learner, make_config
     from populations.archive import Population
@@ -44,14 +55,13 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     import numpy as np
 
     from experiments.tables import write_json
-    from learners.api import make_config, read_run_info
+    from learners.api import read_run_info
     from learners.evaluation import evaluate_learner, evaluate_reference, normalized_mean_return, normalized_rewards
     from populations.archive import Population
 
     learner, _ = read_run_info(args.run)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.run)
-    if args.set:  # evaluation-time settings (e.g. PALM's adaptation); training fields change nothing here
-        learner.config = make_config(learner.name, {**dataclasses.asdict(learner.config), **parse_overrides(args.set)})
+    with_settings(learner, args.set)  # evaluation-time settings (e.g. PALM's adaptation)
     population = Population.load(args.population)
     if args.adapt_only and not (args.adapt and learner.adapts):
         raise ValueError(f"--adapt-only: needs --adapt and a learner that adapts; {learner.name!r} with --adapt={args.adapt}")
@@ -123,6 +133,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
     learner, _ = read_run_info(args.robot)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.robot)
+    with_settings(learner, args.set)
     condition = None
     if args.population:
         from populations.archive import Population
@@ -134,6 +145,10 @@ def _cmd_play(args: argparse.Namespace) -> int:
         member = members[args.member] if args.member else population.members("test")[0]
         condition = member.condition
         print(f"you play member {member.id} ({member.split} split): condition {condition}")
+        policy = learner.online_policy(policy, population) or policy  # one that adapts to you within the episode, if asked
+    elif getattr(learner.config, "adapt_online", "none") != "none":
+        raise ValueError("play --set adapt_online=...: needs --population (what the online latent offset subtracts is "
+                         "measured on its train humans)")
     try:
         steps = play(args.env, policy, None, episodes=args.episodes, learner=learner, condition=condition, render_mode="human",
                      fps=args.fps)
@@ -170,6 +185,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     play.add_argument("--member", default=None, help="with --population: the member id (default: the first test member)")
     play.add_argument("--episodes", type=positive_int, default=5, help="episodes to play (q quits early)")
     play.add_argument("--fps", type=float, default=10.0, help="steps per second (a 100-step episode lasts 10 s at 10)")
+    play.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="an evaluation-time config field, e.g. adapt_online=offset (PALM adapts to you at every step)")
     play.set_defaults(func=_cmd_play)
 
     bench = sub.choices["bench"]

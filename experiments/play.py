@@ -16,7 +16,10 @@ action, in the env's action space, to +1 / -1; released, 0):
 ``t`` adapts the robot to this person from the episodes played so far (PALM and its ablations:
 Algorithm 2's encoder steps on L_pred, with the run's own adaptation settings, on the person's
 recorded windows and actions), ``q`` ends the session. For a learner with a latent, the latent and,
-for PALM, its decoder's prediction of the person's next action are shown live as debug text.
+for PALM, its decoder's prediction of the person's next action are shown live as debug text. A
+robot that adapts within the episode (PALM with ``adapt_online="offset"``: ``--set`` on the command
+line) adapts to the person at every step, across the session's episodes, and shows how far it has
+moved its latent (``shift``).
 
 The loop is :func:`play`; it takes its keys from any callable, so a test drives it headless with
 scripted key presses (:class:`ScriptedKeys`) and the GUI with :func:`pybullet_keys`.
@@ -33,7 +36,8 @@ import numpy as np
 import assistive_marl
 from assistive_marl.core import HUMAN, ROBOT
 
-__all__ = ["ADAPT_KEY", "KEY_PAIRS", "QUIT_KEY", "PlayStep", "ScriptedKeys", "human_action_from_keys", "play", "pybullet_keys"]
+__all__ = ["ADAPT_KEY", "KEY_PAIRS", "QUIT_KEY", "PlayStep", "ScriptedKeys", "describe", "human_action_from_keys", "play",
+           "pybullet_keys"]
 
 logger = logging.getLogger(__name__)
 
@@ -52,6 +56,7 @@ class PlayStep:
     reward: float
     latent: np.ndarray | None = None
     predicted_human_action: np.ndarray | None = None
+    latent_shift: np.ndarray | None = None  #: a robot adapting within the episode: its latent minus the window's
     human_observation: np.ndarray | None = None  #: the human's observation after the step
     info: dict[str, Any] = field(default_factory=dict)
 
@@ -169,9 +174,10 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                 policy.observe(human_action[None], robot_action[None])
                 if hasattr(policy, "observe_reward"):
                     policy.observe_reward(np.array([rewards[robot_agent]]))
+                shift = policy.latent_shift() if hasattr(policy, "latent_shift") else None
                 step = PlayStep(episode, t, pressed, human_action, robot_action, float(rewards[robot_agent]),
-                                None if latent is None else latent[0], predicted, np.asarray(obs[human_agent]).copy(),
-                                infos.get(robot_agent, {}))
+                                None if latent is None else latent[0], predicted, None if shift is None else shift[0],
+                                np.asarray(obs[human_agent]).copy(), infos.get(robot_agent, {}))
                 steps.append(step)
                 if render_mode == "human":
                     if t == 0:
@@ -201,16 +207,23 @@ def _frame_camera(env: Any) -> None:
     p.resetDebugVisualizerCamera(distance, yaw, max(pitch, -70.0), target, physicsClientId=scene._client)  # straight down shows nothing in the GUI
 
 
-def _show(env: Any, step: PlayStep, text_id: int) -> int:
-    """The latent and the predicted action as debug text in the GUI."""
-    import pybullet as p
-
+def describe(step: PlayStep) -> str:
+    """A step as one line: episode, step, reward, the latent, its online shift, the predicted action."""
     parts = [f"episode {step.episode} step {step.t} reward {step.reward:+.2f}"]
     if step.latent is not None:
         parts.append("z " + " ".join(f"{v:+.2f}" for v in step.latent))
+    if step.latent_shift is not None:
+        parts.append(f"shift {float(np.linalg.norm(step.latent_shift)):.3f}")
     if step.predicted_human_action is not None:
         parts.append("predicted a_H " + " ".join(f"{v:+.2f}" for v in step.predicted_human_action))
+    return "   ".join(parts)
+
+
+def _show(env: Any, step: PlayStep, text_id: int) -> int:
+    """:func:`describe` as debug text in the GUI."""
+    import pybullet as p
+
     scene = env.unwrapped
     target = list(scene._scene_camera()[0])
-    return p.addUserDebugText("   ".join(parts), [target[0] - 0.6, target[1] + 0.55, target[2] + 0.05], textColorRGB=[0, 0, 0],
+    return p.addUserDebugText(describe(step), [target[0] - 0.6, target[1] + 0.55, target[2] + 0.05], textColorRGB=[0, 0, 0],
                               textSize=1.1, replaceItemUniqueId=text_id, physicsClientId=scene._client)

@@ -44,3 +44,21 @@ def test_headless_session_with_scripted_keys(tmp_path, caplog):
     assert "adapted to the person on 100 steps" in caplog.text  # the t key: Algorithm 2 on the recorded person
     later = [s for s in steps if s.episode == 1]
     assert np.all([s.human_action[0] == -1.0 for s in later[1:30]])  # a: -x after the adaptation key
+
+
+def test_a_robot_adapting_within_the_episode_shows_its_shift_and_keeps_it_across_episodes(tmp_path):
+    from experiments.play import describe
+    from learners.palm.online import LatentOffsetPolicy
+
+    population = Population.load("zoo:reacher")
+    config = make_config("palm", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1,
+                                  "adapt_online": "offset", "online_lr": 0.5})
+    learner = get_learner("palm")(config)
+    online = learner.online_policy(learner.train(population, str(tmp_path / "palm")), population)
+    assert isinstance(online, LatentOffsetPolicy) and online.bias.shape == (100, 4)  # the train humans' offset, per step
+    steps = play("AssistiveReacher-v1", online, ScriptedKeys(["a"] * 150), episodes=2, learner=learner,
+                 condition=population.members("test")[0].condition, seed=0)
+    assert len(steps) == 200 and all(s.latent_shift is not None and s.latent_shift.shape == (4,) for s in steps)
+    assert steps[0].latent_shift.any() == False  # noqa: E712 (nothing seen of the person yet: no shift)
+    assert np.linalg.norm(steps[99].latent_shift) > 0 and "shift " in describe(steps[99])
+    assert online.history.counts().tolist() == [200]  # the second episode goes on from the first: the same person

@@ -154,6 +154,10 @@ class OnlineLatentPolicy(TrainedPolicy):
     def latent(self) -> np.ndarray | None:
         return None if self._last_z is None else self._last_z.numpy()
 
+    def latent_shift(self) -> np.ndarray | None:
+        """[B, k]: how far the latent acted on at the last step is from the window's own, ``z_t - mu_t``."""
+        return None if self._last_z is None else (self._last_z - self._last_mu).numpy()
+
 
 class LatentOffsetPolicy(OnlineLatentPolicy):
     """Candidate 1: ``z_t = mu_t + delta - bias_t``, ``delta`` fitted online (module docstring); with
