@@ -5,7 +5,8 @@ Built in (:data:`BUILTIN_SPECS`), after the paper (its supplementary section A):
 - ``reacher``: AssistiveReacher-v1, 48 train goals over three quarters of the circle and 16 test
   goals in the held-out quarter [pi, 3 pi / 2); penalties 0.5 and 3 (an active and a passive human),
   seeds 0 and 1 (the quick preset keeps seed 0: 96 train / 32 test members); co-optimized on goals
-  from the whole circle. ``reacher-v0``: the first one (v0 env, 16 goals, 24 / 8).
+  from the whole circle. ``reacher-v0``: the first one (v0 env, 16 goals, 24 / 8). ``reacher-far``:
+  the same runs (seed 0), the held-out quarter [pi / 4, 3 pi / 4), opposite the idle hand (issue 22).
 - ``itch-d1``: 48 itch positions along a line on top of the arm (24 on each limb; around = 0, the
   limb frame's +x, which faces up and forward with the arm in its rest pose); the test part is the stretch
   along 0.38 .. 0.76 of the upper arm (12 positions): 36 / 12.
@@ -28,21 +29,29 @@ from populations.specs import CoOptBudget, PopulationSpec
 __all__ = ["BUILTIN_SPECS", "load_spec"]
 
 
-def _reacher() -> PopulationSpec:
-    """Reacher v1, dense: 48 train goals spread over three quarters of the circle, 16 test goals in
-    the held-out quarter [pi, 3 pi / 2); co-optimization draws goals from the whole circle."""
-    test = [math.pi + (i + 0.5) * (math.pi / 2) / 16 for i in range(16)]
-    train = [(1.5 * math.pi + (i + 0.5) * (1.5 * math.pi) / 48) % (2 * math.pi) for i in range(48)]
+def _reacher(name: str = "reacher", held_out: float = math.pi, seeds: tuple[int, ...] = (0, 1)) -> PopulationSpec:
+    """Reacher v1, dense: 16 test goals in the held-out quarter [held_out, held_out + pi / 2), 48 train
+    goals spread over the other three; co-optimization draws goals from the whole circle, so the runs
+    (humans and experts) do not depend on which quarter is held out."""
+    test = [held_out + (i + 0.5) * (math.pi / 2) / 16 for i in range(16)]
+    train = [(held_out + math.pi / 2 + (i + 0.5) * (1.5 * math.pi) / 48) % (2 * math.pi) for i in range(48)]
     return PopulationSpec(
-        name="reacher",
+        name=name,
         env_id="AssistiveReacher-v1",
         conditions=tuple({"goal_angle": round(a, 5)} for a in train + test),
         splits=("train",) * 48 + ("test",) * 16,
         human_action_penalties=(0.5, 3.0),
-        seeds=(0, 1),
+        seeds=seeds,
         coopt=CoOptBudget(iterations=250, num_envs=64, phase_iterations=10, lr=2e-4, epochs=6),
         coopt_conditions={"goal_angle": [0.0, 2 * math.pi]},
     )
+
+
+def _reacher_far() -> PopulationSpec:
+    """The reacher with the held-out quarter opposite where the idle robot's hand rests (the hand
+    starts 0.15 m below the human, towards goal angle 3 pi / 2; v1's held-out quarter [pi, 3 pi / 2)
+    ends there): [pi / 4, 3 pi / 4), the goals farthest from the hand; the quick preset's seed 0."""
+    return _reacher("reacher-far", math.pi / 4, seeds=(0,))
 
 
 def _reacher_v0() -> PopulationSpec:
@@ -131,6 +140,7 @@ def _bathing() -> PopulationSpec:
 BUILTIN_SPECS = {
     "reacher": _reacher,
     "reacher-v0": _reacher_v0,
+    "reacher-far": _reacher_far,
     "itch-d1": _itch_d1,
     "itch-d2": _itch_d2,
     "itch-d3": _itch_d3,
