@@ -14,14 +14,11 @@ Run: ``python tools/latent_headroom.py RESULTS --spec itch-d1 --out headroom-itc
 
 from __future__ import annotations
 
-import argparse
-import logging
 import os
 import sys
 
 import numpy as np
 
-from assistive_marl.files import write_json_atomic
 
 STEPS = (5, 10, 20, 40, 60, 80, 99)
 SKIP = 5  # the window fills in 4 steps
@@ -68,25 +65,13 @@ def headroom(run_dir: str, population, episodes: int = 2, seed: int = 0) -> dict
 
 
 def main(argv: list[str] | None = None) -> int:
-    from readings_common import measured, results_population, start
+    from readings_common import measure_palm_runs, reading_parser, results_population, start
 
     start()
-    from experiments.pipeline import learner_runs
-
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("results")
-    parser.add_argument("--spec", required=True)
-    parser.add_argument("--episodes", type=int, default=2, help="episodes per member (the probe fits on the first)")
-    parser.add_argument("--out", required=True, help="JSON of every run's rows (resumes: runs already there are kept)")
-    args = parser.parse_args(argv)
+    args = reading_parser(__doc__, episodes=2, episodes_help="episodes per member (the probe fits on the first)",
+                          split=False).parse_args(argv)
     population = results_population(args.results, args.spec)
-    found = measured(args.out)
-    for run_dir in learner_runs(args.results, args.spec, "palm"):
-        name = os.path.basename(run_dir)
-        if name not in found:
-            found[name] = headroom(run_dir, population, args.episodes)
-            write_json_atomic(args.out, found, indent=1)
-            logging.info("%s done", name)
+    found = measure_palm_runs(args.results, args.spec, args.out, lambda run_dir: headroom(run_dir, population, args.episodes))
     sys.stdout.write(f"{args.spec}: task decoding R^2 from the latent, mean over {len(found)} runs\n")
     sys.stdout.write("| step t | window IND | pooled IND | window OOD | pooled OOD |\n|---|---|---|---|---|\n")
     for i, t in enumerate(STEPS):

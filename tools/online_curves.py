@@ -18,15 +18,11 @@ Run: ``python tools/online_curves.py RESULTS --spec itch-d1 --out F.json [--figu
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import logging
-import os
 import sys
 
 import numpy as np
 
-from assistive_marl.files import write_json_atomic
 
 METHODS = ("plain", "online", "algorithm2")  #: no adaptation, within the episode, Algorithm 2's loop
 
@@ -180,27 +176,17 @@ def plot(rows: list[dict], found: dict, path: str, title: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from readings_common import measured, results_population, start
+    from readings_common import measure_palm_runs, reading_parser, results_population, start
 
     start()
-    from experiments.pipeline import learner_runs, reference_returns
+    from experiments.pipeline import reference_returns
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("results")
-    parser.add_argument("--spec", required=True)
-    parser.add_argument("--split", default="test", choices=("test", "train"))
-    parser.add_argument("--episodes", type=int, default=26, help="consecutive episodes with each member (26: one after the paper's 25)")
-    parser.add_argument("--out", required=True, help="JSON of every run's rewards (resumes)")
+    parser = reading_parser(__doc__, episodes=26, episodes_help="consecutive episodes with each member (26: one after the paper's 25)")
     parser.add_argument("--figure", default=None, help="also draw the curves here (.png)")
     args = parser.parse_args(argv)
     population = results_population(args.results, args.spec)
-    found = measured(args.out)
-    for run_dir in learner_runs(args.results, args.spec, "palm"):
-        name = os.path.basename(run_dir)
-        if name not in found:
-            found[name] = measure_run(run_dir, population, args.split, args.episodes)
-            write_json_atomic(args.out, found, indent=1)
-            logging.info("%s done (Algorithm 2's rate %g)", name, found[name]["algorithm2"]["lr"])
+    found = measure_palm_runs(args.results, args.spec, args.out,
+                              lambda run_dir: measure_run(run_dir, population, args.split, args.episodes))
     rows = summarize(found, reference_returns(args.results, args.spec, args.split), args.episodes)
     sys.stdout.write(f"{args.spec} {args.split}, {len(found)} runs; normalized mean return [95 % CI], and minus no adaptation\n")
     sys.stdout.write("| episode (steps seen) | no adaptation | online | online - none | Algorithm 2 loop | Algorithm 2 - none |\n"

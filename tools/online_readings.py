@@ -20,14 +20,11 @@ Run: ``python tools/online_readings.py RESULTS --spec itch-d1 --out F.json [--sp
 
 from __future__ import annotations
 
-import argparse
-import logging
 import os
 import sys
 
 import numpy as np
 
-from assistive_marl.files import write_json_atomic
 
 
 def episode_returns(population, policy, split: str, episodes: int, seed: int = 0) -> np.ndarray:
@@ -107,18 +104,14 @@ def posterior_accuracy(population, policy) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from readings_common import measured, results_population, start
+    from readings_common import measure_palm_runs, reading_parser, results_population, start
 
     start()
     from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
     from experiments.pipeline import learner_runs, reference_returns
     from learners.api import read_run_info
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("results")
-    parser.add_argument("--spec", required=True)
-    parser.add_argument("--split", default="test", choices=("test", "train"))
-    parser.add_argument("--episodes", type=int, default=2, help="consecutive episodes with each member")
+    parser = reading_parser(__doc__, episodes=2, episodes_help="consecutive episodes with each member")
     parser.add_argument("--method", default="offset", choices=("offset", "pooled", "posterior"))
     parser.add_argument("--prior-weight", type=float, default=1.0, help="offset: weight of |delta|^2")
     parser.add_argument("--lr", type=float, default=0.1, help="offset: step size")
@@ -130,7 +123,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--recentre", action="store_true", help="posterior: move the person's mean latent onto the member's")
     parser.add_argument("--diagnose", action="store_true",
                         help="posterior: only check it on the train members themselves (prints, writes nothing)")
-    parser.add_argument("--out", required=True, help="JSON of every run's returns (resumes)")
     args = parser.parse_args(argv)
     if args.diagnose:
         population = results_population(args.results, args.spec)
@@ -142,20 +134,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     population = results_population(args.results, args.spec)
     refs = reference_returns(args.results, args.spec, args.split)
-    found = measured(args.out)
-    settings = {}
-    for run_dir in learner_runs(args.results, args.spec, "palm"):
-        name = os.path.basename(run_dir)
-        if name in found:
-            continue
+    def measure(run_dir: str) -> dict:
         learner, _ = read_run_info(run_dir)
         plain = type(learner).load(run_dir)
         online, settings = make_online(args.method, args, population, plain.model)
-        found[name] = {"plain": episode_returns(population, plain, args.split, args.episodes).tolist(),
-                       "online": episode_returns(population, online, args.split, args.episodes).tolist(),
-                       "method": args.method, "settings": settings, "split": args.split}
-        write_json_atomic(args.out, found, indent=1)
-        logging.info("%s done", name)
+        return {"plain": episode_returns(population, plain, args.split, args.episodes).tolist(),
+                "online": episode_returns(population, online, args.split, args.episodes).tolist(),
+                "method": args.method, "settings": settings, "split": args.split}
+
+    found = measure_palm_runs(args.results, args.spec, args.out, measure)
     first = next(iter(found.values()))
     sys.stdout.write(f"{args.spec} {args.split}, {len(found)} runs, {first.get('method', 'offset')} {first['settings']}\n")
     sys.stdout.write("| episode | plain | online | online - plain [95 % CI] |\n|---|---|---|---|\n")

@@ -4,10 +4,11 @@ population (the one ``reproduce`` built there), and the resumable JSON of what w
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import os
-from typing import Any
+from typing import Any, Callable
 
 
 def start() -> None:
@@ -34,3 +35,32 @@ def measured(out: str) -> dict[str, Any]:
         return {}
     with open(out, encoding="utf-8") as handle:
         return json.load(handle)
+
+
+def reading_parser(doc: str, *, episodes: int, episodes_help: str, split: bool = True) -> argparse.ArgumentParser:
+    """The arguments every reading takes: RESULTS, ``--spec``, ``--episodes``, ``--out`` (the resumable
+    JSON) and, with ``split``, ``--split`` (the humans read: test or train)."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("results")
+    parser.add_argument("--spec", required=True)
+    if split:
+        parser.add_argument("--split", default="test", choices=("test", "train"))
+    parser.add_argument("--episodes", type=int, default=episodes, help=episodes_help)
+    parser.add_argument("--out", required=True, help="JSON of every run's readings (resumes: runs already there are kept)")
+    return parser
+
+
+def measure_palm_runs(results: str, spec: str, out: str, measure: Callable[[str], dict[str, Any]]) -> dict[str, Any]:
+    """``measure(run_dir)`` for every PALM run of the results directory not yet in ``out``, each written
+    to ``out`` (whole or not at all) as it finishes; returns every run's readings by run name."""
+    from assistive_marl.files import write_json_atomic
+    from experiments.pipeline import learner_runs
+
+    found = measured(out)
+    for run_dir in learner_runs(results, spec, "palm"):
+        name = os.path.basename(run_dir)
+        if name not in found:
+            found[name] = measure(run_dir)
+            write_json_atomic(out, found, indent=1)
+            logging.info("%s done", name)
+    return found
