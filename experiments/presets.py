@@ -6,7 +6,8 @@ reacher v1, itch D1, D2, D3 and bathing; every registered learner and PALM ablat
 40 iterations of the quick budget, where the quick preset's learning curves had flattened) and ``paper`` (the paper's settings and scale, every
 learner and ablation: 200 iterations of 19,200 transitions, 30 passes, lr 5e-5; days on one machine,
 see docs/reproduction.md); ``paper-core`` (the paper's budget on the two settings it reports, the
-shipped zoo populations of the reacher and itch D1, PALM with adaptation, RNN and MLP, 3 seeds:
+shipped zoo populations of the reacher (``reacher-far``: the held-out goals opposite the idle hand,
+where a robot that ignores the goal gains nothing) and itch D1, PALM with adaptation, RNN and MLP, 3 seeds:
 the run that tests the paper's claims, about half a day on 2 cores) and ``latent-size`` (PALM with
 latent 4 and 16 and ``palm-no-pred`` with latent 64 beside the RNN, standard budget, the same zoo
 populations: variants are learners with config changes, each a row of its own). A preset
@@ -77,18 +78,18 @@ PRESETS = {
         learner_config=PAPER_PRESET_BUDGET,
         eval_episodes=5,
     ),
-    "paper-core": Preset(  # the paper's claims at its budget: the zoo's reacher and itch D1 (the quick preset's builds)
-        specs=("reacher", "itch-d1"),
+    "paper-core": Preset(  # the paper's claims at its budget: the zoo's reacher-far and itch D1 (the quick preset's runs)
+        specs=("reacher-far", "itch-d1"),
         learner_config=PAPER_PRESET_BUDGET,
-        archives={"reacher": "zoo:reacher", "itch-d1": "zoo:itch-d1"},
+        archives={"reacher-far": "zoo:reacher-far", "itch-d1": "zoo:itch-d1"},
         eval_episodes=5,
     ),
     "latent-size": Preset(  # issue 22's diagnostic: is PALM's 4-number latent what holds it behind the GRU?
-        specs=("reacher", "itch-d1"),
+        specs=("reacher-far", "itch-d1"),
         learners=("palm", "rnn"),
         variants={"palm-z16": ("palm", {"latent_dim": 16}), "palm-no-pred-z64": ("palm-no-pred", {"latent_dim": 64})},
         learner_config=STANDARD_BUDGET,
-        archives={"reacher": "zoo:reacher", "itch-d1": "zoo:itch-d1"},
+        archives={"reacher-far": "zoo:reacher-far", "itch-d1": "zoo:itch-d1"},
         adapt_members=6,
     ),
 }

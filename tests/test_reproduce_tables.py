@@ -188,6 +188,7 @@ def test_paper_core_evaluates_on_the_zoo_and_builds_nothing(tmp_path, monkeypatc
 
     preset = PRESETS["paper-core"]
     assert preset_archive(preset, "itch-d1", str(tmp_path)) == os.path.abspath(zoo_path("itch-d1"))
+    assert preset_archive(preset, "reacher-far", str(tmp_path)) == os.path.abspath(zoo_path("reacher-far"))
     assert preset.learner_config == PAPER_PRESET_BUDGET == {**PAPER_BUDGET, "checkpoint_every": 10}
     assert PRESETS["paper"].learner_config is PAPER_PRESET_BUDGET and BENCH_BUDGET is PAPER_BUDGET  # one declaration
     assert (PAPER_BUDGET["iterations"], PAPER_BUDGET["num_envs"] * 100, PAPER_BUDGET["epochs"], PAPER_BUDGET["minibatches"],
@@ -195,6 +196,6 @@ def test_paper_core_evaluates_on_the_zoo_and_builds_nothing(tmp_path, monkeypatc
     monkeypatch.setattr(populations.build, "build_populations", lambda *a, **k: pytest.fail("built a population"))
     out = pipeline.run_preset("paper-core", str(tmp_path / "run"), tables_only=True)
     assert out["rows"] == []
-    monkeypatch.setitem(pipeline.PRESETS, "broken", dataclasses.replace(preset, archives={"reacher": str(tmp_path / "none")}))
-    with pytest.raises(FileNotFoundError, match="'reacher'.*no manifest.json"):
+    monkeypatch.setitem(pipeline.PRESETS, "broken", dataclasses.replace(preset, archives={"reacher-far": str(tmp_path / "none")}))
+    with pytest.raises(FileNotFoundError, match="'reacher-far'.*no manifest.json"):
         pipeline.run_preset("broken", str(tmp_path / "broken"))

@@ -23,7 +23,7 @@ def test_every_zoo_archive_loads():
     import populations
 
     counts = {name: len(Population.load(f"zoo:{name}").members()) for name in ZOO}
-    assert counts == {"reacher": 128, "itch-d1": 48, "itch-d2": 48, "itch-d3": 288, "bathing": 24}
+    assert counts == {"reacher": 128, "reacher-far": 128, "itch-d1": 48, "itch-d2": 48, "itch-d3": 288, "bathing": 24}
     assert populations.load("zoo:bathing").env_id == "BedBathing-v0"
     assert resolve_population("some/dir") == "some/dir"
     with pytest.raises(ValueError, match=r"unknown zoo population 'itch-d9': expected one of"):
@@ -71,4 +71,4 @@ def test_the_installed_wheel_carries_the_zoo(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(site)}
     out = subprocess.run([sys.executable, "-c", code, str(site)], capture_output=True, text=True, timeout=300, cwd=str(tmp_path), env=env)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip().splitlines()[-1] == str(128 + 48 + 48 + 288 + 24)
+    assert out.stdout.strip().splitlines()[-1] == str(128 + 128 + 48 + 48 + 288 + 24)

@@ -2,7 +2,8 @@
 
 ``Population.load("zoo:NAME")`` (or ``populations.load``, or ``--population zoo:NAME`` on the
 command line) loads one with no co-optimization: ``reacher`` (AssistiveReacher-v1, C_H 0.5 and 3,
-one seed each: the quick preset's), ``itch-d1``, ``itch-d2``, ``itch-d3`` and ``bathing`` (the
+one seed each: the quick preset's), ``reacher-far`` (the same runs, bit for bit, with the held-out
+quarter of goals opposite where the idle robot's hand rests), ``itch-d1``, ``itch-d2``, ``itch-d3`` and ``bathing`` (the
 built-in specs). Each is an ordinary archive (manifest, sha256 of every weight file, safetensors),
 checked whole at load like any other. The specs they were built from are in ``specs/``;
 ``assistive-marl zoo --rebuild DIR`` builds them again and compares every weight file's hash with
@@ -17,7 +18,7 @@ __all__ = ["ZOO", "ZOO_PREFIX", "resolve_population", "zoo_path", "zoo_spec_path
 
 ZOO_PREFIX = "zoo:"
 #: the archives shipped, by name
-ZOO = ("reacher", "itch-d1", "itch-d2", "itch-d3", "bathing")
+ZOO = ("reacher", "reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
 
