@@ -11,7 +11,7 @@ episode" (issue 23's target 1) and episode 25 "after the paper's 25 episodes" (t
 per episode, each method's normalized mean return and the paired difference from no adaptation with
 its 95 % two-level bootstrap interval; written: the JSON of every return (it resumes) and, with
 ``--figure``, the curves (normalized mean return against steps seen, with the intervals) and the
-first episode's per-step reward, adapting minus not.
+first episode's return up to each step, adapting minus not.
 
 Run: ``python tools/online_curves.py RESULTS --spec itch-d1 --out F.json [--figure F.png] [--split test]``.
 """
@@ -161,14 +161,12 @@ def plot(rows: list[dict], found: dict, path: str, title: str) -> None:
     curves.set_ylabel("normalized mean return of the episode")
     curves.set_title(title)
     curves.legend(fontsize=8)
-    steps = None
-    for name in ("online", "algorithm2"):
+    for name in ("online", "algorithm2"):  # summed to each step: single steps' rewards are spiky (a scratch or not)
         gap = np.concatenate([np.array(r["rewards"][name])[:, 0] - np.array(r["rewards"]["plain"])[:, 0] for r in found.values()])
-        steps = np.arange(gap.shape[1])
-        first.plot(steps, gap.mean(0), label=labels[name])
+        first.plot(np.arange(1, gap.shape[1] + 1), gap.cumsum(1).mean(0), label=labels[name])
     first.axhline(0.0, color="grey", lw=0.8)
-    first.set_xlabel("step of the first episode with the person")
-    first.set_ylabel("reward per step, minus no adaptation's")
+    first.set_xlabel("steps of the first episode with the person")
+    first.set_ylabel("return so far, minus no adaptation's")
     first.set_title("within the first episode (mean over runs and people)")
     first.legend(fontsize=8)
     fig.tight_layout()
