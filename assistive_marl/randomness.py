@@ -30,6 +30,8 @@ purpose                key                         draws
 ``scene``              (scene key, episode)        a scene's member draw, then its reset seed
 ``policy-noise``       (scene key, episode)        a sampling policy's noise for one episode
 ``latent-offset``      (scene key, episode)        PALM's training latent offset for one episode
+``online-bias``        ()                          the rollout seed of the train-human episodes PALM's
+                                                   online offset measures its bias on
 =====================  ==========================  ===============================================
 
 A rollout seed is itself ``derive_seed(job seed, purpose, *key)``; the scenes of that rollout draw
@@ -49,7 +51,7 @@ __all__ = ["PURPOSES", "check_seed", "derive_seed", "generator", "seed_sequence"
 PURPOSES = (
     "train-rollout", "evaluation", "adaptation-data", "adaptation-check", "adaptation-steps", "selection-train",
     "selection-eval", "selection-steps", "adapter-rollout", "adapter-batches", "pair-evaluation", "scene",
-    "policy-noise", "latent-offset",
+    "policy-noise", "latent-offset", "online-bias",
 )
 
 #: a purpose's code in the spawn key: a hash of its name, so that adding a purpose moves no other stream

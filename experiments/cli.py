@@ -128,7 +128,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_play(args: argparse.Namespace) -> int:
     import pybullet as p
 
-    from experiments.play import play
+    from experiments.play import find_member, play, with_online
     from learners.api import read_run_info
 
     learner, _ = read_run_info(args.robot)  # a clear error for a directory that is not a training run
@@ -139,13 +139,10 @@ def _cmd_play(args: argparse.Namespace) -> int:
         from populations.archive import Population
 
         population = Population.load(args.population)
-        members = {m.id: m for m in population.members()}
-        if args.member and args.member not in members:
-            raise ValueError(f"--member {args.member!r}: not in the population (e.g. {sorted(members)[:3]})")
-        member = members[args.member] if args.member else population.members("test")[0]
+        member = find_member(population, args.member)
         condition = member.condition
         print(f"you play member {member.id} ({member.split} split): condition {condition}")
-        policy = learner.online_policy(policy, population) or policy  # one that adapts to you within the episode, if asked
+        policy = with_online(policy, learner, population)  # one that adapts to you within the episode, if asked
     elif getattr(learner.config, "adapt_online", "none") != "none":
         raise ValueError("play --set adapt_online=...: needs --population (what the online latent offset subtracts is "
                          "measured on its train humans)")

@@ -36,8 +36,8 @@ import numpy as np
 import assistive_marl
 from assistive_marl.core import HUMAN, ROBOT
 
-__all__ = ["ADAPT_KEY", "KEY_PAIRS", "QUIT_KEY", "PlayStep", "ScriptedKeys", "describe", "human_action_from_keys", "play",
-           "pybullet_keys"]
+__all__ = ["ADAPT_KEY", "KEY_PAIRS", "QUIT_KEY", "PlayStep", "ScriptedKeys", "describe", "find_member", "human_action_from_keys",
+           "play", "pybullet_keys", "with_online"]
 
 logger = logging.getLogger(__name__)
 
@@ -103,10 +103,32 @@ def _predicted_human_action(policy: Any) -> np.ndarray | None:
         return decoder(torch.as_tensor(latent)).numpy()[0]
 
 
+def find_member(population: Any, member_id: str | None) -> Any:
+    """The population's member ``member_id`` (None: its first test member), or a ValueError naming some."""
+    members = {m.id: m for m in population.members()}
+    if member_id is None:
+        return population.members("test")[0]
+    if member_id not in members:
+        raise ValueError(f"member {member_id!r}: not in the population (e.g. {sorted(members)[:3]})")
+    return members[member_id]
+
+
+def with_online(policy: Any, learner: Any, population: Any) -> Any:
+    """The learner's policy that adapts within the episode, prepared on ``population``, when its config
+    asks for one; else ``policy``."""
+    online = learner.online_policy(policy, population)
+    if online is not None:
+        logger.info("adapting to you within the episode: %s", getattr(online, "settings", {}))
+    return policy if online is None else online
+
+
 def _adapt(policy: Any, learner: Any, windows: list, actions: list) -> Any:
     """Algorithm 2 on the person's recorded windows and actions, for a learner that adapts."""
     if learner is None or not learner.adapts or not windows:
         logger.info("adaptation: not available for this robot (or nothing recorded yet)")
+        return policy
+    if hasattr(policy, "latent_shift"):  # its bias was measured for the unadapted encoder
+        logger.info("adaptation: this robot already adapts within the episode; t (Algorithm 2) is for one that does not")
         return policy
     import torch
     from tensordict import TensorDict

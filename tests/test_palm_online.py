@@ -88,6 +88,10 @@ def test_the_offset_stays_with_the_person_and_goes_with_a_new_one():
     policy.start_episode(np.array([False, True, False]))  # scene 1 meets a new person
     assert policy.offset[1].abs().sum() == 0 and policy.offset[[0, 2]].equal(kept[[0, 2]])
     assert policy.history.since.tolist() == [0, 5, 0]
+    policy.start_episode(np.array([True, True, True]))  # everyone new (a new chunk of people): nothing kept
+    assert policy.history.size == 0 and policy.offset.abs().sum() == 0
+    copy = policy.fresh()
+    assert copy.model is policy.model and copy.bias is policy.bias and copy.history.size == 0 and copy.lr == policy.lr
 
 
 def test_pooling_acts_on_the_running_mean_and_blend_zero_is_palm():

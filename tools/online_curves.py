@@ -13,6 +13,12 @@ its 95 % two-level bootstrap interval; written: the JSON of every return (it res
 ``--figure``, the curves (normalized mean return against steps seen, with the intervals) and the
 first episode's return up to each step, adapting minus not.
 
+Every member plays scene key 0 of the same evaluation seed, so the scenes' small start noise (up to
+1 cm, 0.02 rad) is shared across members; the member-level bootstrap treats them as independent.
+The curves of docs/online-adaptation.md were measured at commit fe30a5c, whose Algorithm 2 loop
+seeded its steps' latent samples with the learner's seed itself (now, as the library does, with
+``derive_seed(seed, "adaptation-steps")``).
+
 Run: ``python tools/online_curves.py RESULTS --spec itch-d1 --out F.json [--figure F.png] [--split test]``.
 """
 
@@ -32,12 +38,14 @@ class Algorithm2Loop:
     the next, one step on L_pred over every window and human action seen of the person."""
 
     def __init__(self, policy, config, lr: float, episodes: int) -> None:
+        from assistive_marl.randomness import derive_seed
         from learners.palm.adaptation import PredictionAdapter
 
         self.base, self.config, self.lr, self.interactions = policy, config, lr, episodes
+        steps_seed = derive_seed(config.seed, "adaptation-steps")  # as the library's adaptation seeds its steps
         self.make = lambda: PredictionAdapter(policy, lr=lr, kl_coeff=config.kl_coeff, optimizer=config.adapt_optimizer,
                                               parameters=config.adapt_parameters, anchor_coeff=config.adapt_anchor_coeff,
-                                              seed=config.seed)
+                                              seed=steps_seed)
         self.adapter, self.current, self.windows, self.actions = self.make(), policy, [], []
         self.env = None
 
@@ -111,20 +119,10 @@ def measure_run(run_dir: str, population, split: str, episodes: int) -> dict:
     members = population.members(split)
     seed = config.seed
     makers = {"plain": lambda: type(learner).load(run_dir),
-              "online": lambda: _fresh_online(online),
+              "online": online.fresh,
               "algorithm2": lambda: Algorithm2Loop(plain, config, chosen["lr"], episodes)}
     rewards = {name: per_member_rewards(population, members, makers[name], episodes, seed).tolist() for name in METHODS}
     return {"rewards": rewards, "algorithm2": chosen, "online": online.settings, "split": split}
-
-
-def _fresh_online(online):
-    """A copy of the online policy with nothing learned yet (its bias, settings and frozen model shared)."""
-    from learners.palm.online import LatentOffsetPolicy
-
-    fresh = LatentOffsetPolicy(online.model, prior_weight=online.prior_weight, lr=online.lr, steps=online.steps,
-                               max_norm=online.max_norm, bias=online.bias, interactions=online.interactions)
-    fresh.settings = online.settings
-    return fresh
 
 
 def summarize(found: dict, refs: dict, episodes: int) -> list[dict]:
@@ -184,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     population = results_population(args.results, args.spec)
     found = measure_palm_runs(args.results, args.spec, args.out,
-                              lambda run_dir: measure_run(run_dir, population, args.split, args.episodes))
+                              lambda run_dir: measure_run(run_dir, population, args.split, args.episodes),
+                              reading={"split": args.split, "episodes": args.episodes})
     rows = summarize(found, reference_returns(args.results, args.spec, args.split), args.episodes)
     sys.stdout.write(f"{args.spec} {args.split}, {len(found)} runs; normalized mean return [95 % CI], and minus no adaptation\n")
     sys.stdout.write("| episode (steps seen) | no adaptation | online | online - none | Algorithm 2 loop | Algorithm 2 - none |\n"

@@ -142,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
                 "online": episode_returns(population, online, args.split, args.episodes).tolist(),
                 "method": args.method, "settings": settings, "split": args.split}
 
-    found = measure_palm_runs(args.results, args.spec, args.out, measure)
+    found = measure_palm_runs(args.results, args.spec, args.out, measure,
+                              reading={"split": args.split, "episodes": args.episodes, "method": args.method})
     first = next(iter(found.values()))
     sys.stdout.write(f"{args.spec} {args.split}, {len(found)} runs, {first.get('method', 'offset')} {first['settings']}\n")
     sys.stdout.write("| episode | plain | online | online - plain [95 % CI] |\n|---|---|---|---|\n")

@@ -32,8 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
     from PIL import Image, ImageDraw
 
+    import assistive_marl
     from experiments.cli import with_settings
-    from experiments.play import ScriptedKeys, describe, play
+    from experiments.play import ScriptedKeys, describe, find_member, play, with_online
     from learners.api import read_run_info
     from populations.archive import Population
 
@@ -48,14 +49,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--every", type=int, default=2, help="keep every n-th frame")
     parser.add_argument("--out", required=True)
     args = parser.parse_args(argv)
+    if args.episodes < 1 or args.every < 1:
+        raise ValueError(f"--episodes and --every: expected ints >= 1, got {args.episodes} and {args.every}")
     learner, _ = read_run_info(args.run)
     with_settings(learner, args.set)
     population = Population.load(args.population)
-    member = {m.id: m for m in population.members()}[args.member]
-    policy = type(learner).load(args.run)
-    policy = learner.online_policy(policy, population) or policy
+    member = find_member(population, args.member)
+    policy = with_online(type(learner).load(args.run), learner, population)
+    presses = key_script(args.keys)
+    probe = assistive_marl.make(population.env_id)
+    horizon = probe.unwrapped.max_steps
+    probe.close()
+    if len(presses) != horizon:
+        raise ValueError(f"--keys: {len(presses)} steps an episode; the env's episodes last {horizon}")
     frames: list = []
-    steps = play(population.env_id, policy, ScriptedKeys(key_script(args.keys) * args.episodes), episodes=args.episodes,
+    steps = play(population.env_id, policy, ScriptedKeys(presses * args.episodes), episodes=args.episodes,
                  learner=learner, condition=member.condition, seed=0, render_mode="rgb_array", frames=frames)
     images = []
     for step, frame in list(zip(steps, frames))[:: args.every]:

@@ -50,17 +50,24 @@ def reading_parser(doc: str, *, episodes: int, episodes_help: str, split: bool =
     return parser
 
 
-def measure_palm_runs(results: str, spec: str, out: str, measure: Callable[[str], dict[str, Any]]) -> dict[str, Any]:
+def measure_palm_runs(results: str, spec: str, out: str, measure: Callable[[str], dict[str, Any]],
+                      reading: dict[str, Any] | None = None) -> dict[str, Any]:
     """``measure(run_dir)`` for every PALM run of the results directory not yet in ``out``, each written
-    to ``out`` (whole or not at all) as it finishes; returns every run's readings by run name."""
+    to ``out`` (whole or not at all) as it finishes; returns every run's readings by run name.
+    ``reading`` (what was asked: split, episodes, ...) is stored with each run's, and a resumed ``out``
+    whose runs were read otherwise is refused rather than mixed in."""
     from assistive_marl.files import write_json_atomic
     from experiments.pipeline import learner_runs
 
     found = measured(out)
+    for name, entry in found.items():
+        if reading is not None and "reading" in entry and entry["reading"] != reading:
+            raise ValueError(f"{out}: run {name} was read with {entry['reading']}, not {reading}; "
+                             "give another --out or the same arguments")
     for run_dir in learner_runs(results, spec, "palm"):
         name = os.path.basename(run_dir)
         if name not in found:
-            found[name] = measure(run_dir)
+            found[name] = {**measure(run_dir), **({"reading": reading} if reading is not None else {})}
             write_json_atomic(out, found, indent=1)
             logging.info("%s done", name)
     return found

@@ -14,7 +14,8 @@ kept across consecutive episodes with them (``start_episode``) and forgotten for
 
   by ``steps`` gradient steps of size ``lr`` from the last offset (a warm start: the sum changes by one
   term a step); ``max_norm`` caps ``|delta|``. ``bias_t`` (optional, [T, k]) is what the same fit gives on
-  train humans after t steps, on average: a person like the train ones then gets no offset at all.
+  train humans after t steps, on average: a person like the train ones then gets no offset at all
+  (measured over one episode; past its T steps the last row holds).
 - :class:`PooledLatentPolicy`: ``z_t = (1 - blend) mu_t + blend * mean(mu_1..mu_t)``: the window's
   evidence pooled over every step with the person.
 - :class:`MemberPosteriorPolicy` (candidate 2): a Bayesian filter over the K train members: weights
@@ -28,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from assistive_marl.randomness import derive_seed
 from learners.palm.modules import PALMModel
 from learners.policy import TrainedPolicy
 from learners.rl.rows import by_blocks
@@ -115,6 +117,9 @@ class OnlineLatentPolicy(TrainedPolicy):
         if new_human.shape[0] != self.num_envs or self.history.size == 0:
             self.reset(new_human.shape[0])
             return
+        if new_human.all():  # every scene meets someone new: nothing seen so far counts (and the fit stays short)
+            self.reset(new_human.shape[0])
+            return
         fresh = torch.as_tensor(new_human)
         self.history.forget(fresh)
         self.forget(fresh)
@@ -174,6 +179,13 @@ class LatentOffsetPolicy(OnlineLatentPolicy):
         if self.offset.shape[0] != rows.shape[0]:
             self.offset = torch.zeros(rows.shape[0], self.model.net_config.latent_dim)
         self.offset[rows] = 0.0
+
+    def fresh(self) -> "LatentOffsetPolicy":
+        """A copy with the same frozen model, settings and bias that has seen nobody yet."""
+        copy = LatentOffsetPolicy(self.model, prior_weight=self.prior_weight, lr=self.lr, steps=self.steps,
+                                  max_norm=self.max_norm, bias=self.bias, interactions=self.interactions)
+        copy.settings = dict(self.settings)
+        return copy
 
     def estimate(self, mu: torch.Tensor) -> torch.Tensor:
         if self.bias is None:
@@ -266,7 +278,7 @@ class MemberPosteriorPolicy(OnlineLatentPolicy):
 
 def train_offsets(population, model: PALMModel, settings: dict, *, seed: int = 0) -> torch.Tensor:
     """[T, k]: candidate 1's offset after t steps (row t - 1) with ``settings`` (LatentOffsetPolicy's
-    keywords), averaged over one episode with every train member (seeded by ``seed``): the bias
+    keywords), averaged over one episode with every train member (rollout seed ``seed``): the bias
     candidate 1b subtracts, so that a person like the train ones gets no offset."""
     members = population.members("train")
     policy = LatentOffsetPolicy(model, **settings)
@@ -288,7 +300,8 @@ def make_online_policy(policy: TrainedPolicy, population, config) -> LatentOffse
     if config.adapt_online != "offset":
         raise ValueError(f"adapt_online: expected one of {ONLINE_METHODS}, got {config.adapt_online!r}")
     settings = {"prior_weight": config.online_prior_weight, "lr": config.online_lr, "steps": config.online_steps}
-    bias = train_offsets(population, policy.model, settings, seed=config.seed)
+    # its own rollout seed: an in-distribution evaluation (seeded by the learner's seed) meets other scenes
+    bias = train_offsets(population, policy.model, settings, seed=derive_seed(config.seed, "online-bias"))
     online = LatentOffsetPolicy(policy.model, bias=bias, interactions=config.online_episodes, **settings)
     online.settings = {"method": config.adapt_online, "episodes": config.online_episodes, **settings}
     return online
