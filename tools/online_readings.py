@@ -70,11 +70,14 @@ def train_member_latents(population, model) -> tuple["torch.Tensor", float]:
 
 def make_online(method: str, args, population, model) -> tuple["object", dict]:
     """The online policy of ``method`` on ``model`` and its settings (as stored with the readings)."""
+    from assistive_marl.randomness import derive_seed
     from learners.palm.online import LatentOffsetPolicy, MemberPosteriorPolicy, PooledLatentPolicy, train_offsets
 
     if method == "offset":
         settings = {"prior_weight": args.prior_weight, "lr": args.lr, "steps": args.steps, "max_norm": args.max_norm}
-        bias = train_offsets(population, model, settings) if args.relative else None
+        # on its own rollout seed, as PALM's adapt_online measures it (readings before 17b2ae9 used seed 0, the
+        # scenes a --split train reading then plays: each train person was 1/36 or 1/96 of the bias read on them)
+        bias = train_offsets(population, model, settings, seed=derive_seed(0, "online-bias")) if args.relative else None
         return LatentOffsetPolicy(model, bias=bias, **settings), {**settings, "relative": args.relative}
     if method == "pooled":
         return PooledLatentPolicy(model, blend=args.blend), {"blend": args.blend}
