@@ -134,7 +134,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     learner, _ = read_run_info(args.robot)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.robot)
     with_settings(learner, args.set)
-    condition = None
+    condition, population = None, None
     if args.population:
         from populations.archive import Population
 
@@ -142,10 +142,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         member = find_member(population, args.member)
         condition = member.condition
         print(f"you play member {member.id} ({member.split} split): condition {condition}")
-        policy = with_online(policy, learner, population)  # one that adapts to you within the episode, if asked
-    elif getattr(learner.config, "adapt_online", "none") != "none":
-        raise ValueError("play --set adapt_online=...: needs --population (what the online latent offset subtracts is "
-                         "measured on its train humans)")
+    policy = with_online(policy, learner, population)  # one that adapts to you within the episode, if the config asks
     try:
         steps = play(args.env, policy, None, episodes=args.episodes, learner=learner, condition=condition, render_mode="human",
                      fps=args.fps)

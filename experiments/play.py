@@ -113,9 +113,9 @@ def find_member(population: Any, member_id: str | None) -> Any:
     return members[member_id]
 
 
-def with_online(policy: Any, learner: Any, population: Any) -> Any:
+def with_online(policy: Any, learner: Any, population: Any | None) -> Any:
     """The learner's policy that adapts within the episode, prepared on ``population``, when its config
-    asks for one; else ``policy``."""
+    asks for one (an error names what is missing when it needs a population and has none); else ``policy``."""
     online = learner.online_policy(policy, population)
     if online is not None:
         logger.info("adapting to you within the episode: %s", getattr(online, "settings", {}))

@@ -237,7 +237,7 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                       "the episodes after the first, or the first itself):", "",
                       "| learner | adaptation | split | seeds | humans | after - before [95 % CI] |", "|---|---|---|---|---|---|"]
             for g in spec_gains:
-                lines.append(f"| {g['robot']} | {g.get('what', 'adapt')} | {g.get('split', 'OOD')} | {g['seeds']} | {g['members']} | "
+                lines.append(f"| {g['robot']} | {g['what']} | {g['split']} | {g['seeds']} | {g['members']} | "
                              f"{g['gain']:+.3f} [{g['gain_low']:+.3f}, {g['gain_high']:+.3f}] |")
         if latents and latents.get(spec):
             lines += ["", "How well each latent carries the task (decoding R^2 of the task vector from the latent, "

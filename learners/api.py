@@ -121,8 +121,9 @@ class Learner(abc.ABC):
 
     def online_policy(self, policy: RobotPolicy, population: HumanPopulation) -> RobotPolicy | None:
         """A policy that adapts to each person within the episode, as it plays (its ``interactions``
-        consecutive episodes with one person; prepared on ``population``'s train humans only), when the
-        learner's config asks for one (tables add "<name>+online" rows); by default None."""
+        consecutive episodes with one person; prepared on ``population``'s train humans only, a
+        ValueError when it needs them and ``population`` is None), when the learner's config asks for one
+        (tables add "<name>+online" rows); by default None."""
         return None
 
 

@@ -388,6 +388,8 @@ def test_online_adaptation_is_evaluated_beside_palm_on_the_same_episodes(trained
     assert "online_train" not in moving and moving["online_test_before"] == still["online_test_before"]
     assert moving["online_test"]["interaction_returns"] != still["online_test"]["interaction_returns"]
     assert policy.interactions == 1  # the plain policy played K episodes for the comparison and was given back as it was
+    with pytest.raises(ValueError, match="needs a population"):  # its bias is measured on train humans
+        get_learner("palm")(make_config("palm", config)).online_policy(policy, None)
     with pytest.raises(ValueError, match="online_episodes"):
         make_config("palm", {"online_episodes": 1})  # the rows read the episodes after the first
 

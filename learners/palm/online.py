@@ -299,6 +299,9 @@ def make_online_policy(policy: TrainedPolicy, population, config) -> LatentOffse
         return None
     if config.adapt_online != "offset":
         raise ValueError(f"adapt_online: expected one of {ONLINE_METHODS}, got {config.adapt_online!r}")
+    if population is None:
+        raise ValueError(f"adapt_online={config.adapt_online!r}: needs a population (what the online latent offset "
+                         "subtracts is measured on its train humans)")
     settings = {"prior_weight": config.online_prior_weight, "lr": config.online_lr, "steps": config.online_steps}
     # its own rollout seed: an in-distribution evaluation (seeded by the learner's seed) meets other scenes
     bias = train_offsets(population, policy.model, settings, seed=derive_seed(config.seed, "online-bias"))
