@@ -2,7 +2,8 @@
 
 ``quick`` (the README's default: reacher v1 and itch D1, PALM with and without adaptation, RNN and
 MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission:
-reacher v1, itch D1, D2, D3 and bathing; every registered learner and PALM ablation; 3 seeds;
+the reacher (v1 on its ``reacher-far`` split, whose held-out goals lie opposite the idle hand; since
+2026-12-15, docs/results-standard.md says which rows predate it), itch D1, D2, D3 and bathing; every registered learner and PALM ablation; 3 seeds;
 40 iterations of the quick budget, where the quick preset's learning curves had flattened) and ``paper`` (the paper's settings and scale, every
 learner and ablation: 200 iterations of 19,200 transitions, 30 passes, lr 5e-5; days on one machine,
 see docs/reproduction.md); ``paper-core`` (the paper's budget on the two settings it reports, the
@@ -49,6 +50,13 @@ class Preset:
     archives: dict[str, str] = field(default_factory=dict)  #: specs evaluated on an archive already built (``zoo:NAME`` or a path) instead of building them
     variants: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=dict)  #: extra rows: label -> (learner, its config changes), run as learners of their own
 
+    def __post_init__(self) -> None:
+        # a per-spec setting keyed by a spec the preset does not run would be silently ignored
+        for what in ("spec_overrides", "archives", "spec_learner_config"):
+            unknown = sorted(set(getattr(self, what)) - set(self.specs))
+            if unknown:
+                raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
+
 
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
@@ -66,15 +74,15 @@ PRESETS = {
         adapt_members=1,
     ),
     "standard": Preset(  # every setting, every learner and ablation, 3 seeds: see docs/reproduction.md for its time
-        specs=("reacher", "itch-d1", "itch-d2", "itch-d3", "bathing"),
+        specs=("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing"),  # reacher-far: its split passes the margin rule per run
         learners=None,
         learner_config=STANDARD_BUDGET,
-        spec_overrides={"reacher": {"seeds": (0,)}},
         adapt_members=6,
     ),
     "paper": Preset(  # the paper's settings and budget; every learner and ablation, as the standard preset
-        specs=("reacher", "itch-d1", "itch-d2", "itch-d3"),
+        specs=("reacher-far", "itch-d1", "itch-d2", "itch-d3"),
         learners=None,
+        spec_overrides={"reacher-far": {"seeds": (0, 1)}},  # the reacher spec's two seeds, as the paper preset had
         learner_config=PAPER_PRESET_BUDGET,
         eval_episodes=5,
     ),

@@ -199,3 +199,18 @@ def test_paper_core_evaluates_on_the_zoo_and_builds_nothing(tmp_path, monkeypatc
     monkeypatch.setitem(pipeline.PRESETS, "broken", dataclasses.replace(preset, archives={"reacher-far": str(tmp_path / "none")}))
     with pytest.raises(FileNotFoundError, match="'reacher-far'.*no manifest.json"):
         pipeline.run_preset("broken", str(tmp_path / "broken"))
+
+
+def test_presets_name_only_specs_they_run_and_judged_reacher_split():
+    """A per-spec setting keyed by a spec the preset does not run is refused, not silently ignored;
+    the presets whose populations are judged by the margin rule run the reacher on reacher-far."""
+    from experiments.presets import PRESETS, Preset, preset_spec
+
+    with pytest.raises(ValueError, match=r"spec_overrides names specs \['reacher'\].*\['reacher-far'\]"):
+        Preset(specs=("reacher-far",), spec_overrides={"reacher": {"seeds": (0,)}})
+    with pytest.raises(ValueError, match=r"archives names specs \['itch-d9'\]"):
+        Preset(specs=("itch-d1",), archives={"itch-d9": "zoo:itch-d1"})
+    for name in ("standard", "paper", "paper-core", "latent-size"):
+        assert "reacher" not in PRESETS[name].specs and "reacher-far" in PRESETS[name].specs, name
+    assert preset_spec(PRESETS["standard"], "reacher-far").seeds == (0,)  # the zoo's runs
+    assert preset_spec(PRESETS["paper"], "reacher-far").seeds == (0, 1)  # the reacher spec's two seeds
