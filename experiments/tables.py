@@ -122,7 +122,7 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
                 gap = a[key + "mean"] - b[key + "mean"]
                 entry = {"spec": a["spec"], "split": a["split"], "measure": measure, "better": a["robot"],
                          "worse": b["robot"], "difference": gap, "pooled_std": spread,
-                         "in_pooled_stds": gap / spread if spread > 0 else float("inf")}
+                         "in_pooled_stds": gap / spread if spread > 0 else None}  # None: no spread (one seed each), no ratio
                 if key == "pooled_":  # P(a run of the better scores above a run of the worse), and its interval
                     x, y = draws[(a["spec"], a["robot"], a["split"])], draws[(b["spec"], b["robot"], b["split"])]
                     point = superiority(points[(a["spec"], a["robot"], a["split"])], points[(b["spec"], b["robot"], b["split"])])
@@ -229,7 +229,7 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
             poi = f"{d['poi']:.2f} [{d['poi_low']:.2f}, {d['poi_high']:.2f}]" if "poi" in d else "-"
             gap = f"{d['difference']:.3f}" + (f" [{d['difference_low']:.3f}, {d['difference_high']:.3f}]" if "difference_low" in d else "")
             lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {gap} | "
-                         f"{d['pooled_std']:.3f} | {d['in_pooled_stds']:.1f} | {poi} |")
+                         f"{d['pooled_std']:.3f} | {'-' if d['in_pooled_stds'] is None else format(d['in_pooled_stds'], '.1f')} | {poi} |")
         spec_gains = [g for g in gains if g["spec"] == spec]
         if spec_gains:
             lines += ["", "What adaptation did: after - before on the same humans (normalized mean return, paired "

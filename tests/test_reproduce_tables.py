@@ -41,6 +41,9 @@ def test_summarize_by_hand():
     ood = {(d["measure"], d["better"], d["worse"]): d for d in differences if d["split"] == "OOD"}
     d = ood[("normalized reward", "palm", "mlp")]
     assert d["difference"] == pytest.approx(1.0) and d["pooled_std"] == pytest.approx(0.0)  # mlp has one seed: std 0
+    assert d["in_pooled_stds"] is None  # no spread, no ratio (it was inf, which strict JSON cannot hold)
+    ratio = ood[("normalized mean return", "palm", "mlp")]
+    assert ratio["in_pooled_stds"] == pytest.approx(ratio["difference"] / ratio["pooled_std"])
     assert ("normalized reward", "mlp", "palm") not in ood
     assert ood[("normalized mean return", "palm", "mlp")]["difference"] == pytest.approx((0.5 + 5 / 6) / 2 + 1 / 6)
     # both palm seeds (0.5, 0.83) score above mlp's one (-0.17): probability of improvement 1; none on the other measure
