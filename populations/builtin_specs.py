@@ -14,7 +14,8 @@ Built in (:data:`BUILTIN_SPECS`), after the paper (its supplementary section A):
   the band of the upper arm just above the elbow (its last 3 rows along, all around): 36 / 12.
 - ``itch-d3``: D2's positions x penalties 3, 3.5, 4 x 2 seeds: 216 / 72.
 - ``bathing``: 24 patch centres along the forearm; the 6 in its last quarter (along 0.55-0.8 of the
-  length, the band no train human has) held out: 18 train / 6 test (the paper's section F).
+  length, the band no train human has) held out: 18 train / 6 test (the paper's section F); one run
+  of 400 iterations (200 until 2026-12-15).
 - ``itch-mini``: 4 forearm itches (3 train / 1 test), 1 run, a small budget: for tests and demos.
 """
 
@@ -132,7 +133,9 @@ def _bathing() -> PopulationSpec:
         "bathing", "BedBathing-v0",
         conditions=tuple({"patch": {"along": round(a, 4)}} for a in train + test),
         splits=("train",) * 18 + ("test",) * 6,
-        coopt=CoOptBudget(iterations=200, num_envs=32, lr=2e-4, epochs=6),
+        # 400 iterations (issue 22): at 200 the curve was still climbing and the held-out band's margin was
+        # 61 % of train; at 400, 82 % (docs/populations.md)
+        coopt=CoOptBudget(iterations=400, num_envs=32, lr=2e-4, epochs=6),
         coopt_conditions={"patch": {"along": [0.2, 0.8]}},
     )
 
