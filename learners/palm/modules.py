@@ -29,7 +29,7 @@ class PALMArch:
     """Sizes of PALM's networks (PALM's config inherits them; with the env's sizes, ``PALMNetConfig``)."""
 
     window: int = knob(4, low=1)  #: history steps the encoder reads (the paper: 4)
-    latent_dim: int = knob(4, low=1)  #: size of z (the paper: 4)
+    latent_dim: int = knob(4, low=1)  #: size of z (the paper: 4; 16 was as good and steadier over seeds on itch D1, docs/paper-claims.md)
     encoder_hidden: int = knob(64, low=1)  #: GRU hidden size
     encoder_layers: int = knob(1, low=1)  #: GRU layers
     decoder_hidden: int = knob(12, low=1)  #: hidden size of the 3-layer decoder (the paper: 12)
