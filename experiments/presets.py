@@ -1,11 +1,13 @@
 """Presets of the pipeline: which populations, learners, seeds and budgets a ``reproduce`` runs.
 
 ``quick`` (the README's default: reacher v1 and itch D1, PALM with and without adaptation, RNN and
-MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission:
-the reacher (v1 on its ``reacher-far`` split, whose held-out goals lie opposite the idle hand; since
-2026-12-15, docs/results-standard.md says which rows predate it), itch D1, D2, D3 and bathing; every registered learner and PALM ablation; 3 seeds;
-40 iterations of the quick budget, where the quick preset's learning curves had flattened) and ``paper`` (the paper's settings and scale, every
-learner and ablation: 200 iterations of 19,200 transitions, 30 passes, lr 5e-5; days on one machine,
+MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission: the
+reacher on its ``reacher-far`` split, itch D1, D2, D3 and bathing; every registered learner and PALM
+ablation; 3 seeds; 40 iterations of the quick budget, where the quick preset's learning curves had
+flattened; docs/results-standard.md says which of its rows predate reacher-far and bathing's 400
+iterations) and ``paper`` (the paper's settings and scale, the reacher on ``reacher-far`` with both
+co-optimization seeds, every learner and ablation: 200 iterations of 19,200 transitions, 30 passes,
+lr 5e-5; days on one machine,
 see docs/reproduction.md); ``paper-core`` (the paper's budget on the two settings it reports, the
 shipped zoo populations of the reacher (``reacher-far``: the held-out goals opposite the idle hand,
 where a robot that ignores the goal gains nothing) and itch D1, PALM with adaptation, RNN and MLP, 3 seeds:
