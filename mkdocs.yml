@@ -70,6 +70,8 @@ nav:
       - The paper's claims: paper-claims.md
       - Online adaptation: online-adaptation.md
       - Quick preset intervals: data/quick-results-intervals.md
+      - Paper-core tables so far: data/paper-core-results-partial.md
+      - Latent-size tables: data/latent-size-results.md
   - API reference:
       - assistive_marl: api/assistive_marl.md
       - assistive_marl.vector: api/vector.md
