@@ -46,7 +46,20 @@ def test_supersuit_copies_step_worlds_of_their_own():
     assert np.all((totals > -100) & (totals < 0)), totals
 
 
-def test_supersuit_shared_policy_trains_past_the_idle_pair():  # 77 s on the development machine
+def test_supersuit_shared_policy_runs_a_ppo_update_end_to_end():
+    """One rollout of 2,000 agent-steps (250 steps x 4 copies x 2 agents) and one PPO update through
+    the padded, indicated vector env, then the evaluation: the loop the slow learning test runs."""
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("supersuit")
+    example = runpy.run_path(os.path.join(ROOT, "examples", "supersuit_shared_policy.py"))
+    result = example["main"](["--steps", "2000", "--seed", "2", "--episodes", "2"])
+    assert result["steps"] == 2000
+    assert np.isfinite(result["before"]) and np.isfinite(result["after"]), result
+    assert result["before"] != result["after"], result  # the update changed the policy
+
+
+@pytest.mark.slow
+def test_supersuit_shared_policy_trains_past_the_idle_pair():  # 77 s (2026-12), 148 s (2026-12-15) here
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("supersuit")
     example = runpy.run_path(os.path.join(ROOT, "examples", "supersuit_shared_policy.py"))
