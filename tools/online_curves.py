@@ -39,13 +39,11 @@ class Algorithm2Loop:
 
     def __init__(self, policy, config, lr: float, episodes: int) -> None:
         from assistive_marl.randomness import derive_seed
-        from learners.palm.adaptation import PredictionAdapter
+        from learners.palm.adaptation import adapter_for
 
         self.base, self.config, self.lr, self.interactions = policy, config, lr, episodes
         steps_seed = derive_seed(config.seed, "adaptation-steps")  # as the library's adaptation seeds its steps
-        self.make = lambda: PredictionAdapter(policy, lr=lr, kl_coeff=config.kl_coeff, optimizer=config.adapt_optimizer,
-                                              parameters=config.adapt_parameters, anchor_coeff=config.adapt_anchor_coeff,
-                                              seed=steps_seed)
+        self.make = lambda: adapter_for(policy, config, lr, steps_seed)
         self.adapter, self.current, self.windows, self.actions = self.make(), policy, [], []
         self.env = None
 

@@ -49,7 +49,7 @@ from learners.palm.prediction_steps import (OPTIMIZERS, PARAMETERS, PredictionAd
 from learners.rollout import Step, play_scenes
 from learners.policy import TrainedPolicy
 
-__all__ = ["OPTIMIZERS", "PARAMETERS", "SCHEDULES", "SELECTION_CRITERIA", "STEP_RULES", "PredictionAdapter",
+__all__ = ["OPTIMIZERS", "PARAMETERS", "SCHEDULES", "SELECTION_CRITERIA", "STEP_RULES", "PredictionAdapter", "adapter_for",
            "adapt_encoder", "chosen_config", "collect_prediction_data", "latent_shift", "loss_value", "optimize_encoder",
            "play_with_member", "select_adaptation"]
 
@@ -88,13 +88,19 @@ def collect_prediction_data(policy: TrainedPolicy, population: HumanPopulation, 
     return play_with_member(policy, population, member, episodes, seed)[0]
 
 
+def adapter_for(policy: TrainedPolicy, config: Any, lr: float, seed: int) -> PredictionAdapter:
+    """A :class:`PredictionAdapter` on ``policy`` at rate ``lr`` with the adaptation settings of
+    ``config`` (KL weight, optimizer, parameters, anchor), its steps seeded by ``seed``."""
+    return PredictionAdapter(policy, lr=lr, kl_coeff=config.kl_coeff, optimizer=config.adapt_optimizer,
+                             parameters=config.adapt_parameters, anchor_coeff=config.adapt_anchor_coeff, seed=seed)
+
+
 def _per_episode(policy: TrainedPolicy, population: HumanPopulation, member: Any, config: Any, lr: float,
                  data_seed: Callable[[int], int], steps_seed: int) -> tuple[TrainedPolicy, float]:
     """Algorithm 2's loop: play one episode with the network as it is, add its windows to all the
     episodes' so far, take one step on them; ``adapt_episodes`` times. The adapted policy and the
     mean return of the episodes played while adapting."""
-    adapter = PredictionAdapter(policy, lr=lr, kl_coeff=config.kl_coeff, optimizer=config.adapt_optimizer,
-                                parameters=config.adapt_parameters, anchor_coeff=config.adapt_anchor_coeff, seed=steps_seed)
+    adapter = adapter_for(policy, config, lr, steps_seed)
     seen: list[TensorDict] = []
     returns = []
     current = adapter.snapshot()
