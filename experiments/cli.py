@@ -118,8 +118,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from experiments.pipeline import run_preset
 
     learners = tuple(args.learners.split(",")) if args.learners else None
+    specs = tuple(args.specs.split(",")) if args.specs else None
     report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners,
-                        address=args.address, tables_only=args.tables_only)
+                        address=args.address, tables_only=args.tables_only, specs=specs)
     with open(f"{args.out}/results.md", encoding="utf-8") as handle:
         print(handle.read())
     return 0 if report["rows"] else 1
@@ -231,6 +232,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                            help="scale: quick (README default: reacher v1 and itch D1, 3 seeds), smoke (seconds, for tests), "
                                 "standard (the five settings, every learner, 3 seeds), paper (the paper's), paper-core (the paper's budget on the zoo reacher and itch D1)")
     reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
+    reproduce.add_argument("--specs", default=None,
+                           help="comma-separated populations of the preset to run (default all), e.g. reacher-far")
     reproduce.add_argument("--out", default="results/quick", help="results directory")
     reproduce.add_argument("--backend", choices=("local", "ray"), default="local",
                            help="where co-optimization runs and training jobs go: local processes, or Ray tasks "

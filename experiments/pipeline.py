@@ -44,13 +44,13 @@ from typing import Any
 import numpy as np
 
 from experiments.charts import write_bar_chart, write_learning_curve
-from experiments.presets import PRESETS, learner_of, preset_archive, preset_learners, preset_spec
-from experiments.tables import PEAK_PREFIX, adaptation_gains, summarize, write_json, write_results
+from experiments.presets import PRESETS, learner_of, preset_archive, preset_learners, preset_spec, preset_specs
+from experiments.tables import PEAK_PREFIX, adaptation_gains, job_machines, summarize, write_json, write_results
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.jobs import Job, JobKey, run_jobs
-from learners.rl.resources import PeakMemory
+from learners.rl.resources import PeakMemory, machine_record
 
 __all__ = ["run_preset"]
 
@@ -104,6 +104,7 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
     from populations.archive import Population
 
     torch.set_num_threads(1)
+    started = time.perf_counter()
     with PeakMemory() as peak:  # this job's peak resident memory, training and evaluation (what the scene budget bounds)
         population = Population.load(archive)
         learner = get_learner(name)(make_config(name, config))
@@ -114,6 +115,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
             write_learning_curve(run_dir)
         out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
     out.update(peak.record())
+    # this invocation's time (a resumed job counts from its resume) and the machine: facts of the run, not results
+    out.update({"job_seconds": round(time.perf_counter() - started, 1), "machine": machine_record()})
     write_json(os.path.join(run_dir, EVALUATION), out)
     return out
 
@@ -172,16 +175,19 @@ def seconds_per_frame(manifest: dict[str, Any]) -> float:
 
 
 def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
-               learners: tuple[str, ...] | None = None, address: str | None = None, tables_only: bool = False) -> dict[str, Any]:
+               learners: tuple[str, ...] | None = None, address: str | None = None, tables_only: bool = False,
+               specs: tuple[str, ...] | None = None) -> dict[str, Any]:
     """Run (or resume) a preset in ``out``; with ``tables_only``, run nothing and write the tables of the
-    jobs finished so far (a running or interrupted directory's snapshot; the latents already drawn)."""
+    jobs finished so far (a running or interrupted directory's snapshot; the latents already drawn).
+    ``learners`` / ``specs``: only these of the preset's rows / populations (default all)."""
     if preset_name not in PRESETS:
         raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset_name!r}")
     from populations.build import build_populations
 
     preset = PRESETS[preset_name]
+    spec_names = preset_specs(preset, specs)
     names = tuple(learners or preset_learners(preset))  # row labels: a learner's name, or a variant's label
-    for label, spec_name in itertools.product(names, preset.specs):  # an unknown learner or a bad value: refused before any work
+    for label, spec_name in itertools.product(names, spec_names):  # an unknown learner or a bad value: refused before any work
         make_config(*_job_config(preset, spec_name, label, preset.seeds[0]))
     workers = workers or os.cpu_count() or 1
     os.makedirs(out, exist_ok=True)
@@ -204,10 +210,10 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
 
     os.makedirs(os.path.join(out, "populations"), exist_ok=True)  # the references' files go there
     t0 = time.perf_counter()
-    archives = {s: preset_archive(preset, s, out) for s in preset.specs}
-    missing = [(preset_spec(preset, s), archives[s]) for s in preset.specs
+    archives = {s: preset_archive(preset, s, out) for s in spec_names}
+    missing = [(preset_spec(preset, s), archives[s]) for s in spec_names
                if s not in preset.archives and not os.path.isfile(os.path.join(archives[s], "manifest.json"))]
-    for name in set(preset.archives) & set(preset.specs):  # a named archive that is not there is an error, not a build
+    for name in set(preset.archives) & set(spec_names):  # a named archive that is not there is an error, not a build
         if not os.path.isfile(os.path.join(archives[name], "manifest.json")):
             raise FileNotFoundError(f"preset {preset_name!r}: the archive of {name!r} ({archives[name]}) has no manifest.json")
     if tables_only:  # the populations built so far
@@ -277,6 +283,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
                for spec_name, archive in archives.items()}
     if not tables_only:
         timing["latent figures"] = timing.get("latent figures", 0.0) + time.perf_counter() - t0
-    write_results(out, rows, differences, timing, preset_name, reports, workers, names, latents, adaptation_gains(results))
+    write_results(out, rows, differences, timing, preset_name, reports, workers, names, latents, adaptation_gains(results),
+                  job_machines(results))
     write_bar_chart(os.path.join(out, "results.png"), rows, names)
     return {"rows": rows, "differences": differences, "timing": timing}

@@ -28,7 +28,7 @@ from typing import Any
 from learners.api import list_learners
 from learners.budgets import PAPER_BUDGET
 
-__all__ = ["PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "learner_of", "preset_archive", "preset_learners", "preset_spec"]
+__all__ = ["PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "learner_of", "preset_archive", "preset_learners", "preset_spec", "preset_specs"]
 
 #: the standard preset's budget: 40 iterations of the quick budget (where its learning curves had flattened)
 STANDARD_BUDGET: dict[str, Any] = {"iterations": 40, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 10,
@@ -109,6 +109,17 @@ def preset_learners(preset: Preset) -> tuple[str, ...]:
     """The labels of the learners a preset trains (from the registry when it names none), then its variants'."""
     named = tuple(preset.learners) if preset.learners is not None else tuple(n for n in list_learners() if n != "oracle")
     return named + tuple(label for label in preset.variants if label not in named)
+
+
+def preset_specs(preset: Preset, chosen: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """The populations a run of ``preset`` covers: ``chosen`` (some of the preset's, in the preset's
+    order), or all of them. A name the preset does not run is an error, not an empty run."""
+    if chosen is None:
+        return tuple(preset.specs)
+    unknown = sorted(set(chosen) - set(preset.specs))
+    if unknown or not chosen:
+        raise ValueError(f"specs: {unknown or 'none given'} not among the preset's; expected some of {list(preset.specs)}")
+    return tuple(s for s in preset.specs if s in chosen)
 
 
 def learner_of(preset: Preset, label: str) -> tuple[str, dict[str, Any]]:

@@ -38,7 +38,7 @@ from learners.rl.jobs import JobKey
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "GAIN_SOURCES", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "GAIN_SOURCES", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
@@ -178,11 +178,22 @@ def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
     return rest + [r for r in (ZERO, SCRIPTED, EXPERT) if r in names]
 
 
+def job_machines(results: dict[JobKey, Any]) -> dict[str, int]:
+    """How many of the learner jobs in ``results`` each CPU model ran (jobs from before the record are "not recorded")."""
+    counts: dict[str, int] = {}
+    for key, value in results.items():
+        if key.seed is not None and isinstance(value, dict):
+            cpu = (value.get("machine") or {}).get("cpu", "not recorded")
+            counts[cpu] = counts.get(cpu, 0) + 1
+    return counts
+
+
 def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[str, Any]], timing: dict[str, float],
                   preset_name: str, reports: dict[str, str], workers: int, learners: Sequence[str] = (),
                   latents: dict[str, dict[str, dict[str, Any]]] | None = None,
-                  gains: Sequence[dict[str, Any]] = ()) -> None:
-    """results.csv, results.md, timing.json and differences.json in ``out`` (``gains``: :func:`adaptation_gains`)."""
+                  gains: Sequence[dict[str, Any]] = (), machines: dict[str, int] | None = None) -> None:
+    """results.csv, results.md, timing.json and differences.json in ``out`` (``gains``: :func:`adaptation_gains`;
+    ``machines``: how many learner jobs each CPU ran, from :func:`job_machines`)."""
     with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
         fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
                   "pooled_mean", "pooled_std", "pooled_low", "pooled_high", "per_seed"]
@@ -253,6 +264,9 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
     lines += [f"Wall time, summed over the invocations that worked on this directory: {sum(times.values()) / 60:.1f} min with {workers} workers "
               f"({', '.join(f'{k} {v / 60:.1f} min' for k, v in times.items())})."
               + "".join(f" {k}: {v:.0f}." for k, v in peaks.items()), ""]
+    if machines:  # figures are bit-identical only on one kind of machine: say which ran what
+        lines += ["Learner jobs by the CPU that trained and evaluated them: "
+                  + "; ".join(f"{cpu}: {count}" for cpu, count in sorted(machines.items())) + ".", ""]
     with open(os.path.join(out, "results.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(lines))
     write_json(os.path.join(out, "timing.json"), timing)

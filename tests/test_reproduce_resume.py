@@ -37,13 +37,15 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     single = _results_dir(tmp_path, "single", mini_archive)
     run_preset("smoke", str(single), workers=1)  # one process against two: the same table, evaluations and weights
     assert (single / "results.csv").read_text() == (whole / "results.csv").read_text()
+    assert "Learner jobs by the CPU that trained and evaluated them: " in (whole / "results.md").read_text()
     for path in sorted((whole / "runs").rglob("*")):
         if path.suffix == ".safetensors":
             assert path.read_bytes() == (single / path.relative_to(whole)).read_bytes(), path
         elif path.name == "evaluation.json":
             one, two = json.loads(path.read_text()), json.loads((single / path.relative_to(whole)).read_text())
-            assert {k: v for k, v in one.items() if not k.startswith("peak_rss")} == \
-                {k: v for k, v in two.items() if not k.startswith("peak_rss")}, path
+            facts = ("peak_rss_mb", "peak_rss_scope", "job_seconds")  # of the run, not its results
+            assert {k: v for k, v in one.items() if k not in facts} == {k: v for k, v in two.items() if k not in facts}, path
+            assert one["machine"]["cores"] == os.cpu_count() and one["job_seconds"] > 0
 
     killed = _results_dir(tmp_path, "killed", mini_archive)
     command = [sys.executable, "-m", "assistive_marl.cli", "reproduce", "--preset", "smoke", "--out", str(killed), "--workers", "2"]

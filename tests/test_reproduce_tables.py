@@ -217,3 +217,37 @@ def test_presets_name_only_specs_they_run_and_judged_reacher_split():
         assert "reacher" not in PRESETS[name].specs and "reacher-far" in PRESETS[name].specs, name
     assert preset_spec(PRESETS["standard"], "reacher-far").seeds == (0,)  # the zoo's runs
     assert preset_spec(PRESETS["paper"], "reacher-far").seeds == (0, 1)  # the reacher spec's two seeds
+
+
+def test_reproduce_runs_only_the_populations_asked_for(tmp_path, monkeypatch):
+    """``--specs`` (``run_preset(specs=...)``) makes jobs for those populations only, in the preset's
+    order; a population the preset does not run is refused before any work."""
+    from experiments import pipeline
+    from experiments.presets import PRESETS, preset_specs
+
+    assert preset_specs(PRESETS["paper-core"]) == ("reacher-far", "itch-d1")
+    assert preset_specs(PRESETS["paper-core"], ("itch-d1", "reacher-far")) == ("reacher-far", "itch-d1")
+    seen = []
+
+    def fake_run_jobs(jobs, *args, **kwargs):
+        seen.extend(job.key for job in jobs)
+        return {}
+
+    monkeypatch.setattr(pipeline, "run_jobs", fake_run_jobs)
+    pipeline.run_preset("paper-core", str(tmp_path / "run"), specs=("reacher-far",), learners=("mlp",))
+    learner_jobs = sorted(key for key in seen if key.seed is not None)
+    assert learner_jobs == [K("reacher-far", "mlp", seed) for seed in (0, 1, 2)]
+    assert {key[0] for key in seen} == {"reacher-far"}  # its reference robots too, and nothing of itch-d1
+    for bad in (("itch-d9",), ()):
+        with pytest.raises(ValueError, match=r"specs: .* expected some of \['reacher-far', 'itch-d1'\]"):
+            pipeline.run_preset("paper-core", str(tmp_path / "bad"), specs=bad)
+
+
+def test_job_machines_counts_learner_jobs_by_cpu():
+    """Each learner job's evaluation names the CPU that ran it; the table counts them, references aside."""
+    from experiments.tables import job_machines
+
+    amd, intel = {"machine": {"cpu": "AMD EPYC"}}, {"machine": {"cpu": "Intel Xeon"}}
+    results = {K("reacher-far", "palm", 0): amd, K("reacher-far", "palm", 1): intel, K("reacher-far", "mlp", 0): amd,
+               K("reacher-far", "rnn", 0): {"test": {}}, K("reacher-far", "zero"): amd}
+    assert job_machines(results) == {"AMD EPYC": 2, "Intel Xeon": 1, "not recorded": 1}

@@ -8,11 +8,27 @@ not possible, the lifetime peak is reported and marked as such.
 
 from __future__ import annotations
 
+import os
+import platform
 import resource
 import sys
 from typing import Any
 
-__all__ = ["PeakMemory", "current_rss_mb", "peak_rss_mb", "reset_peak_rss"]
+__all__ = ["PeakMemory", "current_rss_mb", "machine_record", "peak_rss_mb", "reset_peak_rss"]
+
+
+def machine_record() -> dict[str, Any]:
+    """What ran a job: the CPU's model name, its core count, the OS and Python. A job's figures are
+    bit-identical only on the same kind of machine, so a result that may be read beside ones from
+    another sitting carries this."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as handle:
+            names = [line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "system": platform.system(), "python": platform.python_version()}
 
 
 def _status_mb(field: str) -> float | None:
