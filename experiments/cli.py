@@ -126,6 +126,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0 if report["rows"] else 1
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from experiments.records import export_results
+
+    counts = export_results(args.out, args.dest)
+    print(f"{args.dest}: {counts['finished jobs']} finished jobs exported, {counts['unfinished jobs left']} unfinished left "
+          f"(run reproduce with the same preset and --out {args.dest} to read them and run the rest)")
+    return 0
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     import pybullet as p
 
@@ -244,3 +253,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce.add_argument("--workers", type=positive_int, default=None,
                            help="parallel jobs, co-optimization and training alike (default: one per core)")
     reproduce.set_defaults(func=_cmd_reproduce)
+
+    export = sub.add_parser("export", help="copy a results directory's finished jobs (latest checkpoints only) to read or "
+                                           "resume it on another machine")
+    export.add_argument("out", help="results directory (the --out of reproduce)")
+    export.add_argument("dest", help="directory to copy them into (created; exporting again updates it)")
+    export.set_defaults(func=_cmd_export)

@@ -109,3 +109,29 @@ def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path
     for name in ("checkpoints/latest.json", "log.csv", "evaluation.json", "learner.json"):
         assert (on_ray / "runs" / "itch-mini" / "rnn-s0" / name).exists()
     assert (on_ray / "populations" / "itch-mini.zero.json").exists()
+
+
+def test_an_exported_results_directory_resumes_elsewhere(mini_archive, tmp_path):
+    """``export`` copies the finished jobs (latest checkpoint only) and what they were normalized by; a
+    reproduce on the copy reads them, runs only the job that had not finished, and writes the table
+    the whole run wrote."""
+    from experiments.pipeline import run_preset
+    from experiments.records import export_results
+
+    whole = _results_dir(tmp_path, "whole", mini_archive)
+    run_preset("smoke", str(whole), workers=1, learners=("mlp", "rnn"))
+    (whole / "runs" / "itch-mini" / "rnn-s0" / "evaluation.json").rename(tmp_path / "rnn-evaluation.json")  # as if still running
+    carried = tmp_path / "carried"
+    assert export_results(str(whole), str(carried)) == {"finished jobs": 1, "unfinished jobs left": 1}
+    mlp = carried / "runs" / "itch-mini" / "mlp-s0"
+    kept = sorted(p.name for p in (mlp / "checkpoints").iterdir())
+    assert kept == ["ckpt-00000002.json", "ckpt-00000002.safetensors", "latest.json"]  # the older checkpoint stays behind
+    assert not (carried / "runs" / "itch-mini" / "rnn-s0").exists()
+    assert not (carried / "populations" / "itch-mini.runs").exists()  # the archive itself travels, not its build
+    stamp = (mlp / "evaluation.json").stat().st_mtime_ns
+    (tmp_path / "rnn-evaluation.json").rename(whole / "runs" / "itch-mini" / "rnn-s0" / "evaluation.json")
+    run_preset("smoke", str(carried), workers=1, learners=("mlp", "rnn"))
+    assert (mlp / "evaluation.json").stat().st_mtime_ns == stamp  # read, not run again
+    assert (carried / "results.csv").read_text() == (whole / "results.csv").read_text()
+    with pytest.raises(ValueError, match="not a results directory"):
+        export_results(str(tmp_path / "nothing"), str(tmp_path / "dest"))

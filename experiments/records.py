@@ -1,0 +1,79 @@
+"""Carry a results directory to another machine: its finished jobs, small enough to commit.
+
+A ``reproduce`` run at the paper's budget outlives a working session, and a session's machine may
+not come back (the paper-core run lost 14 finished jobs that way). :func:`export_results` copies
+what reading or resuming the run needs into ``dest``: every finished job's run directory (the job's
+``evaluation.json`` is there) with only its latest checkpoint (the trained weights; the older one
+and nothing else are left), the references' evaluations, the archives the run built (their
+``.runs`` build directories stay behind) and ``timing.json``. ``reproduce`` on ``dest``, with
+the same preset, reads those jobs instead of running them and runs the rest from nothing; an
+unfinished job is not exported, as its checkpoint would only resume on the same kind of machine
+anyway. Every file is written whole or not at all (``assistive_marl.files.atomic_path``), so an
+export killed half-way leaves ``dest`` readable, and exporting again updates it.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+
+from assistive_marl.files import atomic_path
+from experiments.pipeline import EVALUATION
+from learners.rl.checkpoint import LATEST
+
+__all__ = ["export_results"]
+
+CHECKPOINTS = "checkpoints"  #: a run directory's checkpoint folder (learners.trainer)
+
+
+def _copy(source: str, target: str) -> None:
+    os.makedirs(os.path.dirname(target), exist_ok=True)
+    with atomic_path(target) as partial:
+        shutil.copyfile(source, partial)
+
+
+def _latest_checkpoint(directory: str) -> list[str]:
+    """The files of a checkpoint folder's latest checkpoint, its pointer last (so a copy in that order
+    never points at a checkpoint that is not there)."""
+    with open(os.path.join(directory, LATEST), encoding="utf-8") as handle:
+        name = json.load(handle)["name"]
+    return [name + ".safetensors", name + ".json", LATEST]
+
+
+def export_results(out: str, dest: str) -> dict[str, int]:
+    """Copy ``out``'s finished jobs, references, built archives and timing into ``dest``; returns how
+    many finished jobs were copied and how many unfinished ones were left."""
+    if not os.path.isdir(os.path.join(out, "runs")) and not os.path.isdir(os.path.join(out, "populations")):
+        raise ValueError(f"{out}: not a results directory (no runs/ or populations/; expected the --out of a reproduce)")
+    if os.path.abspath(out) == os.path.abspath(dest):
+        raise ValueError(f"export: {dest} is the results directory itself; expected another directory")
+    copied = left = 0
+    for run_dir in sorted(glob.glob(os.path.join(out, "runs", "*", "*"))):
+        if not os.path.isfile(os.path.join(run_dir, EVALUATION)):
+            left += 1
+            continue
+        target = os.path.join(dest, os.path.relpath(run_dir, out))
+        names = sorted(f for f in os.listdir(run_dir) if os.path.isfile(os.path.join(run_dir, f)) and f != EVALUATION)
+        for name in names:
+            _copy(os.path.join(run_dir, name), os.path.join(target, name))
+        checkpoints = os.path.join(run_dir, CHECKPOINTS)
+        if os.path.isfile(os.path.join(checkpoints, LATEST)):
+            for name in _latest_checkpoint(checkpoints):
+                _copy(os.path.join(checkpoints, name), os.path.join(target, CHECKPOINTS, name))
+        _copy(os.path.join(run_dir, EVALUATION), os.path.join(target, EVALUATION))  # last: it marks the job done
+        copied += 1
+    populations = os.path.join(out, "populations")
+    for path in sorted(glob.glob(os.path.join(populations, "*.json"))):  # the reference robots' evaluations
+        _copy(path, os.path.join(dest, "populations", os.path.basename(path)))
+    for manifest in sorted(glob.glob(os.path.join(populations, "*", "manifest.json"))):  # archives the run built
+        archive = os.path.dirname(manifest)
+        for root, _, files in os.walk(archive):
+            for name in sorted(f for f in files if f != "manifest.json"):
+                path = os.path.join(root, name)
+                _copy(path, os.path.join(dest, os.path.relpath(path, out)))
+        _copy(manifest, os.path.join(dest, os.path.relpath(manifest, out)))  # last: an archive is whole once it has one
+    if os.path.isfile(os.path.join(out, "timing.json")):
+        _copy(os.path.join(out, "timing.json"), os.path.join(dest, "timing.json"))
+    return {"finished jobs": copied, "unfinished jobs left": left}
