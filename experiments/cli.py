@@ -118,7 +118,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from experiments.pipeline import run_preset
 
     learners = tuple(args.learners.split(",")) if args.learners else None
-    specs = tuple(args.specs.split(",")) if args.specs else None
+    specs = tuple(s.strip() for s in args.specs.split(",") if s.strip()) if args.specs is not None else None
     report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners,
                         address=args.address, tables_only=args.tables_only, specs=specs)
     with open(f"{args.out}/results.md", encoding="utf-8") as handle:

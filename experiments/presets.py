@@ -116,9 +116,11 @@ def preset_specs(preset: Preset, chosen: tuple[str, ...] | None = None) -> tuple
     order), or all of them. A name the preset does not run is an error, not an empty run."""
     if chosen is None:
         return tuple(preset.specs)
+    if not chosen:
+        raise ValueError(f"specs: none given; expected some of {list(preset.specs)}")
     unknown = sorted(set(chosen) - set(preset.specs))
-    if unknown or not chosen:
-        raise ValueError(f"specs: {unknown or 'none given'} not among the preset's; expected some of {list(preset.specs)}")
+    if unknown:
+        raise ValueError(f"specs: {unknown} not among the preset's; expected some of {list(preset.specs)}")
     return tuple(s for s in preset.specs if s in chosen)
 
 

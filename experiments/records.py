@@ -3,8 +3,8 @@
 A ``reproduce`` run at the paper's budget outlives a working session, and a session's machine may
 not come back (the paper-core run lost 14 finished jobs that way). :func:`export_results` copies
 what reading or resuming the run needs into ``dest``: every finished job's run directory (the job's
-``evaluation.json`` is there) with only its latest checkpoint (the trained weights; the older one
-and nothing else are left), the references' evaluations, the archives the run built (their
+``evaluation.json`` is there) with only the latest checkpoint of each checkpoint folder (the
+trained weights; the older one stays behind), the references' evaluations, the archives the run built (their
 ``.runs`` build directories stay behind) and ``timing.json``. ``reproduce`` on ``dest``, with
 the same preset, reads those jobs instead of running them and runs the rest from nothing; an
 unfinished job is not exported, as its checkpoint would only resume on the same kind of machine
@@ -19,13 +19,11 @@ import json
 import os
 import shutil
 
-from assistive_marl.files import atomic_path
+from assistive_marl.files import PARTIAL_SUFFIX, atomic_path
 from experiments.pipeline import EVALUATION
 from learners.rl.checkpoint import LATEST
 
 __all__ = ["export_results"]
-
-CHECKPOINTS = "checkpoints"  #: a run directory's checkpoint folder (learners.trainer)
 
 
 def _copy(source: str, target: str) -> None:
@@ -42,9 +40,24 @@ def _latest_checkpoint(directory: str) -> list[str]:
     return [name + ".safetensors", name + ".json", LATEST]
 
 
+def _copy_run(run_dir: str, target: str) -> None:
+    """A finished job's files, every sub-folder included (RMA keeps its adapter's run in one); a folder
+    of checkpoints gives only its latest; a writer's temporary ``.partial`` file is never copied."""
+    for root, folders, files in os.walk(run_dir):
+        folders.sort()
+        here = os.path.join(target, os.path.relpath(root, run_dir))
+        if LATEST in files:  # a checkpoint folder
+            for name in _latest_checkpoint(root):
+                _copy(os.path.join(root, name), os.path.join(here, name))
+            continue
+        for name in sorted(files):
+            if not name.endswith(PARTIAL_SUFFIX) and not (root == run_dir and name == EVALUATION):
+                _copy(os.path.join(root, name), os.path.join(here, name))
+
+
 def export_results(out: str, dest: str) -> dict[str, int]:
     """Copy ``out``'s finished jobs, references, built archives and timing into ``dest``; returns how
-    many finished jobs were copied and how many unfinished ones were left."""
+    many finished jobs were copied and how many started but unfinished ones were left behind."""
     if not os.path.isdir(os.path.join(out, "runs")) and not os.path.isdir(os.path.join(out, "populations")):
         raise ValueError(f"{out}: not a results directory (no runs/ or populations/; expected the --out of a reproduce)")
     if os.path.abspath(out) == os.path.abspath(dest):
@@ -55,13 +68,7 @@ def export_results(out: str, dest: str) -> dict[str, int]:
             left += 1
             continue
         target = os.path.join(dest, os.path.relpath(run_dir, out))
-        names = sorted(f for f in os.listdir(run_dir) if os.path.isfile(os.path.join(run_dir, f)) and f != EVALUATION)
-        for name in names:
-            _copy(os.path.join(run_dir, name), os.path.join(target, name))
-        checkpoints = os.path.join(run_dir, CHECKPOINTS)
-        if os.path.isfile(os.path.join(checkpoints, LATEST)):
-            for name in _latest_checkpoint(checkpoints):
-                _copy(os.path.join(checkpoints, name), os.path.join(target, CHECKPOINTS, name))
+        _copy_run(run_dir, target)
         _copy(os.path.join(run_dir, EVALUATION), os.path.join(target, EVALUATION))  # last: it marks the job done
         copied += 1
     populations = os.path.join(out, "populations")
@@ -70,10 +77,10 @@ def export_results(out: str, dest: str) -> dict[str, int]:
     for manifest in sorted(glob.glob(os.path.join(populations, "*", "manifest.json"))):  # archives the run built
         archive = os.path.dirname(manifest)
         for root, _, files in os.walk(archive):
-            for name in sorted(f for f in files if f != "manifest.json"):
+            for name in sorted(f for f in files if f != "manifest.json" and not f.endswith(PARTIAL_SUFFIX)):
                 path = os.path.join(root, name)
                 _copy(path, os.path.join(dest, os.path.relpath(path, out)))
         _copy(manifest, os.path.join(dest, os.path.relpath(manifest, out)))  # last: an archive is whole once it has one
     if os.path.isfile(os.path.join(out, "timing.json")):
         _copy(os.path.join(out, "timing.json"), os.path.join(dest, "timing.json"))
-    return {"finished jobs": copied, "unfinished jobs left": left}
+    return {"finished jobs": copied, "unfinished jobs left behind": left}

@@ -122,16 +122,24 @@ def test_an_exported_results_directory_resumes_elsewhere(mini_archive, tmp_path)
     run_preset("smoke", str(whole), workers=1, learners=("mlp", "rnn"))
     (whole / "runs" / "itch-mini" / "rnn-s0" / "evaluation.json").rename(tmp_path / "rnn-evaluation.json")  # as if still running
     carried = tmp_path / "carried"
-    assert export_results(str(whole), str(carried)) == {"finished jobs": 1, "unfinished jobs left": 1}
+    (whole / "runs" / "itch-mini" / "mlp-s0" / "log.csv.123.partial").write_text("half")  # a writer killed mid-file
+    adapter = whole / "runs" / "itch-mini" / "mlp-s0" / "adapter"  # a second stage's own run folder, as RMA's
+    shutil.copytree(whole / "runs" / "itch-mini" / "mlp-s0" / "checkpoints", adapter / "checkpoints")
+    (adapter / "learner.json").write_text("{}")
+    assert export_results(str(whole), str(carried)) == {"finished jobs": 1, "unfinished jobs left behind": 1}
     mlp = carried / "runs" / "itch-mini" / "mlp-s0"
     kept = sorted(p.name for p in (mlp / "checkpoints").iterdir())
     assert kept == ["ckpt-00000002.json", "ckpt-00000002.safetensors", "latest.json"]  # the older checkpoint stays behind
     assert not (carried / "runs" / "itch-mini" / "rnn-s0").exists()
+    assert not (mlp / "log.csv.123.partial").exists() and (mlp / "log.csv").exists()
+    assert (mlp / "adapter" / "learner.json").exists() and sorted(p.name for p in (mlp / "adapter" / "checkpoints").iterdir()) == kept
+    assert (carried / "populations" / "itch-mini" / "manifest.json").exists() and (carried / "populations" / "itch-mini.zero.json").exists()
     assert not (carried / "populations" / "itch-mini.runs").exists()  # the archive itself travels, not its build
     stamp = (mlp / "evaluation.json").stat().st_mtime_ns
     (tmp_path / "rnn-evaluation.json").rename(whole / "runs" / "itch-mini" / "rnn-s0" / "evaluation.json")
     run_preset("smoke", str(carried), workers=1, learners=("mlp", "rnn"))
     assert (mlp / "evaluation.json").stat().st_mtime_ns == stamp  # read, not run again
     assert (carried / "results.csv").read_text() == (whole / "results.csv").read_text()
+    assert not (carried / "populations" / "itch-mini.runs").exists()  # nothing was built again
     with pytest.raises(ValueError, match="not a results directory"):
         export_results(str(tmp_path / "nothing"), str(tmp_path / "dest"))

@@ -239,7 +239,7 @@ def test_reproduce_runs_only_the_populations_asked_for(tmp_path, monkeypatch):
     assert learner_jobs == [K("reacher-far", "mlp", seed) for seed in (0, 1, 2)]
     assert {key[0] for key in seen} == {"reacher-far"}  # its reference robots too, and nothing of itch-d1
     for bad in (("itch-d9",), ()):
-        with pytest.raises(ValueError, match=r"specs: .* expected some of \['reacher-far', 'itch-d1'\]"):
+        with pytest.raises(ValueError, match=r"specs: .*; expected some of \['reacher-far', 'itch-d1'\]"):
             pipeline.run_preset("paper-core", str(tmp_path / "bad"), specs=bad)
 
 
