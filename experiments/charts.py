@@ -6,10 +6,17 @@ from __future__ import annotations
 import os
 from typing import Any, Sequence
 
+from assistive_marl.files import atomic_path
 from experiments.tables import ordered_robots
 from learners.rl.logger import read_log
 
-__all__ = ["write_bar_chart", "write_learning_curve"]
+__all__ = ["save_figure", "write_bar_chart", "write_learning_curve"]
+
+
+def save_figure(fig: Any, path: str) -> None:
+    """A PNG written whole or not at all (a reader, or ``export``, never sees half of one)."""
+    with atomic_path(path) as partial:
+        fig.savefig(partial, dpi=100, format="png")
 
 
 def write_bar_chart(path: str, rows: list[dict[str, Any]], learners: Sequence[str] = ()) -> None:
@@ -40,7 +47,7 @@ def write_bar_chart(path: str, rows: list[dict[str, Any]], learners: Sequence[st
         ax.axhline(0, color="black", linewidth=0.5)
         ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -63,5 +70,5 @@ def write_learning_curve(run_dir: str) -> None:
         twin.set_ylabel("L_pred")
     ax.set_title(os.path.basename(run_dir))
     fig.tight_layout()
-    fig.savefig(os.path.join(run_dir, "learning_curve.png"), dpi=100)
+    save_figure(fig, os.path.join(run_dir, "learning_curve.png"))
     plt.close(fig)

@@ -101,5 +101,7 @@ def plot_latents(points: dict[str, dict[str, np.ndarray]], env_id: str, path: st
     ax.legend(fontsize=8)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=100)
+    from experiments.charts import save_figure
+
+    save_figure(fig, path)
     plt.close(fig)
