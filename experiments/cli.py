@@ -130,8 +130,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from experiments.records import export_results
 
     counts = export_results(args.out, args.dest)
-    print(f"{args.dest}: {counts['finished jobs']} finished jobs exported, {counts['unfinished jobs left']} unfinished left "
-          f"(run reproduce with the same preset and --out {args.dest} to read them and run the rest)")
+    print(f"{args.dest}: {counts['finished jobs']} finished jobs exported, {counts['unfinished jobs left behind']} started but "
+          f"unfinished left behind (run reproduce with the same preset and --out {args.dest} to read them and run the rest)")
     return 0
 
 

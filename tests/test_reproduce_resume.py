@@ -127,6 +127,11 @@ def test_an_exported_results_directory_resumes_elsewhere(mini_archive, tmp_path)
     shutil.copytree(whole / "runs" / "itch-mini" / "mlp-s0" / "checkpoints", adapter / "checkpoints")
     (adapter / "learner.json").write_text("{}")
     assert export_results(str(whole), str(carried)) == {"finished jobs": 1, "unfinished jobs left behind": 1}
+    from assistive_marl.cli import main
+
+    assert main(["export", str(whole), str(tmp_path / "again")]) == 0  # the command line's way to the same copy
+    assert sorted(p.relative_to(tmp_path / "again") for p in (tmp_path / "again").rglob("*")) == \
+        sorted(p.relative_to(carried) for p in carried.rglob("*"))
     mlp = carried / "runs" / "itch-mini" / "mlp-s0"
     kept = sorted(p.name for p in (mlp / "checkpoints").iterdir())
     assert kept == ["ckpt-00000002.json", "ckpt-00000002.safetensors", "latest.json"]  # the older checkpoint stays behind
