@@ -71,6 +71,7 @@ nav:
       - Online adaptation: online-adaptation.md
       - Quick preset intervals: data/quick-results-intervals.md
       - Paper-core tables so far: data/paper-core-results-partial.md
+      - Paper-core reacher MLP (AMD): data/paper-core-reacher-mlp.md
       - Latent-size tables: data/latent-size-results.md
   - API reference:
       - assistive_marl: api/assistive_marl.md
