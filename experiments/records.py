@@ -40,19 +40,21 @@ def _latest_checkpoint(directory: str) -> list[str]:
     return [name + ".safetensors", name + ".json", LATEST]
 
 
-def _copy_run(run_dir: str, target: str) -> None:
-    """A finished job's files, every sub-folder included (RMA keeps its adapter's run in one); a folder
-    of checkpoints gives only its latest; a writer's temporary ``.partial`` file is never copied."""
-    for root, folders, files in os.walk(run_dir):
+def _copy_tree(source: str, target: str, last: str) -> None:
+    """A finished job's or archive's files, every sub-folder included (RMA keeps its adapter's run in
+    one); a folder of checkpoints gives only its latest; a writer's temporary ``.partial`` file is
+    never copied; ``last`` (the file that marks the whole as done) is copied after everything else."""
+    for root, folders, files in os.walk(source):
         folders.sort()
-        here = os.path.join(target, os.path.relpath(root, run_dir))
+        here = os.path.join(target, os.path.relpath(root, source))
         if LATEST in files:  # a checkpoint folder
             for name in _latest_checkpoint(root):
                 _copy(os.path.join(root, name), os.path.join(here, name))
             continue
         for name in sorted(files):
-            if not name.endswith(PARTIAL_SUFFIX) and not (root == run_dir and name == EVALUATION):
+            if not name.endswith(PARTIAL_SUFFIX) and not (root == source and name == last):
                 _copy(os.path.join(root, name), os.path.join(here, name))
+    _copy(os.path.join(source, last), os.path.join(target, last))
 
 
 def export_results(out: str, dest: str) -> dict[str, int]:
@@ -67,20 +69,14 @@ def export_results(out: str, dest: str) -> dict[str, int]:
         if not os.path.isfile(os.path.join(run_dir, EVALUATION)):
             left += 1
             continue
-        target = os.path.join(dest, os.path.relpath(run_dir, out))
-        _copy_run(run_dir, target)
-        _copy(os.path.join(run_dir, EVALUATION), os.path.join(target, EVALUATION))  # last: it marks the job done
+        _copy_tree(run_dir, os.path.join(dest, os.path.relpath(run_dir, out)), last=EVALUATION)
         copied += 1
     populations = os.path.join(out, "populations")
     for path in sorted(glob.glob(os.path.join(populations, "*.json"))):  # the reference robots' evaluations
         _copy(path, os.path.join(dest, "populations", os.path.basename(path)))
     for manifest in sorted(glob.glob(os.path.join(populations, "*", "manifest.json"))):  # archives the run built
-        archive = os.path.dirname(manifest)
-        for root, _, files in os.walk(archive):
-            for name in sorted(f for f in files if f != "manifest.json" and not f.endswith(PARTIAL_SUFFIX)):
-                path = os.path.join(root, name)
-                _copy(path, os.path.join(dest, os.path.relpath(path, out)))
-        _copy(manifest, os.path.join(dest, os.path.relpath(manifest, out)))  # last: an archive is whole once it has one
+        archive = os.path.dirname(manifest)  # whole once it has its manifest: that goes last
+        _copy_tree(archive, os.path.join(dest, os.path.relpath(archive, out)), last="manifest.json")
     if os.path.isfile(os.path.join(out, "timing.json")):
         _copy(os.path.join(out, "timing.json"), os.path.join(dest, "timing.json"))
     return {"finished jobs": copied, "unfinished jobs left behind": left}
