@@ -50,6 +50,7 @@ from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.jobs import Job, JobKey, run_jobs
+from learners.rl.logger import logged_seconds
 from learners.rl.resources import PeakMemory, machine_record
 
 __all__ = ["run_preset"]
@@ -113,10 +114,14 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
         policy = type(learner).load(run_dir)
         if os.path.isfile(os.path.join(run_dir, "log.csv")):
             write_learning_curve(run_dir)
+        evaluated = time.perf_counter()
         out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
     out.update(peak.record())
-    # this invocation's time (a resumed job counts from its resume) and the machine: facts of the run, not results
-    out.update({"job_seconds": round(time.perf_counter() - started, 1), "machine": machine_record()})
+    # facts of the run, not results: this invocation's time (a resumed job counts from its resume), the
+    # training iterations' time over every invocation (from the log), the evaluation's, and the machine
+    out.update({"job_seconds": round(time.perf_counter() - started, 1),
+                "train_seconds": round(logged_seconds(os.path.join(run_dir, "log.csv")), 1),
+                "evaluation_seconds": round(time.perf_counter() - evaluated, 1), "machine": machine_record()})
     write_json(os.path.join(run_dir, EVALUATION), out)
     return out
 

@@ -43,9 +43,9 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
             assert path.read_bytes() == (single / path.relative_to(whole)).read_bytes(), path
         elif path.name == "evaluation.json":
             one, two = json.loads(path.read_text()), json.loads((single / path.relative_to(whole)).read_text())
-            facts = ("peak_rss_mb", "peak_rss_scope", "job_seconds")  # of the run, not its results
+            facts = ("peak_rss_mb", "peak_rss_scope", "job_seconds", "train_seconds", "evaluation_seconds")  # of the run, not its results
             assert {k: v for k, v in one.items() if k not in facts} == {k: v for k, v in two.items() if k not in facts}, path
-            assert one["machine"]["cores"] == os.cpu_count() and one["job_seconds"] > 0
+            assert one["machine"]["cores"] == os.cpu_count() and one["job_seconds"] > 0 and one["evaluation_seconds"] > 0
 
     killed = _results_dir(tmp_path, "killed", mini_archive)
     command = [sys.executable, "-m", "assistive_marl.cli", "reproduce", "--preset", "smoke", "--out", str(killed), "--workers", "2"]

@@ -1,4 +1,4 @@
-"""The generic RL parts: the metrics log across a resume, the PPO update's arithmetic, a job pool's ETA."""
+"""The generic RL parts: the metrics log (and its time) across a resume, the PPO update's arithmetic, a job pool's ETA."""
 
 import pytest
 
@@ -7,7 +7,7 @@ pytest.importorskip("torchrl")
 
 from tensordict import TensorDict  # noqa: E402
 
-from learners.rl.logger import MetricLog, read_log  # noqa: E402
+from learners.rl.logger import MetricLog, logged_seconds, read_log  # noqa: E402
 from learners.rl.ppo import ppo_update  # noqa: E402
 
 
@@ -24,6 +24,22 @@ def test_resumed_log_holds_each_step_once(tmp_path):
     assert [float(r["return"]) for r in rows] == [0.0, 1.0, 2.0, 13.0, 14.0, 15.0]
     with pytest.raises(ValueError, match=r"keys \['loss'\] are not among the log's columns"):
         resumed.log(6, {"return": 1.0, "loss": 2.0})
+
+
+def test_logged_seconds_sum_every_invocation_each_step_once(tmp_path):
+    """Steps 0-4 take 1, 2, 3, 4, 5 s; the run is killed after step 4 with its checkpoint at step 3 and
+    resumed, taking 10 s for each of steps 3-5: 1 + 2 + 3 + 10 + 10 + 10 = 36 (the lost 4 + 5 not counted)."""
+    path = str(tmp_path / "log.csv")
+    assert logged_seconds(path) == 0.0  # no file yet
+    log = MetricLog(path)
+    for step in range(5):
+        log.log(step, {"return": 0.0, "seconds": step + 1.0})
+    assert logged_seconds(path) == pytest.approx(15.0)
+    resumed = MetricLog(path, resume_from=3)
+    for step in range(3, 6):
+        resumed.log(step, {"return": 0.0, "seconds": 10.0})
+    assert logged_seconds(path) == pytest.approx(36.0)
+    assert logged_seconds(path, column="absent") == 0.0
 
 
 def test_ppo_update_steps_and_means_by_hand():

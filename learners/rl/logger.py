@@ -18,7 +18,7 @@ from typing import Mapping
 
 from assistive_marl.files import atomic_path
 
-__all__ = ["MetricLog", "read_log"]
+__all__ = ["MetricLog", "logged_seconds", "read_log"]
 
 logger = logging.getLogger(__name__)
 
@@ -29,6 +29,13 @@ def read_log(path: str) -> list[dict[str, str]]:
         return []
     with open(path, encoding="utf-8", newline="") as handle:
         return list(csv.DictReader(handle))
+
+
+def logged_seconds(path: str, column: str = "seconds") -> float:
+    """The sum of ``column`` over a :class:`MetricLog` CSV's rows (0 without a file or the column): a
+    resumed run's time over every invocation, each step counted once (the rows a killed process wrote
+    past its checkpoint are dropped on resume, so the work it lost is not counted)."""
+    return sum(float(row[column]) for row in read_log(path) if row.get(column))
 
 
 class MetricLog:
