@@ -72,6 +72,7 @@ nav:
       - Quick preset intervals: data/quick-results-intervals.md
       - Paper-core tables so far: data/paper-core-results-partial.md
       - Paper-core reacher MLP (AMD): data/paper-core-reacher-mlp.md
+      - Paper-core reacher on AMD: data/paper-core-reacher-amd.md
       - Latent-size tables: data/latent-size-results.md
   - API reference:
       - assistive_marl: api/assistive_marl.md
