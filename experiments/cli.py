@@ -129,9 +129,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from experiments.records import export_results
 
-    counts = export_results(args.out, args.dest)
-    print(f"{args.dest}: {counts['finished jobs']} finished jobs exported, {counts['unfinished jobs left behind']} started but "
-          f"unfinished left behind (run reproduce with the same preset and --out {args.dest} to read them and run the rest)")
+    counts = export_results(args.out, args.dest, unfinished=args.unfinished)
+    print(f"{args.dest}: {counts['finished jobs']} finished jobs exported, {counts['unfinished jobs copied']} unfinished "
+          f"copied to resume from their checkpoints, {counts['unfinished jobs left behind']} unfinished left behind "
+          f"(run reproduce with the same preset and --out {args.dest} to read them and run the rest)")
     return 0
 
 
@@ -258,4 +259,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                            "resume it on another machine")
     export.add_argument("out", help="results directory (the --out of reproduce)")
     export.add_argument("dest", help="directory to copy them into (created; exporting again updates it)")
+    export.add_argument("--unfinished", action="store_true",
+                        help="copy the started but unfinished jobs too (latest checkpoint), so reproduce on DEST resumes "
+                             "them instead of starting them again")
     export.set_defaults(func=_cmd_export)

@@ -49,6 +49,7 @@ from experiments.tables import PEAK_PREFIX, adaptation_gains, job_machines, summ
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
+from learners.rl.checkpoint import LATEST
 from learners.rl.jobs import Job, JobKey, run_jobs
 from learners.rl.logger import logged_seconds
 from learners.rl.resources import PeakMemory, machine_record
@@ -95,6 +96,15 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
     return out
 
 
+def _checkpoint_step(directory: str) -> int:
+    """The step of a checkpoint folder's latest checkpoint (0 when there is none: a job started fresh)."""
+    path = os.path.join(directory, LATEST)
+    if not os.path.isfile(path):
+        return 0
+    with open(path, encoding="utf-8") as handle:
+        return int(json.load(handle)["step"])
+
+
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,
                  adapt_members: int | None, progress: bool = True) -> dict[str, Any]:
     """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol
@@ -106,6 +116,7 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
 
     torch.set_num_threads(1)
     started = time.perf_counter()
+    resumed_from = _checkpoint_step(os.path.join(run_dir, "checkpoints"))  # iterations trained by earlier invocations
     with PeakMemory() as peak:  # this job's peak resident memory, training and evaluation (what the scene budget bounds)
         population = Population.load(archive)
         learner = get_learner(name)(make_config(name, config))
@@ -117,9 +128,10 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
         evaluated = time.perf_counter()
         out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
     out.update(peak.record())
-    # facts of the run, not results: this invocation's time (a resumed job counts from its resume), the
-    # training iterations' time over every invocation (from the log), the evaluation's, and the machine
-    out.update({"job_seconds": round(time.perf_counter() - started, 1),
+    # facts of the run, not results: this invocation's time (a resumed job counts from its resume) and the
+    # checkpoint it resumed from, the training iterations' time over every invocation (from the log), the
+    # evaluation's, and the machine (of this invocation: the steps before resumed_from_step may have run elsewhere)
+    out.update({"job_seconds": round(time.perf_counter() - started, 1), "resumed_from_step": resumed_from,
                 "train_seconds": round(logged_seconds(os.path.join(run_dir, "log.csv")), 1),
                 "evaluation_seconds": round(time.perf_counter() - evaluated, 1), "machine": machine_record()})
     write_json(os.path.join(run_dir, EVALUATION), out)

@@ -6,10 +6,15 @@ what reading or resuming the run needs into ``dest``: every finished job's run d
 ``evaluation.json`` is there) with only the latest checkpoint of each checkpoint folder (the
 trained weights; the older one stays behind), the references' evaluations, the archives the run built (their
 ``.runs`` build directories stay behind) and ``timing.json``. ``reproduce`` on ``dest``, with
-the same preset, reads those jobs instead of running them and runs the rest from nothing; an
-unfinished job is not exported, as its checkpoint would only resume on the same kind of machine
-anyway. Every file is written whole or not at all (``assistive_marl.files.atomic_path``), so an
-export killed half-way leaves ``dest`` readable, and exporting again updates it.
+the same preset, reads those jobs instead of running them and runs the rest. A job still running
+(or killed) is left behind unless ``unfinished=True`` (``export --unfinished``): then its run
+directory goes too, with its latest checkpoint, and ``reproduce`` on ``dest`` resumes it from that
+checkpoint instead of from nothing, so a job cut off with its sitting keeps its iterations. Resumed
+on another kind of machine, such a job is trained on two (its ``evaluation.json`` names the machine
+that finished it and ``resumed_from_step``, the checkpoint it resumed from). A running job may be
+exported: the checkpoint pointer is read once and written last, so the copy points at the
+checkpoint it holds. Every file is written whole or not at all (``assistive_marl.files.atomic_path``),
+so an export killed half-way leaves ``dest`` readable, and exporting again updates it.
 """
 
 from __future__ import annotations
@@ -32,45 +37,57 @@ def _copy(source: str, target: str) -> None:
         shutil.copyfile(source, partial)
 
 
-def _latest_checkpoint(directory: str) -> list[str]:
-    """The files of a checkpoint folder's latest checkpoint, its pointer last (so a copy in that order
-    never points at a checkpoint that is not there)."""
-    with open(os.path.join(directory, LATEST), encoding="utf-8") as handle:
-        name = json.load(handle)["name"]
-    return [name + ".safetensors", name + ".json", LATEST]
+def _copy_checkpoint(source: str, target: str) -> None:
+    """A checkpoint folder's latest checkpoint, then its pointer as it was read (a running job may
+    move the pointer on meanwhile: the copy still points at the checkpoint it holds)."""
+    with open(os.path.join(source, LATEST), "rb") as handle:
+        pointer = handle.read()
+    name = json.loads(pointer)["name"]
+    for file in (name + ".safetensors", name + ".json"):
+        _copy(os.path.join(source, file), os.path.join(target, file))
+    with atomic_path(os.path.join(target, LATEST)) as partial, open(partial, "wb") as handle:
+        handle.write(pointer)
+    for stale in os.listdir(target):  # an earlier export's checkpoint (of the job then unfinished), now pointed past
+        if stale.startswith("ckpt-") and os.path.splitext(stale)[0] != name:
+            os.remove(os.path.join(target, stale))
 
 
-def _copy_tree(source: str, target: str, last: str) -> None:
-    """A finished job's or archive's files, every sub-folder included (RMA keeps its adapter's run in
-    one); a folder of checkpoints gives only its latest; a writer's temporary ``.partial`` file is
-    never copied; ``last`` (the file that marks the whole as done) is copied after everything else."""
+def _copy_tree(source: str, target: str, last: str | None) -> None:
+    """A job's or archive's files, every sub-folder included (RMA keeps its adapter's run in one); a
+    folder of checkpoints gives only its latest; a writer's temporary ``.partial`` file is never
+    copied; ``last`` (the file that marks the whole as done, if any) is copied after everything else."""
     for root, folders, files in os.walk(source):
         folders.sort()
         here = os.path.join(target, os.path.relpath(root, source))
         if LATEST in files:  # a checkpoint folder
-            for name in _latest_checkpoint(root):
-                _copy(os.path.join(root, name), os.path.join(here, name))
+            _copy_checkpoint(root, here)
             continue
         for name in sorted(files):
             if not name.endswith(PARTIAL_SUFFIX) and not (root == source and name == last):
                 _copy(os.path.join(root, name), os.path.join(here, name))
-    _copy(os.path.join(source, last), os.path.join(target, last))
+    if last is not None:
+        _copy(os.path.join(source, last), os.path.join(target, last))
 
 
-def export_results(out: str, dest: str) -> dict[str, int]:
-    """Copy ``out``'s finished jobs, references, built archives and timing into ``dest``; returns how
-    many finished jobs were copied and how many started but unfinished ones were left behind."""
+def export_results(out: str, dest: str, unfinished: bool = False) -> dict[str, int]:
+    """Copy ``out``'s finished jobs, references, built archives and timing into ``dest`` (and, with
+    ``unfinished``, the started jobs' run directories to resume from); returns how many finished jobs
+    were copied, how many unfinished ones were copied and how many were left behind."""
     if not os.path.isdir(os.path.join(out, "runs")) and not os.path.isdir(os.path.join(out, "populations")):
         raise ValueError(f"{out}: not a results directory (no runs/ or populations/; expected the --out of a reproduce)")
     if os.path.abspath(out) == os.path.abspath(dest):
         raise ValueError(f"export: {dest} is the results directory itself; expected another directory")
-    copied = left = 0
+    copied = resumable = left = 0
     for run_dir in sorted(glob.glob(os.path.join(out, "runs", "*", "*"))):
-        if not os.path.isfile(os.path.join(run_dir, EVALUATION)):
+        target = os.path.join(dest, os.path.relpath(run_dir, out))
+        if os.path.isfile(os.path.join(run_dir, EVALUATION)):
+            _copy_tree(run_dir, target, last=EVALUATION)
+            copied += 1
+        elif unfinished and not os.path.isfile(os.path.join(target, EVALUATION)):  # never over a finished copy
+            _copy_tree(run_dir, target, last=None)
+            resumable += 1
+        else:
             left += 1
-            continue
-        _copy_tree(run_dir, os.path.join(dest, os.path.relpath(run_dir, out)), last=EVALUATION)
-        copied += 1
     populations = os.path.join(out, "populations")
     for path in sorted(glob.glob(os.path.join(populations, "*.json"))):  # the reference robots' evaluations
         _copy(path, os.path.join(dest, "populations", os.path.basename(path)))
@@ -79,4 +96,4 @@ def export_results(out: str, dest: str) -> dict[str, int]:
         _copy_tree(archive, os.path.join(dest, os.path.relpath(archive, out)), last="manifest.json")
     if os.path.isfile(os.path.join(out, "timing.json")):
         _copy(os.path.join(out, "timing.json"), os.path.join(dest, "timing.json"))
-    return {"finished jobs": copied, "unfinished jobs left behind": left}
+    return {"finished jobs": copied, "unfinished jobs copied": resumable, "unfinished jobs left behind": left}

@@ -126,7 +126,8 @@ def test_an_exported_results_directory_resumes_elsewhere(mini_archive, tmp_path)
     adapter = whole / "runs" / "itch-mini" / "mlp-s0" / "adapter"  # a second stage's own run folder, as RMA's
     shutil.copytree(whole / "runs" / "itch-mini" / "mlp-s0" / "checkpoints", adapter / "checkpoints")
     (adapter / "learner.json").write_text("{}")
-    assert export_results(str(whole), str(carried)) == {"finished jobs": 1, "unfinished jobs left behind": 1}
+    assert export_results(str(whole), str(carried)) == {"finished jobs": 1, "unfinished jobs copied": 0,
+                                                        "unfinished jobs left behind": 1}
     from assistive_marl.cli import main
 
     assert main(["export", str(whole), str(tmp_path / "again")]) == 0  # the command line's way to the same copy
@@ -148,3 +149,49 @@ def test_an_exported_results_directory_resumes_elsewhere(mini_archive, tmp_path)
     assert not (carried / "populations" / "itch-mini.runs").exists()  # nothing was built again
     with pytest.raises(ValueError, match="not a results directory"):
         export_results(str(tmp_path / "nothing"), str(tmp_path / "dest"))
+
+
+def test_an_exported_unfinished_job_resumes_from_its_checkpoint(mini_archive, tmp_path):
+    """``export --unfinished`` carries a job cut off mid-training with its latest checkpoint; reproduce
+    on the copy resumes it there (not from nothing) and gets the uninterrupted run's table; a later
+    export of the finished job replaces the carried checkpoint rather than keeping both."""
+    from assistive_marl.cli import main
+    from experiments.pipeline import run_preset
+
+    whole = _results_dir(tmp_path, "whole", mini_archive)
+    run_preset("smoke", str(whole), workers=1, learners=("mlp",))
+    job = whole / "runs" / "itch-mini" / "mlp-s0"
+    steps = sorted(int(p.stem.split("-")[1]) for p in (job / "checkpoints").glob("ckpt-*.json"))
+    assert len(steps) == 2, steps  # the last two are kept: point at the older, as if cut off there
+    cut = tmp_path / "cut"
+    shutil.copytree(whole, cut)
+    cut_job = cut / "runs" / "itch-mini" / "mlp-s0"
+    (cut_job / "evaluation.json").unlink()
+    (cut_job / "checkpoints" / "latest.json").write_text(json.dumps({"step": steps[0], "name": f"ckpt-{steps[0]:08d}"}))
+    for suffix in (".json", ".safetensors"):
+        (cut_job / "checkpoints" / f"ckpt-{steps[1]:08d}{suffix}").unlink()
+
+    carried = tmp_path / "carried"
+    assert main(["export", str(cut), str(tmp_path / "left")]) == 0  # without --unfinished the job stays behind
+    assert not (tmp_path / "left" / "runs" / "itch-mini" / "mlp-s0").exists()
+    assert main(["export", "--unfinished", str(cut), str(carried)]) == 0
+    carried_job = carried / "runs" / "itch-mini" / "mlp-s0"
+    assert sorted(p.name for p in (carried_job / "checkpoints").iterdir()) == \
+        [f"ckpt-{steps[0]:08d}.json", f"ckpt-{steps[0]:08d}.safetensors", "latest.json"]
+    assert not (carried_job / "evaluation.json").exists()
+
+    run_preset("smoke", str(carried), workers=1, learners=("mlp",))
+    evaluation = json.loads((carried_job / "evaluation.json").read_text())
+    assert evaluation["resumed_from_step"] == steps[0] and evaluation["train_seconds"] > 0
+    assert json.loads((job / "evaluation.json").read_text())["resumed_from_step"] == 0  # the uninterrupted job
+    assert (carried / "results.csv").read_text() == (whole / "results.csv").read_text()
+    for path in sorted(job.rglob("*.safetensors")):  # resumed mid-way, the same final weights
+        assert path.read_bytes() == (carried_job / path.relative_to(job)).read_bytes(), path
+
+    again = tmp_path / "again"  # unfinished, then finished: the finished export replaces the carried checkpoint
+    assert main(["export", "--unfinished", str(cut), str(again)]) == 0
+    assert main(["export", "--unfinished", str(whole), str(again)]) == 0
+    assert sorted(p.name for p in (again / "runs" / "itch-mini" / "mlp-s0" / "checkpoints").iterdir()) == \
+        [f"ckpt-{steps[1]:08d}.json", f"ckpt-{steps[1]:08d}.safetensors", "latest.json"]
+    assert main(["export", "--unfinished", str(cut), str(again)]) == 0  # an unfinished copy never goes over a finished one
+    assert (again / "runs" / "itch-mini" / "mlp-s0" / "evaluation.json").exists()
