@@ -129,7 +129,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from experiments.records import export_results
 
-    counts = export_results(args.out, args.dest, unfinished=args.unfinished)
+    counts = export_results(args.out, args.dest, unfinished=args.unfinished, weights=not args.no_weights)
     print(f"{args.dest}: {counts['finished jobs']} finished jobs exported, {counts['unfinished jobs copied']} unfinished "
           f"copied to resume from their checkpoints, {counts['unfinished jobs left behind']} unfinished left behind "
           f"(run reproduce with the same preset and --out {args.dest} to read them and run the rest)")
@@ -262,4 +262,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     export.add_argument("--unfinished", action="store_true",
                         help="copy the started but unfinished jobs too (latest checkpoint), so reproduce on DEST resumes "
                              "them instead of starting them again")
+    export.add_argument("--no-weights", action="store_true",
+                        help="finished jobs without their checkpoints: the tables' files only, about a tenth of the size "
+                             "(their policies cannot be loaded from DEST)")
     export.set_defaults(func=_cmd_export)

@@ -162,6 +162,9 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
             continue
         if not draw or not os.path.isfile(os.path.join(run_dir, EVALUATION)):
             continue
+        if not os.path.isfile(os.path.join(run_dir, "checkpoints", LATEST)):  # exported without its weights
+            logger.warning("%s: finished, but its weights are not here (exported with --no-weights?): no latent figure", run_dir)
+            continue
         policy = load_policy(run_dir)  # the run's own learner (a variant's label is not a registered name)
         if not has_latent(policy, population):
             continue

@@ -13,7 +13,11 @@ checkpoint instead of from nothing, so a job cut off with its sitting keeps its 
 on another kind of machine, such a job is trained on two (its ``evaluation.json`` names the machine
 that finished it and ``resumed_from_step``, the checkpoint it resumed from). A running job may be
 exported: the checkpoint pointer is read once and written last, so the copy points at the
-checkpoint it holds. Every file is written whole or not at all (``assistive_marl.files.atomic_path``),
+checkpoint it holds. With ``weights=False`` (``export --no-weights``) a finished job travels without
+its checkpoints: its evaluation, log, learning curve and latent figure, all that the tables read, in
+7-13 % of the space (the paper-core reacher's jobs: 47-78 KB against 0.35-0.67 MB), so a run of the
+standard preset's 180 jobs can be committed; its policy cannot be loaded from the copy (nor its
+latent figure drawn, if it was not yet). Unfinished jobs keep theirs. Every file is written whole or not at all (``assistive_marl.files.atomic_path``),
 so an export killed half-way leaves ``dest`` readable, and exporting again updates it.
 """
 
@@ -52,15 +56,19 @@ def _copy_checkpoint(source: str, target: str) -> None:
             os.remove(os.path.join(target, stale))
 
 
-def _copy_tree(source: str, target: str, last: str | None) -> None:
+def _copy_tree(source: str, target: str, last: str | None, weights: bool = True) -> None:
     """A job's or archive's files, every sub-folder included (RMA keeps its adapter's run in one); a
-    folder of checkpoints gives only its latest; a writer's temporary ``.partial`` file is never
-    copied; ``last`` (the file that marks the whole as done, if any) is copied after everything else."""
+    folder of checkpoints gives only its latest (none without ``weights``); a writer's temporary
+    ``.partial`` file is never copied; ``last`` (the file that marks the whole as done, if any) is
+    copied after everything else."""
     for root, folders, files in os.walk(source):
         folders.sort()
         here = os.path.join(target, os.path.relpath(root, source))
         if LATEST in files:  # a checkpoint folder
-            _copy_checkpoint(root, here)
+            if weights:
+                _copy_checkpoint(root, here)
+            elif os.path.isdir(here):  # an earlier export's (of the job then unfinished): it would load as the policy
+                shutil.rmtree(here)
             continue
         for name in sorted(files):
             if not name.endswith(PARTIAL_SUFFIX) and not (root == source and name == last):
@@ -69,10 +77,11 @@ def _copy_tree(source: str, target: str, last: str | None) -> None:
         _copy(os.path.join(source, last), os.path.join(target, last))
 
 
-def export_results(out: str, dest: str, unfinished: bool = False) -> dict[str, int]:
+def export_results(out: str, dest: str, unfinished: bool = False, weights: bool = True) -> dict[str, int]:
     """Copy ``out``'s finished jobs, references, built archives and timing into ``dest`` (and, with
-    ``unfinished``, the started jobs' run directories to resume from); returns how many finished jobs
-    were copied, how many unfinished ones were copied and how many were left behind."""
+    ``unfinished``, the started jobs' run directories to resume from; without ``weights``, the finished
+    jobs go without their checkpoints: what the tables read, a tenth of the size); returns how many
+    finished jobs were copied, how many unfinished ones were copied and how many were left behind."""
     if not os.path.isdir(os.path.join(out, "runs")) and not os.path.isdir(os.path.join(out, "populations")):
         raise ValueError(f"{out}: not a results directory (no runs/ or populations/; expected the --out of a reproduce)")
     if os.path.abspath(out) == os.path.abspath(dest):
@@ -81,7 +90,7 @@ def export_results(out: str, dest: str, unfinished: bool = False) -> dict[str, i
     for run_dir in sorted(glob.glob(os.path.join(out, "runs", "*", "*"))):
         target = os.path.join(dest, os.path.relpath(run_dir, out))
         if os.path.isfile(os.path.join(run_dir, EVALUATION)):
-            _copy_tree(run_dir, target, last=EVALUATION)
+            _copy_tree(run_dir, target, last=EVALUATION, weights=weights)
             copied += 1
         elif unfinished and not os.path.isfile(os.path.join(target, EVALUATION)):  # never over a finished copy
             _copy_tree(run_dir, target, last=None)
