@@ -79,6 +79,9 @@ PRESETS = {
         specs=("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing"),  # reacher-far: its split passes the margin rule per run
         learners=None,
         learner_config=STANDARD_BUDGET,
+        # the shipped builds, each judged by the margin rule per run: a rebuild on another machine kind is
+        # another draw (itch D2 rebuilt on an AMD CPU: 0.59 of the train margin, the shipped draw 0.82)
+        archives={name: f"zoo:{name}" for name in ("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")},
         adapt_members=6,
     ),
     "paper": Preset(  # the paper's settings and budget; every learner and ablation, as the standard preset

@@ -206,7 +206,8 @@ def test_paper_core_evaluates_on_the_zoo_and_builds_nothing(tmp_path, monkeypatc
 
 def test_presets_name_only_specs_they_run_and_judged_reacher_split():
     """A per-spec setting keyed by a spec the preset does not run is refused, not silently ignored;
-    the presets whose populations are judged by the margin rule run the reacher on reacher-far."""
+    the presets whose populations are judged by the margin rule run the reacher on reacher-far, and the
+    standard preset runs every setting on its shipped archive."""
     from experiments.presets import PRESETS, Preset, preset_spec
 
     with pytest.raises(ValueError, match=r"spec_overrides names specs \['reacher'\].*\['reacher-far'\]"):
@@ -216,6 +217,7 @@ def test_presets_name_only_specs_they_run_and_judged_reacher_split():
     for name in ("standard", "paper", "paper-core", "latent-size"):
         assert "reacher" not in PRESETS[name].specs and "reacher-far" in PRESETS[name].specs, name
     assert preset_spec(PRESETS["standard"], "reacher-far").seeds == (0,)  # the zoo's runs
+    assert set(PRESETS["standard"].archives) == set(PRESETS["standard"].specs)  # the shipped, judged builds
     assert preset_spec(PRESETS["paper"], "reacher-far").seeds == (0, 1)  # the reacher spec's two seeds
 
 
