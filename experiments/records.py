@@ -17,8 +17,9 @@ checkpoint it holds. With ``weights=False`` (``export --no-weights``) a finished
 its checkpoints: its evaluation, log, learning curve and latent figure, all that the tables read, in
 7-13 % of the space (the paper-core reacher's jobs: 47-78 KB against 0.35-0.67 MB), so a run of the
 standard preset's 180 jobs can be committed; its policy cannot be loaded from the copy (nor its
-latent figure drawn, if it was not yet). Unfinished jobs keep theirs. Every file is written whole or not at all (``assistive_marl.files.atomic_path``),
-so an export killed half-way leaves ``dest`` readable, and exporting again updates it.
+latent figure drawn, if it was not yet). Unfinished jobs keep theirs. Every file is written whole
+or not at all (``assistive_marl.files.atomic_path``), so an export killed half-way leaves ``dest``
+readable, and exporting again updates it.
 """
 
 from __future__ import annotations
@@ -56,11 +57,11 @@ def _copy_checkpoint(source: str, target: str) -> None:
             os.remove(os.path.join(target, stale))
 
 
-def _copy_tree(source: str, target: str, last: str | None, weights: bool = True) -> None:
+def _copy_tree(source: str, target: str, last: str | None, weights: bool = True, leave: str | None = None) -> None:
     """A job's or archive's files, every sub-folder included (RMA keeps its adapter's run in one); a
     folder of checkpoints gives only its latest (none without ``weights``); a writer's temporary
-    ``.partial`` file is never copied; ``last`` (the file that marks the whole as done, if any) is
-    copied after everything else."""
+    ``.partial`` file is never copied, nor ``leave``; ``last`` (the file that marks the whole as done,
+    if any) is copied after everything else."""
     for root, folders, files in os.walk(source):
         folders.sort()
         here = os.path.join(target, os.path.relpath(root, source))
@@ -71,7 +72,7 @@ def _copy_tree(source: str, target: str, last: str | None, weights: bool = True)
                 shutil.rmtree(here)
             continue
         for name in sorted(files):
-            if not name.endswith(PARTIAL_SUFFIX) and not (root == source and name == last):
+            if not name.endswith(PARTIAL_SUFFIX) and not (root == source and name in (last, leave)):
                 _copy(os.path.join(root, name), os.path.join(here, name))
     if last is not None:
         _copy(os.path.join(source, last), os.path.join(target, last))
@@ -80,7 +81,7 @@ def _copy_tree(source: str, target: str, last: str | None, weights: bool = True)
 def export_results(out: str, dest: str, unfinished: bool = False, weights: bool = True) -> dict[str, int]:
     """Copy ``out``'s finished jobs, references, built archives and timing into ``dest`` (and, with
     ``unfinished``, the started jobs' run directories to resume from; without ``weights``, the finished
-    jobs go without their checkpoints: what the tables read, a tenth of the size); returns how many
+    jobs go without their checkpoints: what the tables read, 7-13 % of the space); returns how many
     finished jobs were copied, how many unfinished ones were copied and how many were left behind."""
     if not os.path.isdir(os.path.join(out, "runs")) and not os.path.isdir(os.path.join(out, "populations")):
         raise ValueError(f"{out}: not a results directory (no runs/ or populations/; expected the --out of a reproduce)")
@@ -93,7 +94,8 @@ def export_results(out: str, dest: str, unfinished: bool = False, weights: bool 
             _copy_tree(run_dir, target, last=EVALUATION, weights=weights)
             copied += 1
         elif unfinished and not os.path.isfile(os.path.join(target, EVALUATION)):  # never over a finished copy
-            _copy_tree(run_dir, target, last=None)
+            # a job that finishes mid-copy: its evaluation stays behind, as the checkpoint copied may be an earlier one
+            _copy_tree(run_dir, target, last=None, leave=EVALUATION)
             resumable += 1
         else:
             left += 1
