@@ -263,6 +263,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         help="copy the started but unfinished jobs too (latest checkpoint), so reproduce on DEST resumes "
                              "them instead of starting them again")
     export.add_argument("--no-weights", action="store_true",
-                        help="finished jobs without their checkpoints: the tables' files only, about a tenth of the size "
+                        help="finished jobs without their checkpoints: the tables' files only, 7-13 %% of the space "
                              "(their policies cannot be loaded from DEST)")
     export.set_defaults(func=_cmd_export)

@@ -49,7 +49,7 @@ from experiments.tables import PEAK_PREFIX, adaptation_gains, job_machines, summ
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
-from learners.rl.checkpoint import LATEST
+from learners.rl.checkpoint import CHECKPOINT_DIR, latest_pointer
 from learners.rl.jobs import Job, JobKey, run_jobs
 from learners.rl.logger import logged_seconds
 from learners.rl.resources import PeakMemory, machine_record
@@ -96,15 +96,6 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
     return out
 
 
-def _checkpoint_step(directory: str) -> int:
-    """The step of a checkpoint folder's latest checkpoint (0 when there is none: a job started fresh)."""
-    path = os.path.join(directory, LATEST)
-    if not os.path.isfile(path):
-        return 0
-    with open(path, encoding="utf-8") as handle:
-        return int(json.load(handle)["step"])
-
-
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,
                  adapt_members: int | None, progress: bool = True) -> dict[str, Any]:
     """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol
@@ -116,7 +107,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
 
     torch.set_num_threads(1)
     started = time.perf_counter()
-    resumed_from = _checkpoint_step(os.path.join(run_dir, "checkpoints"))  # iterations trained by earlier invocations
+    latest = latest_pointer(os.path.join(run_dir, CHECKPOINT_DIR))  # what earlier invocations trained (none: fresh)
+    resumed_from = 0 if latest is None else int(latest["step"])
     with PeakMemory() as peak:  # this job's peak resident memory, training and evaluation (what the scene budget bounds)
         population = Population.load(archive)
         learner = get_learner(name)(make_config(name, config))
@@ -162,7 +154,7 @@ def _latent_figures(archive: str, runs: str, names: tuple[str, ...], seed: int, 
             continue
         if not draw or not os.path.isfile(os.path.join(run_dir, EVALUATION)):
             continue
-        if not os.path.isfile(os.path.join(run_dir, "checkpoints", LATEST)):  # exported without its weights
+        if latest_pointer(os.path.join(run_dir, CHECKPOINT_DIR)) is None:  # exported without its weights
             logger.warning("%s: finished, but its weights are not here (exported with --no-weights?): no latent figure", run_dir)
             continue
         policy = load_policy(run_dir)  # the run's own learner (a variant's label is not a registered name)

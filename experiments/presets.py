@@ -60,6 +60,8 @@ class Preset:
                 raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
 
 
+STANDARD_SPECS = ("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")  # reacher-far: its split passes the margin rule per run
+
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
         specs=("reacher", "itch-d1"),
@@ -76,12 +78,12 @@ PRESETS = {
         adapt_members=1,
     ),
     "standard": Preset(  # every setting, every learner and ablation, 3 seeds: see docs/reproduction.md for its time
-        specs=("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing"),  # reacher-far: its split passes the margin rule per run
+        specs=STANDARD_SPECS,
         learners=None,
         learner_config=STANDARD_BUDGET,
         # the shipped builds, each judged by the margin rule per run: a rebuild on another machine kind is
         # another draw (itch D2 rebuilt on an AMD CPU: 0.59 of the train margin, the shipped draw 0.82)
-        archives={name: f"zoo:{name}" for name in ("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")},
+        archives={name: f"zoo:{name}" for name in STANDARD_SPECS},
         adapt_members=6,
     ),
     "paper": Preset(  # the paper's settings and budget; every learner and ablation, as the standard preset

@@ -25,13 +25,12 @@ readable, and exporting again updates it.
 from __future__ import annotations
 
 import glob
-import json
 import os
 import shutil
 
-from assistive_marl.files import PARTIAL_SUFFIX, atomic_path
+from assistive_marl.files import PARTIAL_SUFFIX, atomic_path, write_json_atomic
 from experiments.pipeline import EVALUATION
-from learners.rl.checkpoint import LATEST
+from learners.rl.checkpoint import LATEST, latest_pointer
 
 __all__ = ["export_results"]
 
@@ -45,13 +44,11 @@ def _copy(source: str, target: str) -> None:
 def _copy_checkpoint(source: str, target: str) -> None:
     """A checkpoint folder's latest checkpoint, then its pointer as it was read (a running job may
     move the pointer on meanwhile: the copy still points at the checkpoint it holds)."""
-    with open(os.path.join(source, LATEST), "rb") as handle:
-        pointer = handle.read()
-    name = json.loads(pointer)["name"]
+    pointer = latest_pointer(source)
+    name = pointer["name"]
     for file in (name + ".safetensors", name + ".json"):
         _copy(os.path.join(source, file), os.path.join(target, file))
-    with atomic_path(os.path.join(target, LATEST)) as partial, open(partial, "wb") as handle:
-        handle.write(pointer)
+    write_json_atomic(os.path.join(target, LATEST), pointer, indent=None)
     for stale in os.listdir(target):  # an earlier export's checkpoint (of the job then unfinished), now pointed past
         if stale.startswith("ckpt-") and os.path.splitext(stale)[0] != name:
             os.remove(os.path.join(target, stale))

@@ -48,7 +48,7 @@ from learners.knobs import knob, knob_defaults
 from learners.model import RobotDims, RobotModel
 from learners.objectives import PPOBCLoss
 from learners.policy import SamplingRobot, TrainedPolicy
-from learners.rl.checkpoint import checkpoint_extra, load_checkpoint, save_checkpoint
+from learners.rl.checkpoint import CHECKPOINT_DIR, checkpoint_extra, latest_pointer, load_checkpoint, save_checkpoint
 from learners.rl.job_progress import run_bars_enabled
 from learners.rl.logger import MetricLog
 from learners.rl.ppo import ppo_update
@@ -121,8 +121,8 @@ class TrainedLearner(Learner):
 
     @classmethod
     def load(cls, run_dir: str) -> TrainedPolicy:
-        directory = os.path.join(run_dir, "checkpoints")
-        if not os.path.isfile(os.path.join(directory, "latest.json")):
+        directory = os.path.join(run_dir, CHECKPOINT_DIR)
+        if latest_pointer(directory) is None:
             raise ValueError(f"{run_dir}: no checkpoints/latest.json: training has not saved a checkpoint yet")
         extra = checkpoint_extra(directory)
         model = cls.model_class(cls.model_class.net_config_class(**extra["net_config"]))
@@ -182,7 +182,7 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
     hooks = hooks or TrainingHooks()
     pool, model, loss, optimizer = training_setup(learner, population)
     modules = model.checkpoint_modules()
-    checkpoints = os.path.join(run_dir, "checkpoints")
+    checkpoints = os.path.join(run_dir, CHECKPOINT_DIR)
     restored = load_checkpoint(checkpoints, modules, {"adam": optimizer})
     start = 0 if restored is None else restored[0]
     generator = torch.Generator().manual_seed(config.seed)

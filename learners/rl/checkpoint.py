@@ -17,9 +17,10 @@ from safetensors.torch import load_file, save_file
 
 from assistive_marl.files import atomic_path, write_json_atomic
 
-__all__ = ["save_checkpoint", "load_checkpoint", "checkpoint_extra"]
+__all__ = ["CHECKPOINT_DIR", "LATEST", "checkpoint_extra", "latest_pointer", "load_checkpoint", "save_checkpoint"]
 
 LATEST = "latest.json"
+CHECKPOINT_DIR = "checkpoints"  #: a training run's folder of checkpoints, inside its run directory
 
 
 def _flatten_optimizer(prefix: str, optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) -> dict:
@@ -74,15 +75,23 @@ def save_checkpoint(
     return base
 
 
+def latest_pointer(directory: str) -> dict[str, Any] | None:
+    """``latest.json`` of a checkpoint folder: the latest checkpoint's ``step`` and file ``name``
+    (None when there is none yet)."""
+    pointer = os.path.join(directory, LATEST)
+    if not os.path.isfile(pointer):
+        return None
+    with open(pointer, encoding="utf-8") as handle:
+        return json.load(handle)
+
+
 def checkpoint_extra(directory: str) -> dict[str, Any]:
     """The ``extra`` of the latest checkpoint (configs, counters), without reading its tensors."""
-    pointer = os.path.join(directory, LATEST)
     try:
-        with open(pointer, encoding="utf-8") as handle:
-            name = json.load(handle)["name"]
+        name = latest_pointer(directory)["name"]
         with open(os.path.join(directory, name + ".json"), encoding="utf-8") as handle:
             return json.load(handle)["extra"]
-    except (OSError, ValueError, KeyError) as err:
+    except (OSError, ValueError, KeyError, TypeError) as err:  # TypeError: no checkpoint (no pointer)
         raise ValueError(f"{directory}: checkpoint unreadable ({err})") from None
 
 
@@ -95,12 +104,10 @@ def load_checkpoint(
     """Restore the latest checkpoint in place; returns (step, extra), or None if there is none.
 
     ``restore_rng=False`` leaves torch's global RNG alone (loading a model to use, not to resume)."""
-    pointer = os.path.join(directory, LATEST)
-    if not os.path.isfile(pointer):
+    latest = latest_pointer(directory)
+    if latest is None:
         return None
-    with open(pointer, encoding="utf-8") as handle:
-        name = json.load(handle)["name"]
-    base = os.path.join(directory, name)
+    base = os.path.join(directory, latest["name"])
     try:
         tensors = load_file(base + ".safetensors")
         with open(base + ".json", encoding="utf-8") as handle:
