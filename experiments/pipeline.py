@@ -13,9 +13,10 @@
   task metric, mean +- sample std over seeds, with the references beside the learners (the zero
   robot, the env's goal-blind scripted robot, the oracle = each member's expert) and, for every
   pair of learners, the difference of their means with the pooled std; ``results.png``: a bar
-  chart in the style of the paper's figure; ``timing.json``: wall time of each stage, summed over
-  every invocation that worked on the directory (a rerun that only redraws the tables adds seconds),
-  rewritten as each job finishes, so a killed invocation counts up to its last finished job.
+  chart in the style of the paper's figure; ``timing.json``: wall time of each stage, per invocation
+  that worked on the directory and summed over them (:mod:`experiments.timing`; a rerun that only
+  redraws the tables adds nothing), rewritten as each job finishes, so a killed invocation counts up
+  to its last finished job.
 
 Every training job (spec, learner, seed) is independent: it trains, evaluates and, for PALM, adapts
 to each OOD human, in a worker process of its own (``workers``; ``spawn``, one torch thread each) or
@@ -45,7 +46,8 @@ import numpy as np
 
 from experiments.charts import write_bar_chart, write_learning_curve
 from experiments.presets import PRESETS, learner_of, preset_archive, preset_learners, preset_spec, preset_specs
-from experiments.tables import PEAK_PREFIX, adaptation_gains, job_machines, summarize, write_json, write_results
+from experiments.tables import adaptation_gains, job_machines, summarize, write_json, write_results
+from experiments.timing import PEAK_PREFIX, Invocation, timing_totals
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
@@ -203,22 +205,12 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         make_config(*_job_config(preset, spec_name, label, preset.seeds[0]))
     workers = workers or os.cpu_count() or 1
     os.makedirs(out, exist_ok=True)
-    timing: dict[str, float] = {}
-    timing_path = os.path.join(out, "timing.json")
-    earlier: dict[str, float] = {}  # the invocations before this one
-    if os.path.isfile(timing_path):
-        with open(timing_path, encoding="utf-8") as handle:
-            earlier = {k: float(v) for k, v in json.load(handle).items()}
-
-    def summed(this: dict[str, float]) -> dict[str, float]:  # times add up over invocations; a peak is the larger one
-        def both(key: str) -> float:
-            now, before = float(this.get(key, 0.0)), float(earlier.get(key, 0.0))
-            return max(now, before) if key.startswith(PEAK_PREFIX) else now + before
-        return {k: both(k) for k in {**earlier, **this}}
+    timing: dict[str, float] = {}  # this invocation's stages
+    invocation = Invocation(out, workers)  # the earlier invocations' entries are kept beside this one's
 
     def record(this: dict[str, float]) -> None:  # as jobs finish: a killed invocation counts to its last job
         if not tables_only:
-            write_json(timing_path, summed(this))
+            invocation.record(this)
 
     os.makedirs(os.path.join(out, "populations"), exist_ok=True)  # the references' files go there
     t0 = time.perf_counter()
@@ -283,7 +275,6 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         timing["training and evaluation"] = time.perf_counter() - t0
         timing.update(_peak(results))
     rows, differences = summarize(results)
-    timing = summed(timing)  # wall time summed over every invocation that worked on this directory
     reports = {}
     for spec_name, archive in archives.items():
         if os.path.isfile(os.path.join(archive, "report.md")):
@@ -294,8 +285,10 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
                                           draw=not tables_only)
                for spec_name, archive in archives.items()}
     if not tables_only:
-        timing["latent figures"] = timing.get("latent figures", 0.0) + time.perf_counter() - t0
-    write_results(out, rows, differences, timing, preset_name, reports, workers, names, latents, adaptation_gains(results),
+        timing["latent figures"] = time.perf_counter() - t0
+    invocations = invocation.record(timing) if not tables_only else invocation.earlier
+    timing = timing_totals(invocations)  # wall time summed over every invocation that worked on this directory
+    write_results(out, rows, differences, invocations, preset_name, reports, workers, names, latents, adaptation_gains(results),
                   job_machines(results))
     write_bar_chart(os.path.join(out, "results.png"), rows, names)
     return {"rows": rows, "differences": differences, "timing": timing}

@@ -5,7 +5,8 @@ not come back (the paper-core run lost 14 finished jobs that way). :func:`export
 what reading or resuming the run needs into ``dest``: every finished job's run directory (the job's
 ``evaluation.json`` is there) with only the latest checkpoint of each checkpoint folder (the
 trained weights; the older one stays behind), the references' evaluations, the archives the run built (their
-``.runs`` build directories stay behind) and ``timing.json``. ``reproduce`` on ``dest``, with
+``.runs`` build directories stay behind) and ``timing.json`` (merged with ``dest``'s by invocation,
+:mod:`experiments.timing`, so copies run side by side and exported into one count each invocation once). ``reproduce`` on ``dest``, with
 the same preset, reads those jobs instead of running them and runs the rest. A job still running
 (or killed) is left behind unless ``unfinished=True`` (``export --unfinished``): then its run
 directory goes too, with its latest checkpoint, and ``reproduce`` on ``dest`` resumes it from that
@@ -30,6 +31,7 @@ import shutil
 
 from assistive_marl.files import PARTIAL_SUFFIX, atomic_path, write_json_atomic
 from experiments.pipeline import EVALUATION
+from experiments.timing import TIMING_FILE, merge_invocations, read_invocations, write_timing
 from learners.rl.checkpoint import LATEST, latest_pointer
 
 __all__ = ["export_results"]
@@ -102,6 +104,7 @@ def export_results(out: str, dest: str, unfinished: bool = False, weights: bool 
     for manifest in sorted(glob.glob(os.path.join(populations, "*", "manifest.json"))):  # archives the run built
         archive = os.path.dirname(manifest)  # whole once it has its manifest: that goes last
         _copy_tree(archive, os.path.join(dest, os.path.relpath(archive, out)), last="manifest.json")
-    if os.path.isfile(os.path.join(out, "timing.json")):
-        _copy(os.path.join(out, "timing.json"), os.path.join(dest, "timing.json"))
+    if os.path.isfile(os.path.join(out, TIMING_FILE)):  # dest's invocations and out's, each once
+        into = os.path.join(dest, TIMING_FILE)
+        write_timing(into, merge_invocations(read_invocations(into), read_invocations(os.path.join(out, TIMING_FILE))))
     return {"finished jobs": copied, "unfinished jobs copied": resumable, "unfinished jobs left behind": left}

@@ -31,6 +31,7 @@ import zlib
 import numpy as np
 
 from assistive_marl.files import write_json_atomic
+from experiments.timing import PEAK_PREFIX, TIMING_FILE, busy_seconds, timing_totals, write_timing
 from experiments.intervals import interval, normalized_mean_return_score, paired_difference, resampled_scores, superiority
 from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
@@ -38,7 +39,7 @@ from learners.rl.jobs import JobKey
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "GAIN_SOURCES", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "PEAK_PREFIX", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "GAIN_SOURCES", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
@@ -50,8 +51,6 @@ GAIN_SOURCES = (("adapt", "adapted", "adapted_before", "test", "returns"),
                 ("online, first episode", "online_test", "online_test_before", "test", "first_returns"),
                 ("online", "online_train", "online_train_before", "train", "returns"),
                 ("online, first episode", "online_train", "online_train_before", "train", "first_returns"))
-#: timing.json's keys that hold a peak resident memory (the largest over jobs and invocations), not a time
-PEAK_PREFIX = "peak RSS MB"
 
 
 def write_json(path: str, data: Any) -> None:
@@ -188,11 +187,12 @@ def job_machines(results: dict[JobKey, Any]) -> dict[str, int]:
     return counts
 
 
-def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[str, Any]], timing: dict[str, float],
+def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[str, Any]], invocations: dict[str, dict[str, Any]],
                   preset_name: str, reports: dict[str, str], workers: int, learners: Sequence[str] = (),
                   latents: dict[str, dict[str, dict[str, Any]]] | None = None,
                   gains: Sequence[dict[str, Any]] = (), machines: dict[str, int] | None = None) -> None:
-    """results.csv, results.md, timing.json and differences.json in ``out`` (``gains``: :func:`adaptation_gains`;
+    """results.csv, results.md, timing.json and differences.json in ``out`` (``invocations``: timing.json's,
+    :mod:`experiments.timing`; ``gains``: :func:`adaptation_gains`;
     ``machines``: how many learner jobs each CPU ran, from :func:`job_machines`)."""
     with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
         fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
@@ -259,17 +259,23 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
         if spec in reports:
             lines += ["", "The population's build report:", "", reports[spec].split("\n", 2)[-1].strip()]
         lines.append("")
+    timing = timing_totals(invocations)
     times = {k: v for k, v in timing.items() if not k.startswith(PEAK_PREFIX)}
     peaks = {k: v for k, v in timing.items() if k.startswith(PEAK_PREFIX)}
-    lines += [f"Wall time, summed over the invocations that worked on this directory: {sum(times.values()) / 60:.1f} min with {workers} workers "
-              f"({', '.join(f'{k} {v / 60:.1f} min' for k, v in times.items())})."
+    busy = busy_seconds(invocations)
+    at_once = (f" Some ran at once: at least one was running for {busy / 60:.1f} min of wall clock."
+               if busy is not None and busy < sum(times.values()) - 1.0 else "")
+    counts = sorted({int(e["workers"]) for e in invocations.values() if "workers" in e}) or [workers]
+    many = "the invocation" if len(invocations) == 1 else f"the {len(invocations)} invocations"
+    lines += [f"Wall time, summed over {many} that worked on this directory: {sum(times.values()) / 60:.1f} min "
+              f"with {' or '.join(map(str, counts))} worker{'s' if counts != [1] else ''} ({', '.join(f'{k} {v / 60:.1f} min' for k, v in times.items())})." + at_once
               + "".join(f" {k}: {v:.0f}." for k, v in peaks.items()), ""]
     if machines:  # figures are bit-identical only on one kind of machine: say which ran what
         lines += ["Learner jobs by the CPU that trained and evaluated them: "
                   + "; ".join(f"{cpu}: {count}" for cpu, count in sorted(machines.items())) + ".", ""]
     with open(os.path.join(out, "results.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(lines))
-    write_json(os.path.join(out, "timing.json"), timing)
+    write_timing(os.path.join(out, TIMING_FILE), invocations)
     write_json(os.path.join(out, "differences.json"), differences)
     if gains:
         write_json(os.path.join(out, "adaptation_gains.json"), list(gains))
