@@ -130,6 +130,23 @@ class FrozenHumanVectorEnv:
         self._obs = obs
         return self._robot_view(obs), self._infos(info)
 
+    def schedule_state(self) -> dict[str, np.ndarray]:
+        """What carries each scene's member from one rollout to the next (``episodes_per_member`` > 1):
+        the member it holds and how many more episodes it keeps it; a resumed training run puts it back
+        with :meth:`restore_schedule`, so it meets the humans the uninterrupted run would."""
+        return {"assigned": self._assigned.copy(), "episodes_left": self._episodes_left.copy()}
+
+    def restore_schedule(self, state: dict[str, np.ndarray]) -> None:
+        """Put back a :meth:`schedule_state` of an env of the same size and population split."""
+        for key in ("assigned", "episodes_left"):
+            value = np.asarray(state.get(key))
+            if value.shape != (self.num_envs,):
+                raise ValueError(f"schedule state {key!r}: expected shape ({self.num_envs},), got {value.shape}")
+        if state["assigned"].min() < 0 or state["assigned"].max() >= len(self.members):
+            raise ValueError(f"schedule state 'assigned': expected member indices in [0, {len(self.members)})")
+        self._assigned = np.asarray(state["assigned"], dtype=np.int64).copy()
+        self._episodes_left = np.asarray(state["episodes_left"], dtype=np.int64).copy()
+
     def step(self, robot_action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         robot_action = np.asarray(robot_action, dtype=np.float64)
         expected = (self.num_envs, self.robot_action_dim)

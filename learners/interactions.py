@@ -52,6 +52,22 @@ class InteractionMemory:
         new = torch.as_tensor(np.asarray(new_human, bool)).reshape(self.num_envs)
         self.memory[new] = 0.0
 
+    def state(self) -> dict[str, torch.Tensor]:
+        """The memory and the episode being recorded (not yet filed: :meth:`start_episode` files it), for
+        a checkpoint; :meth:`restore` puts them back."""
+        episode = torch.stack(self._episode, dim=1) if self._episode else torch.zeros(self.num_envs, 0, self.entry_dim)
+        return {"memory": self.memory.clone(), "episode": episode}
+
+    def restore(self, state: dict[str, torch.Tensor]) -> None:
+        """Put back a :meth:`state` of a memory of the same sizes."""
+        memory, episode = state["memory"], state["episode"]
+        if memory.shape != self.memory.shape:
+            raise ValueError(f"interaction memory: expected a memory of shape {tuple(self.memory.shape)}, got {tuple(memory.shape)}")
+        if episode.dim() != 3 or episode.shape[0] != self.num_envs or episode.shape[2] != self.entry_dim:
+            raise ValueError(f"interaction memory: expected an episode of shape ({self.num_envs}, T, {self.entry_dim}), got {tuple(episode.shape)}")
+        self.memory = memory.clone()
+        self._episode = [step.clone() for step in episode.unbind(dim=1)]
+
     def push(self, observation: torch.Tensor) -> None:
         """Start step t with o_t [B, obs]."""
         entry = torch.zeros(self.num_envs, self.entry_dim)

@@ -16,9 +16,10 @@ subclass), a :class:`~learners.model.RobotModel` (its networks, built from a net
 checkpoint carries, so :meth:`TrainedLearner.load` needs nothing else) and its loss module; it acts
 as a :class:`~learners.policy.TrainedPolicy`. :class:`TrainingHooks` let a caller see inside the
 loop (the learner bench times the real loop through them, not a copy of it). Checkpoints every
-``checkpoint_every`` iterations (weights, Adam, the mini-batch generator, torch's RNG); a killed run
-trained again in the same directory resumes from the last one, and its ``log.csv`` keeps each
-iteration once.
+``checkpoint_every`` iterations (weights, Adam, the mini-batch generator, torch's RNG, and for
+learners with memory across episodes what a rollout carries to the next: :func:`rollout_state`); a
+killed run trained again in the same directory resumes from the last one, bit for bit the run it
+would have been, and its ``log.csv`` keeps each iteration once.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ from learners.knobs import knob, knob_defaults
 from learners.model import RobotDims, RobotModel
 from learners.objectives import PPOBCLoss
 from learners.policy import SamplingRobot, TrainedPolicy
-from learners.rl.checkpoint import CHECKPOINT_DIR, checkpoint_extra, latest_pointer, load_checkpoint, save_checkpoint
+from learners.rl.checkpoint import CHECKPOINT_DIR, checkpoint_extra, checkpoint_state, latest_pointer, load_checkpoint, save_checkpoint
 from learners.rl.job_progress import run_bars_enabled
 from learners.rl.logger import MetricLog
 from learners.rl.ppo import ppo_update
@@ -165,6 +166,29 @@ def training_setup(learner: TrainedLearner, population: HumanPopulation
     return pool, model, loss, torch.optim.Adam(loss.parameters(), lr=config.lr, foreach=True)
 
 
+def rollout_state(pool: ScenePool, robot: SamplingRobot) -> dict[str, torch.Tensor]:
+    """What a training rollout carries to the next iteration beyond the weights and RNGs, for a
+    checkpoint: for a learner with memory across episodes (LILI, RILI: ``interactions`` > 1, one chunk
+    of scenes), each scene's member schedule and the robot's memory of its interactions with it; {} for
+    every other learner, whose rollouts start afresh each iteration."""
+    if robot.memory is None:
+        return {}
+    schedule = pool.env.schedule_state()
+    return {**{f"schedule.{k}": torch.from_numpy(v) for k, v in schedule.items()},
+            **{f"memory.{k}": v for k, v in robot.memory.state().items()}}
+
+
+def restore_rollout_state(pool: ScenePool, robot: SamplingRobot, state: dict[str, torch.Tensor]) -> None:
+    """Put back a :func:`rollout_state` read from a checkpoint (nothing if it is empty)."""
+    if not state:
+        return
+    pool.env.restore_schedule({k[len("schedule."):]: v.numpy() for k, v in state.items() if k.startswith("schedule.")})
+    robot.reset(pool.env.num_envs)
+    if robot.memory is None:
+        raise ValueError("checkpoint: it carries a memory of interactions, but this learner's robot has none")
+    robot.memory.restore({k[len("memory."):]: v for k, v in state.items() if k.startswith("memory.")})
+
+
 @dataclass
 class TrainingHooks:
     """Callbacks into :func:`train_robot`'s loop (each optional)."""
@@ -190,6 +214,11 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
         generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start)
     robot = SamplingRobot(model)
+    if restored is not None:
+        state = checkpoint_state(checkpoints)
+        if robot.memory_interactions and not state:  # a checkpoint written before the rollout state was kept
+            logger.warning("%s: the checkpoint holds no rollout state; resuming with fresh member schedules and memories", run_dir)
+        restore_rollout_state(pool, robot, state)
     if hooks.on_setup is not None:
         hooks.on_setup(pool, robot)
     bar = tqdm(total=config.iterations, initial=start, desc=f"train {learner.name}", disable=not (progress and run_bars_enabled()), unit="it")
@@ -208,7 +237,8 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
         if (iteration + 1) % config.checkpoint_every == 0 or iteration + 1 == config.iterations:
             save_checkpoint(checkpoints, iteration + 1, modules, {"adam": optimizer},
                             {"learner": learner.name, "net_config": dataclasses.asdict(model.net_config),
-                             "config": dataclasses.asdict(config), "generator": generator.get_state().tolist()})
+                             "config": dataclasses.asdict(config), "generator": generator.get_state().tolist()},
+                            state=rollout_state(pool, robot))
     bar.close()
     log.close()
     pool.close()

@@ -78,6 +78,48 @@ def test_memory_files_interactions_and_clears_new_humans():
     np.testing.assert_array_equal(m[1, 1, :, -1], np.ones(3))
 
 
+def test_a_memory_restored_mid_way_files_the_same_interactions():
+    """A checkpoint between two episodes: the restored memory files the pending episode as the
+    original does (the state is a copy: recording on after it changes neither)."""
+    def played(memory, t0):
+        for t in range(t0, t0 + 3):
+            memory.push(torch.full((2, OBS), float(t)))
+            memory.record(torch.full((2, HUMAN), 10.0 + t), torch.full((2, ROBOT), 20.0 + t))
+            memory.record_reward(torch.tensor([100.0 + t, 200.0 + t]))
+
+    sizes = dict(interactions=2, steps=3, obs_dim=OBS, human_act_dim=HUMAN, robot_act_dim=ROBOT)
+    original = InteractionMemory(2, **sizes)
+    played(original, 0)
+    original.start_episode(np.array([False, False]))
+    played(original, 3)  # pending, not yet filed
+    restored = InteractionMemory(2, **sizes)
+    restored.restore(original.state())
+    assert restored.state()["episode"].shape == (2, 3, OBS + HUMAN + ROBOT + 1)
+    for memory in (original, restored):
+        memory.start_episode(np.array([True, False]))
+    assert torch.equal(original.tensor(), restored.tensor())
+    with pytest.raises(ValueError, match="expected a memory of shape"):
+        InteractionMemory(3, **sizes).restore(original.state())
+
+
+def test_a_restored_schedule_meets_the_same_members(mini_archive):
+    population = Population.load(mini_archive)
+    straight = FrozenHumanVectorEnv(population, "train", 3, episodes_per_member=3)
+    for episode in range(2):
+        straight.reset(seed=episode)
+    resumed = FrozenHumanVectorEnv(population, "train", 3, episodes_per_member=3, vector=straight.vector)
+    resumed.restore_schedule(straight.schedule_state())
+    for episode in range(2, 6):  # the scenes keep (and then change) their members as the uninterrupted env's do
+        a, b = straight.reset(seed=episode)[1], resumed.reset(seed=episode)[1]
+        np.testing.assert_array_equal(a["member"], b["member"])
+        np.testing.assert_array_equal(a["new_member"], b["new_member"])
+    fresh = FrozenHumanVectorEnv(population, "train", 3, episodes_per_member=3, vector=straight.vector)
+    assert fresh.reset(seed=2)[1]["new_member"].all()  # without it: every scene starts on a new member
+    with pytest.raises(ValueError, match="expected shape \\(3,\\)"):
+        resumed.restore_schedule({"assigned": np.zeros(2, np.int64), "episodes_left": np.zeros(2, np.int64)})
+    straight.close()
+
+
 def _batch(n, net, memory, reward, seed=0):
     g = torch.Generator().manual_seed(seed)
     return TensorDict({

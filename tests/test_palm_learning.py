@@ -415,19 +415,21 @@ def test_killed_training_resumes(mini_archive, tmp_path):
     assert json.loads(latest.read_text())["step"] == step + 2
 
 
-def test_resumed_training_equals_uninterrupted(mini_archive, tmp_path):
-    """Rollout seeds come from the iteration and the RNGs are checkpointed: a resumed run ends where
-    an uninterrupted one does."""
+@pytest.mark.parametrize("name", ["mlp", "rili"])
+def test_resumed_training_equals_uninterrupted(name, mini_archive, tmp_path):
+    """Rollout seeds come from the iteration, the RNGs are checkpointed and so is what a rollout carries
+    to the next (RILI's: each scene's member, met for 4 episodes running, and the robot's memory of
+    them): a resumed run ends where an uninterrupted one does, bit for bit."""
     population = Population.load(mini_archive)
     straight = tmp_path / "straight"
-    get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 3})).train(population, str(straight))
+    get_learner(name)(make_config(name, {**TINY, "iterations": 3})).train(population, str(straight))
     stopped = tmp_path / "stopped"
-    get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 2})).train(population, str(stopped))
-    get_learner("mlp")(make_config("mlp", {**TINY, "iterations": 3})).train(population, str(stopped))
-    a = load_policy(str(straight)).model.actor.state_dict()
-    b = load_policy(str(stopped)).model.actor.state_dict()
+    get_learner(name)(make_config(name, {**TINY, "iterations": 2})).train(population, str(stopped))
+    get_learner(name)(make_config(name, {**TINY, "iterations": 3})).train(population, str(stopped))
+    a = load_policy(str(straight)).model.state_dict()
+    b = load_policy(str(stopped)).model.state_dict()
     for key in a:
-        torch.testing.assert_close(a[key], b[key])
+        assert torch.equal(a[key], b[key]), key
 
 
 def test_adaptation_acceptance_keeps_the_trained_encoder_when_the_return_falls(trained_palm, monkeypatch):

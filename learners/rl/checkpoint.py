@@ -1,7 +1,7 @@
 """Checkpoints that resume a killed run: weights, optimizer state, counters and RNG states.
 
 A checkpoint is two files, ``ckpt-<step>.safetensors`` (every tensor: module weights, optimizer
-moments, torch's RNG state) and ``ckpt-<step>.json`` (everything else: optimizer hyper-parameters,
+moments, torch's RNG state, and any state a training loop carries between iterations, ``state``) and ``ckpt-<step>.json`` (everything else: optimizer hyper-parameters,
 counters, numpy RNG states, the config), then ``latest.json`` is replaced atomically to point at
 them. A crash mid-write leaves ``latest.json`` on the previous whole checkpoint. No pickle anywhere.
 """
@@ -17,9 +17,10 @@ from safetensors.torch import load_file, save_file
 
 from assistive_marl.files import atomic_path, write_json_atomic
 
-__all__ = ["CHECKPOINT_DIR", "LATEST", "checkpoint_extra", "latest_pointer", "load_checkpoint", "save_checkpoint"]
+__all__ = ["CHECKPOINT_DIR", "LATEST", "checkpoint_extra", "checkpoint_state", "latest_pointer", "load_checkpoint", "save_checkpoint"]
 
 LATEST = "latest.json"
+STATE_PREFIX = "state."  #: the tensors of a checkpoint's ``state`` (what the loop carries between iterations)
 CHECKPOINT_DIR = "checkpoints"  #: a training run's folder of checkpoints, inside its run directory
 
 
@@ -53,10 +54,13 @@ def save_checkpoint(
     optimizers: Mapping[str, torch.optim.Optimizer],
     extra: Mapping[str, Any],
     keep: int = 2,
+    state: Mapping[str, torch.Tensor] | None = None,
 ) -> str:
-    """Write checkpoint ``step`` and point ``latest.json`` at it; keeps the newest ``keep``."""
+    """Write checkpoint ``step`` and point ``latest.json`` at it; keeps the newest ``keep``. ``state``:
+    tensors the loop carries between iterations (read back by :func:`checkpoint_state`)."""
     os.makedirs(directory, exist_ok=True)
     tensors: dict[str, torch.Tensor] = {"rng.torch": torch.get_rng_state()}
+    tensors.update({f"{STATE_PREFIX}{key}": value.detach().cpu().contiguous() for key, value in (state or {}).items()})
     for name, module in modules.items():
         for key, value in module.state_dict().items():
             tensors[f"module.{name}.{key}"] = value.detach().cpu().contiguous()
@@ -93,6 +97,19 @@ def checkpoint_extra(directory: str) -> dict[str, Any]:
             return json.load(handle)["extra"]
     except (OSError, ValueError, KeyError, TypeError) as err:  # TypeError: no checkpoint (no pointer)
         raise ValueError(f"{directory}: checkpoint unreadable ({err})") from None
+
+
+def checkpoint_state(directory: str) -> dict[str, torch.Tensor]:
+    """The ``state`` tensors of the latest checkpoint ({} if there is none, or it has none)."""
+    latest = latest_pointer(directory)
+    if latest is None:
+        return {}
+    path = os.path.join(directory, latest["name"] + ".safetensors")
+    try:
+        tensors = load_file(path)
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{path}: checkpoint unreadable ({err})") from None
+    return {key[len(STATE_PREFIX):]: value for key, value in tensors.items() if key.startswith(STATE_PREFIX)}
 
 
 def load_checkpoint(
