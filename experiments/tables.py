@@ -31,8 +31,8 @@ import zlib
 import numpy as np
 
 from assistive_marl.files import write_json_atomic
-from experiments.timing import PEAK_PREFIX, TIMING_FILE, busy_seconds, timing_totals, write_timing
 from experiments.intervals import interval, normalized_mean_return_score, paired_difference, resampled_scores, superiority
+from experiments.timing import PEAK_PREFIX, TIMING_FILE, busy_seconds, timing_totals, write_timing
 from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.jobs import JobKey
