@@ -49,7 +49,7 @@ from learners.knobs import knob, knob_defaults
 from learners.model import RobotDims, RobotModel
 from learners.objectives import PPOBCLoss
 from learners.policy import SamplingRobot, TrainedPolicy
-from learners.rl.checkpoint import CHECKPOINT_DIR, checkpoint_extra, checkpoint_state, latest_pointer, load_checkpoint, save_checkpoint
+from learners.rl.checkpoint import CHECKPOINT_DIR, checkpoint_extra, latest_pointer, load_checkpoint, save_checkpoint
 from learners.rl.job_progress import run_bars_enabled
 from learners.rl.logger import MetricLog
 from learners.rl.ppo import ppo_update
@@ -207,7 +207,8 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
     pool, model, loss, optimizer = training_setup(learner, population)
     modules = model.checkpoint_modules()
     checkpoints = os.path.join(run_dir, CHECKPOINT_DIR)
-    restored = load_checkpoint(checkpoints, modules, {"adam": optimizer})
+    state: dict[str, torch.Tensor] = {}  # what the rollouts carried between iterations (LILI, RILI)
+    restored = load_checkpoint(checkpoints, modules, {"adam": optimizer}, state=state)
     start = 0 if restored is None else restored[0]
     generator = torch.Generator().manual_seed(config.seed)
     if restored is not None and "generator" in restored[1]:
@@ -215,7 +216,6 @@ def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: s
     log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start)
     robot = SamplingRobot(model)
     if restored is not None:
-        state = checkpoint_state(checkpoints)
         if robot.memory_interactions and not state:  # a checkpoint written before the rollout state was kept
             logger.warning("%s: the checkpoint holds no rollout state; resuming with fresh member schedules and memories", run_dir)
         restore_rollout_state(pool, robot, state)

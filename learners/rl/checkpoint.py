@@ -17,7 +17,7 @@ from safetensors.torch import load_file, save_file
 
 from assistive_marl.files import atomic_path, write_json_atomic
 
-__all__ = ["CHECKPOINT_DIR", "LATEST", "checkpoint_extra", "checkpoint_state", "latest_pointer", "load_checkpoint", "save_checkpoint"]
+__all__ = ["CHECKPOINT_DIR", "LATEST", "checkpoint_extra", "latest_pointer", "load_checkpoint", "save_checkpoint"]
 
 LATEST = "latest.json"
 STATE_PREFIX = "state."  #: the tensors of a checkpoint's ``state`` (what the loop carries between iterations)
@@ -57,7 +57,7 @@ def save_checkpoint(
     state: Mapping[str, torch.Tensor] | None = None,
 ) -> str:
     """Write checkpoint ``step`` and point ``latest.json`` at it; keeps the newest ``keep``. ``state``:
-    tensors the loop carries between iterations (read back by :func:`checkpoint_state`)."""
+    tensors the loop carries between iterations (read back through ``load_checkpoint``'s ``state``)."""
     os.makedirs(directory, exist_ok=True)
     tensors: dict[str, torch.Tensor] = {"rng.torch": torch.get_rng_state()}
     tensors.update({f"{STATE_PREFIX}{key}": value.detach().cpu().contiguous() for key, value in (state or {}).items()})
@@ -99,28 +99,17 @@ def checkpoint_extra(directory: str) -> dict[str, Any]:
         raise ValueError(f"{directory}: checkpoint unreadable ({err})") from None
 
 
-def checkpoint_state(directory: str) -> dict[str, torch.Tensor]:
-    """The ``state`` tensors of the latest checkpoint ({} if there is none, or it has none)."""
-    latest = latest_pointer(directory)
-    if latest is None:
-        return {}
-    path = os.path.join(directory, latest["name"] + ".safetensors")
-    try:
-        tensors = load_file(path)
-    except (OSError, ValueError) as err:
-        raise ValueError(f"{path}: checkpoint unreadable ({err})") from None
-    return {key[len(STATE_PREFIX):]: value for key, value in tensors.items() if key.startswith(STATE_PREFIX)}
-
-
 def load_checkpoint(
     directory: str,
     modules: Mapping[str, torch.nn.Module],
     optimizers: Mapping[str, torch.optim.Optimizer],
     restore_rng: bool = True,
+    state: dict[str, torch.Tensor] | None = None,
 ) -> tuple[int, dict[str, Any]] | None:
     """Restore the latest checkpoint in place; returns (step, extra), or None if there is none.
 
-    ``restore_rng=False`` leaves torch's global RNG alone (loading a model to use, not to resume)."""
+    ``restore_rng=False`` leaves torch's global RNG alone (loading a model to use, not to resume);
+    ``state``, if given, receives the checkpoint's ``state`` tensors (none if it has none)."""
     latest = latest_pointer(directory)
     if latest is None:
         return None
@@ -138,6 +127,8 @@ def load_checkpoint(
         _restore_optimizer(f"optim.{optim_name}", optimizer, meta["optimizers"][optim_name], tensors)
     if restore_rng:
         torch.set_rng_state(tensors["rng.torch"])
+    if state is not None:
+        state.update({k[len(STATE_PREFIX):]: v for k, v in tensors.items() if k.startswith(STATE_PREFIX)})
     return int(meta["step"]), meta["extra"]
 
 
