@@ -74,6 +74,7 @@ nav:
       - Paper-core reacher MLP (AMD): data/paper-core-reacher-mlp.md
       - Paper-core reacher on AMD: data/paper-core-reacher-amd.md
       - Latent-size tables: data/latent-size-results.md
+      - Standard preset, first runs (Intel): data/standard-2026-12-14-intel.md
   - API reference:
       - assistive_marl: api/assistive_marl.md
       - assistive_marl.vector: api/vector.md
