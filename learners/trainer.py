@@ -173,6 +173,9 @@ def rollout_state(pool: ScenePool, robot: SamplingRobot) -> dict[str, torch.Tens
     every other learner, whose rollouts start afresh each iteration."""
     if robot.memory is None:
         return {}
+    if pool.total > pool.env.num_envs:  # the schedule read is one env's: more chunks would need one each
+        raise ValueError(f"rollout_state: a learner with memory across episodes needs its {pool.total} scenes in one "
+                         f"chunk (as training_pool builds it), got chunks of {pool.env.num_envs}")
     schedule = pool.env.schedule_state()
     return {**{f"schedule.{k}": torch.from_numpy(v) for k, v in schedule.items()},
             **{f"memory.{k}": v for k, v in robot.memory.state().items()}}

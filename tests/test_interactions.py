@@ -120,6 +120,19 @@ def test_a_restored_schedule_meets_the_same_members(mini_archive):
     straight.close()
 
 
+def test_rollout_state_refuses_a_memory_rollout_in_several_chunks(mini_archive):
+    """The schedule a checkpoint carries is one env's: a memory learner's rollout split into chunks
+    (not what training_pool builds) is an error, not a checkpoint that resumes elsewhere."""
+    from types import SimpleNamespace
+    from learners.rollout import ScenePool
+    from learners.trainer import rollout_state
+    pool = ScenePool(Population.load(mini_archive), "train", 4, budget=2, episodes_per_member=3)
+    with pytest.raises(ValueError, match="needs its 4 scenes in one chunk"):
+        rollout_state(pool, SimpleNamespace(memory=InteractionMemory(4, 3, 5, OBS, HUMAN, ROBOT)))
+    assert rollout_state(pool, SimpleNamespace(memory=None)) == {}
+    pool.env.close()
+
+
 def _batch(n, net, memory, reward, seed=0):
     g = torch.Generator().manual_seed(seed)
     return TensorDict({
