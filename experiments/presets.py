@@ -4,8 +4,7 @@
 MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission: the
 reacher on its ``reacher-far`` split, itch D1, D2, D3 and bathing; every registered learner and PALM
 ablation; 3 seeds; 40 iterations of the quick budget, where the quick preset's learning curves had
-flattened; docs/results-standard.md says which of its rows predate reacher-far and bathing's 400
-iterations) and ``paper`` (the paper's settings and scale, the reacher on ``reacher-far`` with both
+flattened; its tables, rerun on the shipped populations with intervals, are docs/results-standard.md) and ``paper`` (the paper's settings and scale, the reacher on ``reacher-far`` with both
 co-optimization seeds, every learner and ablation: 200 iterations of 19,200 transitions, 30 passes,
 lr 5e-5; days on one machine,
 see docs/reproduction.md); ``paper-core`` (the paper's budget on the two settings it reports, the
