@@ -190,7 +190,8 @@ def make_config(name: str, overrides: dict[str, Any] | None = None) -> LearnerCo
         if isinstance(default, bool) != isinstance(value, bool) or (
             isinstance(default, (int, float)) and not isinstance(value, (int, float))
         ) or (isinstance(default, tuple) and not isinstance(value, (tuple, list))):
-            raise ValueError(f"learner {name!r}: config key {key!r} expected {type(default).__name__}, got {value!r}")
+            form = f" (a list: e.g. --set '{key}={json.dumps(list(default))}')" if isinstance(default, tuple) else ""
+            raise ValueError(f"learner {name!r}: config key {key!r} expected {type(default).__name__}{form}, got {value!r}")
         if isinstance(default, tuple):
             overrides[key] = tuple(value)
     return cls(**overrides)
