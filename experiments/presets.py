@@ -10,7 +10,9 @@ lr 5e-5; days on one machine,
 see docs/reproduction.md); ``paper-core`` (the paper's budget on the two settings it reports, the
 shipped zoo populations of the reacher (``reacher-far``: the held-out goals opposite the idle hand,
 where a robot that ignores the goal gains nothing) and itch D1, PALM with adaptation, RNN and MLP, 3 seeds:
-the run that tests the paper's claims, about half a day on 2 cores) and ``latent-size`` (PALM with
+the run that tests the paper's claims, about half a day on 2 cores); ``paper-reacher`` (paper-core's
+reacher-far PALM and RNN jobs over 10 seeds, the same jobs for seeds 0-2: run it on a copy of
+``records/paper-core`` and only seeds 3-9 train, about an hour a job) and ``latent-size`` (PALM with
 latent 4 and 16 and ``palm-no-pred`` with latent 64 beside the RNN, standard budget, the same zoo
 populations: variants are learners with config changes, each a row of its own). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
@@ -96,6 +98,14 @@ PRESETS = {
         specs=("reacher-far", "itch-d1"),
         learner_config=PAPER_PRESET_BUDGET,
         archives={"reacher-far": "zoo:reacher-far", "itch-d1": "zoo:itch-d1"},
+        eval_episodes=5,
+    ),
+    "paper-reacher": Preset(  # the paper's PALM - RNN claim on reacher-far at its budget, 10 seeds (paper-core's 0-2 and 7 more)
+        specs=("reacher-far",),
+        learners=("palm", "rnn"),
+        seeds=tuple(range(10)),
+        learner_config=PAPER_PRESET_BUDGET,
+        archives={"reacher-far": "zoo:reacher-far"},
         eval_episodes=5,
     ),
     "latent-size": Preset(  # issue 22's diagnostic: is PALM's 4-number latent what holds it behind the GRU?

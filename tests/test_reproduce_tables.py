@@ -196,6 +196,11 @@ def test_paper_core_evaluates_on_the_zoo_and_builds_nothing(tmp_path, monkeypatc
     assert PRESETS["paper"].learner_config is PAPER_PRESET_BUDGET and BENCH_BUDGET is PAPER_BUDGET  # one declaration
     assert (PAPER_BUDGET["iterations"], PAPER_BUDGET["num_envs"] * 100, PAPER_BUDGET["epochs"], PAPER_BUDGET["minibatches"],
             PAPER_BUDGET["lr"]) == (200, 19_200, 30, 20, 5e-5)  # the paper's D.2
+    ten = PRESETS["paper-reacher"]  # paper-core's reacher jobs over 10 seeds: seeds 0-2 are the same jobs
+    assert ten.seeds == tuple(range(10)) and ten.learners == ("palm", "rnn")
+    for field in ("learner_config", "eval_episodes", "adapt_members"):
+        assert getattr(ten, field) == getattr(preset, field), field
+    assert ten.archives == {"reacher-far": preset.archives["reacher-far"]}
     monkeypatch.setattr(populations.build, "build_populations", lambda *a, **k: pytest.fail("built a population"))
     out = pipeline.run_preset("paper-core", str(tmp_path / "run"), tables_only=True)
     assert out["rows"] == []
@@ -214,7 +219,7 @@ def test_presets_name_only_specs_they_run_and_judged_reacher_split():
         Preset(specs=("reacher-far",), spec_overrides={"reacher": {"seeds": (0,)}})
     with pytest.raises(ValueError, match=r"archives names specs \['itch-d9'\]"):
         Preset(specs=("itch-d1",), archives={"itch-d9": "zoo:itch-d1"})
-    for name in ("standard", "paper", "paper-core", "latent-size"):
+    for name in ("standard", "paper", "paper-core", "paper-reacher", "latent-size"):
         assert "reacher" not in PRESETS[name].specs and "reacher-far" in PRESETS[name].specs, name
     assert preset_spec(PRESETS["standard"], "reacher-far").seeds == (0,)  # the zoo's runs
     assert set(PRESETS["standard"].archives) == set(PRESETS["standard"].specs)  # the shipped, judged builds
