@@ -3,6 +3,7 @@ training run's learning curve."""
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Sequence
 
@@ -38,8 +39,9 @@ def write_bar_chart(path: str, rows: list[dict[str, Any]], learners: Sequence[st
             xs = [i + offset for i, r in enumerate(picked) if r]
             shown = [r for r in picked if r]
             means = [r["pooled_mean"] for r in shown]
-            below = [max(r["pooled_mean"] - r.get("pooled_low", r["pooled_mean"]), 0.0) for r in shown]
-            above = [max(r.get("pooled_high", r["pooled_mean"]) - r["pooled_mean"], 0.0) for r in shown]
+            # a row of one run has no interval (nan bounds): no bar
+            below = [_half(r["pooled_mean"] - r.get("pooled_low", r["pooled_mean"])) for r in shown]
+            above = [_half(r.get("pooled_high", r["pooled_mean"]) - r["pooled_mean"]) for r in shown]
             ax.bar(xs, means, 0.4, yerr=[below, above], label=split, capsize=3)
         ax.set_xticks(range(len(order)), order, rotation=20)
         ax.set_title(spec)
@@ -72,3 +74,8 @@ def write_learning_curve(run_dir: str) -> None:
     fig.tight_layout()
     save_figure(fig, os.path.join(run_dir, "learning_curve.png"))
     plt.close(fig)
+
+
+def _half(width: float) -> float:
+    """An error bar's half-width: 0 where the row has no interval."""
+    return max(width, 0.0) if math.isfinite(width) else 0.0

@@ -10,12 +10,14 @@ evaluation's ``adapted_before``; for older runs without it, the whole-split eval
 members, where only n were adapted to), so that "+adapt" is compared with it and not with the
 whole test split.
 
-Intervals (:mod:`experiments.intervals`): each row's normalized mean return carries its 95 %
-two-level bootstrap interval (seeds, then members within each), ``pooled_low`` / ``pooled_high``;
-each pair of learners on that measure the probability that a run of the better scores above a run
-of the worse, with its interval (``poi``), and the difference of their means with its interval
-(``difference_low`` / ``difference_high``, the two rows resampled independently); and each ``<name>+adapt`` row, against ``<name>@adapted``
-on the same humans, the paired difference after - before with its interval (``adapt_gain``).
+Intervals (:mod:`experiments.intervals`, named in one line of every table): each row's normalized
+mean return carries its 95 % t interval over the row's runs, ``pooled_low`` / ``pooled_high`` (a run
+is a replicate; a row of one run has none); each pair of learners on that measure the difference of
+their means with its interval and p-value (``difference_low`` / ``difference_high``, ``p``; Welch's t,
+or the paired t where both rows ran on the same population draws, one per run: ``test``), and the
+probability that a run of the better scores above a run of the worse with its interval (``poi``,
+``poi_degenerate`` where every resample agreed); and each ``<name>+adapt`` row, against
+``<name>@adapted`` on the same humans, the paired difference after - before over runs (``adapt_gain``).
 """
 
 from __future__ import annotations
@@ -24,14 +26,13 @@ import csv
 import itertools
 import logging
 import os
-from typing import Any, Sequence
-
 import zlib
+from typing import Any, Sequence
 
 import numpy as np
 
 from assistive_marl.files import write_json_atomic
-from experiments.intervals import interval, normalized_mean_return_score, paired_difference, resampled_scores, superiority
+from experiments.intervals import METHOD, difference, mean_interval, normalized_mean_return_score, probability_of_improvement
 from experiments.timing import PEAK_PREFIX, TIMING_FILE, busy_seconds, timing_totals, write_timing
 from learners.evaluation import normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
@@ -66,7 +67,7 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
     """Rows per (spec, robot, split) with normalized reward and task metric over seeds; and the
     difference of every pair of learners' means with the pooled std, per spec and split."""
     per_seed: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
-    members: dict[tuple[str, str, str], list[dict[str, np.ndarray]]] = {}  # per row, each run's member arrays
+    draws: dict[tuple[str, str, str], list[str | None]] = {}  # per row, each run's population draw (None: not recorded)
     metric_names: dict[str, str] = {}
     by_spec: dict[str, dict[str, Any]] = {}
     for key, value in results.items():
@@ -95,23 +96,21 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
                 score, _ = normalized_rewards(learned, floor, top)
                 pooled = normalized_mean_return(learned, floor, top)
                 per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
-                members.setdefault((spec, label, split), []).append({"learned": learned, "zero": floor, "expert": top})
+                draws.setdefault((spec, label, split), []).append(value.get("population_draw"))
                 metric_names[spec] = value[source]["metric_name"]
     rows = []
-    draws: dict[tuple[str, str, str], np.ndarray] = {}  # (spec, robot, split) -> [reps, runs] bootstrap scores, for the pairs
-    points: dict[tuple[str, str, str], np.ndarray] = {}  # ... and the runs' own scores
+    points: dict[tuple[str, str, str], np.ndarray] = {}  # (spec, robot, split) -> the runs' own scores, for the pairs
     for (spec, robot, split), values in per_seed.items():
         scores, metrics, pooled = ([v[k] for v in values] for k in range(3))
-        draw = resampled_scores(members[(spec, robot, split)], normalized_mean_return_score,
-                                seed=zlib.crc32(f"{spec}|{robot}|{split}".encode()))  # a row's draws do not depend on the others
-        draws[(spec, robot, "IND" if split == "train" else "OOD")] = draw
-        points[(spec, robot, "IND" if split == "train" else "OOD")] = np.array(pooled)
-        low, high = interval(draw.mean(1))
+        shown = "IND" if split == "train" else "OOD"
+        points[(spec, robot, shown)] = np.array(pooled)
+        estimate = mean_interval(pooled)
         rows.append({"spec": spec, "robot": robot, "kind": "reference" if robot in REFERENCES else "learner",
-                     "split": "IND" if split == "train" else "OOD", "mean": float(np.mean(scores)), "std": _std(scores),
+                     "split": shown, "mean": float(np.mean(scores)), "std": _std(scores),
                      "seeds": len(scores), "metric": metric_names[spec], "metric_mean": float(np.mean(metrics)),
                      "metric_std": _std(metrics), "pooled_mean": float(np.mean(pooled)), "pooled_std": _std(pooled),
-                     "pooled_low": low, "pooled_high": high, "per_seed": [round(s, 4) for s in scores]})
+                     "pooled_low": estimate.low, "pooled_high": estimate.high, "per_seed": [round(s, 4) for s in scores],
+                     "pooled_per_seed": [round(s, 4) for s in pooled], "draws": draws.get((spec, robot, split), [])})
     differences = []
     learners = [r for r in rows if r["kind"] == "learner"]
     for measure, key in (("normalized reward", ""), ("normalized mean return", "pooled_")):
@@ -122,20 +121,35 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
                 entry = {"spec": a["spec"], "split": a["split"], "measure": measure, "better": a["robot"],
                          "worse": b["robot"], "difference": gap, "pooled_std": spread,
                          "in_pooled_stds": gap / spread if spread > 0 else None}  # None: no spread (one seed each), no ratio
-                if key == "pooled_":  # P(a run of the better scores above a run of the worse), and its interval
-                    x, y = draws[(a["spec"], a["robot"], a["split"])], draws[(b["spec"], b["robot"], b["split"])]
-                    point = superiority(points[(a["spec"], a["robot"], a["split"])], points[(b["spec"], b["robot"], b["split"])])
-                    entry["poi"], (entry["poi_low"], entry["poi_high"]) = float(point), interval(superiority(x, y))
-                    entry["difference_low"], entry["difference_high"] = interval(x.mean(1) - y.mean(1))  # independent draws
+                if key == "pooled_":  # the interval and test of the difference, and P(a run of the better > one of the worse)
+                    x, y = points[(a["spec"], a["robot"], a["split"])], points[(b["spec"], b["robot"], b["split"])]
+                    paired = same_draws(a["draws"], b["draws"])
+                    if paired:  # replicate i of each on population draw i
+                        x, y = _by_draw(x, a["draws"]), _by_draw(y, b["draws"])
+                    test = difference(x, y, paired=paired)
+                    poi = probability_of_improvement(x, y, seed=zlib.crc32(f"{a['spec']}|{a['robot']}|{b['robot']}|{a['split']}".encode()))
+                    entry.update({"difference_low": test.low, "difference_high": test.high, "p": test.p, "test": test.method,
+                                  "poi": poi.estimate, "poi_low": poi.low, "poi_high": poi.high, "poi_degenerate": poi.degenerate})
                 differences.append(entry)
     return rows, differences
+
+
+def same_draws(a: Sequence[str | None], b: Sequence[str | None]) -> bool:
+    """Whether two rows' runs pair by population draw: each run names its draw, no draw twice in a row,
+    and both rows ran on the same draws."""
+    return (len(a) > 1 and None not in a and None not in b and len(set(a)) == len(a) == len(b) == len(set(b))
+            and set(a) == set(b))
+
+
+def _by_draw(scores: np.ndarray, draws: Sequence[str]) -> np.ndarray:
+    return np.asarray(scores)[np.argsort(np.asarray(draws))]
 
 
 def adaptation_gains(results: dict[JobKey, Any]) -> list[dict[str, Any]]:
     """Per (spec, learner that adapted, reading of :data:`GAIN_SOURCES`): after - before on the same
     humans (test-time adaptation to OOD humans; within-episode adaptation to both splits' humans, after
-    the first episode and in it), in normalized mean return, with its paired two-level bootstrap
-    interval (seeds, then members)."""
+    the first episode and in it), in normalized mean return, with its paired
+    t interval over runs and its p-value."""
     gains = []
     for key, value in sorted(results.items()):
         spec, robot, _ = key
@@ -152,13 +166,11 @@ def adaptation_gains(results: dict[JobKey, Any]) -> list[dict[str, Any]]:
     out = []
     for spec, robot, what, split in sorted({k for k, _ in gains}, key=lambda k: (k[0], k[1], k[3] == "train", k[2])):
         runs = [run for k, run in gains if k == (spec, robot, what, split)]
-        label = "gain" if what == "adapt" else f"{what}|{split}"  # the adapt reading's seed as before the others existed
-        estimate, low, high = paired_difference(runs, lambda r: normalized_mean_return_score(r, "after"),
-                                                lambda r: normalized_mean_return_score(r, "before"),
-                                                seed=zlib.crc32(f"{spec}|{robot}|{label}".encode()))
+        test = difference([normalized_mean_return_score(r, "after") for r in runs],
+                          [normalized_mean_return_score(r, "before") for r in runs], paired=True)
         out.append({"spec": spec, "robot": robot, "what": what, "split": "IND" if split == "train" else "OOD",
                     "seeds": len(runs), "members": sum(len(r["after"]) for r in runs),
-                    "gain": estimate, "gain_low": low, "gain_high": high})
+                    "gain": test.estimate, "gain_low": test.low, "gain_high": test.high, "p": test.p})
     return out
 
 
@@ -167,6 +179,24 @@ def _about(difference: dict[str, Any], focus: str) -> bool:
     names = {difference["better"], difference["worse"]}
     return any(n in names for n in (focus, focus + ADAPTED_SUFFIX, focus + SAME_MEMBERS_SUFFIX, focus + ONLINE_SUFFIX,
                                     focus + ONLINE_SAME_SUFFIX))
+
+
+def _gap(d: dict[str, Any]) -> str:
+    bounds = (f" [{d['difference_low']:.3f}, {d['difference_high']:.3f}]"
+              if np.isfinite(d.get("difference_low", float("nan"))) else "")
+    return f"{d['difference']:.3f}{bounds}"
+
+
+def _p(d: dict[str, Any]) -> str:
+    return f"{d['p']:.3f} ({d['test']})" if np.isfinite(d.get("p", float("nan"))) else "-"
+
+
+def _poi(d: dict[str, Any]) -> str:
+    if "poi" not in d:
+        return "-"
+    if d["poi_degenerate"]:
+        return f"{d['poi']:.2f} [degenerate]"
+    return f"{d['poi']:.2f} [{d['poi_low']:.2f}, {d['poi_high']:.2f}]"
 
 
 def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
@@ -206,12 +236,11 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
              "the normalized mean return ((mean R - mean R_zero) / (mean R_expert - mean R_zero) over the split's "
              "members: not swayed by members whose expert barely beats the zero robot) and the task's own metric; "
              "mean +- sample std over seeds (references: one deterministic evaluation), and for the normalized mean return "
-             "its 95 % interval in brackets (two-level bootstrap: seeds, then members within each; read the "
-             "conclusions from these). `<learner>+adapt`: after "
+             "its 95 % interval in brackets (read the conclusions from these). `<learner>+adapt`: after "
              "test-time adaptation to each OOD human; `<learner>@adapted`: the same policy before adaptation on the "
              "same OOD humans, where only the first few were adapted to. `<learner>+online`: adapting within the "
              "episode, the episodes after the first with each person; `<learner>@online`: the same policy without "
-             "adapting on the same consecutive episodes.", ""]
+             "adapting on the same consecutive episodes.", "", METHOD, ""]
     focus = "palm" if "palm" in learners else (learners[0] if learners else None)
     for spec in sorted({r["spec"] for r in rows}):
         metric = next(r["metric"] for r in rows if r["spec"] == spec)
@@ -224,32 +253,32 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                 if r is None:
                     return "-"
                 text = f"{r[key + 'mean']:.2f} +- {r[key + 'std']:.2f}" if r["seeds"] > 1 else f"{r[key + 'mean']:.2f}"
-                if key == "pooled_" and "pooled_low" in r:
+                if key == "pooled_" and np.isfinite(r.get("pooled_low", float("nan"))):
                     text += f" [{r['pooled_low']:.2f}, {r['pooled_high']:.2f}]"
                 return text
             lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'pooled_')} | "
                          f"{show('OOD', 'pooled_')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
         shown = [d for d in differences if d["spec"] == spec and (focus is None or _about(d, focus))]
-        lines += ["", "Differences between learners (better - worse; for the normalized mean return with its 95 % interval), "
-                  "with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2), and the probability that a run of the better "
-                  "scores above a run of the worse"
+        lines += ["", "Differences between learners (better - worse; for the normalized mean return with its 95 % interval, "
+                  "the test and its p-value), with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2), and the probability "
+                  "that a run of the better scores above a run of the worse"
                   + (f", of the pairs with {focus} (every pair is in differences.json)" if focus else "") + ":", "",
-                  "| measure | split | better | worse | difference | pooled std | in pooled stds | P(better > worse) [95 % CI] |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| measure | split | better | worse | difference | p (test) | pooled std | in pooled stds | P(better > worse) [95 % CI] |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for d in sorted(shown, key=lambda d: (d["measure"], d["split"], -d["difference"])):
-            poi = f"{d['poi']:.2f} [{d['poi_low']:.2f}, {d['poi_high']:.2f}]" if "poi" in d else "-"
-            gap = f"{d['difference']:.3f}" + (f" [{d['difference_low']:.3f}, {d['difference_high']:.3f}]" if "difference_low" in d else "")
-            lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {gap} | "
-                         f"{d['pooled_std']:.3f} | {'-' if d['in_pooled_stds'] is None else format(d['in_pooled_stds'], '.1f')} | {poi} |")
+            lines.append(f"| {d['measure']} | {d['split']} | {d['better']} | {d['worse']} | {_gap(d)} | {_p(d)} | "
+                         f"{d['pooled_std']:.3f} | {'-' if d['in_pooled_stds'] is None else format(d['in_pooled_stds'], '.1f')} | {_poi(d)} |")
         spec_gains = [g for g in gains if g["spec"] == spec]
         if spec_gains:
-            lines += ["", "What adaptation did: after - before on the same humans (normalized mean return, paired "
-                      "95 % interval over seeds and members; adapt: Algorithm 2 on OOD humans; online: within the episode, "
+            lines += ["", "What adaptation did: after - before on the same humans (normalized mean return, paired t "
+                      "95 % interval over seeds and its p-value; adapt: Algorithm 2 on OOD humans; online: within the episode, "
                       "the episodes after the first, or the first itself):", "",
-                      "| learner | adaptation | split | seeds | humans | after - before [95 % CI] |", "|---|---|---|---|---|---|"]
+                      "| learner | adaptation | split | seeds | humans | after - before [95 % CI] | p |", "|---|---|---|---|---|---|---|"]
             for g in spec_gains:
+                bounds = f" [{g['gain_low']:+.3f}, {g['gain_high']:+.3f}]" if np.isfinite(g["gain_low"]) else ""
+                p = f"{g['p']:.3f}" if np.isfinite(g["p"]) else "-"
                 lines.append(f"| {g['robot']} | {g['what']} | {g['split']} | {g['seeds']} | {g['members']} | "
-                             f"{g['gain']:+.3f} [{g['gain_low']:+.3f}, {g['gain_high']:+.3f}] |")
+                             f"{g['gain']:+.3f}{bounds} | {p} |")
         if latents and latents.get(spec):
             lines += ["", "How well each latent carries the task (decoding R^2 of the task vector from the latent, "
                       "ridge fit on train members, scored on test members; first seed; figure in the run's latents.png):", "",

@@ -3,6 +3,7 @@ member, normalized mean return per split, sample std over seeds, and the pairwis
 
 import os
 
+import numpy as np
 import pytest
 
 pytest.importorskip("torchrl")
@@ -48,13 +49,36 @@ def test_summarize_by_hand():
     assert ood[("normalized mean return", "palm", "mlp")]["difference"] == pytest.approx((0.5 + 5 / 6) / 2 + 1 / 6)
     # both palm seeds (0.5, 0.83) score above mlp's one (-0.17): probability of improvement 1; none on the other measure
     assert ood[("normalized mean return", "palm", "mlp")]["poi"] == 1.0 and "poi" not in d
-    assert palm["pooled_low"] <= palm["pooled_mean"] <= palm["pooled_high"]
+    # the t interval over the two seeds' 0.5 and 0.8333: se 0.2357 / sqrt(2) = 0.1667, half 12.7062 * 0.1667
+    assert palm["pooled_low"] == pytest.approx(2 / 3 - 2.11770, abs=1e-4) and palm["pooled_high"] == pytest.approx(2 / 3 + 2.11770, abs=1e-4)
+    assert np.isnan(by[("mlp", "OOD")]["pooled_low"])  # one seed: no interval
+    versus = ood[("normalized mean return", "palm", "mlp")]
+    assert versus["test"] == "welch" and np.isnan(versus["p"]) and versus["poi_degenerate"]  # mlp has one run
+
+
+def test_learners_on_the_same_population_draws_are_paired():
+    """Two learners on draws a, b, c (each run records its ``population_draw``, listed in another order
+    for one): their difference is the paired t over draws. X - Y per draw: 0.11, 0.09, 0.10 (sd 0.01),
+    so 0.10 +- 4.3027 * 0.01 / sqrt(3); Welch's on the same scores spans 0."""
+    ref = {split: _scores([0.0], [0]) for split in ("train", "test")}
+    top = {split: _scores([10.0], [0]) for split in ("train", "test")}
+    results = {K("s", "zero"): ref, K("s", "expert"): top}
+    for seed, (draw, x, y) in enumerate((("a", 3.1, 2.0), ("b", 6.9, 6.0), ("c", 9.0, 8.0))):
+        results[K("s", "palm", seed)] = {"train": _scores([x], [0]), "test": _scores([x], [0]), "population_draw": draw}
+        results[K("s", "rnn", (seed + 1) % 3)] = {"train": _scores([y], [0]), "test": _scores([y], [0]), "population_draw": draw}
+    _, differences = summarize(results)
+    d = next(d for d in differences if d["measure"] == "normalized mean return" and d["split"] == "OOD")
+    assert (d["better"], d["worse"], d["test"]) == ("palm", "rnn", "paired")
+    assert d["difference_low"] == pytest.approx(0.1 - 0.024841, abs=1e-5) and d["difference_high"] == pytest.approx(0.1 + 0.024841, abs=1e-5)
+    from experiments.intervals import difference
+    assert difference([0.31, 0.69, 0.9], [0.2, 0.6, 0.8]).low < 0 < d["difference_low"]
 
 
 def test_adaptation_gain_is_paired_by_hand():
     """Two seeds, the same two humans before and after: test references zero 0, 0 and expert 10, 10, so
     the normalized mean return is the mean return / 10; seed 0 gains (6 - 4) / 10 = 0.2 on both humans,
-    seed 1 (5 - 4) / 10 = 0.1 on both: gain 0.15, every resample between 0.1 and 0.2."""
+    seed 1 (5 - 4) / 10 = 0.1 on both: gain 0.15, sd 0.0707 over the two seeds, so the paired t interval
+    0.15 +- t(0.975, 1) 0.05 = 0.15 +- 0.6353."""
     from experiments.tables import adaptation_gains
 
     ref = {"train": _scores([0.0], [0]), "test": _scores([0.0, 0.0], [0, 0])}
@@ -64,7 +88,8 @@ def test_adaptation_gain_is_paired_by_hand():
                                      "adapted_before": _scores([4.0, 4.0], [0, 0])}
     (gain,) = adaptation_gains(results)
     assert (gain["robot"], gain["what"], gain["split"], gain["seeds"], gain["members"]) == ("palm", "adapt", "OOD", 2, 4)
-    assert gain["gain"] == pytest.approx(0.15) and gain["gain_low"] == pytest.approx(0.1) and gain["gain_high"] == pytest.approx(0.2)
+    assert gain["gain"] == pytest.approx(0.15)
+    assert gain["gain_low"] == pytest.approx(0.15 - 0.63531, abs=1e-4) and gain["gain_high"] == pytest.approx(0.15 + 0.63531, abs=1e-4)
 
 
 def test_adapted_rows_are_compared_on_the_same_members():
@@ -127,7 +152,7 @@ def test_online_rows_and_gains_by_hand():
     assert gains[("online", "OOD")]["gain"] == pytest.approx(0.25) and gains[("online", "OOD")]["members"] == 2
     assert gains[("online, first episode", "OOD")]["gain"] == pytest.approx(0.0, abs=1e-12)
     assert gains[("online", "IND")]["gain"] == pytest.approx(0.0, abs=1e-12)
-    assert gains[("online", "OOD")]["gain_low"] <= 0.25 <= gains[("online", "OOD")]["gain_high"]
+    assert np.isnan(gains[("online", "OOD")]["gain_low"])  # one seed: no interval over seeds
 
 
 def test_jobs_run_longest_first():

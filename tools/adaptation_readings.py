@@ -7,7 +7,7 @@ RESULTS_DIR is a ``reproduce`` directory (its ``runs/<spec>/palm-s*`` and the re
 ``populations/``). Every setting starts from the current defaults of the adaptation fields (the
 runs' own stored values of those fields are replaced), then changes what the setting names. Prints
 one line per setting: the normalized mean return before and after on the same humans, the
-difference with its 95 % two-level bootstrap interval (seeds, then members), and what was chosen.
+difference with its 95 % t interval over seeds, and what was chosen.
 """
 
 from __future__ import annotations
@@ -38,7 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     from readings_common import measured, results_population, start
 
     start()
-    from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
+    from experiments.intervals import normalized_mean_return_score
+    from readings_common import over_runs as bootstrap, paired_over_runs as paired_difference
     from learners.api import read_run_info
     from experiments.pipeline import learner_runs, reference_returns
     from learners.evaluation import evaluate_learner

@@ -9,12 +9,12 @@ time, on the same scene seeds; what a method learned of the person carries from 
 next. Episode k is played after k x 100 steps with the person, so episode 1 reads "after one
 episode" (issue 23's target 1) and episode 25 "after the paper's 25 episodes" (target 2). Printed:
 per episode, each method's normalized mean return and the paired difference from no adaptation with
-its 95 % two-level bootstrap interval; written: the JSON of every return (it resumes) and, with
+its 95 % t interval over seeds; written: the JSON of every return (it resumes) and, with
 ``--figure``, the curves (normalized mean return against steps seen, with the intervals) and the
 first episode's return up to each step, adapting minus not.
 
 Every member plays scene key 0 of the same evaluation seed, so the scenes' small start noise (up to
-1 cm, 0.02 rad) is shared across members; the member-level bootstrap treats them as independent.
+1 cm, 0.02 rad) is shared across members; each run's score averages over them.
 The curves of docs/online-adaptation.md were measured at commit fe30a5c, whose Algorithm 2 loop
 seeded its steps' latent samples with the learner's seed itself (now, as the library does, with
 ``derive_seed(seed, "adaptation-steps")``).
@@ -125,7 +125,8 @@ def measure_run(run_dir: str, population, split: str, episodes: int) -> dict:
 
 def summarize(found: dict, refs: dict, episodes: int) -> list[dict]:
     """Per episode k: each method's normalized mean return [95 % CI] and its paired difference from plain."""
-    from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
+    from experiments.intervals import normalized_mean_return_score
+    from readings_common import over_runs as bootstrap, paired_over_runs as paired_difference
 
     rows = []
     for k in range(episodes):

@@ -4,8 +4,8 @@ the same PALM without it, on the same OOD (or train) humans, same scene seeds.
 For every PALM run of a results directory (``reproduce``'s layout) both policies play ``--episodes``
 consecutive episodes with every member of the split (what the online policy learned carried from one
 to the next). Per episode k: the normalized mean return of each policy against the split's zero and
-expert references, and the paired difference online - plain with its 95 % two-level bootstrap
-interval (``experiments.intervals``). Episode 0 is "the first episode, adapting as it goes"; episode
+expert references, and the paired difference online - plain with its 95 % t interval over seeds
+(``experiments.intervals``). Episode 0 is "the first episode, adapting as it goes"; episode
 1 is "the next episode after one episode of the person".
 
 Methods (``--method``): ``offset`` (candidate 1; ``--relative`` subtracts the train humans' mean offset
@@ -110,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     from readings_common import measure_palm_runs, reading_parser, results_population, start
 
     start()
-    from experiments.intervals import bootstrap, normalized_mean_return_score, paired_difference
+    from experiments.intervals import normalized_mean_return_score
+    from readings_common import over_runs as bootstrap, paired_over_runs as paired_difference
     from experiments.pipeline import learner_runs, reference_returns
     from learners.api import read_run_info
 

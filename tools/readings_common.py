@@ -71,3 +71,20 @@ def measure_palm_runs(results: str, spec: str, out: str, measure: Callable[[str]
             write_json_atomic(out, found, indent=1)
             logging.info("%s done", name)
     return found
+
+
+def over_runs(runs: list[dict[str, Any]], score: Callable[[dict[str, Any]], float]) -> tuple[float, float, float]:
+    """(mean, low, high) of ``score`` over runs: the t interval of ``experiments.intervals``."""
+    from experiments.intervals import mean_interval
+
+    estimate = mean_interval([score(run) for run in runs])
+    return estimate.estimate, estimate.low, estimate.high
+
+
+def paired_over_runs(runs: list[dict[str, Any]], score_a: Callable[[dict[str, Any]], float],
+                     score_b: Callable[[dict[str, Any]], float]) -> tuple[float, float, float]:
+    """(mean, low, high) of score_a - score_b over runs, both read from each run: the paired t interval."""
+    from experiments.intervals import difference
+
+    test = difference([score_a(run) for run in runs], [score_b(run) for run in runs], paired=True)
+    return test.estimate, test.low, test.high
