@@ -14,7 +14,8 @@ Intervals (:mod:`experiments.intervals`, named in one line of every table): each
 mean return carries its 95 % t interval over the row's runs, ``pooled_low`` / ``pooled_high`` (a run
 is a replicate; a row of one run has none); each pair of learners on that measure the difference of
 their means with its interval and p-value (``difference_low`` / ``difference_high``, ``p``; Welch's t,
-or the paired t where both rows ran on the same population draws, one per run: ``test``), and the
+or the paired t where both rows read the same jobs (a policy before and after adapting) or ran on
+the same population draws, one per run: ``test``), and the
 probability that a run of the better scores above a run of the worse with its interval (``poi``,
 ``poi_degenerate`` where every resample agreed); and each ``<name>+adapt`` row, against
 ``<name>@adapted`` on the same humans, the paired difference after - before over runs (``adapt_gain``).
@@ -40,7 +41,7 @@ from learners.rl.jobs import JobKey
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "GAIN_SOURCES", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "CEILING", "GAIN_SOURCES", "GOAL_BLIND_FLOOR", "headroom", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
@@ -68,6 +69,7 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
     difference of every pair of learners' means with the pooled std, per spec and split."""
     per_seed: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
     draws: dict[tuple[str, str, str], list[str | None]] = {}  # per row, each run's population draw (None: not recorded)
+    runs: dict[tuple[str, str, str], list[str]] = {}  # per row, the jobs its runs come from
     metric_names: dict[str, str] = {}
     by_spec: dict[str, dict[str, Any]] = {}
     for key, value in results.items():
@@ -79,7 +81,7 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
             continue
         zero, expert = entries[JobKey(spec, ZERO)], entries[JobKey(spec, EXPERT)]
         for key, value in sorted(entries.items()):
-            _, robot, _ = key
+            _, robot, seed = key
             sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
             sources += [(split, f"online_{split}{before}", robot + suffix, None) for split in ("train", "test")
                         for before, suffix in (("", ONLINE_SUFFIX), ("_before", ONLINE_SAME_SUFFIX))]
@@ -97,6 +99,7 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
                 pooled = normalized_mean_return(learned, floor, top)
                 per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
                 draws.setdefault((spec, label, split), []).append(value.get("population_draw"))
+                runs.setdefault((spec, label, split), []).append(f"{robot}|{seed}")  # a row's runs: which jobs it reads
                 metric_names[spec] = value[source]["metric_name"]
     rows = []
     points: dict[tuple[str, str, str], np.ndarray] = {}  # (spec, robot, split) -> the runs' own scores, for the pairs
@@ -110,7 +113,8 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
                      "seeds": len(scores), "metric": metric_names[spec], "metric_mean": float(np.mean(metrics)),
                      "metric_std": _std(metrics), "pooled_mean": float(np.mean(pooled)), "pooled_std": _std(pooled),
                      "pooled_low": estimate.low, "pooled_high": estimate.high, "per_seed": [round(s, 4) for s in scores],
-                     "pooled_per_seed": [round(s, 4) for s in pooled], "draws": draws.get((spec, robot, split), [])})
+                     "pooled_per_seed": [round(s, 4) for s in pooled], "draws": draws.get((spec, robot, split), []),
+                     "runs": runs[(spec, robot, split)]})
     differences = []
     learners = [r for r in rows if r["kind"] == "learner"]
     for measure, key in (("normalized reward", ""), ("normalized mean return", "pooled_")):
@@ -123,15 +127,44 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
                          "in_pooled_stds": gap / spread if spread > 0 else None}  # None: no spread (one seed each), no ratio
                 if key == "pooled_":  # the interval and test of the difference, and P(a run of the better > one of the worse)
                     x, y = points[(a["spec"], a["robot"], a["split"])], points[(b["spec"], b["robot"], b["split"])]
-                    paired = same_draws(a["draws"], b["draws"])
-                    if paired:  # replicate i of each on population draw i
-                        x, y = _by_draw(x, a["draws"]), _by_draw(y, b["draws"])
+                    if a["runs"] == b["runs"]:  # one policy's rows (before / after adapting): the same jobs, paired
+                        paired = True
+                    elif same_draws(a["draws"], b["draws"]):  # replicate i of each on population draw i
+                        paired, x, y = True, _by_draw(x, a["draws"]), _by_draw(y, b["draws"])
+                    else:
+                        paired = False
                     test = difference(x, y, paired=paired)
                     poi = probability_of_improvement(x, y, seed=zlib.crc32(f"{a['spec']}|{a['robot']}|{b['robot']}|{a['split']}".encode()))
                     entry.update({"difference_low": test.low, "difference_high": test.high, "p": test.p, "test": test.method,
                                   "poi": poi.estimate, "poi_low": poi.low, "poi_high": poi.high, "poi_degenerate": poi.degenerate})
                 differences.append(entry)
     return rows, differences
+
+
+CEILING = 0.95  #: a split whose best learner reaches this normalized mean return cannot separate learners
+GOAL_BLIND_FLOOR = 0.5  #: nor one where the goal-blind scripted robot reaches this
+
+
+def headroom(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (spec, split): the zero robot's, the goal-blind scripted robot's and the best learner's
+    normalized mean return (the expert is 1 by construction), and whether the split can separate
+    learners: not where the best learner reaches :data:`CEILING` or the goal-blind robot
+    :data:`GOAL_BLIND_FLOOR` (its headroom is gone, or a robot that ignores the person gets half of it)."""
+    out = []
+    for spec, split in sorted({(r["spec"], r["split"]) for r in rows}):
+        cell = {r["robot"]: r for r in rows if r["spec"] == spec and r["split"] == split}
+        learners = [r for r in cell.values() if r["kind"] == "learner"]
+        best = max(learners, key=lambda r: r["pooled_mean"], default=None)
+        blind = cell.get(SCRIPTED, {}).get("pooled_mean")
+        reasons = []
+        if best is not None and best["pooled_mean"] >= CEILING:
+            reasons.append(f"the best learner ({best['robot']}) reaches {best['pooled_mean']:.2f} >= {CEILING}")
+        if blind is not None and blind >= GOAL_BLIND_FLOOR:
+            reasons.append(f"the goal-blind robot reaches {blind:.2f} >= {GOAL_BLIND_FLOOR}")
+        out.append({"spec": spec, "split": split, "zero": cell.get(ZERO, {}).get("pooled_mean"), "goal_blind": blind,
+                    "best": None if best is None else best["robot"], "best_score": None if best is None else best["pooled_mean"],
+                    "separates": not reasons, "why_not": "; ".join(reasons)})
+    return out
 
 
 def same_draws(a: Sequence[str | None], b: Sequence[str | None]) -> bool:
@@ -226,7 +259,7 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
     ``machines``: how many learner jobs each CPU ran, from :func:`job_machines`)."""
     with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
         fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
-                  "pooled_mean", "pooled_std", "pooled_low", "pooled_high", "per_seed"]
+                  "pooled_mean", "pooled_std", "pooled_low", "pooled_high", "per_seed", "pooled_per_seed", "draws", "runs"]
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
@@ -258,6 +291,12 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                 return text
             lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'pooled_')} | "
                          f"{show('OOD', 'pooled_')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
+        lines.append("")
+        for room in (h for h in headroom(rows) if h["spec"] == spec):
+            verdict = "can separate learners" if room["separates"] else f"**cannot separate learners**: {room['why_not']}"
+            best = "-" if room["best"] is None else f"{room['best']} {room['best_score']:.2f}"
+            blind = "-" if room["goal_blind"] is None else f"{room['goal_blind']:.2f}"
+            lines.append(f"- Headroom {room['split']}: best learner {best}, goal-blind robot {blind}, expert 1: {verdict}.")
         shown = [d for d in differences if d["spec"] == spec and (focus is None or _about(d, focus))]
         lines += ["", "Differences between learners (better - worse; for the normalized mean return with its 95 % interval, "
                   "the test and its p-value), with the pooled std of the two, sqrt((s_a^2 + s_b^2) / 2), and the probability "
@@ -306,5 +345,6 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
         handle.write("\n".join(lines))
     write_timing(os.path.join(out, TIMING_FILE), invocations)
     write_json(os.path.join(out, "differences.json"), differences)
+    write_json(os.path.join(out, "headroom.json"), headroom(rows))
     if gains:
         write_json(os.path.join(out, "adaptation_gains.json"), list(gains))

@@ -283,3 +283,25 @@ def test_job_machines_counts_learner_jobs_by_cpu():
     results = {K("reacher-far", "palm", 0): amd, K("reacher-far", "palm", 1): intel, K("reacher-far", "mlp", 0): amd,
                K("reacher-far", "rnn", 0): {"test": {}}, K("reacher-far", "zero"): amd}
     assert job_machines(results) == {"AMD EPYC": 2, "Intel Xeon": 1, "not recorded": 1}
+
+
+def test_headroom_marks_splits_that_cannot_separate_learners():
+    """Zero 0 and expert 10 on one member (normalized mean return = return / 10). IND: the best learner
+    scores 9.6 -> 0.96 >= 0.95, at the ceiling. OOD: the best 0.8 and the goal-blind robot 0.5: a robot
+    that ignores the person gets half the headroom. Itch-like spec without a goal-blind robot: separates."""
+    from experiments.tables import headroom
+
+    def evaluations(train, test):
+        return {"train": _scores([train], [0]), "test": _scores([test], [0])}
+
+    results = {K("s", "zero"): evaluations(0.0, 0.0), K("s", "expert"): evaluations(10.0, 10.0),
+               K("s", "scripted"): evaluations(2.0, 5.0), K("s", "palm", 0): evaluations(9.6, 8.0),
+               K("s", "mlp", 0): evaluations(5.0, 3.0),
+               K("t", "zero"): evaluations(0.0, 0.0), K("t", "expert"): evaluations(10.0, 10.0), K("t", "mlp", 0): evaluations(9.0, 4.0)}
+    rows, _ = summarize(results)
+    room = {(h["spec"], h["split"]): h for h in headroom(rows)}
+    assert room[("s", "IND")]["best"] == "palm" and not room[("s", "IND")]["separates"]
+    assert "reaches 0.96 >= 0.95" in room[("s", "IND")]["why_not"]
+    assert room[("s", "OOD")]["goal_blind"] == pytest.approx(0.5) and not room[("s", "OOD")]["separates"]
+    assert "goal-blind robot reaches 0.50" in room[("s", "OOD")]["why_not"]
+    assert room[("t", "IND")]["separates"] and room[("t", "OOD")]["separates"] and room[("t", "OOD")]["goal_blind"] is None
