@@ -41,7 +41,7 @@ from learners.rl.jobs import JobKey
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "CEILING", "GAIN_SOURCES", "GOAL_BLIND_FLOOR", "headroom", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "CEILING", "CLEARANCE", "GAIN_SOURCES", "GOAL_BLIND_FLOOR", "headroom", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
@@ -143,13 +143,16 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
 
 CEILING = 0.95  #: a split whose best learner reaches this normalized mean return cannot separate learners
 GOAL_BLIND_FLOOR = 0.5  #: nor one where the goal-blind scripted robot reaches this
+CLEARANCE = 0.10  #: nor one where no learner clears the goal-blind (else the zero) robot by this: nothing learns it
 
 
 def headroom(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per (spec, split): the zero robot's, the goal-blind scripted robot's and the best learner's
     normalized mean return (the expert is 1 by construction), and whether the split can separate
-    learners: not where the best learner reaches :data:`CEILING` or the goal-blind robot
-    :data:`GOAL_BLIND_FLOOR` (its headroom is gone, or a robot that ignores the person gets half of it)."""
+    learners: not where the best learner reaches :data:`CEILING` (no headroom left), the goal-blind
+    robot :data:`GOAL_BLIND_FLOOR` (a robot that ignores the person gets half of it), or no learner
+    clears the goal-blind robot (the zero robot where there is none) by :data:`CLEARANCE` (the minimum
+    detectable difference of the power plan: nothing learns the split)."""
     out = []
     for spec, split in sorted({(r["spec"], r["split"]) for r in rows}):
         cell = {r["robot"]: r for r in rows if r["spec"] == spec and r["split"] == split}
@@ -161,6 +164,9 @@ def headroom(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             reasons.append(f"the best learner ({best['robot']}) reaches {best['pooled_mean']:.2f} >= {CEILING}")
         if blind is not None and blind >= GOAL_BLIND_FLOOR:
             reasons.append(f"the goal-blind robot reaches {blind:.2f} >= {GOAL_BLIND_FLOOR}")
+        floor, floor_name = (blind, "goal-blind") if blind is not None else (cell.get(ZERO, {}).get("pooled_mean", 0.0), "zero")
+        if best is not None and best["pooled_mean"] < floor + CLEARANCE:
+            reasons.append(f"no learner clears the {floor_name} robot ({floor:.2f}) by {CLEARANCE}: the best scores {best['pooled_mean']:.2f}")
         out.append({"spec": spec, "split": split, "zero": cell.get(ZERO, {}).get("pooled_mean"), "goal_blind": blind,
                     "best": None if best is None else best["robot"], "best_score": None if best is None else best["pooled_mean"],
                     "separates": not reasons, "why_not": "; ".join(reasons)})

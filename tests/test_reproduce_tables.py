@@ -288,7 +288,8 @@ def test_job_machines_counts_learner_jobs_by_cpu():
 def test_headroom_marks_splits_that_cannot_separate_learners():
     """Zero 0 and expert 10 on one member (normalized mean return = return / 10). IND: the best learner
     scores 9.6 -> 0.96 >= 0.95, at the ceiling. OOD: the best 0.8 and the goal-blind robot 0.5: a robot
-    that ignores the person gets half the headroom. Itch-like spec without a goal-blind robot: separates."""
+    that ignores the person gets half the headroom. Spec t, without a goal-blind robot: separates. Spec u:
+    the best learner 0.14 against the goal-blind robot's 0.12, less than 0.10 clear: nothing learns it."""
     from experiments.tables import headroom
 
     def evaluations(train, test):
@@ -297,7 +298,9 @@ def test_headroom_marks_splits_that_cannot_separate_learners():
     results = {K("s", "zero"): evaluations(0.0, 0.0), K("s", "expert"): evaluations(10.0, 10.0),
                K("s", "scripted"): evaluations(2.0, 5.0), K("s", "palm", 0): evaluations(9.6, 8.0),
                K("s", "mlp", 0): evaluations(5.0, 3.0),
-               K("t", "zero"): evaluations(0.0, 0.0), K("t", "expert"): evaluations(10.0, 10.0), K("t", "mlp", 0): evaluations(9.0, 4.0)}
+               K("t", "zero"): evaluations(0.0, 0.0), K("t", "expert"): evaluations(10.0, 10.0), K("t", "mlp", 0): evaluations(9.0, 4.0),
+               K("u", "zero"): evaluations(0.0, 0.0), K("u", "expert"): evaluations(10.0, 10.0),
+               K("u", "scripted"): evaluations(1.2, 1.2), K("u", "mlp", 0): evaluations(1.4, 1.4)}
     rows, _ = summarize(results)
     room = {(h["spec"], h["split"]): h for h in headroom(rows)}
     assert room[("s", "IND")]["best"] == "palm" and not room[("s", "IND")]["separates"]
@@ -305,3 +308,4 @@ def test_headroom_marks_splits_that_cannot_separate_learners():
     assert room[("s", "OOD")]["goal_blind"] == pytest.approx(0.5) and not room[("s", "OOD")]["separates"]
     assert "goal-blind robot reaches 0.50" in room[("s", "OOD")]["why_not"]
     assert room[("t", "IND")]["separates"] and room[("t", "OOD")]["separates"] and room[("t", "OOD")]["goal_blind"] is None
+    assert not room[("u", "OOD")]["separates"] and "no learner clears the goal-blind robot (0.12) by 0.1" in room[("u", "OOD")]["why_not"]
