@@ -64,11 +64,14 @@ nav:
       - Learners: learners.md
       - Other trainers and play: trainers.md
       - Reproduction: reproduction.md
+      - "Protocol: intervals, replicates, held-out people": protocol.md
   - Results:
       - Results: results.md
       - The standard preset: results-standard.md
       - The paper's claims: paper-claims.md
       - Online adaptation: online-adaptation.md
+      - Tables re-read with t intervals: data/reread.md
+      - Standard preset tables (t intervals): data/standard-results.md
       - Quick preset intervals: data/quick-results-intervals.md
       - Paper-core tables so far: data/paper-core-results-partial.md
       - Paper-core reacher MLP (AMD): data/paper-core-reacher-mlp.md

@@ -45,11 +45,12 @@ from typing import Any
 import numpy as np
 
 from experiments.charts import write_bar_chart, write_learning_curve
-from experiments.presets import PRESETS, learner_of, preset_archive, preset_learners, preset_spec, preset_specs
+from experiments.presets import (PRESETS, base_spec, draw_index, draw_name, learner_of, person_population, population_spec, preset_learners,
+                                 preset_populations, preset_specs)
 from experiments.tables import adaptation_gains, job_machines, summarize, write_json, write_results
 from experiments.timing import PEAK_PREFIX, Invocation, timing_totals
 from learners.api import get_learner, load_policy, make_config
-from learners.evaluation import evaluate_learner, evaluate_reference
+from learners.evaluation import evaluate_learner, evaluate_people, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.checkpoint import CHECKPOINT_DIR, latest_pointer
 from learners.rl.jobs import Job, JobKey, run_jobs
@@ -99,9 +100,12 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
 
 
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,
-                 adapt_members: int | None, progress: bool = True) -> dict[str, Any]:
+                 adapt_members: int | None, progress: bool = True, person_archive: str | None = None,
+                 person_draw: str | None = None) -> dict[str, Any]:
     """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol
-    (``progress``: the training run's own bar, for a job run alone)."""
+    (``progress``: the training run's own bar, for a job run alone). With ``person_archive`` (another
+    population draw, named ``person_draw``), also on its humans: ``person`` (its train split: new
+    people at trained task values) and ``person_test`` (its test split: new people at held-out values)."""
     import torch
 
     from learners.rl.job_progress import run_bars
@@ -121,6 +125,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
             write_learning_curve(run_dir)
         evaluated = time.perf_counter()
         out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
+        if person_archive is not None:
+            out.update(evaluate_people(policy, Population.load(person_archive), episodes, learner.config.seed, person_draw))
     out.update(peak.record())
     # facts of the run, not results: this invocation's time (a resumed job counts from its resume) and the
     # checkpoint it resumed from, the training iterations' time over every invocation (from the log), the
@@ -130,6 +136,12 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
                 "evaluation_seconds": round(time.perf_counter() - evaluated, 1), "machine": machine_record()})
     write_json(os.path.join(run_dir, EVALUATION), out)
     return out
+
+
+def _learner_job_with_people(archive: str, person_archive: str, run_dir: str, person_draw: str, *args: Any) -> dict[str, Any]:
+    """:func:`_learner_job` on ``archive`` that also meets the humans of ``person_archive``, the draw
+    ``person_draw`` (a job's inputs come before its output)."""
+    return _learner_job(archive, run_dir, *args, person_archive=person_archive, person_draw=person_draw)
 
 
 def _peak(results: dict[str, Any]) -> dict[str, float]:
@@ -214,12 +226,14 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
 
     os.makedirs(os.path.join(out, "populations"), exist_ok=True)  # the references' files go there
     t0 = time.perf_counter()
-    archives = {s: preset_archive(preset, s, out) for s in spec_names}
-    missing = [(preset_spec(preset, s), archives[s]) for s in spec_names
-               if s not in preset.archives and not os.path.isfile(os.path.join(archives[s], "manifest.json"))]
-    for name in set(preset.archives) & set(spec_names):  # a named archive that is not there is an error, not a build
+    archives = preset_populations(preset, spec_names, out)  # population name (a spec, or a draw of one) -> archive
+    named = {p for p in archives if base_spec(p) in preset.archives and p in (base_spec(p), draw_name(base_spec(p), 0))}
+    missing = [(population_spec(preset, p), archives[p]) for p in archives
+               if p not in named and not os.path.isfile(os.path.join(archives[p], "manifest.json"))]
+    for name in sorted(named):  # a named archive that is not there is an error, not a build
         if not os.path.isfile(os.path.join(archives[name], "manifest.json")):
-            raise FileNotFoundError(f"preset {preset_name!r}: the archive of {name!r} ({archives[name]}) has no manifest.json")
+            raise FileNotFoundError(f"preset {preset_name!r}: the archive of {base_spec(name)!r} ({archives[name]}) has no manifest.json")
+    every_archive = dict(archives)  # the draws a job meets as new people, built or not
     if tables_only:  # the populations built so far
         archives = {s: a for s, a in archives.items() if os.path.isfile(os.path.join(a, "manifest.json"))}
     elif missing:
@@ -246,11 +260,16 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         for reference in references:  # first (seconds each, and every row is normalized by them)
             jobs.append(Job(JobKey(spec_name, reference), _reference_job, reference_path(out, spec_name, reference),
                             inputs=(archive,), args=(reference, preset.eval_episodes), cost=float("inf")))
-        for label, seed in itertools.product(names, preset.seeds):
-            name, config = _job_config(preset, spec_name, label, seed)
+        seeds = [draw_index(spec_name)] if preset.draws else preset.seeds  # a draw: its own replicate only
+        for label, seed in itertools.product(names, seeds):
+            name, config = _job_config(preset, base_spec(spec_name), label, seed)
             full = make_config(name, config)
-            jobs.append(Job(JobKey(spec_name, label, seed), _learner_job, run_path(out, spec_name, label, seed),
-                            inputs=(archive,), args=(name, config, preset.eval_episodes, preset.adapt_members, alone),
+            person = person_population(preset, spec_name, seed)
+            args = (name, config, preset.eval_episodes, preset.adapt_members, alone)
+            function, inputs = ((_learner_job, (archive,)) if person is None
+                                else (_learner_job_with_people, (archive, every_archive[person])))
+            jobs.append(Job(JobKey(spec_name, label, seed), function, run_path(out, spec_name, label, seed),
+                            inputs=inputs, args=args if person is None else (person, *args),
                             result=EVALUATION,
                             cost=frame_seconds * getattr(full, "iterations", 1) * getattr(full, "num_envs", 1)))
     t0 = time.perf_counter()
@@ -276,14 +295,19 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         timing.update(_peak(results))
     rows, differences = summarize(results)
     reports = {}
-    for spec_name, archive in archives.items():
+    for spec_name, archive in archives.items():  # a spec's draws: each draw's report under its name
         if os.path.isfile(os.path.join(archive, "report.md")):
             with open(os.path.join(archive, "report.md"), encoding="utf-8") as handle:
-                reports[spec_name] = handle.read()
+                text = handle.read()
+            base = base_spec(spec_name)
+            reports[base] = reports.get(base, "") + (f"\n\n### {spec_name}\n\n" + text.split("\n", 2)[-1].strip()
+                                                      if base != spec_name else text)
     t0 = time.perf_counter()
     latents = {spec_name: _latent_figures(archive, os.path.join(out, "runs", spec_name), names, preset.seeds[0], preset.eval_episodes,
                                           draw=not tables_only)
-               for spec_name, archive in archives.items()}
+               for spec_name, archive in archives.items()
+               if not preset.draws or draw_index(spec_name) == preset.seeds[0]}  # with draws: the first replicate's
+    latents = {base_spec(p): figures for p, figures in latents.items()}
     if not tables_only:
         timing["latent figures"] = time.perf_counter() - t0
     invocations = invocation.record(timing) if not tables_only else invocation.earlier

@@ -12,7 +12,11 @@ shipped zoo populations of the reacher (``reacher-far``: the held-out goals oppo
 where a robot that ignores the goal gains nothing) and itch D1, PALM with adaptation, RNN and MLP, 3 seeds:
 the run that tests the paper's claims, about half a day on 2 cores); ``paper-reacher`` (paper-core's
 reacher-far PALM and RNN jobs over 10 seeds, the same jobs for seeds 0-2: run it on a copy of
-``records/paper-core`` and only seeds 3-9 train, about an hour a job) and ``latent-size`` (PALM with
+``records/paper-core`` and only seeds 3-9 train, about an hour a job); ``protocol`` (docs/protocol.md:
+replicates of the whole pipeline, seed i trained on population draw i of reacher-far, itch D2 and
+bathing (draw 0 the zoo's, draws 1-9 co-optimized anew) and evaluated also with the humans of draw
+i + 1: IND, OOD (held-out tasks), OOD-person and OOD-both rows; PALM, RNN, MLP, RMA one-hot and PALM
+with latent 16 at the standard budget, 10 replicates) and ``latent-size`` (PALM with
 latent 4 and 16 and ``palm-no-pred`` with latent 64 beside the RNN, standard budget, the same zoo
 populations: variants are learners with config changes, each a row of its own). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
@@ -29,7 +33,9 @@ from typing import Any
 from learners.api import list_learners
 from learners.budgets import PAPER_BUDGET
 
-__all__ = ["PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "learner_of", "preset_archive", "preset_learners", "preset_spec", "preset_specs"]
+__all__ = ["DRAW_MARK", "PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "base_spec", "draw_index", "draw_name", "learner_of",
+           "person_population", "population_spec", "preset_archive", "preset_learners", "preset_populations", "preset_spec",
+           "preset_specs"]
 
 #: the standard preset's budget: 40 iterations of the quick budget (where its learning curves had flattened)
 STANDARD_BUDGET: dict[str, Any] = {"iterations": 40, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 10,
@@ -52,6 +58,10 @@ class Preset:
     spec_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)  #: per-spec field changes (e.g. seeds)
     archives: dict[str, str] = field(default_factory=dict)  #: specs evaluated on an archive already built (``zoo:NAME`` or a path) instead of building them
     variants: dict[str, tuple[str, dict[str, Any]]] = field(default_factory=dict)  #: extra rows: label -> (learner, its config changes), run as learners of their own
+    #: replicates of the whole pipeline: seed i trains on population draw i of each spec (``SPEC@i``,
+    #: co-optimization seed i; draw 0 is the spec's archive where ``archives`` names one) and is also
+    #: evaluated on the humans of draw i + 1 (mod the seeds): the OOD-person and OOD-both splits
+    draws: bool = False
 
     def __post_init__(self) -> None:
         # a per-spec setting keyed by a spec the preset does not run would be silently ignored
@@ -59,9 +69,13 @@ class Preset:
             unknown = sorted(set(getattr(self, what)) - set(self.specs))
             if unknown:
                 raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
+        if self.draws and (tuple(self.seeds) != tuple(range(len(self.seeds))) or len(self.seeds) < 2):
+            raise ValueError(f"Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2 (seed i on draw i), got {list(self.seeds)}")
 
 
 STANDARD_SPECS = ("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")  # reacher-far: its split passes the margin rule per run
+#: the protocol's settings with headroom (docs/protocol.md: itch D1's seeds spread too far, nothing learns D3)
+PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
 
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
@@ -108,6 +122,16 @@ PRESETS = {
         archives={"reacher-far": "zoo:reacher-far"},
         eval_episodes=5,
     ),
+    "protocol": Preset(  # docs/protocol.md: 10 replicates of the whole pipeline on the settings with headroom
+        specs=PROTOCOL_SPECS,
+        learners=("palm", "rnn", "mlp", "rma-onehot"),
+        variants={"palm-z16": ("palm", {"latent_dim": 16})},
+        seeds=tuple(range(10)),
+        learner_config=STANDARD_BUDGET,
+        archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built
+        adapt_members=6,
+        draws=True,
+    ),
     "latent-size": Preset(  # issue 22's diagnostic: is PALM's 4-number latent what holds it behind the GRU?
         specs=("reacher-far", "itch-d1"),
         learners=("palm", "rnn"),
@@ -117,6 +141,52 @@ PRESETS = {
         adapt_members=6,
     ),
 }
+
+
+DRAW_MARK = "@"  #: population draw i of spec S is named ``S@i``
+
+
+def draw_name(spec_name: str, draw: int) -> str:
+    """The name of population draw ``draw`` of spec ``spec_name``."""
+    return f"{spec_name}{DRAW_MARK}{draw}"
+
+
+def draw_index(population: str) -> int:
+    """Which draw of its spec a population is (a spec's own archive: 0)."""
+    return int(population.split(DRAW_MARK, 1)[1]) if DRAW_MARK in population else 0
+
+
+def base_spec(population: str) -> str:
+    """The spec a population (a spec, or one of its draws) was drawn from."""
+    return population.split(DRAW_MARK, 1)[0]
+
+
+def preset_populations(preset: Preset, spec_names: tuple[str, ...], out: str) -> dict[str, str]:
+    """{population name: archive directory} a run of ``preset`` over ``spec_names`` evaluates on: each
+    spec's archive, or with ``preset.draws`` each of its draws' (draw 0 the named archive, if any;
+    the others built under ``out/populations``)."""
+    if not preset.draws:
+        return {s: preset_archive(preset, s, out) for s in spec_names}
+    return {draw_name(s, i): (preset_archive(preset, s, out) if i == 0 and s in preset.archives
+                              else os.path.abspath(os.path.join(out, "populations", draw_name(s, i))))
+            for s in spec_names for i in preset.seeds}
+
+
+def person_population(preset: Preset, population: str, seed: int) -> str | None:
+    """The draw whose humans seed ``seed`` on ``population`` meets as new people: the next draw (None
+    without draws)."""
+    if not preset.draws:
+        return None
+    return draw_name(base_spec(population), (seed + 1) % len(preset.seeds))
+
+
+def population_spec(preset: Preset, population: str):
+    """The spec a population of a preset is built from: the spec as the preset changes it, and for a
+    draw its own co-optimization seed and name."""
+    spec = preset_spec(preset, base_spec(population))
+    if DRAW_MARK in population:
+        spec = dataclasses.replace(spec, name=population, seeds=(draw_index(population),))
+    return spec
 
 
 def preset_learners(preset: Preset) -> tuple[str, ...]:

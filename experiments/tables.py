@@ -35,7 +35,8 @@ import numpy as np
 from assistive_marl.files import write_json_atomic
 from experiments.intervals import METHOD, difference, mean_interval, normalized_mean_return_score, probability_of_improvement
 from experiments.timing import PEAK_PREFIX, TIMING_FILE, busy_seconds, timing_totals, write_timing
-from learners.evaluation import normalized_mean_return, normalized_rewards
+from experiments.presets import DRAW_MARK, base_spec
+from learners.evaluation import PERSON_SPLITS, normalized_mean_return, normalized_rewards
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.jobs import JobKey
 
@@ -43,6 +44,9 @@ logger = logging.getLogger(__name__)
 
 __all__ = ["ADAPTED_SUFFIX", "CEILING", "CLEARANCE", "GAIN_SOURCES", "GOAL_BLIND_FLOOR", "headroom", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
+#: the tables' split names: in distribution, the held-out task range (the paper's OOD), another draw's
+#: humans at trained task values (new people), and another draw's humans at held-out values (both)
+SPLIT_NAMES = {"train": "IND", "test": "OOD", "person": "OOD-person", "person_test": "OOD-both"}
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
 ONLINE_SUFFIX = "+online"  #: adapting within the episode: the episodes after the first with each person
@@ -71,41 +75,42 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
     draws: dict[tuple[str, str, str], list[str | None]] = {}  # per row, each run's population draw (None: not recorded)
     runs: dict[tuple[str, str, str], list[str]] = {}  # per row, the jobs its runs come from
     metric_names: dict[str, str] = {}
-    by_spec: dict[str, dict[str, Any]] = {}
-    for key, value in results.items():
-        spec, robot, _ = key
-        by_spec.setdefault(spec, {})[key] = value
-    for spec, entries in by_spec.items():
-        if JobKey(spec, ZERO) not in entries or JobKey(spec, EXPERT) not in entries:  # a snapshot taken early
-            logger.warning("%s: the zero and expert references are not finished; its %d jobs are left out of the table", spec, len(entries))
+    for key, value in sorted(results.items()):
+        population, robot, seed = key
+        spec = base_spec(population)  # a row gathers a spec's draws: each run normalized by its own draw's references
+        if key.seed is None and robot not in REFERENCES:
             continue
-        zero, expert = entries[JobKey(spec, ZERO)], entries[JobKey(spec, EXPERT)]
-        for key, value in sorted(entries.items()):
-            _, robot, seed = key
-            sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
-            sources += [(split, f"online_{split}{before}", robot + suffix, None) for split in ("train", "test")
-                        for before, suffix in (("", ONLINE_SUFFIX), ("_before", ONLINE_SAME_SUFFIX))]
-            if "adapted_before" in value:  # measured as the adapted ones were: one member at a time
-                sources.append(("test", "adapted_before", robot + SAME_MEMBERS_SUFFIX, None))
-            elif "adapted" in value and len(value["adapted"]["returns"]) < len(value["test"]["returns"]):
-                sources.append(("test", "test", robot + SAME_MEMBERS_SUFFIX, len(value["adapted"]["returns"])))
-            for split, source, label, first in sources:
-                if source not in value:
-                    continue
-                learned = np.array(value[source]["returns"][:first])
-                n = len(learned)
-                floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
-                score, _ = normalized_rewards(learned, floor, top)
-                pooled = normalized_mean_return(learned, floor, top)
-                per_seed.setdefault((spec, label, split), []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
-                draws.setdefault((spec, label, split), []).append(value.get("population_draw"))
-                runs.setdefault((spec, label, split), []).append(f"{robot}|{seed}")  # a row's runs: which jobs it reads
-                metric_names[spec] = value[source]["metric_name"]
+        sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
+        sources += [(split, f"online_{split}{before}", robot + suffix, None) for split in ("train", "test")
+                    for before, suffix in (("", ONLINE_SUFFIX), ("_before", ONLINE_SAME_SUFFIX))]
+        sources += [(split, source, robot, None) for source, split in PERSON_SPLITS.items()]
+        if "adapted_before" in value:  # measured as the adapted ones were: one member at a time
+            sources.append(("test", "adapted_before", robot + SAME_MEMBERS_SUFFIX, None))
+        elif "adapted" in value and len(value["adapted"]["returns"]) < len(value["test"]["returns"]):
+            sources.append(("test", "test", robot + SAME_MEMBERS_SUFFIX, len(value["adapted"]["returns"])))
+        for split, source, label, first in sources:
+            if source not in value:
+                continue
+            against = value["person_draw"] if source in PERSON_SPLITS else population  # whose references normalize it
+            zero, expert = results.get(JobKey(against, ZERO)), results.get(JobKey(against, EXPERT))
+            if zero is None or expert is None:  # a snapshot taken early
+                logger.warning("%s: the zero and expert references of %s are not finished; %s of %s is left out",
+                               spec, against, source, "|".join(map(str, key)))
+                continue
+            learned = np.array(value[source]["returns"][:first])
+            n = len(learned)
+            floor, top = np.array(zero[split]["returns"][:n]), np.array(expert[split]["returns"][:n])
+            score, _ = normalized_rewards(learned, floor, top)
+            pooled = normalized_mean_return(learned, floor, top)
+            row = (spec, label, SPLIT_NAMES[source if source in PERSON_SPLITS else split])
+            per_seed.setdefault(row, []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
+            draws.setdefault(row, []).append(value.get("population_draw", population if DRAW_MARK in population else None))
+            runs.setdefault(row, []).append(f"{robot}|{seed}")  # a row's runs: which jobs it reads
+            metric_names[spec] = value[source]["metric_name"]
     rows = []
     points: dict[tuple[str, str, str], np.ndarray] = {}  # (spec, robot, split) -> the runs' own scores, for the pairs
-    for (spec, robot, split), values in per_seed.items():
+    for (spec, robot, shown), values in per_seed.items():
         scores, metrics, pooled = ([v[k] for v in values] for k in range(3))
-        shown = "IND" if split == "train" else "OOD"
         points[(spec, robot, shown)] = np.array(pooled)
         estimate = mean_interval(pooled)
         rows.append({"spec": spec, "robot": robot, "kind": "reference" if robot in REFERENCES else "learner",
@@ -113,8 +118,8 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
                      "seeds": len(scores), "metric": metric_names[spec], "metric_mean": float(np.mean(metrics)),
                      "metric_std": _std(metrics), "pooled_mean": float(np.mean(pooled)), "pooled_std": _std(pooled),
                      "pooled_low": estimate.low, "pooled_high": estimate.high, "per_seed": [round(s, 4) for s in scores],
-                     "pooled_per_seed": [round(s, 4) for s in pooled], "draws": draws.get((spec, robot, split), []),
-                     "runs": runs[(spec, robot, split)]})
+                     "pooled_per_seed": [round(s, 4) for s in pooled], "draws": draws[(spec, robot, shown)],
+                     "runs": runs[(spec, robot, shown)]})
     differences = []
     learners = [r for r in rows if r["kind"] == "learner"]
     for measure, key in (("normalized reward", ""), ("normalized mean return", "pooled_")):
@@ -283,8 +288,10 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
     focus = "palm" if "palm" in learners else (learners[0] if learners else None)
     for spec in sorted({r["spec"] for r in rows}):
         metric = next(r["metric"] for r in rows if r["spec"] == spec)
-        lines += [f"## {spec}", "", f"| robot | IND normalized | OOD normalized | IND norm. mean return | OOD norm. mean return "
-                  f"| IND {metric} | OOD {metric} |", "|---|---|---|---|---|---|---|"]
+        present = [name for name in SPLIT_NAMES.values() if any(r["spec"] == spec and r["split"] == name for r in rows)]
+        header = ([f"{split} normalized" for split in present] + [f"{split} norm. mean return" for split in present]
+                  + [f"{split} {metric}" for split in present])
+        lines += [f"## {spec}", "", "| robot | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
         for robot in ordered_robots({r["robot"] for r in rows if r["spec"] == spec}, learners):
             cells = {r["split"]: r for r in rows if r["spec"] == spec and r["robot"] == robot}
             def show(split: str, key: str) -> str:
@@ -295,8 +302,8 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
                 if key == "pooled_" and np.isfinite(r.get("pooled_low", float("nan"))):
                     text += f" [{r['pooled_low']:.2f}, {r['pooled_high']:.2f}]"
                 return text
-            lines.append(f"| {label.get(robot, robot)} | {show('IND', '')} | {show('OOD', '')} | {show('IND', 'pooled_')} | "
-                         f"{show('OOD', 'pooled_')} | {show('IND', 'metric_')} | {show('OOD', 'metric_')} |")
+            shown = [show(split, key) for key in ("", "pooled_", "metric_") for split in present]
+            lines.append(f"| {label.get(robot, robot)} | " + " | ".join(shown) + " |")
         lines.append("")
         for room in (h for h in headroom(rows) if h["spec"] == spec):
             verdict = "can separate learners" if room["separates"] else f"**cannot separate learners**: {room['why_not']}"

@@ -31,7 +31,7 @@ from learners.api import HumanPopulation, Learner, RobotPolicy
 from learners.references import REFERENCES, reference_policy
 from learners.rollout import Step, interactions_of, play_scenes
 
-__all__ = ["MemberEvaluation", "evaluate_learner", "evaluate_online", "member_evaluation", "online_scores", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
+__all__ = ["MemberEvaluation", "PERSON_SPLITS", "evaluate_learner", "evaluate_online", "evaluate_people", "member_evaluation", "online_scores", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
 
 
 @dataclass
@@ -166,6 +166,21 @@ def evaluate_online(learner: Learner, policy: RobotPolicy, population: HumanPopu
             out[f"online_{split}_before"] = online_scores(member_evaluation(population, members, policy, 1, seed=seed))
     finally:
         policy.interactions = plain_count
+    return out
+
+
+#: the evaluations of a robot with another population draw's humans, by that draw's split
+PERSON_SPLITS = {"person": "train", "person_test": "test"}
+
+
+def evaluate_people(policy: RobotPolicy, people: HumanPopulation, episodes: int, seed: int, name: str) -> dict[str, Any]:
+    """``policy`` with the humans of another population draw ``people``, networks no training scene
+    played with: ``person`` on its train split (new people at trained task values), ``person_test`` on
+    its test split (new people at held-out task values), and ``person_draw``, the draw's ``name`` (the
+    zero robot and expert of that draw normalize these)."""
+    out: dict[str, Any] = {key: scores(member_evaluation(people, people.members(split), policy, episodes, seed=seed))
+                           for key, split in PERSON_SPLITS.items()}
+    out["person_draw"] = name
     return out
 
 

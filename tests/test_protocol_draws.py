@@ -1,0 +1,72 @@
+"""Replicates of the whole pipeline (``Preset.draws``): seed i trains on population draw i of its spec,
+meets draw i + 1's humans as new people, and the table gathers the draws into one row per learner."""
+
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+
+def test_presets_with_draws_name_each_replicate_its_population():
+    from experiments.presets import PRESETS, Preset, person_population, population_spec, preset_populations
+
+    protocol = PRESETS["protocol"]
+    assert protocol.draws and protocol.seeds == tuple(range(10)) and protocol.specs == ("reacher-far", "itch-d2", "bathing")
+    populations = preset_populations(protocol, ("itch-d2",), "/out")
+    assert list(populations) == [f"itch-d2@{i}" for i in range(10)]
+    assert populations["itch-d2@0"].endswith("populations/zoo/itch-d2")  # draw 0: the shipped build
+    assert populations["itch-d2@3"] == "/out/populations/itch-d2@3"
+    spec = population_spec(protocol, "reacher-far@3")
+    assert (spec.name, spec.seeds, spec.human_action_penalties) == ("reacher-far@3", (3,), (0.5, 3.0))  # its own co-opt seed
+    assert person_population(protocol, "itch-d2@9", 9) == "itch-d2@0" and person_population(PRESETS["standard"], "itch-d2", 0) is None
+    with pytest.raises(ValueError, match="Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2"):
+        Preset(specs=("itch-d2",), seeds=(1, 2), draws=True)
+
+
+def test_a_run_with_draws_trains_each_seed_on_its_draw_and_meets_the_next(mini_archive, tmp_path, monkeypatch):
+    from experiments import pipeline
+    from learners.api import load_policy
+    from learners.evaluation import member_evaluation
+    from populations.archive import Population
+
+    out = tmp_path / "results"
+    (out / "populations").mkdir(parents=True)
+    shutil.copytree(mini_archive, out / "populations" / "itch-mini@0")  # draw 0: the session's build (co-opt seed 0)
+    preset = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), seeds=(0, 1), draws=True)
+    monkeypatch.setitem(pipeline.PRESETS, "draws", preset)
+    report = pipeline.run_preset("draws", str(out), workers=1)
+
+    manifest = json.loads((out / "populations" / "itch-mini@1" / "manifest.json").read_text())
+    assert manifest["spec"]["seeds"] == [1] and manifest["spec"]["name"] == "itch-mini@1"
+    first = json.loads((out / "populations" / "itch-mini@0" / "manifest.json").read_text())
+    assert set(first["files"].values()).isdisjoint(manifest["files"].values())  # another draw: other networks
+
+    for seed, own, other in ((0, "itch-mini@0", "itch-mini@1"), (1, "itch-mini@1", "itch-mini@0")):
+        run = out / "runs" / own / f"mlp-s{seed}"
+        evaluation = json.loads((run / "evaluation.json").read_text())
+        assert evaluation["person_draw"] == other
+        people = Population.load(str(out / "populations" / other))
+        again = member_evaluation(people, people.members("train"), load_policy(str(run)), 1, seed=seed)
+        assert evaluation["person"]["returns"] == pytest.approx(again.returns.tolist())  # the other draw's train humans
+        assert len(evaluation["person_test"]["returns"]) == len(people.members("test"))
+
+    rows = {(r["robot"], r["split"]): r for r in report["rows"]}
+    for split in ("IND", "OOD", "OOD-person", "OOD-both"):
+        assert rows[("mlp", split)]["seeds"] == 2 and rows[("mlp", split)]["draws"] == ["itch-mini@0", "itch-mini@1"]
+    for split in ("IND", "OOD"):  # each draw's references: one run per draw, each normalized by itself
+        assert rows[("expert", split)]["seeds"] == 2 and rows[("expert", split)]["pooled_mean"] == pytest.approx(1.0)
+    # OOD-person: each seed's returns against the other draw's zero and expert
+    zero = {d: json.loads((out / "populations" / f"{d}.zero.json").read_text()) for d in ("itch-mini@0", "itch-mini@1")}
+    expert = {d: json.loads((out / "populations" / f"{d}.expert.json").read_text()) for d in ("itch-mini@0", "itch-mini@1")}
+    expected = []
+    for seed, own, other in ((0, "itch-mini@0", "itch-mini@1"), (1, "itch-mini@1", "itch-mini@0")):
+        learned = np.mean(json.loads((out / "runs" / own / f"mlp-s{seed}" / "evaluation.json").read_text())["person"]["returns"])
+        floor, top = np.mean(zero[other]["train"]["returns"]), np.mean(expert[other]["train"]["returns"])
+        expected.append((learned - floor) / (top - floor))
+    assert rows[("mlp", "OOD-person")]["pooled_mean"] == pytest.approx(np.mean(expected))
+    text = (out / "results.md").read_text()
+    assert "OOD-person norm. mean return" in text and "OOD-both norm. mean return" in text and "### itch-mini@1" in text
