@@ -181,23 +181,30 @@ def test_job_progress_eta_counts_the_workers_once():
     assert eta_seconds(3.0, 0, 4) is None
     now = [0.0]
     progress = JobProgress(12, 2, "jobs", disable=True, clock=lambda: now[0])
-    assert progress.postfix() == {"running": 2, "left": 12, "eta": "?"}
+    assert progress.postfix() == {"running": 2, "left": 10, "eta": "?"}  # left: not started (12 - 0 done - 2 running)
     now[0] = 10.0
     progress.finished()
     progress.finished()
-    assert progress.postfix() == {"running": 2, "left": 10, "eta": "0.8min"}  # 50 s; the old bar said 25 s
+    assert progress.postfix() == {"running": 2, "left": 8, "eta": "0.8min"}  # 10 to finish at 5 s a job: 50 s
     for _ in range(9):
         progress.finished()
-    assert progress.postfix() == {"running": 1, "left": 1, "eta": "0.0min"}
+    assert progress.postfix() == {"running": 1, "left": 0, "eta": "0.0min"}
     progress.close()
 
-    resumed = JobProgress(12, 2, "jobs", disable=True, clock=lambda: now[0])  # a resume: 8 finished before
+    # a resume: 8 of 12 finished before (read, not run), 4 to run on 2 workers
+    resumed = JobProgress(12, 2, "jobs", to_run=4, disable=True, clock=lambda: now[0])
     for _ in range(8):
         resumed.finished(ran=False)
-    assert resumed.postfix() == {"running": 2, "left": 4, "eta": "?"}  # no job has run yet: no rate
+    assert resumed.postfix() == {"running": 2, "left": 2, "eta": "?"}  # no job has run yet: no rate
     now[0] = 20.0
     resumed.finished()
-    assert resumed.postfix() == {"running": 2, "left": 3, "eta": "0.5min"}  # 10 s a job since it began, not 10 / 9
+    assert resumed.postfix() == {"running": 2, "left": 1, "eta": "0.5min"}  # 10 s a job since it began, 3 to finish
+    resumed.finished()
+    resumed.finished()
+    assert resumed.postfix()["running"] == 1 and resumed.postfix()["left"] == 0
+    tables = JobProgress(5, 2, "jobs", to_run=0, disable=True)  # tables only: every job read, none running
+    tables.finished(ran=False)
+    assert tables.postfix() == {"running": 0, "left": 4, "eta": "?"}
 
 
 def test_run_bars_turn_a_jobs_own_bar_off_inside_the_context(mini_archive, tmp_path, monkeypatch):

@@ -33,21 +33,24 @@ def eta_seconds(elapsed: float, done: int, left: int) -> float | None:
 
 
 class JobProgress:
-    """A bar over ``total`` jobs run by ``workers`` at once; call :meth:`finished` as each one ends."""
+    """A bar over ``total`` jobs run by ``workers`` at once, of which ``to_run`` run (default all; the
+    others were finished before and are only read); call :meth:`finished` as each one ends."""
 
-    def __init__(self, total: int, workers: int, desc: str, *, disable: bool = False,
+    def __init__(self, total: int, workers: int, desc: str, *, to_run: int | None = None, disable: bool = False,
                  clock: Callable[[], float] = time.perf_counter) -> None:
         self.total, self.workers, self.done, self.ran = total, max(1, workers), 0, 0
+        self.to_run = total if to_run is None else to_run
         self._clock = clock
         self._start = clock()
         self.bar = tqdm(total=total, desc=desc, unit="job", disable=disable)
         self.bar.set_postfix(self.postfix(), refresh=False)
 
     def postfix(self) -> dict[str, str | int]:
-        """What the bar shows beside its count: running, left and the ETA in minutes."""
-        left = self.total - self.done
-        eta = eta_seconds(self._clock() - self._start, self.ran, left)
-        return {"running": min(self.workers, left), "left": left, "eta": "?" if eta is None else f"{eta / 60:.1f}min"}
+        """What the bar shows beside its count (done): running, left (not started) and the ETA in minutes."""
+        remaining = self.total - self.done
+        running = min(self.workers, self.to_run - self.ran, remaining)
+        eta = eta_seconds(self._clock() - self._start, self.ran, remaining)
+        return {"running": running, "left": remaining - running, "eta": "?" if eta is None else f"{eta / 60:.1f}min"}
 
     def finished(self, ran: bool = True) -> None:
         """One job more done; ``ran=False`` for one finished before (its result read, no work)."""

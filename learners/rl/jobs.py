@@ -139,7 +139,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, desc: str, *, backend: str = "lo
     finished = [job for job, ok in zip(ordered, done) if ok]
     left = [] if read_only else [job for job, ok in zip(ordered, done) if not ok]
     results: dict[JobKey, Any] = {}
-    bar = JobProgress(len(finished) + len(left), workers, desc, disable=not progress)
+    bar = JobProgress(len(finished) + len(left), workers, desc, to_run=len(left), disable=not progress)
 
     def record(key: JobKey, value: Any, ran: bool = True) -> None:
         results[key] = value
