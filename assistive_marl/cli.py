@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import sys
 from importlib.metadata import entry_points
@@ -155,6 +156,17 @@ def positive_int(text: str) -> int:
 def nonnegative_int(text: str) -> int:
     """An argparse type: an int >= 0 (a seed)."""
     return _int_at_least(text, 0, "an int >= 0")
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (a rate, e.g. frames per second)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
 
 
 def _int_at_least(text: str, low: int, what: str) -> int:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from assistive_marl.cli import nonnegative_int, positive_int
+from assistive_marl.cli import nonnegative_int, positive_float, positive_int
 
 __all__ = ["add_commands", "parse_overrides"]
 
@@ -189,7 +189,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     play.add_argument("--population", default=None, help="population archive or zoo:NAME: play one of its members' conditions")
     play.add_argument("--member", default=None, help="with --population: the member id (default: the first test member)")
     play.add_argument("--episodes", type=positive_int, default=5, help="episodes to play (q quits early)")
-    play.add_argument("--fps", type=float, default=10.0, help="steps per second (a 100-step episode lasts 10 s at 10)")
+    play.add_argument("--fps", type=positive_float, default=10.0, help="steps per second (a 100-step episode lasts 10 s at 10)")
     play.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="an evaluation-time config field, e.g. adapt_online=offset (PALM adapts to you at every step)")
     play.set_defaults(func=_cmd_play)

@@ -67,6 +67,8 @@ def probe_population(population: Any, episodes: int = 2, window: int = 20, seed:
     zero = member_evaluation(population, members, ZERO, episodes, seed)
     scene_member = np.repeat(np.arange(len(members)), episodes)
     actions = traced.human_actions
+    if not 1 <= window <= actions.shape[1]:  # a longer window would be cut to the episode without a word
+        raise ValueError(f"window: expected 1 to {actions.shape[1]} (the episode's steps), got {window}")
     directions = env_class.human_task_direction(traced.human_observations)
     features = actions[:, :window].reshape(len(actions), -1)
     split = np.array([members[i].split for i in scene_member])

@@ -149,6 +149,9 @@ class PopulationSpec:
                 raise ValueError(f"spec {self.name!r}: conditions[{i}]: {err}") from None
         for penalty in self.human_action_penalties:
             resolve_condition(schema, {"human_action_penalty": penalty}, np.random.default_rng(0))
+        for what in ("seeds", "human_action_penalties"):  # no run at all: refused here, not by the pool later
+            if not getattr(self, what):
+                raise ValueError(f"spec {self.name!r}: {what}: expected a non-empty list, got []")
         if len(set(self.seeds)) != len(self.seeds) or len(set(self.human_action_penalties)) != len(self.human_action_penalties):
             raise ValueError(f"spec {self.name!r}: seeds and human_action_penalties must not repeat")
 

@@ -331,7 +331,7 @@ def test_adaptation_options_are_checked_when_the_config_is_made():
                       ("adapt_step_rule", "best")):
         with pytest.raises(ValueError, match=f"{name}: expected one of"):
             make_config("palm", {name: bad})
-    with pytest.raises(ValueError, match="adapt_steps: expected an int >= 0"):
+    with pytest.raises(ValueError, match="adapt_steps: expected an int >= 1"):
         make_config("palm", {"adapt_steps": -1})
 
 

@@ -28,8 +28,8 @@ class PALMConfig(PALMArch, TrainerConfig):
     kl_coeff: float = knob(0.1, low=0)  #: c_KL, weight of the KL in L_pred
     adapt_episodes: int = knob(25, low=1)  #: episodes with the new human before adapting (the paper: 25); also each mini train / eval set
     adapt_lr: float = knob(1e-4, low=0)  #: rate delta of the test-time steps (the paper: 1e-4); chosen anew when candidates are given
-    adapt_steps: int = knob(5, low=0)  #: batch schedule: step counts 1..this are tried on train humans, the chosen one taken (the paper: 1 to 5)
-    adapt_lr_candidates: tuple[float, ...] = knob((1e-4, 1e-3, 1e-2, 1e-1, 1.0), low=0, each=True)  #: rates tried on train humans (empty: keep adapt_lr and adapt_steps)
+    adapt_steps: int = knob(5, low=1)  #: batch schedule: step counts 1..this are tried on train humans, the chosen one taken (the paper: 1 to 5)
+    adapt_lr_candidates: tuple[float, ...] = knob((1e-4, 1e-3, 1e-2, 1e-1, 1.0), low=0, low_open=True, each=True)  #: rates tried on train humans (empty: keep adapt_lr and adapt_steps)
     adapt_optimizer: str = knob("sgd", choices=OPTIMIZERS)  #: "sgd": theta <- theta - delta grad L_pred (Algorithm 2); "adam": a fresh Adam (the earlier default)
     adapt_schedule: str = knob("batch", choices=SCHEDULES)  #: "batch": the steps after all the episodes (D.2); "per-episode": one step after each (Algorithm 2's loop)
     adapt_parameters: str = knob("encoder", choices=PARAMETERS)  #: what the steps change: "encoder" (D.1's E_theta), "decoder" (Algorithm 1's D_theta) or "both"

@@ -1,0 +1,43 @@
+"""Bad input refused with one line naming the value and what is accepted, before any work."""
+
+import dataclasses
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("fps", ["0", "nan", "-3", "inf", "fast"])
+def test_play_refuses_a_frame_rate_that_is_not_a_positive_number(fps, tmp_path):
+    result = subprocess.run([sys.executable, "-m", "assistive_marl.cli", "play", "AssistiveReacher-v1", "--robot", str(tmp_path),
+                             "--fps", fps], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert f"--fps: expected a finite number > 0, got '{fps}'" in result.stderr
+
+
+def test_a_spec_without_seeds_or_penalties_is_refused_at_once():
+    from populations.builtin_specs import load_spec
+
+    spec = load_spec("itch-mini")
+    for field in ("seeds", "human_action_penalties"):
+        with pytest.raises(ValueError, match=rf"spec 'itch-mini': {field}: expected a non-empty list, got \[\]"):
+            dataclasses.replace(spec, **{field: ()})
+
+
+def test_palm_adaptation_knobs_that_leave_no_candidate_are_refused():
+    pytest.importorskip("torchrl")
+    from learners.api import make_config
+
+    with pytest.raises(ValueError, match="adapt_steps: expected an int >= 1, got 0"):
+        make_config("palm", {"adapt_steps": 0})
+    with pytest.raises(ValueError, match=r"adapt_lr_candidates: expected a sequence of numbers > 0, got \(0,\)"):
+        make_config("palm", {"adapt_lr_candidates": [0]})
+
+
+def test_probe_refuses_a_window_longer_than_the_episode(mini_archive):
+    pytest.importorskip("torchrl")
+    from populations.archive import Population
+    from populations.probe import probe_population
+
+    with pytest.raises(ValueError, match=r"window: expected 1 to \d+ \(the episode's steps\), got 500"):
+        probe_population(Population.load(mini_archive), episodes=1, window=500)
