@@ -84,5 +84,5 @@ nav:
       - populations: api/populations.md
       - learners.api: api/learners.api.md
       - learners.evaluation: api/learners.evaluation.md
-      - learners.knobs: api/learners.knobs.md
+      - learners.rl.knobs: api/learners.rl.knobs.md
       - experiments: api/experiments.md

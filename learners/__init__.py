@@ -13,7 +13,7 @@
   ``learners.objectives``: PPO + behaviour cloning as a loss module; ``learners.history``: the history window;
 - ``learners.evaluation`` / ``learners.references``: normalized reward, the evaluation protocol, the
   zero / scripted / expert reference robots;
-- ``learners.knobs``: a config field's valid range, declared with it and checked when a config is made;
+- ``learners.rl.knobs``: a config field's valid range, declared with it and checked when a config is made;
   ``learners.budgets``: training budgets named once (the paper's);
 - one folder per learner (networks, loss module, config): ``palm`` (with its ablations and its
   test-time adaptation), ``rnn``, ``mlp``, ``vrnn``, ``rma``, ``lili``, ``rili``, ``oracle``.

@@ -34,7 +34,7 @@ from typing import Any, Callable, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from assistive_marl.files import write_json_atomic
-from learners.knobs import check_knobs, knob
+from learners.rl.knobs import check_knobs, knob
 
 __all__ = [
     "ENTRY_POINT_GROUP", "HumanPopulation", "Learner", "LearnerConfig", "RobotPolicy", "get_learner", "list_learners",

@@ -45,7 +45,7 @@ except ModuleNotFoundError as err:  # the env library alone was installed
 
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
-from learners.knobs import knob, knob_defaults
+from learners.rl.knobs import knob, knob_defaults
 from learners.model import RobotDims, RobotModel
 from learners.objectives import PPOBCLoss
 from learners.policy import SamplingRobot, TrainedPolicy

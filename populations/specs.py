@@ -19,7 +19,7 @@ import numpy as np
 
 import assistive_marl
 from assistive_marl.conditions import resolve_condition
-from learners.knobs import knob, knob_defaults
+from learners.rl.knobs import knob, knob_defaults
 from learners.rl.ppo_config import PPOConfig
 
 __all__ = ["CoOptBudget", "PopulationSpec", "RunSpec", "draw_condition", "in_range"]

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from learners.api import get_learner, list_learners, make_config
-from learners.knobs import Range
+from learners.rl.knobs import Range
 
 
 def test_ranges_describe_and_accept_by_hand():
@@ -80,7 +80,7 @@ def test_ppo_knobs_are_declared_once():
     with their own defaults; a default for a knob no base declares is refused."""
     import dataclasses
 
-    from learners.knobs import knob_defaults
+    from learners.rl.knobs import knob_defaults
     from learners.rl.ppo_config import PPOConfig
     from learners.trainer import TrainerConfig
     from populations.specs import CoOptBudget

@@ -30,3 +30,17 @@ def test_the_checker_finds_an_upward_lazy_import_and_a_cycle(tmp_path):
     upward, cycles = _checker().check(str(tmp_path))
     assert len(upward) == 1 and "assistive_marl" in upward[0] and "learners.train" in upward[0]
     assert cycles == [["learners.a", "learners.b", "learners.a"]]
+
+
+def test_the_rl_plumbing_is_a_layer_below_the_rest_of_learners(tmp_path):
+    """learners.rl may import assistive_marl and itself; an import of another learners module is upward."""
+    (tmp_path / "learners" / "rl").mkdir(parents=True)
+    (tmp_path / "learners" / "__init__.py").write_text("")
+    (tmp_path / "learners" / "api.py").write_text("from learners.rl import ppo\n")
+    (tmp_path / "learners" / "rl" / "__init__.py").write_text("")
+    (tmp_path / "learners" / "rl" / "ppo.py").write_text("from learners.rl.knobs import knob\nimport learners.api\n")
+    (tmp_path / "learners" / "rl" / "knobs.py").write_text("")
+    upward, cycles = _checker().check(str(tmp_path))
+    assert upward == [f"{tmp_path / 'learners' / 'rl' / 'ppo.py'}: imports learners.api"]
+    assert cycles == [["learners.api", "learners.rl.ppo", "learners.api"]]
+

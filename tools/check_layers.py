@@ -1,7 +1,8 @@
 """Check the import graph of the four layers: run ``python tools/check_layers.py`` from the checkout.
 
-Every import of a module of ``assistive_marl`` < ``learners`` < ``populations`` < ``experiments``,
-module-level and lazy (inside functions) alike, must point to the same layer or one below, and no
+Every import of a module of ``assistive_marl`` < ``learners.rl`` < ``learners`` < ``populations`` <
+``experiments`` (``learners.rl``, the generic RL plumbing, is a layer of its own below the rest of
+``learners``), module-level and lazy (inside functions) alike, must point to the same layer or one below, and no
 two modules may import each other through any chain (relative imports resolved; a package's
 ``__init__`` counts as a module). Prints each upward edge and each cycle, and exits 1 if there is any.
 """
@@ -12,13 +13,20 @@ import ast
 import os
 import sys
 
-LAYERS = ("assistive_marl", "learners", "populations", "experiments")
+LAYERS = ("assistive_marl", "learners.rl", "learners", "populations", "experiments")
+PACKAGES = ("assistive_marl", "learners", "populations", "experiments")  #: the folders read
+
+
+def layer_of(module: str) -> int | None:
+    """The rank of a module's layer (its longest layer prefix), None for a module outside the layers."""
+    matches = [i for i, layer in enumerate(LAYERS) if module == layer or module.startswith(layer + ".")]
+    return max(matches, key=lambda i: len(LAYERS[i])) if matches else None
 
 
 def modules(root: str) -> dict[str, str]:
     """Module name -> path, for every .py file of the layers under ``root``."""
     found = {}
-    for layer in LAYERS:
+    for layer in PACKAGES:
         for folder, _, files in os.walk(os.path.join(root, layer)):
             for name in files:
                 if name.endswith(".py"):
@@ -47,12 +55,12 @@ def imports(module: str, path: str) -> set[str]:
 def check(root: str) -> tuple[list[str], list[list[str]]]:
     """(upward edges, cycles) of the layers' import graph."""
     found = modules(root)
-    rank = {layer: i for i, layer in enumerate(LAYERS)}
     graph: dict[str, set[str]] = {}
     upward = []
     for module, path in sorted(found.items()):
         targets = imports(module, path)
-        above = {t for t in targets if t.split(".")[0] in rank and rank[t.split(".")[0]] > rank[module.split(".")[0]]}
+        own = layer_of(module)
+        above = {t for t in targets if (layer_of(t) or -1) > own}
         for target in sorted(above):
             if not any(target.startswith(other + ".") for other in above):  # "from a import b" once, as a
                 upward.append(f"{path}: imports {target}")

@@ -28,7 +28,7 @@ from learners.api import register_learner
 from learners.interactions import StrategyEncoder, memory_entry_dim
 from learners.objectives import PPOBCLoss
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.knobs import knob
+from learners.rl.knobs import knob
 from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 

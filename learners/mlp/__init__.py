@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from learners.api import register_learner
-from learners.knobs import knob
+from learners.rl.knobs import knob
 from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 

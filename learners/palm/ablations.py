@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 
 from learners.api import register_learner
-from learners.knobs import knob_defaults
+from learners.rl.knobs import knob_defaults
 from learners.palm.learner import PALMConfig, PALMLearner
 
 __all__ = ["PALMFrozenEncoder", "PALMGRU6", "PALMKL0", "PALMNoPred"]

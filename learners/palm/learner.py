@@ -7,7 +7,7 @@ import dataclasses
 from typing import Any
 
 from learners.api import HumanPopulation, RobotPolicy, register_learner
-from learners.knobs import knob
+from learners.rl.knobs import knob
 from learners.palm.adaptation import (OPTIMIZERS, PARAMETERS, SCHEDULES, SELECTION_CRITERIA, STEP_RULES, adapt_encoder,
                                       chosen_config, select_adaptation)
 from learners.palm.losses import PALMLoss

@@ -16,7 +16,7 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
-from learners.knobs import knob
+from learners.rl.knobs import knob
 from learners.model import FEATURES, FeatureActor, RobotModel, count_parameters, with_dims
 from learners.rl.gaussian import LOG_SIGMA_RANGE, reparameterize
 from learners.rl.mlp import MLPConfig, build_mlp

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-from learners.knobs import check_knobs, knob
+from learners.rl.knobs import check_knobs, knob
 
 __all__ = ["PPOConfig"]
 
@@ -13,7 +13,7 @@ __all__ = ["PPOConfig"]
 @dataclass
 class PPOConfig:
     """PPO's knobs, declared once: the robot trainer's config and the co-optimization budget are
-    PPOConfigs with their own defaults (:func:`~learners.knobs.knob_defaults`) and their loops' knobs."""
+    PPOConfigs with their own defaults (:func:`~learners.rl.knobs.knob_defaults`) and their loops' knobs."""
 
     lr: float = knob(3e-4, low=0, low_open=True)  #: Adam learning rate
     gamma: float = knob(0.99, low=0, high=1)  #: discount factor

@@ -32,7 +32,7 @@ from learners.rl.logger import MetricLog
 from learners.rl.mlp import MLPConfig, build_mlp
 from learners.rl.rows import by_blocks
 from learners.rollout import ScenePool, Step, play_episode
-from learners.knobs import knob
+from learners.rl.knobs import knob
 from learners.model import FeatureActor, RobotModel, with_dims
 from learners.policy import TrainedPolicy
 from learners.trainer import TrainedLearner, TrainerConfig

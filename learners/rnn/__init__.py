@@ -13,7 +13,7 @@ from torch import nn
 
 from learners.api import register_learner
 from learners.palm.modules import PALMNetConfig, palm_actor_parameter_count
-from learners.knobs import knob
+from learners.rl.knobs import knob
 from learners.model import FeatureActor, RobotModel, count_parameters, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 

@@ -23,7 +23,7 @@ from learners.api import register_learner
 from learners.objectives import PPOBCLoss
 from learners.rl.gaussian import gaussian_params, kl_between, reparameterize
 from learners.rl.mlp import MLPConfig, build_mlp
-from learners.knobs import knob
+from learners.rl.knobs import knob
 from learners.model import FeatureActor, RobotModel, with_dims
 from learners.trainer import TrainedLearner, TrainerConfig
 
