@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from experiments.charts import write_bar_chart, write_learning_curve
-from experiments.presets import (PRESETS, base_spec, draw_index, draw_name, learner_of, person_population, population_spec, preset_learners,
+from experiments.presets import (PRESETS, base_spec, draw_index, learner_of, person_population, population_spec, preset_learners,
                                  preset_populations, preset_specs)
 from experiments.tables import adaptation_gains, job_machines, summarize, write_json, write_results
 from experiments.timing import PEAK_PREFIX, Invocation, timing_totals
@@ -227,7 +227,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     os.makedirs(os.path.join(out, "populations"), exist_ok=True)  # the references' files go there
     t0 = time.perf_counter()
     archives = preset_populations(preset, spec_names, out)  # population name (a spec, or a draw of one) -> archive
-    named = {p for p in archives if base_spec(p) in preset.archives and p in (base_spec(p), draw_name(base_spec(p), 0))}
+    named = {p for p in archives if base_spec(p) in preset.archives and draw_index(p) == 0}  # the preset's own archives
     missing = [(population_spec(preset, p), archives[p]) for p in archives
                if p not in named and not os.path.isfile(os.path.join(archives[p], "manifest.json"))]
     for name in sorted(named):  # a named archive that is not there is an error, not a build

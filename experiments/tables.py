@@ -72,14 +72,12 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
     """Rows per (spec, robot, split) with normalized reward and task metric over seeds; and the
     difference of every pair of learners' means with the pooled std, per spec and split."""
     per_seed: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
-    draws: dict[tuple[str, str, str], list[str | None]] = {}  # per row, each run's population draw (None: not recorded)
+    draws: dict[tuple[str, str, str], list[str | None]] = {}  # per row, each run's population draw (None: no draws)
     runs: dict[tuple[str, str, str], list[str]] = {}  # per row, the jobs its runs come from
     metric_names: dict[str, str] = {}
     for key, value in sorted(results.items()):
         population, robot, seed = key
         spec = base_spec(population)  # a row gathers a spec's draws: each run normalized by its own draw's references
-        if key.seed is None and robot not in REFERENCES:
-            continue
         sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
         sources += [(split, f"online_{split}{before}", robot + suffix, None) for split in ("train", "test")
                     for before, suffix in (("", ONLINE_SUFFIX), ("_before", ONLINE_SAME_SUFFIX))]
@@ -104,7 +102,7 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
             pooled = normalized_mean_return(learned, floor, top)
             row = (spec, label, SPLIT_NAMES[source if source in PERSON_SPLITS else split])
             per_seed.setdefault(row, []).append((score, float(np.mean(value[source]["metric"][:first])), pooled))
-            draws.setdefault(row, []).append(value.get("population_draw", population if DRAW_MARK in population else None))
+            draws.setdefault(row, []).append(population if DRAW_MARK in population else None)
             runs.setdefault(row, []).append(f"{robot}|{seed}")  # a row's runs: which jobs it reads
             metric_names[spec] = value[source]["metric_name"]
     rows = []
@@ -286,6 +284,7 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
              "episode, the episodes after the first with each person; `<learner>@online`: the same policy without "
              "adapting on the same consecutive episodes.", "", METHOD, ""]
     focus = "palm" if "palm" in learners else (learners[0] if learners else None)
+    rooms = headroom(rows)  # per (spec, split): whether the split can separate learners
     for spec in sorted({r["spec"] for r in rows}):
         metric = next(r["metric"] for r in rows if r["spec"] == spec)
         present = [name for name in SPLIT_NAMES.values() if any(r["spec"] == spec and r["split"] == name for r in rows)]
@@ -305,7 +304,7 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
             shown = [show(split, key) for key in ("", "pooled_", "metric_") for split in present]
             lines.append(f"| {label.get(robot, robot)} | " + " | ".join(shown) + " |")
         lines.append("")
-        for room in (h for h in headroom(rows) if h["spec"] == spec):
+        for room in (h for h in rooms if h["spec"] == spec):
             verdict = "can separate learners" if room["separates"] else f"**cannot separate learners**: {room['why_not']}"
             best = "-" if room["best"] is None else f"{room['best']} {room['best_score']:.2f}"
             blind = "-" if room["goal_blind"] is None else f"{room['goal_blind']:.2f}"
@@ -358,6 +357,6 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
         handle.write("\n".join(lines))
     write_timing(os.path.join(out, TIMING_FILE), invocations)
     write_json(os.path.join(out, "differences.json"), differences)
-    write_json(os.path.join(out, "headroom.json"), headroom(rows))
+    write_json(os.path.join(out, "headroom.json"), rooms)
     if gains:
         write_json(os.path.join(out, "adaptation_gains.json"), list(gains))

@@ -15,7 +15,6 @@ test), which a table does not keep: they are left out. Usage::
 from __future__ import annotations
 
 import argparse
-import itertools
 import math
 import re
 import sys

@@ -57,15 +57,17 @@ def test_summarize_by_hand():
 
 
 def test_learners_on_the_same_population_draws_are_paired():
-    """Two learners on draws a, b, c (each run records its ``population_draw``, listed in another order
-    for one): their difference is the paired t over draws. X - Y per draw: 0.11, 0.09, 0.10 (sd 0.01),
-    so 0.10 +- 4.3027 * 0.01 / sqrt(3); Welch's on the same scores spans 0."""
+    """Two learners on population draws s@a, s@b, s@c of spec s (each draw with its own references; the
+    RNN's seeds numbered otherwise): one row per learner, their difference the paired t over draws.
+    X - Y per draw: 0.11, 0.09, 0.10 (sd 0.01), so 0.10 +- 4.3027 * 0.01 / sqrt(3); Welch's on the same
+    scores spans 0."""
     ref = {split: _scores([0.0], [0]) for split in ("train", "test")}
     top = {split: _scores([10.0], [0]) for split in ("train", "test")}
-    results = {K("s", "zero"): ref, K("s", "expert"): top}
-    for seed, (draw, x, y) in enumerate((("a", 3.1, 2.0), ("b", 6.9, 6.0), ("c", 9.0, 8.0))):
-        results[K("s", "palm", seed)] = {"train": _scores([x], [0]), "test": _scores([x], [0]), "population_draw": draw}
-        results[K("s", "rnn", (seed + 1) % 3)] = {"train": _scores([y], [0]), "test": _scores([y], [0]), "population_draw": draw}
+    results = {}
+    for seed, (draw, x, y) in enumerate((("s@a", 3.1, 2.0), ("s@b", 6.9, 6.0), ("s@c", 9.0, 8.0))):
+        results[K(draw, "zero")], results[K(draw, "expert")] = ref, top
+        results[K(draw, "palm", seed)] = {"train": _scores([x], [0]), "test": _scores([x], [0])}
+        results[K(draw, "rnn", (seed + 1) % 3)] = {"train": _scores([y], [0]), "test": _scores([y], [0])}
     _, differences = summarize(results)
     d = next(d for d in differences if d["measure"] == "normalized mean return" and d["split"] == "OOD")
     assert (d["better"], d["worse"], d["test"]) == ("palm", "rnn", "paired")

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
 
     start()
     from experiments.intervals import normalized_mean_return_score
-    from readings_common import over_runs as bootstrap, paired_over_runs as paired_difference
+    from readings_common import over_runs, paired_over_runs
     from learners.api import read_run_info
     from experiments.pipeline import learner_runs, reference_returns
     from learners.evaluation import evaluate_learner
@@ -88,9 +88,9 @@ def main(argv: list[str] | None = None) -> int:
         measured = [found[f"{setting}|{os.path.basename(r)}"] for r in runs]
         runs_data = [{"before": np.array(m["before"]), "after": np.array(m["after"]), "zero": refs["zero"],
                       "expert": refs["expert"]} for m in measured]
-        before = bootstrap(runs_data, lambda r: normalized_mean_return_score(r, "before"))
-        after = bootstrap(runs_data, lambda r: normalized_mean_return_score(r, "after"))
-        diff = paired_difference(runs_data, lambda r: normalized_mean_return_score(r, "after"),
+        before = over_runs(runs_data, lambda r: normalized_mean_return_score(r, "before"))
+        after = over_runs(runs_data, lambda r: normalized_mean_return_score(r, "after"))
+        diff = paired_over_runs(runs_data, lambda r: normalized_mean_return_score(r, "after"),
                                  lambda r: normalized_mean_return_score(r, "before"))
         shifts = [x["latent_shift"] for m in measured for x in m["records"] if x and "latent_shift" in x]
         sigmas = [x["sigma"] for m in measured for x in m["records"] if x and "sigma" in x]

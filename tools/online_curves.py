@@ -126,16 +126,16 @@ def measure_run(run_dir: str, population, split: str, episodes: int) -> dict:
 def summarize(found: dict, refs: dict, episodes: int) -> list[dict]:
     """Per episode k: each method's normalized mean return [95 % CI] and its paired difference from plain."""
     from experiments.intervals import normalized_mean_return_score
-    from readings_common import over_runs as bootstrap, paired_over_runs as paired_difference
+    from readings_common import over_runs, paired_over_runs
 
     rows = []
     for k in range(episodes):
         runs = [{name: np.array(r["rewards"][name])[:, k].sum(-1) for name in METHODS} | refs for r in found.values()]
         row = {"episode": k, "steps_seen": 100 * k}
         for name in METHODS:
-            row[name] = bootstrap(runs, lambda run, name=name: normalized_mean_return_score(run, name))
+            row[name] = over_runs(runs, lambda run, name=name: normalized_mean_return_score(run, name))
             if name != "plain":
-                row[f"{name}-plain"] = paired_difference(runs, lambda run, name=name: normalized_mean_return_score(run, name),
+                row[f"{name}-plain"] = paired_over_runs(runs, lambda run, name=name: normalized_mean_return_score(run, name),
                                                          lambda run: normalized_mean_return_score(run, "plain"))
         rows.append(row)
     return rows

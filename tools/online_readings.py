@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
 
     start()
     from experiments.intervals import normalized_mean_return_score
-    from readings_common import over_runs as bootstrap, paired_over_runs as paired_difference
+    from readings_common import over_runs, paired_over_runs
     from experiments.pipeline import learner_runs, reference_returns
     from learners.api import read_run_info
 
@@ -153,9 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     sys.stdout.write("| episode | plain | online | online - plain [95 % CI] |\n|---|---|---|---|\n")
     for k in range(args.episodes):
         runs = [{"plain": np.array(r["plain"][k]), "online": np.array(r["online"][k]), **refs} for r in found.values()]
-        plain_nmr = bootstrap(runs, lambda run: normalized_mean_return_score(run, "plain"))
-        online_nmr = bootstrap(runs, lambda run: normalized_mean_return_score(run, "online"))
-        diff = paired_difference(runs, lambda run: normalized_mean_return_score(run, "online"),
+        plain_nmr = over_runs(runs, lambda run: normalized_mean_return_score(run, "plain"))
+        online_nmr = over_runs(runs, lambda run: normalized_mean_return_score(run, "online"))
+        diff = paired_over_runs(runs, lambda run: normalized_mean_return_score(run, "online"),
                                  lambda run: normalized_mean_return_score(run, "plain"))
         sys.stdout.write(f"| {k} | {plain_nmr[0]:.3f} | {online_nmr[0]:.3f} | {diff[0]:+.3f} [{diff[1]:+.3f}, {diff[2]:+.3f}] |\n")
     return 0
