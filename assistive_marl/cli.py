@@ -13,6 +13,7 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
 from importlib.metadata import entry_points
 from typing import Callable, Sequence
@@ -186,12 +187,34 @@ def _command_plugins() -> list[Callable[[argparse._SubParsersAction], None]]:
     return [ep.load() for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda ep: ep.name)]
 
 
+class StopRequested(KeyboardInterrupt):
+    """SIGTERM (``kill``, a scheduler's time limit), raised in the main thread as Ctrl-C's KeyboardInterrupt
+    is: the commands' cleanup runs (a pool's workers are terminated) and a rerun resumes."""
+
+
+def _raise_stop(signum: int, frame: object) -> None:
+    raise StopRequested(signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     pin_cpu_paths()  # before the commands' modules load torch: the same bits on any x86-64 machine
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _raise_stop)
+    budget = os.environ.get(SCENE_BUDGET_VARIABLE)
     if getattr(args, "max_scenes", None) is not None:  # the workers a command starts inherit it
         os.environ[SCENE_BUDGET_VARIABLE] = str(args.max_scenes)
+    try:
+        return _run(args)
+    finally:  # main() called in-process (tests, notebooks) leaves the handler and the environment as they were
+        signal.signal(signal.SIGTERM, previous)
+        if budget is None:
+            os.environ.pop(SCENE_BUDGET_VARIABLE, None)
+        else:
+            os.environ[SCENE_BUDGET_VARIABLE] = budget
+
+
+def _run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(args.func(args) or 0)
@@ -202,6 +225,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"assistive-marl: error: {args.command} needs the train extra (pip install 'assistive-marl[train]'): {err}",
               file=sys.stderr)
         return 2
+    except KeyboardInterrupt as err:
+        name = "SIGTERM" if isinstance(err, StopRequested) else "SIGINT"
+        print(f"assistive-marl: {args.command} stopped by {name}; its workers were stopped, and the same command "
+              "resumes from the last checkpoints", file=sys.stderr)
+        return 128 + (signal.SIGTERM if isinstance(err, StopRequested) else signal.SIGINT)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 import os
 
+from assistive_marl.files import write_atomic
 from assistive_marl.registration import list_envs, spec
 
 __all__ = ["env_page", "write_env_pages"]
@@ -23,7 +24,6 @@ def write_env_pages(directory: str) -> list[str]:
     paths = []
     for env_id in list_envs():
         path = os.path.join(directory, f"{env_id}.md")
-        with open(path, "w", encoding="utf-8") as handle:
-            handle.write(env_page(env_id))
+        write_atomic(path, env_page(env_id))
         paths.append(path)
     return paths

@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from assistive_marl.files import remove_orphans, sync_tree, write_json_atomic
+from assistive_marl.locks import directory_lock
 from experiments.charts import write_bar_chart, write_learning_curve
 from experiments.presets import (PRESETS, base_spec, draw_index, learner_of, person_population, population_spec, preset_learners,
                                  preset_populations, preset_specs)
@@ -95,7 +97,7 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
 
     with PeakMemory() as peak:
         out = evaluate_reference(Population.load(archive), reference, episodes)
-    write_json(path, {**out, **peak.record()})
+    write_json_atomic(path, {**out, **peak.record()}, fsync=True)
     return out
 
 
@@ -134,7 +136,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
     out.update({"job_seconds": round(time.perf_counter() - started, 1), "resumed_from_step": resumed_from,
                 "train_seconds": round(logged_seconds(os.path.join(run_dir, "log.csv")), 1),
                 "evaluation_seconds": round(time.perf_counter() - evaluated, 1), "machine": machine_record()})
-    write_json(os.path.join(run_dir, EVALUATION), out)
+    sync_tree(run_dir)  # everything the evaluation names is on the disk before it says the job is done
+    write_json_atomic(os.path.join(run_dir, EVALUATION), out, fsync=True)
     return out
 
 
@@ -205,16 +208,32 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
                specs: tuple[str, ...] | None = None) -> dict[str, Any]:
     """Run (or resume) a preset in ``out``; with ``tables_only``, run nothing and write the tables of the
     jobs finished so far (a running or interrupted directory's snapshot; the latents already drawn).
-    ``learners`` / ``specs``: only these of the preset's rows / populations (default all)."""
+    ``learners`` / ``specs``: only these of the preset's rows / populations (default all). A run holds
+    ``out``'s lock (:mod:`assistive_marl.locks`: a second run on it is refused) and first removes what
+    interrupted writes left there; ``tables_only`` takes no lock."""
     if preset_name not in PRESETS:
         raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset_name!r}")
-    from populations.build import build_populations
-
     preset = PRESETS[preset_name]
     spec_names = preset_specs(preset, specs)
     names = tuple(learners or preset_learners(preset))  # row labels: a learner's name, or a variant's label
     for label, spec_name in itertools.product(names, spec_names):  # an unknown learner or a bad value: refused before any work
         make_config(*_job_config(preset, spec_name, label, preset.seeds[0]))
+    if address is not None and backend != "ray":
+        raise ValueError(f"address: only with backend 'ray' (got backend {backend!r} and address {address!r})")
+    if tables_only:  # reads a running directory as it stands: its own writes are the tables, each atomic
+        return _run_stages(preset_name, spec_names, names, out, backend, workers, address, tables_only)
+    with directory_lock(out, f"reproduce --preset {preset_name}"):
+        for orphan in remove_orphans(out):
+            logger.info("removed %s, left by an interrupted write", orphan)
+        return _run_stages(preset_name, spec_names, names, out, backend, workers, address, tables_only)
+
+
+def _run_stages(preset_name: str, spec_names: tuple[str, ...], names: tuple[str, ...], out: str, backend: str,
+                workers: int | None, address: str | None, tables_only: bool) -> dict[str, Any]:
+    """:func:`run_preset`'s stages: populations, references and learner jobs, tables, chart."""
+    from populations.build import build_populations
+
+    preset = PRESETS[preset_name]
     workers = workers or os.cpu_count() or 1
     os.makedirs(out, exist_ok=True)
     timing: dict[str, float] = {}  # this invocation's stages

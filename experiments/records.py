@@ -29,7 +29,8 @@ import glob
 import os
 import shutil
 
-from assistive_marl.files import PARTIAL_SUFFIX, atomic_path, write_json_atomic
+from assistive_marl.files import PARTIAL_SUFFIX, STAGING_MARK, atomic_path, write_json_atomic
+from assistive_marl.locks import directory_lock
 from experiments.pipeline import EVALUATION
 from experiments.timing import TIMING_FILE, merge_invocations, read_invocations, write_timing
 from learners.rl.checkpoint import LATEST, latest_pointer
@@ -86,6 +87,11 @@ def export_results(out: str, dest: str, unfinished: bool = False, weights: bool 
         raise ValueError(f"{out}: not a results directory (no runs/ or populations/; expected the --out of a reproduce)")
     if os.path.abspath(out) == os.path.abspath(dest):
         raise ValueError(f"export: {dest} is the results directory itself; expected another directory")
+    with directory_lock(dest, "export"):
+        return _export_locked(out, dest, unfinished, weights)
+
+
+def _export_locked(out: str, dest: str, unfinished: bool, weights: bool) -> dict[str, int]:
     copied = resumable = left = 0
     for run_dir in sorted(glob.glob(os.path.join(out, "runs", "*", "*"))):
         target = os.path.join(dest, os.path.relpath(run_dir, out))
@@ -102,6 +108,8 @@ def export_results(out: str, dest: str, unfinished: bool = False, weights: bool 
     for path in sorted(glob.glob(os.path.join(populations, "*.json"))):  # the reference robots' evaluations
         _copy(path, os.path.join(dest, "populations", os.path.basename(path)))
     for manifest in sorted(glob.glob(os.path.join(populations, "*", "manifest.json"))):  # archives the run built
+        if STAGING_MARK in os.path.basename(os.path.dirname(manifest)):  # an interrupted write's staging folder
+            continue
         archive = os.path.dirname(manifest)  # whole once it has its manifest: that goes last
         _copy_tree(archive, os.path.join(dest, os.path.relpath(archive, out)), last="manifest.json")
     if os.path.isfile(os.path.join(out, TIMING_FILE)):  # dest's invocations and out's, each once

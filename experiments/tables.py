@@ -32,7 +32,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from assistive_marl.files import write_json_atomic
+from assistive_marl.files import atomic_path, write_atomic, write_json_atomic
 from experiments.intervals import METHOD, difference, mean_interval, normalized_mean_return_score, probability_of_improvement
 from experiments.timing import PEAK_PREFIX, TIMING_FILE, busy_seconds, timing_totals, write_timing
 from experiments.presets import DRAW_MARK, base_spec
@@ -266,7 +266,8 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
     """results.csv, results.md, timing.json and differences.json in ``out`` (``invocations``: timing.json's,
     :mod:`experiments.timing`; ``gains``: :func:`adaptation_gains`;
     ``machines``: how many learner jobs each CPU ran, from :func:`job_machines`)."""
-    with open(os.path.join(out, "results.csv"), "w", newline="", encoding="utf-8") as handle:
+    results_csv = os.path.join(out, "results.csv")
+    with atomic_path(results_csv) as partial, open(partial, "w", newline="", encoding="utf-8") as handle:
         fields = ["spec", "robot", "kind", "split", "mean", "std", "seeds", "metric", "metric_mean", "metric_std",
                   "pooled_mean", "pooled_std", "pooled_low", "pooled_high", "per_seed", "pooled_per_seed", "draws", "runs"]
         writer = csv.DictWriter(handle, fieldnames=fields)
@@ -353,8 +354,7 @@ def write_results(out: str, rows: list[dict[str, Any]], differences: list[dict[s
     if machines:  # figures are bit-identical only on one kind of machine: say which ran what
         lines += ["Learner jobs by the CPU that trained and evaluated them: "
                   + "; ".join(f"{cpu}: {count}" for cpu, count in sorted(machines.items())) + ".", ""]
-    with open(os.path.join(out, "results.md"), "w", encoding="utf-8") as handle:
-        handle.write("\n".join(lines))
+    write_atomic(os.path.join(out, "results.md"), "\n".join(lines))
     write_timing(os.path.join(out, TIMING_FILE), invocations)
     write_json(os.path.join(out, "differences.json"), differences)
     write_json(os.path.join(out, "headroom.json"), rooms)

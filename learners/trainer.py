@@ -24,12 +24,13 @@ would have been, and its ``log.csv`` keeps each iteration once.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import os
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar
+from typing import Any, Callable, ClassVar, Iterator
 
 from tqdm import tqdm
 
@@ -43,6 +44,8 @@ try:
 except ModuleNotFoundError as err:  # the env library alone was installed
     raise missing_extra(err, "learners (the shared trainer)") from err
 
+from assistive_marl.files import remove_orphans
+from assistive_marl.locks import directory_lock
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
 from learners.rl.knobs import knob, knob_defaults
@@ -117,8 +120,9 @@ class TrainedLearner(Learner):
         return self.loss_class(model, self.config)
 
     def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
-        write_run_info(run_dir, self)
-        return train_robot(self, population, run_dir)
+        with claimed_run_dir(run_dir, f"train {self.name}"):
+            write_run_info(run_dir, self)
+            return _train_locked(self, population, run_dir, True, TrainingHooks())
 
     @classmethod
     def load(cls, run_dir: str) -> TrainedPolicy:
@@ -204,9 +208,25 @@ class TrainingHooks:
 
 def train_robot(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool = True,
                 hooks: TrainingHooks | None = None) -> TrainedPolicy:
-    """Train (or resume) ``learner`` in ``run_dir``; returns the trained policy."""
+    """Train (or resume) ``learner`` in ``run_dir``; returns the trained policy. Holds ``run_dir``'s lock
+    (:mod:`assistive_marl.locks`): a second training run on it is refused while this one lives."""
+    with claimed_run_dir(run_dir, f"train {learner.name}"):
+        return _train_locked(learner, population, run_dir, progress, hooks or TrainingHooks())
+
+
+@contextlib.contextmanager
+def claimed_run_dir(run_dir: str, command: str) -> Iterator[None]:
+    """Hold ``run_dir``'s lock, and remove what interrupted writes left in it."""
+    with directory_lock(run_dir, command):
+        if os.path.isdir(run_dir):
+            for orphan in remove_orphans(run_dir):
+                logger.info("removed %s, left by an interrupted write", orphan)
+        yield
+
+
+def _train_locked(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool,
+                  hooks: TrainingHooks) -> TrainedPolicy:
     config = learner.config
-    hooks = hooks or TrainingHooks()
     pool, model, loss, optimizer = training_setup(learner, population)
     modules = model.checkpoint_modules()
     checkpoints = os.path.join(run_dir, CHECKPOINT_DIR)

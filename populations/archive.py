@@ -29,7 +29,7 @@ import numpy as np
 
 import assistive_marl
 from assistive_marl.extras import missing_extra
-from assistive_marl.files import write_json_atomic
+from assistive_marl.files import STAGING_MARK, fsync_directory, write_json_atomic
 
 try:
     import torch
@@ -143,7 +143,7 @@ def write_archive(directory: str, spec: PopulationSpec, runs: Iterable[RunResult
         raise ArchiveError(f"{directory}: already exists (pass overwrite=True to replace it)")
     parent = os.path.dirname(directory)
     os.makedirs(parent, exist_ok=True)
-    staging = tempfile.mkdtemp(prefix=os.path.basename(directory) + ".writing-", dir=parent)
+    staging = tempfile.mkdtemp(prefix=os.path.basename(directory) + STAGING_MARK, dir=parent)
     try:
         files: dict[str, str] = {}
         run_entries, members = [], []
@@ -180,9 +180,14 @@ def write_archive(directory: str, spec: PopulationSpec, runs: Iterable[RunResult
             "files": files,
         }
         _write_json_atomic(os.path.join(staging, MANIFEST), manifest)
-        if os.path.exists(directory):
-            shutil.rmtree(directory)
+        old = None
+        if os.path.exists(directory):  # moved aside, not removed: the new tree is in place before the old one goes
+            old = tempfile.mkdtemp(prefix=os.path.basename(directory) + STAGING_MARK + "old-", dir=parent)
+            os.replace(directory, os.path.join(old, "archive"))
         os.replace(staging, directory)
+        fsync_directory(parent)
+        if old is not None:
+            shutil.rmtree(old)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

@@ -10,13 +10,15 @@ has finished (atomically, see :mod:`populations.archive`).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import shutil
 from typing import Any, Callable, Sequence
 
-from assistive_marl.files import write_atomic, write_json_atomic
+from assistive_marl.files import STAGING_MARK, remove_orphans, write_atomic, write_json_atomic
+from assistive_marl.locks import directory_lock
 from learners.rl.jobs import BACKENDS, Job, JobKey, run_jobs
 from populations.archive import DONE_FILE, RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec
@@ -71,6 +73,22 @@ def build_populations(
     for out in outs:
         if os.path.exists(out) and not overwrite:
             raise ValueError(f"{out}: already exists (choose another --out or remove it)")
+    with contextlib.ExitStack() as locks:  # one writer per archive (and its run directories)
+        for out in outs:
+            locks.enter_context(directory_lock(out, "populate"))
+        for out in outs:  # what an interrupted build of it left: partial files, staging folders
+            removed = remove_orphans(out + ".runs") if os.path.isdir(out + ".runs") else []
+            for name in os.listdir(os.path.dirname(out)):
+                if name.startswith(os.path.basename(out) + STAGING_MARK):
+                    shutil.rmtree(os.path.join(os.path.dirname(out), name), ignore_errors=True)
+                    removed.append(name)
+            for orphan in removed:
+                logger.info("removed %s, left by an interrupted write", orphan)
+        return _build_locked(targets, outs, backend, workers, address, overwrite, on_run_done)
+
+
+def _build_locked(targets: Sequence[tuple[PopulationSpec, str]], outs: list[str], backend: str, workers: int | None,
+                  address: str | None, overwrite: bool, on_run_done: Callable[[RunResult], None] | None) -> list[str]:
     alone = sum(len(spec.runs()) for spec, _ in targets) == 1  # one job: its own progress bar; several: one bar over the runs
     jobs, owner = [], {}
     for index, ((spec, _), out) in enumerate(zip(targets, outs)):

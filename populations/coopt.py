@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 import assistive_marl
 from assistive_marl.core import reduce_episode
-from assistive_marl.files import write_json_atomic
+from assistive_marl.files import atomic_path, write_json_atomic
 from assistive_marl.randomness import derive_seed
 from learners.rl.torch_env import AssistiveTorchEnv
 from learners.rl.checkpoint import load_checkpoint, save_checkpoint
@@ -165,7 +165,8 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
         mlp = actor_mlp(agents[g].actor)
         config = agents[g].net_config.actor()
         path = os.path.join(run_dir, f"{g}.safetensors")
-        save_policy(mlp, config, path)
+        with atomic_path(path, fsync=True) as partial:  # on the disk before the done file that names it
+            save_policy(mlp, config, partial)
         files[g], configs[g] = path, config.as_dict()
     stats = evaluate_run(
         spec, run, FrozenPolicy(actor_mlp(agents["human"].actor), agents["human"].net_config.actor()),
@@ -175,7 +176,7 @@ def run_coopt(spec: PopulationSpec, run: RunSpec, run_dir: str, *, progress: boo
                   "frames": budget.iterations * frames_per_batch})
     result = RunResult(run.run_id, run.human_action_penalty, run.seed, files["human"], files["robot"],
                        configs["human"], configs["robot"], stats)
-    write_json_atomic(done_path, result.__dict__)
+    write_json_atomic(done_path, result.__dict__, fsync=True)
     return result
 
 

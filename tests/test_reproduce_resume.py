@@ -53,8 +53,12 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None and not _finished(killed):
         time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)  # the pool's workers too
-    proc.wait()
+    proc.send_signal(signal.SIGTERM)  # to the main process only, as kill or a scheduler's time limit sends it
+    assert proc.wait(timeout=30) == 128 + signal.SIGTERM
+    if sys.platform.startswith("linux"):  # its pool's workers stopped with it
+        from test_reliability import _alive_in_group, _wait_for
+
+        _wait_for(lambda: not _alive_in_group(proc.pid), 10, "the run's workers to exit")
     done = _finished(killed)
     assert done and len(done) < 3, f"expected the kill between the first and the last job, finished: {done}"
     stamps = {name: (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns for name in done}

@@ -9,7 +9,9 @@ them. A crash mid-write leaves ``latest.json`` on the previous whole checkpoint.
 from __future__ import annotations
 
 import json
+import logging
 import os
+import re
 from typing import Any, Mapping
 
 import torch
@@ -22,6 +24,9 @@ __all__ = ["CHECKPOINT_DIR", "LATEST", "checkpoint_extra", "latest_pointer", "lo
 LATEST = "latest.json"
 STATE_PREFIX = "state."  #: the tensors of a checkpoint's ``state`` (what the loop carries between iterations)
 CHECKPOINT_DIR = "checkpoints"  #: a training run's folder of checkpoints, inside its run directory
+_NAME = re.compile(r"^ckpt-(\d{8})\.json$")
+
+logger = logging.getLogger(__name__)
 
 
 def _flatten_optimizer(prefix: str, optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) -> dict:
@@ -66,7 +71,7 @@ def save_checkpoint(
             tensors[f"module.{name}.{key}"] = value.detach().cpu().contiguous()
     optim_meta = {name: _flatten_optimizer(f"optim.{name}", opt, tensors) for name, opt in optimizers.items()}
     base = os.path.join(directory, f"ckpt-{step:08d}")
-    with atomic_path(base + ".safetensors") as partial:
+    with atomic_path(base + ".safetensors", fsync=True) as partial:
         save_file(tensors, partial)
     _write_json(base + ".json", {"step": step, "optimizers": optim_meta, "extra": dict(extra)})
     _write_json(os.path.join(directory, LATEST), {"step": step, "name": os.path.basename(base)})
@@ -79,24 +84,60 @@ def save_checkpoint(
     return base
 
 
-def latest_pointer(directory: str) -> dict[str, Any] | None:
-    """``latest.json`` of a checkpoint folder: the latest checkpoint's ``step`` and file ``name``
-    (None when there is none yet)."""
+def _steps_newest_first(directory: str) -> list[tuple[int, str]]:
+    """(step, name) of every checkpoint whose two files are in ``directory``, newest first."""
+    found = []
+    for file in os.listdir(directory):
+        match = _NAME.match(file)
+        if match and os.path.isfile(os.path.join(directory, file[: -len(".json")] + ".safetensors")):
+            found.append((int(match.group(1)), file[: -len(".json")]))
+    return sorted(found, reverse=True)
+
+
+def _read_pointer(directory: str) -> dict[str, Any] | None:
+    """``latest.json`` as written, or None (with a warning) when it is corrupt or names no whole checkpoint."""
     pointer = os.path.join(directory, LATEST)
-    if not os.path.isfile(pointer):
+    try:
+        with open(pointer, encoding="utf-8") as handle:
+            latest = json.load(handle)
+        step, name = int(latest["step"]), str(latest["name"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        logger.warning("%s: unreadable (%s); using the newest whole checkpoint beside it", pointer, err)
         return None
-    with open(pointer, encoding="utf-8") as handle:
-        return json.load(handle)
+    if not all(os.path.isfile(os.path.join(directory, name + suffix)) for suffix in (".json", ".safetensors")):
+        logger.warning("%s: points at %s, which is not there whole; using the newest whole checkpoint beside it", pointer, name)
+        return None
+    return {"step": step, "name": name}
+
+
+def _candidates(directory: str) -> list[dict[str, Any]]:
+    """The checkpoints to resume from, best first: the pointer's, then the others newest first."""
+    if not os.path.isdir(directory):
+        return []
+    pointed = _read_pointer(directory) if os.path.isfile(os.path.join(directory, LATEST)) else None
+    others = [{"step": step, "name": name} for step, name in _steps_newest_first(directory)
+              if pointed is None or name != pointed["name"]]
+    if pointed is None and not os.path.isfile(os.path.join(directory, LATEST)):
+        return []  # no pointer yet: the first checkpoint's files without it are an interrupted first write
+    return ([pointed] if pointed else []) + others
+
+
+def latest_pointer(directory: str) -> dict[str, Any] | None:
+    """The checkpoint a resume starts from: ``latest.json``'s ``step`` and file ``name``, or, where it is
+    corrupt or names files that are gone, the newest whole checkpoint's (None when there is none yet)."""
+    candidates = _candidates(directory)
+    return candidates[0] if candidates else None
 
 
 def checkpoint_extra(directory: str) -> dict[str, Any]:
     """The ``extra`` of the latest checkpoint (configs, counters), without reading its tensors."""
-    try:
-        name = latest_pointer(directory)["name"]
-        with open(os.path.join(directory, name + ".json"), encoding="utf-8") as handle:
-            return json.load(handle)["extra"]
-    except (OSError, ValueError, KeyError, TypeError) as err:  # TypeError: no checkpoint (no pointer)
-        raise ValueError(f"{directory}: checkpoint unreadable ({err})") from None
+    for candidate in _candidates(directory):
+        try:
+            with open(os.path.join(directory, candidate["name"] + ".json"), encoding="utf-8") as handle:
+                return json.load(handle)["extra"]
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            logger.warning("%s/%s.json: unreadable (%s); trying the checkpoint before it", directory, candidate["name"], err)
+    raise ValueError(f"{directory}: no readable checkpoint")
 
 
 def load_checkpoint(
@@ -110,16 +151,20 @@ def load_checkpoint(
 
     ``restore_rng=False`` leaves torch's global RNG alone (loading a model to use, not to resume);
     ``state``, if given, receives the checkpoint's ``state`` tensors (none if it has none)."""
-    latest = latest_pointer(directory)
-    if latest is None:
+    candidates = _candidates(directory)
+    if not candidates:
         return None
-    base = os.path.join(directory, latest["name"])
-    try:
-        tensors = load_file(base + ".safetensors")
-        with open(base + ".json", encoding="utf-8") as handle:
-            meta = json.load(handle)
-    except (OSError, ValueError) as err:
-        raise ValueError(f"{base}: checkpoint unreadable ({err})") from None
+    for candidate in candidates:
+        base = os.path.join(directory, candidate["name"])
+        try:
+            tensors = load_file(base + ".safetensors")
+            with open(base + ".json", encoding="utf-8") as handle:
+                meta = json.load(handle)
+            break
+        except Exception as err:  # noqa: BLE001 - OSError, a JSON ValueError, or safetensors' own SafetensorError
+            logger.warning("%s: checkpoint unreadable (%s); trying the one before it", base, err)
+    else:
+        raise ValueError(f"{directory}: no readable checkpoint (tried {[c['name'] for c in candidates]})")
     for module_name, module in modules.items():
         prefix = f"module.{module_name}."
         module.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}, strict=True)

@@ -13,17 +13,31 @@ running cluster, else one is started here). On Ray no shared disk is assumed: ea
 travel through Ray's object store (one copy per input), the output's files so far go with the task
 (a half-done job resumes from its checkpoint on whichever node takes it), the task runs in a
 temporary directory there, and every file it wrote comes back with its result and is written here,
-each file atomically, before the job counts as done. One bar shows jobs done, running and left,
+each file atomically and flushed to the disk, the result file last: a driver killed in between leaves
+a job that is not done and resumes. A result file that does not parse (truncated by a crash of
+another tool, edited by hand) is reported in one warning and its job run again. One bar shows jobs done, running and left,
 with an ETA that counts only the jobs that ran.
+
+Stopping: an exception in the main process (SIGINT, or SIGTERM, which the command line turns into
+one) terminates the pool's workers and cancels the Ray tasks before it goes on up, so nothing is left
+running; every file a worker wrote is whole (written atomically) and the rerun resumes from the last
+checkpoints. A pool worker ignores SIGINT (the main process stops it) and dies with its parent (Linux:
+a parent-death signal; elsewhere a check of its parent every second), so a main process killed by
+SIGKILL leaves no orphan writing into the directory.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import json
+import logging
 import multiprocessing
 import os
+import signal
+import sys
 import tempfile
+import threading
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple, Sequence
 
@@ -32,6 +46,8 @@ from learners.rl.job_progress import JobProgress
 from learners.rl.ray_session import BACKENDS, ray_session
 
 __all__ = ["BACKENDS", "Job", "JobKey", "read_tree", "run_jobs", "write_tree"]
+
+logger = logging.getLogger(__name__)
 
 
 class JobKey(NamedTuple):
@@ -63,8 +79,15 @@ class Job:
         return os.path.join(self.output, self.result) if self.result else self.output
 
     def done(self) -> bool:
-        """Whether the job finished (its result file is written last, atomically: whole if there)."""
-        return os.path.isfile(self.result_path)
+        """Whether the job finished: its result file (written last, atomically) is there and parses."""
+        if not os.path.isfile(self.result_path):
+            return False
+        try:
+            self.read()
+        except (OSError, ValueError) as err:
+            logger.warning("%s: result unreadable (%s); the job runs again", self.result_path, err)
+            return False
+        return True
 
     def read(self) -> Any:
         """A finished job's result, as running it returned it."""
@@ -88,16 +111,56 @@ def read_tree(path: str) -> dict[str, bytes]:
     return files
 
 
-def write_tree(path: str, files: dict[str, bytes]) -> None:
-    """Write ``files`` (as :func:`read_tree` gives them) under ``path``, each file atomically."""
-    for relative, blob in files.items():
-        write_atomic(os.path.join(path, relative) if relative else path, blob)
+def write_tree(path: str, files: dict[str, bytes], last: str | None = None, fsync: bool = False) -> None:
+    """Write ``files`` (as :func:`read_tree` gives them) under ``path``, each file atomically (``fsync``:
+    and flushed to the disk); ``last``, a relative path among them (a job's result), is written after
+    all the others."""
+    for relative, blob in sorted(files.items(), key=lambda item: item[0] == last):
+        write_atomic(os.path.join(path, relative) if relative else path, blob, fsync=fsync)
 
 
 def longest_first(jobs: Sequence[Job]) -> list[Job]:
     """The jobs by cost, largest first (stable): with more jobs than workers, starting the long ones
     first and leaving the short ones to fill the end keeps every worker busy to the last."""
     return sorted(jobs, key=lambda job: -job.cost)
+
+
+PARENT_CHECK_SECONDS = 1.0  #: where there is no parent-death signal: how often a worker checks that its parent lives
+STOP_GRACE_SECONDS = 5.0  #: how long a terminated worker may take to exit before it is killed
+
+
+def _exit_with_parent(parent: int) -> None:
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)
+        time.sleep(PARENT_CHECK_SECONDS)
+
+
+def _init_worker(parent: int) -> None:
+    """A pool worker: SIGINT ignored (the main process stops the pool), dies with its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # it died before the signal was set
+            os._exit(1)
+    else:
+        threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+
+
+def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Cancel what has not started, terminate the workers, and kill those that do not exit in time."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    children = multiprocessing.active_children()
+    for child in children:
+        child.terminate()
+    deadline = time.monotonic() + STOP_GRACE_SECONDS
+    for child in children:
+        child.join(max(0.0, deadline - time.monotonic()))
+        if child.is_alive():
+            child.kill()
+            child.join()
 
 
 def _call(job: Job) -> Any:
@@ -152,10 +215,15 @@ def run_jobs(jobs: Sequence[Job], workers: int, desc: str, *, backend: str = "lo
     if left and backend == "ray":
         _run_on_ray(left, workers, address, record)
     elif left and workers > 1:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_call, job): job.key for job in left}
-            for future in concurrent.futures.as_completed(futures):
-                record(futures[future], future.result())
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                                    initializer=_init_worker, initargs=(os.getpid(),)) as pool:
+            try:
+                futures = {pool.submit(_call, job): job.key for job in left}
+                for future in concurrent.futures.as_completed(futures):
+                    record(futures[future], future.result())
+            except BaseException:
+                _stop_workers(pool)
+                raise
     else:
         for job in left:
             record(job.key, _call(job))
@@ -176,9 +244,14 @@ def _run_on_ray(jobs: list[Job], workers: int, address: str | None, record: Call
             names = [os.path.basename(os.path.normpath(path)) for path in job.inputs]
             pending[remote.remote(job.function, names, os.path.basename(os.path.normpath(job.output)), output, job.args,
                                   *[shipped[p] for p in job.inputs])] = job
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            job = pending.pop(ready[0])
-            result, files = ray.get(ready[0])
-            write_tree(job.output, files)
-            record(job.key, result)
+        try:
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                job = pending.pop(ready[0])
+                result, files = ray.get(ready[0])
+                write_tree(job.output, files, last=job.result, fsync=True)
+                record(job.key, result)
+        except BaseException:
+            for ref in pending:  # a cluster joined at an address lives on: its tasks of this run stop
+                ray.cancel(ref, force=True)
+            raise
