@@ -57,7 +57,7 @@ from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.checkpoint import CHECKPOINT_DIR, latest_pointer
 from learners.rl.jobs import Job, JobKey, run_jobs
 from learners.rl.logger import logged_seconds
-from learners.rl.resources import PeakMemory, machine_record
+from learners.rl.resources import PeakMemory, check_workers_fit, machine_record
 
 __all__ = ["run_preset"]
 
@@ -220,6 +220,8 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         make_config(*_job_config(preset, spec_name, label, preset.seeds[0]))
     if address is not None and backend != "ray":
         raise ValueError(f"address: only with backend 'ray' (got backend {backend!r} and address {address!r})")
+    if backend == "local" and workers is not None and not tables_only:
+        check_workers_fit(workers)
     if tables_only:  # reads a running directory as it stands: its own writes are the tables, each atomic
         return _run_stages(preset_name, spec_names, names, out, backend, workers, address, tables_only)
     with directory_lock(out, f"reproduce --preset {preset_name}"):

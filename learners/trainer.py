@@ -120,9 +120,9 @@ class TrainedLearner(Learner):
         return self.loss_class(model, self.config)
 
     def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
-        with claimed_run_dir(run_dir, f"train {self.name}"):
-            write_run_info(run_dir, self)
-            return _train_locked(self, population, run_dir, True, TrainingHooks())
+        with claimed_run_dir(run_dir, f"train {self.name}"):  # the run info once the config is known to fit the population
+            return _train_locked(self, population, run_dir, True,
+                                 TrainingHooks(on_setup=lambda pool, robot: write_run_info(run_dir, self)))
 
     @classmethod
     def load(cls, run_dir: str) -> TrainedPolicy:
@@ -163,6 +163,12 @@ def training_setup(learner: TrainedLearner, population: HumanPopulation
     torch.set_num_threads(1)
     pool = training_pool(population, config)
     env = pool.env
+    horizon = env.vector.envs[0].max_steps
+    transitions = config.num_envs * horizon  # an iteration's batch: an episode of every scene
+    if config.minibatches > transitions:
+        pool.close()
+        raise ValueError(f"minibatches: expected at most the {transitions} transitions of an iteration "
+                         f"(num_envs {config.num_envs} x {horizon} steps), got {config.minibatches}")
     model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim,
                                           env.vector.envs[0].task_dim, len(env.members)))
     loss = learner.loss_module(model)

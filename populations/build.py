@@ -20,6 +20,8 @@ from typing import Any, Callable, Sequence
 from assistive_marl.files import STAGING_MARK, remove_orphans, write_atomic, write_json_atomic
 from assistive_marl.locks import directory_lock
 from learners.rl.jobs import BACKENDS, Job, JobKey, run_jobs
+from assistive_marl.vector import SCENE_BUDGET_VARIABLE
+from learners.rl.resources import check_workers_fit
 from populations.archive import DONE_FILE, RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec
 
@@ -69,6 +71,16 @@ def build_populations(
         raise ValueError(f"workers: expected a positive int, got {workers!r}")
     if address is not None and backend != "ray":
         raise ValueError("address: only with backend='ray'")
+    if backend == "local" and workers is not None:
+        check_workers_fit(workers)
+    if os.environ.get(SCENE_BUDGET_VARIABLE):  # a budget asked for (--max-scenes): co-optimization cannot play under it
+        from learners.rollout import scene_budget
+
+        budget = scene_budget()
+        for spec, _ in targets:
+            if spec.coopt.num_envs > budget:
+                raise ValueError(f"max-scenes: expected at least {spec.name!r}'s coopt.num_envs, {spec.coopt.num_envs} "
+                                 f"(co-optimization steps all its scenes together, and its humans depend on that count), got {budget}")
     outs = [os.path.abspath(out) for _, out in targets]
     for out in outs:
         if os.path.exists(out) and not overwrite:

@@ -41,3 +41,32 @@ def test_probe_refuses_a_window_longer_than_the_episode(mini_archive):
 
     with pytest.raises(ValueError, match=r"window: expected 1 to \d+ \(the episode's steps\), got 500"):
         probe_population(Population.load(mini_archive), episodes=1, window=500)
+
+
+def test_more_mini_batches_than_transitions_are_refused_before_the_run_directory(mini_archive, tmp_path):
+    pytest.importorskip("torchrl")
+    from learners.api import get_learner, make_config
+    from populations.archive import Population
+
+    run_dir = tmp_path / "run"
+    config = make_config("mlp", {"num_envs": 2, "minibatches": 201, "iterations": 1})
+    with pytest.raises(ValueError, match=r"^minibatches: expected at most the 200 transitions of an iteration "
+                                         r"\(num_envs 2 x 100 steps\), got 201$"):
+        get_learner("mlp")(config).train(Population.load(mini_archive), str(run_dir))
+    assert not run_dir.exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce", "--preset", "smoke", "--workers", "100000"], "workers: expected at most "),
+    (["reproduce", "--preset", "smoke", "--address", "127.0.0.1:1"], "address: only with backend 'ray' (got backend 'local'"),
+    (["populate", "itch-mini", "--max-scenes", "3"], "max-scenes: expected at least 'itch-mini''s coopt.num_envs, 4 "),
+])
+def test_commands_refuse_before_writing_anything(argv, message, tmp_path, capsys):
+    pytest.importorskip("torchrl")
+    from assistive_marl.cli import main
+
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("assistive-marl: error: ") and message in err, err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == []  # no lock file, no timing, no run directory

@@ -118,3 +118,20 @@ def test_a_run_written_before_a_knob_retired_still_loads(tmp_path):
             with pytest.raises(ValueError, match="unknown config key 'interactions'"):
                 read_run_info(str(run))
     assert make_config("lili", {}).interactions == 3 and make_config("rili", {}).interactions == 4
+
+
+def _numeric(value) -> bool:
+    if isinstance(value, (tuple, list)):
+        return bool(value) and all(_numeric(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def test_every_numeric_knob_declares_its_range():
+    """A numeric field without ``knob(..., low=..)`` would take any value unchecked: a new one fails here."""
+    from populations.specs import CoOptBudget
+
+    configs = [make_config(name) for name in list_learners()] + [CoOptBudget()]
+    undeclared = sorted({f"{type(c).__name__}.{f.name}" for c in configs for f in dataclasses.fields(c)
+                         if _numeric(getattr(c, f.name)) and f.metadata.get("range") is None})
+    assert undeclared == []
+    assert len({type(c) for c in configs}) >= 10  # every learner's config class, and the co-optimization budget's

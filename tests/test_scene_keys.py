@@ -164,5 +164,15 @@ def test_the_command_line_sets_the_scene_budget_for_its_workers(monkeypatch, cap
     with pytest.raises(SystemExit) as exit_info:
         main(["probe", "zoo:itch-d1", "--max-scenes", "0"])
     assert exit_info.value.code == 2 and "--max-scenes: expected a positive int, got '0'" in capsys.readouterr().err
+    from populations.archive import Population
+
+    seen = []
+
+    def load(path):  # what the command (and the workers it would start) sees
+        seen.append(os.environ.get("ASSISTIVE_MARL_MAX_SCENES"))
+        raise ValueError(f"{path}: not an archive")
+
+    monkeypatch.setattr(Population, "load", staticmethod(load))
     assert main(["probe", "no-such-archive", "--max-scenes", "7"]) == 2  # fails on the archive, after setting the budget
-    assert os.environ["ASSISTIVE_MARL_MAX_SCENES"] == "7"
+    assert seen == ["7"]
+    assert "ASSISTIVE_MARL_MAX_SCENES" not in os.environ  # given back as it was: no leak into later tests

@@ -14,7 +14,28 @@ import resource
 import sys
 from typing import Any
 
-__all__ = ["PeakMemory", "current_rss_mb", "machine_record", "peak_rss_mb", "reset_peak_rss"]
+__all__ = ["JOB_MEMORY_MB", "PeakMemory", "check_workers_fit", "current_rss_mb", "machine_record", "peak_rss_mb",
+           "reset_peak_rss"]
+
+#: what one job may take at the default scene budget (32 scenes: the records' largest peak, 1.3-1.5 GB)
+JOB_MEMORY_MB = 1536.0
+
+
+def physical_memory_mb() -> float | None:
+    """This machine's RAM (None where the OS does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_workers_fit(workers: int) -> None:
+    """A ValueError when ``workers`` local jobs at once could need more memory than the machine has."""
+    total = physical_memory_mb()
+    if total is not None and workers * JOB_MEMORY_MB > total:
+        most = max(1, int(total // JOB_MEMORY_MB))
+        raise ValueError(f"workers: expected at most {most} on this machine ({total / 1024:.1f} GB of memory, about "
+                         f"{JOB_MEMORY_MB / 1024:.1f} GB a job at the default scene budget), got {workers}")
 
 
 def machine_record() -> dict[str, Any]:
