@@ -65,6 +65,7 @@ nav:
       - Other trainers and play: trainers.md
       - Reproduction: reproduction.md
       - "Protocol: intervals, replicates, held-out people": protocol.md
+      - Reliability: reliability.md
   - Results:
       - Results: results.md
       - The standard preset: results-standard.md

@@ -43,6 +43,20 @@ def mini_archive(tmp_path_factory):
     return build_population(load_spec("itch-mini"), str(out), backend="local", workers=1)
 
 
+@pytest.fixture(scope="session")
+def smoke_run(mini_archive, tmp_path_factory):
+    """The smoke preset run once for the suite (one worker, the session's population): (results
+    directory, report). Tests read it; one that writes there only reruns the finished preset."""
+    import shutil
+
+    from experiments.pipeline import run_preset
+
+    out = tmp_path_factory.mktemp("smoke") / "results"
+    (out / "populations").mkdir(parents=True)
+    shutil.copytree(mini_archive, out / "populations" / "itch-mini")
+    return out, run_preset("smoke", str(out), workers=1)
+
+
 def kill_after_checkpoint(code: str, args: list[str], run_dir, min_step: int = 2, timeout: float = 120.0) -> int:
     """Run ``python -c code *args`` until its checkpoint reaches ``min_step``, SIGKILL it, return the step."""
     import json
@@ -125,3 +139,31 @@ def third_party(tmp_path, monkeypatch):
     monkeypatch.setenv("PYTHONPATH", str(root))  # for subprocesses
     yield str(root)
     sys.modules.pop("acme_learners", None)
+
+
+@pytest.fixture(scope="session")
+def ray_cluster(tmp_path_factory):
+    """One local Ray cluster for the suite, started from a clean environment (none of the pinned CPU
+    paths, no scene budget), so that what its workers get comes through ``ray_session``'s runtime_env
+    alone. Yields its address (HEAD:PORT)."""
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    from assistive_marl.determinism import NATIVE_VARIABLE, PINNED_CPU_PATHS
+    from assistive_marl.vector import SCENE_BUDGET_VARIABLE
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    clean = {k: v for k, v in os.environ.items() if k not in (*PINNED_CPU_PATHS, NATIVE_VARIABLE, SCENE_BUDGET_VARIABLE)}
+    ray = os.path.join(os.path.dirname(sys.executable), "ray")
+    temp = str(tmp_path_factory.mktemp("ray"))
+    subprocess.run([ray, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
+                    "--temp-dir", temp, "--disable-usage-stats"], env=clean, check=True, capture_output=True, timeout=120)
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray, "stop", "--force"], env=clean, capture_output=True, timeout=120)

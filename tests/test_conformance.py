@@ -20,15 +20,21 @@ from populations.archive import Population  # noqa: E402
 TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapt_episodes": 2,
         "adapt_select_members": 1, "adapter_iterations": 2}
 
-FRESH_PROCESS = (
+FRESH_PROCESS = (  # one process loads every run: the returns of each policy, as it plays from its files alone
     "import json, sys\n"
     "from learners.api import load_policy\n"
     "from learners.evaluation import member_evaluation\n"
     "from populations.archive import Population\n"
     "population = Population.load(sys.argv[1])\n"
-    "policy = load_policy(sys.argv[2])\n"
-    "print(json.dumps(member_evaluation(population, population.members(), policy, episodes=1).returns.tolist()))\n"
+    "print(json.dumps({run: member_evaluation(population, population.members(), load_policy(run), episodes=1).returns.tolist()\n"
+    "                  for run in sys.argv[2:]}))\n"
 )
+
+
+def _fresh_returns(archive: str, run_dirs: list[str]) -> dict[str, np.ndarray]:
+    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, archive, *run_dirs], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return {run: np.array(returns) for run, returns in json.loads(out.stdout.strip().splitlines()[-1]).items()}
 
 
 def _config(name: str) -> dict:
@@ -40,18 +46,21 @@ def _privileged(policy) -> bool:
     return hasattr(policy, "attach")  # the references read the scenes: they act only inside a rollout
 
 
-def conformance(name: str, archive: str, run_dir: str) -> None:
-    population = Population.load(archive)
+def _train(name: str, archive: str, run_dir: str):
     learner = get_learner(name)(make_config(name, {**_config(name), "seed": 1}))
-    trained = learner.train(population, run_dir)
-    assert isinstance(trained, RobotPolicy)
+    assert isinstance(learner.train(Population.load(archive), run_dir), RobotPolicy)
+    return learner
+
+
+def conformance(name: str, archive: str, run_dir: str, learner=None, fresh: np.ndarray | None = None) -> None:
+    """``learner`` / ``fresh``: the learner already trained in ``run_dir`` and its returns from a fresh process."""
+    population = Population.load(archive)
+    learner = learner or _train(name, archive, run_dir)
 
     # save / load: the run directory alone rebuilds the policy, in a process that never trained it
     policy = load_policy(run_dir)
     assert isinstance(policy, RobotPolicy)
-    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, archive, run_dir], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
-    fresh = np.array(json.loads(out.stdout.strip().splitlines()[-1]))
+    fresh = _fresh_returns(archive, [run_dir])[run_dir] if fresh is None else fresh
     here = member_evaluation(population, population.members(), policy, episodes=1).returns
     np.testing.assert_allclose(fresh, here, rtol=1e-6, atol=1e-6)
     assert np.isfinite(here).all()
@@ -86,9 +95,19 @@ def conformance(name: str, archive: str, run_dir: str) -> None:
     np.testing.assert_array_equal(member_evaluation(population, [member], policy, episodes=1).returns, before)
 
 
+@pytest.fixture(scope="module")
+def registered_runs(mini_archive, tmp_path_factory):
+    """Every registered learner trained once, and every run loaded in one fresh process."""
+    root = tmp_path_factory.mktemp("conformance")
+    learners = {name: _train(name, mini_archive, str(root / name)) for name in list_learners()}
+    fresh = _fresh_returns(mini_archive, [str(root / name) for name in learners])
+    return {name: (learner, str(root / name), fresh[str(root / name)]) for name, learner in learners.items()}
+
+
 @pytest.mark.parametrize("name", list_learners())
-def test_registered_learner_conforms(name, mini_archive, tmp_path):
-    conformance(name, mini_archive, str(tmp_path / name))
+def test_registered_learner_conforms(name, mini_archive, registered_runs):
+    learner, run_dir, fresh = registered_runs[name]
+    conformance(name, mini_archive, run_dir, learner, fresh)
 
 
 def test_plugin_learner_conforms(third_party, mini_archive, tmp_path):

@@ -51,9 +51,60 @@ def _build(tmp_path, name: str, extra: dict[str, str], pinned: bool) -> dict[str
 
 def test_pinned_paths_give_the_same_weights_on_an_avx2_only_cpu(tmp_path):
     pytest.importorskip("torchrl")
-    pinned = _build(tmp_path, "pinned", {}, True)
-    assert pinned == _build(tmp_path, "pinned-avx2", AVX2_ONLY_CPU, True)
     import torch
 
-    if torch.backends.cpu.get_cpu_capability() == "AVX512":  # where the native kernels are others, the pinning shows
-        assert _build(tmp_path, "native", {}, False) != pinned
+    if torch.backends.cpu.get_cpu_capability() != "AVX512":
+        pytest.skip("a CPU without AVX-512 runs the AVX2 kernels natively: pinned and emulated builds cannot differ here")
+    pinned = _build(tmp_path, "pinned", {}, True)
+    assert pinned == _build(tmp_path, "pinned-avx2", AVX2_ONLY_CPU, True)
+    assert _build(tmp_path, "native", {}, False) != pinned  # the native kernels are others: the pinning shows
+
+
+CHILD_PATHS = """
+import multiprocessing, os, sys
+
+
+def report(queue):
+    import torch
+
+    queue.put([os.environ.get("ATEN_CPU_CAPABILITY"), os.environ.get("MKL_CBWR"), torch.backends.cpu.get_cpu_capability()])
+
+
+if __name__ == "__main__":
+    from assistive_marl.cli import main
+
+    assert main(["envs", "--json"]) == 0  # pins first thing, as every command does
+    context = multiprocessing.get_context("spawn")  # as the pool's workers start
+    queue = context.Queue()
+    child = context.Process(target=report, args=(queue,))
+    child.start()
+    print(queue.get(timeout=120))
+    child.join()
+"""
+
+
+def _clean_environment() -> dict[str, str]:
+    from assistive_marl.vector import SCENE_BUDGET_VARIABLE
+
+    return {k: v for k, v in os.environ.items() if k not in (*PINNED_CPU_PATHS, NATIVE_VARIABLE, SCENE_BUDGET_VARIABLE)}
+
+
+def test_the_command_line_pins_the_paths_for_the_workers_it_spawns(tmp_path):
+    """From an environment without the variables: a spawned child of the command runs the pinned kernels
+    (without the command's own pin_cpu_paths() call it would run the CPU's own: this fails)."""
+    pytest.importorskip("torch")
+    script = tmp_path / "child.py"
+    script.write_text(CHILD_PATHS)
+    out = subprocess.run([sys.executable, str(script)], env=_clean_environment(), capture_output=True, text=True,
+                         timeout=300, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1].replace("'", '"')) == ["avx2", "AVX2,STRICT", "AVX2"]
+
+
+def test_ray_workers_of_a_clean_cluster_get_the_pinned_paths(ray_cluster):
+    """The cluster was started without the variables: its workers have them only through ray_session's runtime_env."""
+    from assistive_marl.determinism import cpu_paths
+    from learners.rl.ray_session import ray_session
+
+    with ray_session(1, ray_cluster) as ray:
+        paths = ray.get(ray.remote(num_cpus=1)(cpu_paths).remote())
+    assert {k: paths[k] for k in PINNED_CPU_PATHS} == PINNED_CPU_PATHS

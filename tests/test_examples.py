@@ -9,6 +9,7 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+@pytest.mark.slow
 def test_sb3_ppo_robot_beats_the_zero_robot_on_the_reacher():
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("torch")

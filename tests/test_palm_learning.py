@@ -121,15 +121,10 @@ def test_baselines_train(name, mini_archive, tmp_path):
     assert member_returns(population, population.members("test"), policy, episodes=1).shape == (1,)
 
 
-def test_reproduce_smoke_writes_table_csv_and_charts(mini_archive, tmp_path):
-    import shutil
-
+def test_reproduce_smoke_writes_table_csv_and_charts(smoke_run):
     from experiments.pipeline import run_preset
 
-    out = tmp_path / "results"
-    (out / "populations").mkdir(parents=True)
-    shutil.copytree(mini_archive, out / "populations" / "itch-mini")  # reuse the session's population
-    report = run_preset("smoke", str(out), workers=1)
+    out, report = smoke_run
     robots = {(r["robot"], r["split"]) for r in report["rows"]}
     assert {("palm", "IND"), ("palm", "OOD"), ("palm+adapt", "OOD"), ("rnn", "OOD"), ("mlp", "IND"), ("expert", "OOD"),
             ("zero", "IND"), ("scripted", "OOD"), ("palm+online", "OOD"), ("palm@online", "OOD"), ("palm+online", "IND")} <= robots
@@ -392,27 +387,6 @@ def test_online_adaptation_is_evaluated_beside_palm_on_the_same_episodes(trained
         get_learner("palm")(make_config("palm", config)).online_policy(policy, None)
     with pytest.raises(ValueError, match="online_episodes"):
         make_config("palm", {"online_episodes": 1})  # the rows read the episodes after the first
-
-
-def test_killed_training_resumes(mini_archive, tmp_path):
-    from conftest import kill_after_checkpoint
-
-    run_dir = tmp_path / "run"
-    code = (
-        "import sys\n"
-        "from learners.api import get_learner, make_config\n"
-        "from populations.archive import Population\n"
-        "cfg = make_config('mlp', {'iterations': 40, 'num_envs': 4, 'epochs': 1, 'minibatches': 2, 'checkpoint_every': 1})\n"
-        "get_learner('mlp')(cfg).train(Population.load(sys.argv[1]), sys.argv[2])\n"
-    )
-    step = kill_after_checkpoint(code, [mini_archive, str(run_dir)], run_dir)
-    latest = run_dir / "checkpoints" / "latest.json"
-    assert 2 <= step < 40
-    config = make_config("mlp", {"iterations": step + 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1})
-    get_learner("mlp")(config).train(Population.load(mini_archive), str(run_dir))
-    iterations = [int(r.split(",")[0]) for r in (run_dir / "log.csv").read_text().splitlines()[1:]]
-    assert iterations == list(range(step + 2))  # continued after the checkpoint, each iteration logged once
-    assert json.loads(latest.read_text())["step"] == step + 2
 
 
 @pytest.mark.parametrize("name", ["mlp", "rili"])

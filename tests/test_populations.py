@@ -183,7 +183,7 @@ def test_interrupted_write_leaves_nothing_that_loads(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["weights"]  # the staging directory is gone too
 
 
-def test_killed_run_resumes_from_checkpoint(tmp_path):
+def test_killed_run_resumes_from_checkpoint(tmp_path, monkeypatch):
     spec = load_spec("itch-mini").to_dict()
     spec["coopt"] = dict(spec["coopt"], iterations=8, checkpoint_every=2)
     spec_path = tmp_path / "spec.json"
@@ -200,10 +200,21 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
     assert 2 <= step < 8, "the run should have been killed part-way"
     assert not (run_dir / "result.json").exists()
 
+    import populations.coopt as coopt
     from populations.coopt import run_coopt
 
+    batches = []  # what the resumed process collects: a restart from step 0 would collect all 8 batches
+    real_collector = coopt.Collector
+
+    def counting_collector(*args, **kwargs):
+        batches.append(kwargs["total_frames"] // kwargs["frames_per_batch"])
+        return real_collector(*args, **kwargs)
+
+    monkeypatch.setattr(coopt, "Collector", counting_collector)
     loaded = load_spec(str(spec_path))
     result = run_coopt(loaded, loaded.runs()[0], str(run_dir), progress=False)
+    assert batches == [8 - step]
+    monkeypatch.setattr(coopt, "Collector", real_collector)
     assert result.stats["iterations"] == 8
     lines = (run_dir / "log.csv").read_text().splitlines()
     assert lines[0].startswith("iteration,episode_return")
@@ -219,12 +230,12 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
         assert (run_dir / name).read_bytes() == (straight / name).read_bytes(), name
 
 
-def test_ray_backend_builds_the_same_archive(tmp_path, mini_archive):
-    pytest.importorskip("ray")
-    path = build_population(load_spec("itch-mini"), str(tmp_path / "ray-pop"), backend="ray", workers=1)
+def test_ray_backend_builds_the_same_archive(tmp_path, mini_archive, ray_cluster):
+    path = build_population(load_spec("itch-mini"), str(tmp_path / "ray-pop"), backend="ray", workers=1, address=ray_cluster)
     population = Population.load(path)
     assert len(population.members()) == 4
-    # the same weights as the session's local build of the spec (Ray workers get the pinned CPU paths)
+    # the same weights as the session's local build of the spec: the cluster started without the pinned CPU paths,
+    # its workers get them from the runtime_env
     assert population.manifest["files"] == Population.load(mini_archive).manifest["files"]
     member = population.members("test")[0]
     action = population.human(member)(np.zeros((2, population.human(member).obs_dim), np.float32))

@@ -28,14 +28,13 @@ def _finished(out):
     return sorted(p.parent.name for p in runs.glob("*/evaluation.json")) if runs.exists() else []
 
 
-def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_path, monkeypatch):
+def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, smoke_run, tmp_path, monkeypatch):
     import learners.rl.jobs
     from experiments.pipeline import run_preset
 
     whole = _results_dir(tmp_path, "whole", mini_archive)
     uninterrupted = run_preset("smoke", str(whole), workers=2)
-    single = _results_dir(tmp_path, "single", mini_archive)
-    run_preset("smoke", str(single), workers=1)  # one process against two: the same table, evaluations and weights
+    single = smoke_run[0]  # one process against two: the same table, evaluations and weights
     assert (single / "results.csv").read_text() == (whole / "results.csv").read_text()
     assert "Learner jobs by the CPU that trained and evaluated them: " in (whole / "results.md").read_text()
     for path in sorted((whole / "runs").rglob("*")):
@@ -92,8 +91,7 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, tmp_
     assert (killed / "results.csv").read_text() == (whole / "results.csv").read_text()
 
 
-def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path):
-    pytest.importorskip("ray")
+def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path, ray_cluster):
     from learners.rl.jobs import read_tree, write_tree
     from experiments.pipeline import run_preset
 
@@ -108,7 +106,7 @@ def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path
     # a half-done directory: one finished job's output must travel to (and back from) its task unchanged
     expected = run_preset("smoke", str(local), workers=1, learners=("mlp", "rnn"))
     shutil.copytree(local / "runs" / "itch-mini" / "mlp-s0", on_ray / "runs" / "itch-mini" / "mlp-s0")
-    got = run_preset("smoke", str(on_ray), workers=2, learners=("mlp", "rnn"), backend="ray")
+    got = run_preset("smoke", str(on_ray), workers=2, learners=("mlp", "rnn"), backend="ray", address=ray_cluster)
     assert got["rows"] == expected["rows"]
     for name in ("checkpoints/latest.json", "log.csv", "evaluation.json", "learner.json"):
         assert (on_ray / "runs" / "itch-mini" / "rnn-s0" / name).exists()

@@ -57,7 +57,7 @@ def test_train_on_a_zoo_population_from_the_command_line(tmp_path):
 
 def test_the_installed_wheel_carries_the_zoo(tmp_path):
     wheels, site = tmp_path / "wheels", tmp_path / "site"
-    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), ROOT],
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), ROOT],  # offline
                            capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stderr[-2000:]
     (wheel,) = wheels.glob("assistive_marl-*.whl")
