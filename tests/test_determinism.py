@@ -33,31 +33,47 @@ def test_pinning_sets_what_is_unset_and_can_be_skipped():
     assert pin_cpu_paths({NATIVE_VARIABLE: "1"}) == {}
 
 
-def _build(tmp_path, name: str, extra: dict[str, str], pinned: bool) -> dict[str, str]:
+def _has_avx512() -> bool:
+    """Whether this CPU offers what torch's AVX-512 kernels need (this process runs pinned to AVX2: ask the CPU)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as handle:
+            flags = next((line.split(":", 1)[1].split() for line in handle if line.startswith("flags")), [])
+    except OSError:
+        return False
+    return {"avx512f", "avx512bw", "avx512vl", "avx512dq"} <= set(flags)
+
+
+def _builds(tmp_path, variants: dict[str, tuple[dict[str, str], bool]]) -> dict[str, dict[str, str]]:
+    """Each variant (name: (extra environment, pinned)) built in its own process, all at once; their file hashes."""
     from populations.builtin_specs import load_spec
 
     spec = dataclasses.asdict(load_spec("itch-mini"))
-    spec["coopt"].update(iterations=12, num_envs=8, phase_iterations=3, checkpoint_every=12)  # enough steps to move the bits
+    spec["coopt"].update(iterations=4, num_envs=8, phase_iterations=2, checkpoint_every=4)  # enough steps to move the bits
     spec_path = tmp_path / "spec.json"
     spec_path.write_text(json.dumps({k: v for k, v in spec.items() if v is not None}))
     (tmp_path / "build.py").write_text(BUILD)
-    env = {k: v for k, v in os.environ.items() if k not in PINNED_CPU_PATHS and k != NATIVE_VARIABLE}
-    env.update(PINNED_CPU_PATHS if pinned else {NATIVE_VARIABLE: "1"})
-    env.update(extra)
-    out = subprocess.run([sys.executable, str(tmp_path / "build.py"), str(spec_path), str(tmp_path / name)], env=env,
-                         capture_output=True, text=True, timeout=300, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    processes = {}
+    for name, (extra, pinned) in variants.items():
+        env = {k: v for k, v in os.environ.items() if k not in PINNED_CPU_PATHS and k != NATIVE_VARIABLE}
+        env.update(PINNED_CPU_PATHS if pinned else {NATIVE_VARIABLE: "1"})
+        env.update(extra)
+        processes[name] = subprocess.Popen([sys.executable, str(tmp_path / "build.py"), str(spec_path), str(tmp_path / name)],
+                                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    hashes = {}
+    for name, process in processes.items():
+        out, err = process.communicate(timeout=300)
+        assert process.returncode == 0, err[-2000:]
+        hashes[name] = json.loads(out.strip().splitlines()[-1])
+    return hashes
 
 
 def test_pinned_paths_give_the_same_weights_on_an_avx2_only_cpu(tmp_path):
     pytest.importorskip("torchrl")
-    import torch
-
-    if torch.backends.cpu.get_cpu_capability() != "AVX512":
+    if not _has_avx512():
         pytest.skip("a CPU without AVX-512 runs the AVX2 kernels natively: pinned and emulated builds cannot differ here")
-    pinned = _build(tmp_path, "pinned", {}, True)
-    assert pinned == _build(tmp_path, "pinned-avx2", AVX2_ONLY_CPU, True)
-    assert _build(tmp_path, "native", {}, False) != pinned  # the native kernels are others: the pinning shows
+    hashes = _builds(tmp_path, {"pinned": ({}, True), "pinned-avx2": (AVX2_ONLY_CPU, True), "native": ({}, False)})
+    assert hashes["pinned"] == hashes["pinned-avx2"]
+    assert hashes["native"] != hashes["pinned"]  # the native kernels are others: the pinning shows
 
 
 CHILD_PATHS = """

@@ -56,7 +56,9 @@ def _wait_for(predicate, timeout: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def test_a_directory_has_one_writer_and_a_dead_holders_lock_is_taken_over(tmp_path, mini_archive):
+def test_a_directory_has_one_writer_and_a_dead_holders_lock_is_taken_over(tmp_path, mini_archive, capsys):
+    from assistive_marl.cli import main
+
     out = tmp_path / "results"
     source = tmp_path / "source"
     (source / "runs").mkdir(parents=True)  # a results directory to export from
@@ -67,10 +69,8 @@ def test_a_directory_has_one_writer_and_a_dead_holders_lock_is_taken_over(tmp_pa
                         ["export", str(source), str(out)],
                         ["train", "mlp", "--population", str(mini_archive), "--out", str(out)]):
             started = time.perf_counter()
-            refused = _cli(*command)
-            assert refused.returncode == 2, refused.stderr
-            lines = [x for x in refused.stderr.splitlines() if not x.startswith("pybullet build time")]  # pybullet's own, at import
-            line = "\n".join(lines)
+            assert main(command) == 2  # the command line's own entry, in this process: the holder is another
+            line = capsys.readouterr().err.strip()
             assert "\n" not in line and f"in use by pid {holder.pid} (reproduce --preset smoke, since " in line, line
             assert time.perf_counter() - started < 30  # at once: refused before any work
         assert not out.exists()  # nothing was written into the directory
