@@ -59,6 +59,7 @@ nav:
       - BedBathing-v0: envs/BedBathing-v0.md
       - Speed and memory: performance.md
   - Guides:
+      - Using it: usage.md
       - Architecture: architecture.md
       - Populations: populations.md
       - Learners: learners.md
