@@ -12,13 +12,17 @@ from assistive_marl.cli import nonnegative_int, positive_float, positive_int
 __all__ = ["add_commands", "parse_overrides"]
 
 
-def parse_overrides(pairs: list[str]) -> dict:
-    """``KEY=VALUE`` pairs as a dict, values parsed as JSON where they are JSON (else kept as strings)."""
+def parse_overrides(pairs: list[str], owned: dict[str, str] | None = None) -> dict:
+    """``KEY=VALUE`` pairs as a dict, values parsed as JSON where they are JSON (else kept as strings).
+    ``owned``: keys the command sets itself, with the option that sets them: a ``--set`` of one is
+    refused (it would be overridden without a word)."""
     overrides = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep:
             raise ValueError(f"--set {pair!r}: expected KEY=VALUE")
+        if owned and key in owned:
+            raise ValueError(f"--set {key}: this command sets {key} from {owned[key]}; expected {owned[key]}, not --set {key}")
         try:
             overrides[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -42,7 +46,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from populations.archive import Population
 
     population = Population.load(args.population)
-    config = make_config(args.learner, {**parse_overrides(args.set), "seed": args.seed})
+    config = make_config(args.learner, {**parse_overrides(args.set, owned={"seed": "--seed"}), "seed": args.seed})
     out = args.out or f"runs/{population.spec.name}/{args.learner}-s{args.seed}"
     get_learner(args.learner)(config).train(population, out)
     print(f"trained {args.learner} in {out}")
@@ -173,7 +177,8 @@ def _cmd_bench_learner(args: argparse.Namespace) -> int:
     if not args.population:
         raise ValueError("bench --learner: expected --population DIR (a population archive whose train humans it steps)")
     population = Population.load(args.population)
-    results = [bench_learner(name, population, parse_overrides(args.set), iterations=args.iterations)
+    overrides = parse_overrides(args.set, owned={"iterations": "--iterations", "seed": "its fixed seed 0"})
+    results = [bench_learner(name, population, overrides, iterations=args.iterations)
                for name in args.learner]
     print(json.dumps([r.as_dict() for r in results], indent=2) if args.json else format_learner_table(results))
     return 0

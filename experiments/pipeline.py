@@ -195,6 +195,22 @@ def _job_config(preset: Any, spec_name: str, label: str, seed: int) -> tuple[str
     return name, {**{k: v for k, v in merged.items() if k in accepted}, **changes, "seed": seed}
 
 
+def check_preset_keys(preset: Any) -> None:
+    """A ValueError for a key of the preset's budget (or of a spec's changes to it) that no registered
+    learner accepts: ``_job_config`` gives each learner the keys it has (a budget is shared by presets
+    of other learners), so a typo would otherwise vanish."""
+    from learners.api import list_learners
+
+    accepted = set()
+    for name in {*list_learners(), *(learner_of(preset, label)[0] for label in preset_learners(preset))}:
+        accepted |= {f.name for f in dataclasses.fields(get_learner(name).config_class)}
+    for where, config in (("learner_config", preset.learner_config),
+                          *((f"spec_learner_config[{s!r}]", c) for s, c in preset.spec_learner_config.items())):
+        unknown = sorted(set(config) - accepted)
+        if unknown:
+            raise ValueError(f"preset {where}: {unknown} is a field of no learner's config; expected one of {sorted(accepted)}")
+
+
 def seconds_per_frame(manifest: dict[str, Any]) -> float:
     """The population's co-optimization wall seconds per frame (median over its runs; 1.0 when the
     archive records no timing): how heavy a step of its env is, to order the jobs."""
@@ -216,6 +232,7 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     preset = PRESETS[preset_name]
     spec_names = preset_specs(preset, specs)
     names = tuple(learners or preset_learners(preset))  # row labels: a learner's name, or a variant's label
+    check_preset_keys(preset)
     for label, spec_name in itertools.product(names, spec_names):  # an unknown learner or a bad value: refused before any work
         make_config(*_job_config(preset, spec_name, label, preset.seeds[0]))
     if address is not None and backend != "ray":

@@ -164,12 +164,21 @@ def base_spec(population: str) -> str:
 def preset_populations(preset: Preset, spec_names: tuple[str, ...], out: str) -> dict[str, str]:
     """{population name: archive directory} a run of ``preset`` over ``spec_names`` evaluates on: each
     spec's archive, or with ``preset.draws`` each of its draws' (draw 0 the named archive, if any;
-    the others built under ``out/populations``)."""
+    a draw the zoo ships from the zoo, the others built under ``out/populations``)."""
     if not preset.draws:
         return {s: preset_archive(preset, s, out) for s in spec_names}
-    return {draw_name(s, i): (preset_archive(preset, s, out) if i == 0 and s in preset.archives
-                              else os.path.abspath(os.path.join(out, "populations", draw_name(s, i))))
-            for s in spec_names for i in preset.seeds}
+    return {draw_name(s, i): _draw_archive(preset, s, i, out) for s in spec_names for i in preset.seeds}
+
+
+def _draw_archive(preset: Preset, spec_name: str, draw: int, out: str) -> str:
+    """Draw 0: the preset's archive of the spec; a draw the zoo ships: its archive there; else built under ``out``."""
+    from populations.zoo import ZOO_DRAWS, zoo_path
+
+    if draw == 0 and spec_name in preset.archives:
+        return preset_archive(preset, spec_name, out)
+    name = draw_name(spec_name, draw)
+    return zoo_path(name) if name in ZOO_DRAWS and os.path.isfile(os.path.join(zoo_path(name), "manifest.json")) \
+        else os.path.abspath(os.path.join(out, "populations", name))
 
 
 def person_population(preset: Preset, population: str, seed: int) -> str | None:

@@ -44,7 +44,7 @@ def _cmd_probe(args: argparse.Namespace) -> int:
 
 def _cmd_zoo(args: argparse.Namespace) -> int:
     from populations.archive import Population
-    from populations.zoo import ZOO, zoo_path
+    from populations.zoo import ZOO, ZOO_DRAWS, zoo_path
 
     if args.rebuild:
         from populations.zoo_build import rebuild_zoo
@@ -55,7 +55,7 @@ def _cmd_zoo(args: argparse.Namespace) -> int:
         return 1 if any(differing.values()) else 0
     print("| name | env | runs | train / test members | loads as |")
     print("|---|---|---|---|---|")
-    for name in args.name or ZOO:
+    for name in args.name or (*ZOO, *ZOO_DRAWS):
         population = Population.load(zoo_path(name))
         counts = [len(population.members(split)) for split in ("train", "test")]
         print(f"| {name} | {population.env_id} | {len(population.manifest['runs'])} | {counts[0]} / {counts[1]} | zoo:{name} |")
@@ -82,7 +82,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     probe.set_defaults(func=_cmd_probe)
 
     zoo = sub.add_parser("zoo", help="the populations shipped in the package (load them as zoo:NAME), or rebuild and compare them")
-    zoo.add_argument("name", nargs="*", help="zoo archives (default: all)")
+    zoo.add_argument("name", nargs="*", help="zoo archives (default: all; --rebuild: the six, not the draws)")
     zoo.add_argument("--rebuild", metavar="DIR", default=None,
                      help="build them again from their specs into DIR and compare every weight hash with the shipped one")
     zoo.add_argument("--workers", type=positive_int, default=None, help="with --rebuild: parallel co-optimization runs")

@@ -70,3 +70,34 @@ def test_commands_refuse_before_writing_anything(argv, message, tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("assistive-marl: error: ") and message in err, err
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == []  # no lock file, no timing, no run directory
+
+
+def test_a_preset_key_no_learner_has_is_refused_not_dropped(tmp_path, monkeypatch):
+    pytest.importorskip("torchrl")
+    from experiments.pipeline import run_preset
+    from experiments.presets import PRESETS
+
+    typo = dataclasses.replace(PRESETS["smoke"], learner_config={**PRESETS["smoke"].learner_config, "iteration": 60})
+    monkeypatch.setitem(PRESETS, "typo", typo)
+    with pytest.raises(ValueError, match=r"^preset learner_config: \['iteration'\] is a field of no learner's config; "
+                                         r"expected one of \['actor_hidden', "):
+        run_preset("typo", str(tmp_path / "out"))
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "mlp", "--population", "zoo:itch-d1", "--set", "seed=5"],
+     "--set seed: this command sets seed from --seed; expected --seed, not --set seed"),
+    (["bench", "--learner", "mlp", "--population", "zoo:itch-d1", "--set", "iterations=3"],
+     "--set iterations: this command sets iterations from --iterations; expected --iterations, not --set iterations"),
+    (["bench", "--learner", "mlp", "--population", "zoo:itch-d1", "--set", "seed=3"],
+     "--set seed: this command sets seed from its fixed seed 0"),
+])
+def test_a_set_that_a_flag_would_override_is_refused(argv, message, tmp_path, capsys, monkeypatch):
+    pytest.importorskip("torchrl")
+    from assistive_marl.cli import main
+
+    monkeypatch.chdir(tmp_path)  # train's default run directory would go here
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
