@@ -90,7 +90,7 @@ def test_module_functions_and_metadata(env_id):
     par = module.parallel_env()
     assert par.metadata["name"].endswith("_v" + env_id.rsplit("-v", 1)[1])  # the id's version
     assert set(par.metadata["render_modes"]) == {"human", "rgb_array"}
-    assert par.metadata["render_fps"] > 0
+    assert par.metadata["render_fps"] == 10  # one frame per env step of 0.1 s
     assert par.possible_agents == ["human_0", "robot_0"]
     par.close()
 
@@ -171,6 +171,7 @@ def test_robot_observes_task_block(env_id):
 
 def test_torchrl_wrapper_check_env_specs(env_id):
     pytest.importorskip("torchrl")
+    import torch
     from torchrl.envs import PettingZooWrapper
     from torchrl.envs.utils import check_env_specs
 
@@ -180,6 +181,11 @@ def test_torchrl_wrapper_check_env_specs(env_id):
     check_env_specs(wrapped)
     td = wrapped.rollout(5)
     assert td["next", "human", "reward"].shape == (5, 1, 1)
+    # the reward is shared, and it is the task reward plus both action costs (the env pages' table)
+    assert torch.equal(td["next", "human", "reward"], td["next", "robot", "reward"])
+    info = td["next", "robot", "info"]
+    terms = info["task_reward"] + info["reward_human_action"] + info["reward_robot_action"]
+    torch.testing.assert_close(td["next", "robot", "reward"], terms.reshape(5, 1, 1))
     assert td["robot", "action"].shape[-1] == assistive_marl.make(env_id).robot_action_dim
     assert ("next", "robot", "info", "task_reward") in td.keys(True, True)
     wrapped.close()

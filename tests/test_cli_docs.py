@@ -22,11 +22,13 @@ def test_envs_json(capsys):
     assert itch["agents"]["robot_0"] == {"observation": [25], "action": [7]}
 
 
-def test_render_writes_gif(tmp_path):
+def test_render_writes_gif(tmp_path, capsys):
     out = tmp_path / "reach.gif"
     assert main(["render", "AssistiveReacher-v0", "--out", str(out), "--steps", "6", "--width", "64", "--height", "48"]) == 0
-    with Image.open(out) as gif:
-        assert gif.size == (64, 48) and gif.n_frames >= 2
+    assert f"wrote 7 frames to {out}" in capsys.readouterr().out  # the reset's frame, then one per step: 1 + 6
+    with Image.open(out) as gif:  # the demo arm moves every step, so no two frames merge
+        assert gif.size == (64, 48) and gif.n_frames == 7
+        assert gif.info["duration"] == 100  # 10 frames a second, the env's 0.1 s step
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".partial")]
 
 

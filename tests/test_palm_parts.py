@@ -154,6 +154,10 @@ def test_vrnn_per_step_kl_is_nonzero_and_its_prior_depends_on_the_history():
     state, kl, error, last_mu, prior_means = encoder(window)
     assert state.shape == (5, 64) and last_mu.shape == (5, 4) and prior_means.shape == (5, 4, 4)
     assert (kl > 0).all() and (error > 0).all()
+    # the recurrent state starts at zeros: the first prior's mean is the prior net's on a zero state, in every row
+    with torch.no_grad():
+        first_prior = encoder.prior(torch.zeros(1, 64))[:, :4]  # its output's first half is the mean
+    torch.testing.assert_close(prior_means[:, 0], first_prior.expand(5, 4))
     other = window.clone()
     other[:, 0] += 1.0  # a different first step
     _, _, _, _, other_priors = encoder(other)

@@ -84,24 +84,30 @@ def test_human_moving_arm_changes_robot_observation():
 
 
 @pytest.mark.parametrize(
-    "env_id, first, second",
+    "env_id, first, second, observed",
     [
+        # the human's observation ends with the task vector (forearm 0/1, along, cos, sin of around)
         (
             "ItchScratching-v0",
             {"itch": {"limb": "fore", "along": 0.2, "around": 0.0}, "human_action_penalty": 3.5},
             {"itch": {"limb": "upper", "along": 0.9, "around": 3.0}, "human_action_penalty": 3.5},
+            ([1.0, 0.2, 1.0, 0.0], [0.0, 0.9, np.cos(3.0), np.sin(3.0)]),
         ),
-        ("AssistiveReacher-v0", {"goal_angle": 0.0, "human_action_penalty": 1.0}, {"goal_angle": 3.0, "human_action_penalty": 1.0}),
-        ("BedBathing-v0", {"patch": {"along": 0.25}, "human_action_penalty": 3.5}, {"patch": {"along": 0.75}, "human_action_penalty": 3.5}),
+        # ... with the goal position: (0, 0.5) + 0.3 (cos, sin) of the goal angle
+        ("AssistiveReacher-v0", {"goal_angle": 0.0, "human_action_penalty": 1.0}, {"goal_angle": 3.0, "human_action_penalty": 1.0},
+         ([0.3, 0.5], [0.3 * np.cos(3.0), 0.5 + 0.3 * np.sin(3.0)])),
+        # ... with the patch's fraction along the forearm
+        ("BedBathing-v0", {"patch": {"along": 0.25}, "human_action_penalty": 3.5}, {"patch": {"along": 0.75}, "human_action_penalty": 3.5},
+         ([0.25], [0.75])),
     ],
 )
-def test_robot_observation_carries_nothing_of_the_task(env_id, first, second):
+def test_robot_observation_carries_nothing_of_the_task(env_id, first, second, observed):
     env = assistive_marl.make(env_id)
-    o1, i1 = env.reset(seed=4, options={"condition": first})
-    o2, i2 = env.reset(seed=4, options={"condition": second})
+    o1, _ = env.reset(seed=4, options={"condition": first})
+    o2, _ = env.reset(seed=4, options={"condition": second})
     np.testing.assert_array_equal(o1["robot_0"], o2["robot_0"])
-    assert not np.array_equal(o1["human_0"], o2["human_0"])
-    assert not np.array_equal(i1["robot_0"]["task"], i2["robot_0"]["task"])
+    for obs, expected in zip((o1, o2), observed):  # the task reaches the human, as documented
+        np.testing.assert_allclose(obs["human_0"][-len(expected):], expected, rtol=0, atol=1e-6)
     env.close()
 
 

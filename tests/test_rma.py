@@ -64,5 +64,13 @@ def test_the_deployed_policy_never_reads_the_factors(mini_archive, tmp_path):
     policy = load_policy(run_dir)
     assert policy.model.in_keys == ("history", "observation")
     policy.reset(2)
-    assert policy.act(np.zeros((2, 25), dtype=np.float32)).shape == (2, 7)  # acts from the window alone
-    assert policy.latent().shape == (2, 4)
+    action = policy.act(np.zeros((2, 25), dtype=np.float32))
+    # at an episode's start the window is 3 rows of padding and (o_0, 0, 0): with o_0 = 0, all zeros
+    window, observation = torch.zeros(2, 4, 25 + 4 + 7), torch.zeros(2, 25)
+    assert torch.equal(policy.inputs[0], window)
+    with torch.no_grad():  # z = phi(window) and pi(o, z): nothing else reaches the student's action
+        z = policy.model.adapter(window)
+        features = torch.cat((observation, z), dim=-1)
+        expected = torch.tanh(policy.model.actor_net.head(features)[0])
+    torch.testing.assert_close(torch.as_tensor(policy.latent()), z)
+    torch.testing.assert_close(torch.as_tensor(action), expected)

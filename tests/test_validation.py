@@ -95,16 +95,26 @@ def test_bad_conditions_refused(env_id, condition, pattern):
 
 def test_condition_given_and_partial(env_id):
     env = assistive_marl.make(env_id)
+    # the task vectors the env pages document: itch (forearm 0/1, along, cos around, sin around),
+    # bathing (along), reacher (cos, sin of the goal angle)
     if env_id == ITCH:
         given = {"itch": {"limb": "upper", "along": 0.25, "around": 1.0}, "human_action_penalty": 0.5}
+        task = [0.0, 0.25, math.cos(1.0), math.sin(1.0)]
     elif env_id == "BedBathing-v0":
         given = {"patch": {"along": 0.4}, "human_action_penalty": 0.5}
+        task = [0.4]
     else:
         given = {"goal_angle": 1.0, "human_action_penalty": 0.5}
+        task = [math.cos(1.0), math.sin(1.0)]
     _, info = env.reset(seed=0, options={"condition": given})
     assert env.condition == given
+    np.testing.assert_allclose(info["robot_0"]["task"], task, rtol=0, atol=1e-7)  # float32 of the documented vector
     _, info_partial = env.reset(seed=0, options={"condition": {"human_action_penalty": 2.0}})
     assert env.condition["human_action_penalty"] == 2.0
+    # the penalty given is the one charged: -C_H * 0.05 * |a_H| with |a_H| = 1 -> -2.0 * 0.05 = -0.1
+    unit = np.full(env.human_action_dim, 1.0 / math.sqrt(env.human_action_dim))
+    _, _, _, _, stepped = env.step({**zero_actions(env), "human_0": unit})
+    assert stepped["human_0"]["reward_human_action"] == pytest.approx(-0.1, rel=1e-9)
     # a partial condition leaves the random stream of the rest as with none
     _, info_none = env.reset(seed=0)
     np.testing.assert_array_equal(info_partial["robot_0"]["task"], info_none["robot_0"]["task"])

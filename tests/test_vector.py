@@ -41,16 +41,23 @@ def test_batched_scenes_equal_single_envs_seeded_alike(env_id):
 
 
 def test_vector_bad_actions_and_masked_reset():
+    def goal(angle):  # the human's task block: the goal at (0, 0.5) + 0.3 (cos, sin) of its angle
+        return [0.3 * np.cos(angle), 0.5 + 0.3 * np.sin(angle)]
+
     vec = VectorEnv("AssistiveReacher-v0", 2)
-    vec.reset(seed=0, options={"conditions": [{"goal_angle": 0.5}, None]})
+    obs, _ = vec.reset(seed=0, options={"conditions": [{"goal_angle": 0.5}, None]})
     assert vec.conditions[0]["goal_angle"] == 0.5
+    np.testing.assert_allclose(obs["human_0"][0, 8:10], goal(0.5), rtol=0, atol=1e-6)  # scene 0 plays the condition given
+    np.testing.assert_allclose(obs["human_0"][1, 8:10], goal(vec.conditions[1]["goal_angle"]), rtol=0, atol=1e-6)  # scene 1 its draw
     with pytest.raises(ValueError, match=r"robot_0.*expected shape \(2, 2\)"):
         vec.step({"human_0": np.zeros((2, 2)), "robot_0": np.zeros((3, 2))})
     with pytest.raises(ValueError, match=r"human_0.*scenes \[1\]"):
         vec.step({"human_0": np.array([[0, 0], [np.nan, 0]]), "robot_0": np.zeros((2, 2))})
     before = vec.conditions[1]
-    vec.reset(mask=[True, False], options={"condition": {"goal_angle": 1.0}})
+    masked, _ = vec.reset(mask=[True, False], options={"condition": {"goal_angle": 1.0}})
     assert vec.conditions[0]["goal_angle"] == 1.0 and vec.conditions[1] == before
+    np.testing.assert_allclose(masked["human_0"][0, 8:10], goal(1.0), rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(masked["human_0"][1], obs["human_0"][1])  # the steps were refused: the scene not reset is as it was
     with pytest.raises(ValueError, match="mask"):
         vec.reset(mask=[True])
     vec.close()
