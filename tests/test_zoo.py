@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("torch")
 
 from populations.archive import ArchiveError, Population  # noqa: E402
-from populations.zoo import ZOO, resolve_population, zoo_path  # noqa: E402
+from populations.zoo import ZOO, ZOO_DRAWS, resolve_population, zoo_path, zoo_spec_path  # noqa: E402
 from populations.zoo_build import compare_hashes  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -28,6 +28,28 @@ def test_every_zoo_archive_loads():
     assert resolve_population("some/dir") == "some/dir"
     with pytest.raises(ValueError, match=r"unknown zoo population 'itch-d9': expected one of"):
         Population.load("zoo:itch-d9")
+
+
+def test_the_protocols_draws_ship_as_the_protocol_would_build_them():
+    """Each shipped draw ``itch-d2@i`` is the protocol preset's draw i: the spec the preset derives for it
+    (itch-d2 with co-optimization seed i), one run, its spec file beside the zoo's; the preset takes it
+    from the zoo instead of building it."""
+    from experiments.presets import PRESETS, population_spec, preset_populations
+    from populations.builtin_specs import load_spec
+
+    protocol = PRESETS["protocol"]
+    archives = preset_populations(protocol, ("itch-d2",), "/nonexistent")
+    assert ZOO_DRAWS == tuple(f"itch-d2@{i}" for i in range(1, 10))
+    for index, name in enumerate(ZOO_DRAWS, start=1):
+        population = Population.load(f"zoo:{name}")
+        wanted = population_spec(protocol, name).to_dict()
+        assert population.spec.to_dict() == wanted
+        assert load_spec(zoo_spec_path(name)).to_dict() == wanted
+        assert [run["seed"] for run in population.manifest["runs"]] == [index]
+        counts = [len(population.members(split)) for split in ("train", "test")]
+        assert counts == [len(Population.load("zoo:itch-d2").members(split)) for split in ("train", "test")]
+        assert archives[name] == zoo_path(name)
+    assert archives["itch-d2@0"] == zoo_path("itch-d2")
 
 
 def test_a_tampered_zoo_copy_is_refused_and_its_hashes_differ(tmp_path):
@@ -52,7 +74,11 @@ def test_train_on_a_zoo_population_from_the_command_line(tmp_path):
     run = str(tmp_path / "palm")
     assert main(["train", "palm", "--population", "zoo:itch-d1", "--out", run, "--set", "iterations=1", "--set", "num_envs=2",
                  "--set", "epochs=1", "--set", "minibatches=1", "--set", "checkpoint_every=1"]) == 0
-    assert os.path.isfile(os.path.join(run, "checkpoints", "latest.json"))
+    # iterations=1, checkpoint_every=1: one logged iteration (0) and the checkpoint after it (step 1)
+    with open(os.path.join(run, "checkpoints", "latest.json"), encoding="utf-8") as handle:
+        assert json.load(handle)["step"] == 1
+    with open(os.path.join(run, "log.csv"), encoding="utf-8") as handle:
+        assert [line.split(",")[0] for line in handle.read().splitlines()[1:]] == ["0"]
 
 
 def test_the_installed_wheel_carries_the_zoo(tmp_path):
@@ -67,8 +93,8 @@ def test_the_installed_wheel_carries_the_zoo(tmp_path):
     code = ("import populations, sys\n"
             "from populations.zoo import ZOO\n"
             "assert populations.__file__.startswith(sys.argv[1]), populations.__file__\n"
-            "print(sum(len(populations.load('zoo:' + n).members()) for n in ZOO))\n")
+            "print(sum(len(populations.load('zoo:' + n).members()) for n in ZOO), len(populations.load('zoo:itch-d2@9').members()))\n")
     env = {**os.environ, "PYTHONPATH": str(site)}
     out = subprocess.run([sys.executable, "-c", code, str(site)], capture_output=True, text=True, timeout=300, cwd=str(tmp_path), env=env)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip().splitlines()[-1] == str(128 + 128 + 48 + 48 + 288 + 24)
+    assert out.stdout.strip().splitlines()[-1] == f"{128 + 128 + 48 + 48 + 288 + 24} 48"  # the six, and a draw
