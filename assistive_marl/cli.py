@@ -192,7 +192,12 @@ class StopRequested(KeyboardInterrupt):
     is: the commands' cleanup runs (a pool's workers are terminated) and a rerun resumes."""
 
 
+_sigterm_received = False  # a library may catch the StopRequested and raise a plain KeyboardInterrupt (Ray's wait does)
+
+
 def _raise_stop(signum: int, frame: object) -> None:
+    global _sigterm_received
+    _sigterm_received = True
     raise StopRequested(signum)
 
 
@@ -200,6 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     pin_cpu_paths()  # before the commands' modules load torch: the same bits on any x86-64 machine
     parser = build_parser()
     args = parser.parse_args(argv)
+    global _sigterm_received
+    _sigterm_received = False
     previous = signal.signal(signal.SIGTERM, _raise_stop)
     budget = os.environ.get(SCENE_BUDGET_VARIABLE)
     if getattr(args, "max_scenes", None) is not None:  # the workers a command starts inherit it
@@ -226,10 +233,10 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:
-        name = "SIGTERM" if isinstance(err, StopRequested) else "SIGINT"
-        print(f"assistive-marl: {args.command} stopped by {name}; its workers were stopped, and the same command "
+        by = signal.SIGTERM if isinstance(err, StopRequested) or _sigterm_received else signal.SIGINT
+        print(f"assistive-marl: {args.command} stopped by {by.name}; its workers were stopped, and the same command "
               "resumes from the last checkpoints", file=sys.stderr)
-        return 128 + (signal.SIGTERM if isinstance(err, StopRequested) else signal.SIGINT)
+        return 128 + by
 
 
 if __name__ == "__main__":

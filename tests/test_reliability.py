@@ -307,3 +307,68 @@ def test_the_kill_point_counts_only_the_named_writes(tmp_path):
     with atomic_path(str(tmp_path / "c.txt")) as partial:  # without the variable, nothing is killed
         open(partial, "w").write("c")
     assert (tmp_path / "c.txt").read_text() == "c"
+
+
+def _descendants(root: int) -> set[int]:
+    """Every live process below ``root`` in the process tree (read from /proc)."""
+    parents = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/stat", encoding="utf-8") as handle:
+                fields = handle.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            parents[int(pid)] = int(fields[1])
+    found, frontier = set(), {root}
+    while frontier:
+        frontier = {pid for pid, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat", encoding="utf-8") as handle:
+                if handle.read().rsplit(")", 1)[1].split()[0] != "Z":
+                    alive.add(pid)
+        except OSError:
+            pass
+    return alive
+
+
+@linux_only
+@pytest.mark.slow
+def test_a_stopped_ray_run_leaves_no_task_or_cluster_process(tmp_path, mini_archive):
+    """SIGTERM to the driver of a run on a Ray cluster it started: its tasks are cancelled and the
+    cluster it started shut down; every process that was below it exits."""
+    pytest.importorskip("ray")
+    out = _smoke_results(tmp_path, "ray-stopped", mini_archive)
+    command = [sys.executable, "-m", "assistive_marl.cli", "reproduce", "--preset", "smoke", "--out", str(out),
+               "--workers", "2", "--backend", "ray"]
+    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(lambda: list(out.glob("runs/*/*/evaluation.json")), 180, "a first job done on Ray")
+        below = _descendants(proc.pid)
+        assert "ray::" in " ".join(_commands(below))  # the cluster's workers are among them
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert "stopped by SIGTERM" in proc.stderr.read()
+        _wait_for(lambda: not _alive(below), 30, f"the run's {len(below)} Ray processes to exit")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not os.path.exists(lock_path(str(out)))
+
+
+def _commands(pids: set[int]) -> list[str]:
+    names = []
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as handle:
+                names.append(handle.read().replace(b"\0", b" ").decode(errors="replace"))
+        except OSError:
+            pass
+    return names

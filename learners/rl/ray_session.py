@@ -7,6 +7,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
+import threading
 from typing import Any, Iterator
 
 from assistive_marl.determinism import NATIVE_VARIABLE, PINNED_CPU_PATHS
@@ -30,10 +32,14 @@ def ray_session(workers: int, address: str | None = None) -> Iterator[Any]:
     env_vars = {name: os.environ[name] for name in names if os.environ.get(name)}
     runtime_env = {"env_vars": env_vars} if env_vars else None
     if started_here:
+        main_thread = threading.current_thread() is threading.main_thread()
+        on_sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
         if address:
             ray.init(address=address, runtime_env=runtime_env)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING, runtime_env=runtime_env)
+        if main_thread and on_sigterm is not None:  # ray.init installs its own: the command's (a clean stop) comes back
+            signal.signal(signal.SIGTERM, on_sigterm)
     try:
         yield ray
     finally:
