@@ -72,6 +72,7 @@ nav:
       - The standard preset: results-standard.md
       - The paper's claims: paper-claims.md
       - Online adaptation: online-adaptation.md
+      - "New people: the plan": new-people.md
       - Tables re-read with t intervals: data/reread.md
       - Standard preset tables (t intervals): data/standard-results.md
       - Quick preset intervals: data/quick-results-intervals.md

@@ -16,13 +16,19 @@ def test_presets_with_draws_name_each_replicate_its_population():
 
     protocol = PRESETS["protocol"]
     assert protocol.draws and protocol.seeds == tuple(range(10)) and protocol.specs == ("reacher-far", "itch-d2", "bathing")
-    populations = preset_populations(protocol, ("itch-d2",), "/out")
-    assert list(populations) == [f"itch-d2@{i}" for i in range(10)]
+    populations = preset_populations(protocol, ("reacher-far", "itch-d2"), "/out")
+    assert list(populations) == [f"{s}@{i}" for s in ("reacher-far", "itch-d2") for i in range(10)]
     assert populations["itch-d2@0"].endswith("populations/zoo/itch-d2")  # draw 0: the shipped build
-    assert populations["itch-d2@3"] == "/out/populations/itch-d2@3"
+    assert populations["itch-d2@3"].endswith("populations/zoo/draws/itch-d2@3")  # a draw the zoo ships
+    assert populations["reacher-far@3"] == "/out/populations/reacher-far@3"  # one it does not: built under the run
     spec = population_spec(protocol, "reacher-far@3")
     assert (spec.name, spec.seeds, spec.human_action_penalties) == ("reacher-far@3", (3,), (0.5, 3.0))  # its own co-opt seed
     assert person_population(protocol, "itch-d2@9", 9) == "itch-d2@0" and person_population(PRESETS["standard"], "itch-d2", 0) is None
+    screen = PRESETS["new-people-screen"]  # docs/new-people.md: longer memory, on the shipped draws 0-2
+    assert screen.seeds == (0, 1, 2) and {label: config["window"] for label, (_, config) in screen.variants.items()} == {
+        "rnn-w16": 16, "rnn-w32": 32, "palm-w16": 16, "palm-w32": 32}
+    assert person_population(screen, "itch-d2@2", 2) == "itch-d2@0"
+    assert all("zoo" in path for path in preset_populations(screen, ("itch-d2",), "/out").values())  # nothing to build
     with pytest.raises(ValueError, match="Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2"):
         Preset(specs=("itch-d2",), seeds=(1, 2), draws=True)
 
