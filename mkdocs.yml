@@ -73,6 +73,7 @@ nav:
       - The paper's claims: paper-claims.md
       - Online adaptation: online-adaptation.md
       - "New people: the plan": new-people.md
+      - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
       - Tables re-read with t intervals: data/reread.md
       - Standard preset tables (t intervals): data/standard-results.md
       - Quick preset intervals: data/quick-results-intervals.md
