@@ -188,8 +188,7 @@ def _draw_archive(preset: Preset, spec_name: str, draw: int, out: str) -> str:
     if draw == 0 and spec_name in preset.archives:
         return preset_archive(preset, spec_name, out)
     name = draw_name(spec_name, draw)
-    return zoo_path(name) if name in ZOO_DRAWS and os.path.isfile(os.path.join(zoo_path(name), "manifest.json")) \
-        else os.path.abspath(os.path.join(out, "populations", name))
+    return zoo_path(name) if name in ZOO_DRAWS else os.path.abspath(os.path.join(out, "populations", name))
 
 
 def person_population(preset: Preset, population: str, seed: int) -> str | None:

@@ -120,9 +120,8 @@ class TrainedLearner(Learner):
         return self.loss_class(model, self.config)
 
     def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
-        with claimed_run_dir(run_dir, f"train {self.name}"):  # the run info once the config is known to fit the population
-            return _train_locked(self, population, run_dir, True,
-                                 TrainingHooks(on_setup=lambda pool, robot: write_run_info(run_dir, self)))
+        # the run info once the config is known to fit the population (inside the run directory's lock)
+        return train_robot(self, population, run_dir, hooks=TrainingHooks(on_setup=lambda pool, robot: write_run_info(run_dir, self)))
 
     @classmethod
     def load(cls, run_dir: str) -> TrainedPolicy:

@@ -19,8 +19,8 @@ from typing import Any, Callable, Sequence
 
 from assistive_marl.files import STAGING_MARK, remove_orphans, write_atomic, write_json_atomic
 from assistive_marl.locks import directory_lock
-from learners.rl.jobs import BACKENDS, Job, JobKey, run_jobs
 from assistive_marl.vector import SCENE_BUDGET_VARIABLE
+from learners.rl.jobs import BACKENDS, Job, JobKey, run_jobs
 from learners.rl.resources import check_workers_fit
 from populations.archive import DONE_FILE, RunResult, write_archive
 from populations.specs import PopulationSpec, RunSpec

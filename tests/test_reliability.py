@@ -32,18 +32,24 @@ def _cli(*args, env=None, timeout=120):
                           text=True, timeout=timeout, env=env)
 
 
-def _alive_in_group(group: int) -> list[str]:
-    """The processes of a process group still running (zombies, which run nothing, left out)."""
-    alive = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            with open(f"/proc/{pid}/stat", encoding="utf-8") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == group and fields[0] != "Z":
-            alive.append(pid)
-    return alive
+def _stat(pid) -> list[str] | None:
+    """/proc/PID/stat's fields after the command name (state first, then ppid, pgrp), None if gone."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="utf-8") as handle:
+            return handle.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
+def _running() -> dict[int, list[str]]:
+    """The stat fields of every process that runs (zombies, which run nothing, left out)."""
+    stats = {int(pid): _stat(pid) for pid in filter(str.isdigit, os.listdir("/proc"))}
+    return {pid: fields for pid, fields in stats.items() if fields and fields[0] != "Z"}
+
+
+def _alive_in_group(group: int) -> list[int]:
+    """The processes of a process group still running."""
+    return [pid for pid, fields in _running().items() if int(fields[2]) == group]
 
 
 def _wait_for(predicate, timeout: float, what: str):
@@ -310,16 +316,8 @@ def test_the_kill_point_counts_only_the_named_writes(tmp_path):
 
 
 def _descendants(root: int) -> set[int]:
-    """Every live process below ``root`` in the process tree (read from /proc)."""
-    parents = {}
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            with open(f"/proc/{pid}/stat", encoding="utf-8") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z":
-            parents[int(pid)] = int(fields[1])
+    """Every running process below ``root`` in the process tree."""
+    parents = {pid: int(fields[1]) for pid, fields in _running().items()}
     found, frontier = set(), {root}
     while frontier:
         frontier = {pid for pid, parent in parents.items() if parent in frontier} - found
@@ -328,15 +326,7 @@ def _descendants(root: int) -> set[int]:
 
 
 def _alive(pids: set[int]) -> set[int]:
-    alive = set()
-    for pid in pids:
-        try:
-            with open(f"/proc/{pid}/stat", encoding="utf-8") as handle:
-                if handle.read().rsplit(")", 1)[1].split()[0] != "Z":
-                    alive.add(pid)
-        except OSError:
-            pass
-    return alive
+    return set(pids) & set(_running())
 
 
 @linux_only

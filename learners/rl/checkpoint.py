@@ -112,13 +112,11 @@ def _read_pointer(directory: str) -> dict[str, Any] | None:
 
 def _candidates(directory: str) -> list[dict[str, Any]]:
     """The checkpoints to resume from, best first: the pointer's, then the others newest first."""
-    if not os.path.isdir(directory):
-        return []
-    pointed = _read_pointer(directory) if os.path.isfile(os.path.join(directory, LATEST)) else None
+    if not os.path.isfile(os.path.join(directory, LATEST)):
+        return []  # no pointer yet (a first checkpoint's files without it are an interrupted first write)
+    pointed = _read_pointer(directory)
     others = [{"step": step, "name": name} for step, name in _steps_newest_first(directory)
               if pointed is None or name != pointed["name"]]
-    if pointed is None and not os.path.isfile(os.path.join(directory, LATEST)):
-        return []  # no pointer yet: the first checkpoint's files without it are an interrupted first write
     return ([pointed] if pointed else []) + others
 
 
