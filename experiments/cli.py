@@ -30,15 +30,49 @@ def parse_overrides(pairs: list[str], owned: dict[str, str] | None = None) -> di
     return overrides
 
 
-def with_settings(learner, pairs: list[str]):
-    """``learner`` with the evaluation-time settings ``pairs`` (``--set KEY=VALUE``) in its config."""
+def adapter_plan(names: list[str], pairs: list[str], learner, run: str) -> list:
+    """The adapters ``names`` (``--adapter``) with their settings from ``pairs`` (``--set
+    ADAPTER.KEY=VALUE``, or ``KEY=VALUE`` when one adapter is named), each checked against ``learner``'s
+    frozen run ``run``: a training setting, a setting of an adapter not named, or an adapter that does
+    not apply to the run is refused with what is accepted."""
     import dataclasses
 
-    from learners.api import make_config
+    from learners.adapters import get_adapter, make_adapter
 
-    if pairs:  # training fields change nothing after training
-        learner.config = make_config(learner.name, {**dataclasses.asdict(learner.config), **parse_overrides(pairs)})
-    return learner
+    def field_of(name: str, key: str) -> bool:
+        return key in {f.name for f in dataclasses.fields(get_adapter(name).config_class)}
+
+    names = list(dict.fromkeys(names))
+    settings: dict[str, dict] = {name: {} for name in names}
+    training = {f.name for f in dataclasses.fields(learner.config)}
+    for key, value in parse_overrides(pairs).items():
+        adapter, dot, field = key.partition(".")
+        if not dot:
+            owners = [name for name in names if field_of(name, key)]
+            if len(owners) > 1:
+                raise ValueError(f"--set {key}: a setting of several adapters run ({owners}); expected ADAPTER.{key}=VALUE")
+            if not owners and key in training:
+                raise ValueError(f"--set {key}: a training setting of learner {learner.name!r}, frozen in {run}; "
+                                 "expected an adapter's setting, --set ADAPTER.KEY=VALUE")
+            if not owners:
+                raise ValueError(f"--set {key}: no adapter run here has it (adapters run: {names or 'none'}; --adapter NAME "
+                                 "runs one); expected ADAPTER.KEY=VALUE")
+            adapter, field = owners[0], key
+        get_adapter(adapter)  # an unknown adapter: refused with the known ones
+        if adapter not in settings:
+            raise ValueError(f"--set {key}: adapter {adapter!r} is not run by this command; add --adapter {adapter}")
+        settings[adapter][field] = value
+    plan = [make_adapter(name, values) for name, values in settings.items()]
+    return plan
+
+
+def checked_plan(plan: list, policy, learner, run: str) -> list:
+    """``plan`` with each adapter checked to apply to ``policy`` (a clear error otherwise)."""
+    for adapter in plan:
+        if not adapter.applies_to(policy):
+            raise ValueError(f"--adapter {adapter.name}: does not apply to {run} (learner {learner.name!r}); it adapts "
+                             "robots with PALM's model")
+    return plan
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -65,11 +99,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     learner, _ = read_run_info(args.run)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.run)
-    with_settings(learner, args.set)  # evaluation-time settings (e.g. PALM's adaptation)
+    plan = adapter_plan(args.adapter + (["algorithm2"] if args.adapt else []), args.set, learner, args.run)
+    plan = checked_plan(plan, policy, learner, args.run)
     population = Population.load(args.population)
-    if args.adapt_only and not (args.adapt and learner.adapts):
-        raise ValueError(f"--adapt-only: needs --adapt and a learner that adapts; {learner.name!r} with --adapt={args.adapt}")
-    result = evaluate_learner(learner, policy, population, args.episodes, adapt=args.adapt, adapt_members=args.adapt_members,
+    if args.adapt_only and not any(adapter.kind == "between" for adapter in plan):
+        raise ValueError("--adapt-only: needs an adapter that adapts between episodes (--adapt, or --adapter algorithm2)")
+    result = evaluate_learner(learner, policy, population, args.episodes, adapters=plan, adapt_members=args.adapt_members,
                               splits=() if args.adapt_only else ("train", "test"), adapt_split=args.adapt_split)
     needed = (args.adapt_split,) if args.adapt_only else ("train", "test")  # references on the splits the rows read
     zero, expert = (evaluate_reference(population, name, args.episodes, splits=needed) for name in ("zero", "expert"))
@@ -77,7 +112,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     where = "OOD" if args.adapt_split == "test" else "IND"
     rows += [(f"{where} before adaptation (same members)", args.adapt_split, "adapted_before"),
              (f"{where} adapted", args.adapt_split, "adapted")] if "adapted" in result else []
-    for split, name in (("train", "IND"), ("test", "OOD")):  # within-episode adaptation (e.g. --set adapt_online=offset)
+    for split, name in (("train", "IND"), ("test", "OOD")):  # within-episode adaptation (e.g. --adapter online-offset)
         rows += [(f"{name} without adapting, episodes 2+ with each person", split, f"online_{split}_before"),
                  (f"{name} adapting online, episodes 2+ with each person", split, f"online_{split}")] if f"online_{split}" in result else []
     for label, split, key in rows:
@@ -95,7 +130,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if "online" in result:
         print(f"within-episode adaptation: {json.dumps(result['online'])}")
     if args.json:
-        write_json(args.json, {"run": args.run, "config": dataclasses.asdict(learner.config), "adapt_split": args.adapt_split, **result})
+        write_json(args.json, {"run": args.run, "config": dataclasses.asdict(learner.config), "adapt_split": args.adapt_split,
+                               "adapter_configs": {a.name: dataclasses.asdict(a.config) for a in plan}, **result})
     return 0
 
 
@@ -143,12 +179,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_play(args: argparse.Namespace) -> int:
     import pybullet as p
 
-    from experiments.play import find_member, play, with_online
+    from experiments.play import find_member, play, with_adapters
     from learners.api import read_run_info
 
     learner, _ = read_run_info(args.robot)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.robot)
-    with_settings(learner, args.set)
+    plan = checked_plan(adapter_plan(args.adapter, args.set, learner, args.robot), policy, learner, args.robot)
     condition, population = None, None
     if args.population:
         from populations.archive import Population
@@ -157,9 +193,9 @@ def _cmd_play(args: argparse.Namespace) -> int:
         member = find_member(population, args.member)
         condition = member.condition
         print(f"you play member {member.id} ({member.split} split): condition {condition}")
-    policy = with_online(policy, learner, population)  # one that adapts to you within the episode, if the config asks
+    policy, adapt = with_adapters(policy, learner, plan, population)  # one that adapts to you within the episode, if asked
     try:
-        steps = play(args.env, policy, None, episodes=args.episodes, learner=learner, condition=condition, render_mode="human",
+        steps = play(args.env, policy, None, episodes=args.episodes, adapt=adapt, condition=condition, render_mode="human",
                      fps=args.fps)
     except p.error as err:
         raise ValueError(f"play: could not open the PyBullet GUI ({err}); it needs a display (e.g. Xvfb)") from None
@@ -195,8 +231,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     play.add_argument("--member", default=None, help="with --population: the member id (default: the first test member)")
     play.add_argument("--episodes", type=positive_int, default=5, help="episodes to play (q quits early)")
     play.add_argument("--fps", type=positive_float, default=10.0, help="steps per second (a 100-step episode lasts 10 s at 10)")
-    play.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                      help="an evaluation-time config field, e.g. adapt_online=offset (PALM adapts to you at every step)")
+    play.add_argument("--adapter", action="append", default=[],
+                      help="online-offset: the robot adapts to you at every step (PALM); algorithm2: the t key's settings")
+    play.add_argument("--set", action="append", default=[], metavar="ADAPTER.KEY=VALUE",
+                      help="an adapter's setting, e.g. online-offset.lr=0.2 (the run's training settings are frozen)")
     play.set_defaults(func=_cmd_play)
 
     bench = sub.choices["bench"]
@@ -221,17 +259,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     evaluate = sub.add_parser("eval", help="normalized reward and task metric of a trained run, IND and OOD")
     evaluate.add_argument("run", help="run directory written by train")
     evaluate.add_argument("--population", required=True, help="population archive directory, or zoo:NAME (a shipped one)")
-    evaluate.add_argument("--adapt", action="store_true",
-                          help="also adapt to each OOD human (learners that adapt, e.g. PALM), as reproduce does")
+    evaluate.add_argument("--adapter", action="append", default=[],
+                          help="also run this adapter (repeatable): algorithm2 (adapts to each OOD human before scoring), "
+                               "online-offset (adapts within the episode, on both splits)")
+    evaluate.add_argument("--adapt", action="store_true", help="--adapter algorithm2, as reproduce does for PALM")
     evaluate.add_argument("--adapt-members", type=positive_int, default=None, help="with --adapt: the first N OOD humans (default all)")
     evaluate.add_argument("--adapt-only", action="store_true",
                           help="with --adapt: only the adapted OOD humans, before and after (skip the whole splits)")
     evaluate.add_argument("--adapt-split", choices=("test", "train"), default="test",
                           help="with --adapt: the humans adapted to (train: a diagnostic of the adaptation in distribution)")
     evaluate.add_argument("--episodes", type=positive_int, default=2, help="evaluation episodes per member")
-    evaluate.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                          help="override an evaluation-time config field, e.g. adapt_select_by=return, or "
-                               "adapt_online=offset (PALM: also adapt within the episode, on both splits)")
+    evaluate.add_argument("--set", action="append", default=[], metavar="ADAPTER.KEY=VALUE",
+                          help="an adapter's setting, e.g. algorithm2.episodes=5 (KEY=VALUE when one adapter runs); "
+                               "training settings are frozen in the run and refused")
     evaluate.add_argument("--json", default=None, metavar="PATH", help="also write the evaluation (per-member returns, scores) here")
     evaluate.set_defaults(func=_cmd_eval)
 

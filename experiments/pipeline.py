@@ -51,6 +51,7 @@ from experiments.presets import (PRESETS, base_spec, draw_index, learner_of, per
                                  preset_populations, preset_specs)
 from experiments.tables import adaptation_gains, job_machines, summarize, write_json, write_results
 from experiments.timing import PEAK_PREFIX, Invocation, timing_totals
+from learners.adapters import make_adapter
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_people, evaluate_reference
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
@@ -102,10 +103,11 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
 
 
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,
-                 adapt_members: int | None, progress: bool = True, person_archive: str | None = None,
-                 person_draw: str | None = None) -> dict[str, Any]:
+                 adapt_members: int | None, adapters: dict[str, dict[str, Any]], progress: bool = True,
+                 person_archive: str | None = None, person_draw: str | None = None) -> dict[str, Any]:
     """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol
-    (``progress``: the training run's own bar, for a job run alone). With ``person_archive`` (another
+    with the preset's ``adapters`` (name -> settings; those that apply to the policy run) (``progress``:
+    the training run's own bar, for a job run alone). With ``person_archive`` (another
     population draw, named ``person_draw``), also on its humans: ``person`` (its train split: new
     people at trained task values) and ``person_test`` (its test split: new people at held-out values)."""
     import torch
@@ -126,7 +128,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
         if os.path.isfile(os.path.join(run_dir, "log.csv")):
             write_learning_curve(run_dir)
         evaluated = time.perf_counter()
-        out = evaluate_learner(learner, policy, population, episodes, adapt_members=adapt_members)
+        plan = [make_adapter(adapter, settings) for adapter, settings in adapters.items()]
+        out = evaluate_learner(learner, policy, population, episodes, adapters=plan, adapt_members=adapt_members)
         if person_archive is not None:
             out.update(evaluate_people(policy, Population.load(person_archive), episodes, learner.config.seed, person_draw))
     out.update(peak.record())
@@ -197,8 +200,9 @@ def _job_config(preset: Any, spec_name: str, label: str, seed: int) -> tuple[str
 
 def check_preset_keys(preset: Any) -> None:
     """A ValueError for a key of the preset's budget (or of a spec's changes to it) that no registered
-    learner accepts: ``_job_config`` gives each learner the keys it has (a budget is shared by presets
-    of other learners), so a typo would otherwise vanish."""
+    learner accepts (``_job_config`` gives each learner the keys it has: a budget is shared by presets
+    of other learners, so a typo would otherwise vanish), and for an adapter or adapter setting that
+    does not exist."""
     from learners.api import list_learners
 
     accepted = set()
@@ -209,6 +213,8 @@ def check_preset_keys(preset: Any) -> None:
         unknown = sorted(set(config) - accepted)
         if unknown:
             raise ValueError(f"preset {where}: {unknown} is a field of no learner's config; expected one of {sorted(accepted)}")
+    for adapter, settings in preset.adapters.items():  # an unknown adapter or setting: refused by name
+        make_adapter(adapter, settings)
 
 
 def seconds_per_frame(manifest: dict[str, Any]) -> float:
@@ -303,7 +309,7 @@ def _run_stages(preset_name: str, spec_names: tuple[str, ...], names: tuple[str,
             name, config = _job_config(preset, base_spec(spec_name), label, seed)
             full = make_config(name, config)
             person = person_population(preset, spec_name, seed)
-            args = (name, config, preset.eval_episodes, preset.adapt_members, alone)
+            args = (name, config, preset.eval_episodes, preset.adapt_members, preset.adapters, alone)
             function, inputs = ((_learner_job, (archive,)) if person is None
                                 else (_learner_job_with_people, (archive, every_archive[person])))
             jobs.append(Job(JobKey(spec_name, label, seed), function, run_path(out, spec_name, label, seed),

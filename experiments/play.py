@@ -14,12 +14,11 @@ action, in the env's action space, to +1 / -1; released, 0):
 | 5 | m | n |
 
 ``t`` adapts the robot to this person from the episodes played so far (PALM and its ablations:
-Algorithm 2's encoder steps on L_pred, with the run's own adaptation settings, on the person's
-recorded windows and actions), ``q`` ends the session. For a learner with a latent, the latent and,
-for PALM, its decoder's prediction of the person's next action are shown live as debug text. A
-robot that adapts within the episode (PALM with ``adapt_online="offset"``: ``--set`` on the command
-line) adapts to the person at every step, across the session's episodes, and shows how far it has
-moved its latent (``shift``).
+Algorithm 2's encoder steps on L_pred, with the ``algorithm2`` adapter's rate, steps and rule, on the
+person's recorded windows and actions), ``q`` ends the session. For a learner with a latent, the
+latent and, for PALM, its decoder's prediction of the person's next action are shown live as debug
+text. With ``--adapter online-offset`` the robot adapts to the person at every step, across the
+session's episodes, and shows how far it has moved its latent (``shift``).
 
 The loop is :func:`play`; it takes its keys from any callable, so a test drives it headless with
 scripted key presses (:class:`ScriptedKeys`) and the GUI with :func:`pybullet_keys`.
@@ -27,6 +26,7 @@ scripted key presses (:class:`ScriptedKeys`) and the GUI with :func:`pybullet_ke
 
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -37,7 +37,7 @@ import assistive_marl
 from assistive_marl.core import HUMAN, ROBOT
 
 __all__ = ["ADAPT_KEY", "KEY_PAIRS", "QUIT_KEY", "PlayStep", "ScriptedKeys", "describe", "find_member", "human_action_from_keys",
-           "play", "pybullet_keys", "with_online"]
+           "play", "pybullet_keys", "with_adapters"]
 
 logger = logging.getLogger(__name__)
 
@@ -113,18 +113,27 @@ def find_member(population: Any, member_id: str | None) -> Any:
     return members[member_id]
 
 
-def with_online(policy: Any, learner: Any, population: Any | None) -> Any:
-    """The learner's policy that adapts within the episode, prepared on ``population``, when its config
-    asks for one (an error names what is missing when it needs a population and has none); else ``policy``."""
-    online = learner.online_policy(policy, population)
-    if online is not None:
-        logger.info("adapting to you within the episode: %s", getattr(online, "settings", {}))
-    return policy if online is None else online
+def with_adapters(policy: Any, learner: Any, plan: Sequence[Any], population: Any | None) -> tuple[Any, Any]:
+    """The policy a person plays with and the adapter the ``t`` key runs: a ``"within"`` adapter of
+    ``plan`` makes the policy (prepared on ``population``'s train humans; an error names what is missing
+    when there is none); the ``t`` key runs the plan's ``"between"`` adapter, else the default
+    ``algorithm2`` where it applies, else nothing. Seeds and the KL weight are the run's."""
+    from learners.adapters import RunFacts, make_adapter
+
+    run = RunFacts(seed=learner.config.seed, config=learner.config)
+    for adapter in (a for a in plan if a.kind == "within"):
+        policy = adapter.adapt(policy, adapter.prepare(policy, population, run), None)
+        logger.info("adapting to you within the episode: %s", getattr(policy, "settings", {}))
+    between = next((a for a in plan if a.kind == "between"), None)
+    if between is None:
+        default = make_adapter("algorithm2")
+        between = default if default.applies_to(policy) else None
+    return policy, (None if between is None else functools.partial(_adapt, adapter=between, run=run))
 
 
-def _adapt(policy: Any, learner: Any, windows: list, actions: list) -> Any:
-    """Algorithm 2 on the person's recorded windows and actions, for a learner that adapts."""
-    if learner is None or not learner.adapts or not windows:
+def _adapt(policy: Any, windows: list, actions: list, *, adapter: Any, run: Any) -> Any:
+    """Algorithm 2 (``adapter``'s settings, ``run``'s KL weight) on the person's recorded windows and actions."""
+    if not windows:
         logger.info("adaptation: not available for this robot (or nothing recorded yet)")
         return policy
     if hasattr(policy, "latent_shift"):  # its bias was measured for the unadapted encoder
@@ -136,23 +145,25 @@ def _adapt(policy: Any, learner: Any, windows: list, actions: list) -> Any:
     from learners.palm.adaptation import optimize_encoder
 
     data = TensorDict({"history": torch.cat(windows), "human_action": torch.cat(actions)}, batch_size=[len(windows)])
-    config = learner.config
-    adapted = optimize_encoder(policy, data, config.adapt_lr, config.adapt_steps, config.kl_coeff, config.adapt_anchor_coeff,
-                               optimizer=config.adapt_optimizer, parameters=config.adapt_parameters,
-                               keep="last" if config.adapt_step_rule == "held-out" else "lowest")
+    settings = adapter.config
+    kl_coeff = run.config.kl_coeff if settings.kl_coeff is None else settings.kl_coeff
+    adapted = optimize_encoder(policy, data, settings.lr, settings.steps, kl_coeff, optimizer=settings.optimizer,
+                               parameters=settings.parameters, keep="last" if settings.step_rule == "held-out" else "lowest")
     logger.info("adapted to the person on %d steps: L_pred %.4f -> %.4f", len(windows), adapted.adaptation["loss_before"],
                 adapted.adaptation["loss_after"])
     return adapted
 
 
-def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *, episodes: int = 3, learner: Any = None,
+def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *, episodes: int = 3,
+         adapt: Callable[[Any, list, list], Any] | None = None,
          condition: dict[str, Any] | None = None, seed: int = 0, render_mode: str | None = None,
          env_kwargs: dict[str, Any] | None = None, on_step: Callable[[PlayStep], None] | None = None,
          fps: float | None = None, frames: list | None = None) -> list[PlayStep]:
     """Play ``episodes`` episodes, the human's action from ``keys`` each step (None: the env's GUI
     keyboard, with ``render_mode="human"``), the robot ``policy`` assisting; ``fps`` paces the steps
     for a person (None: as fast as they run); with ``render_mode="rgb_array"``, ``frames`` collects
-    a picture of each step (for a GIF)."""
+    a picture of each step (for a GIF); ``adapt(policy, windows, actions)`` is what the ``t`` key runs
+    (:func:`with_adapters`; None: the key does nothing)."""
     import time
 
     import torch
@@ -183,7 +194,10 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                     quit_now = True
                     break
                 if ADAPT_KEY in pressed:
-                    policy = _adapt(policy, learner, windows, actions)
+                    if adapt is None:
+                        logger.info("adaptation: not available for this robot")
+                    else:
+                        policy = adapt(policy, windows, actions)
                     policy.reset(1)
                 human_action = human_action_from_keys(pressed, act_dim)
                 robot_action = policy.act(obs[robot_agent][None].astype(np.float32))[0]

@@ -56,6 +56,9 @@ class Preset:
     spec_learner_config: dict[str, dict[str, Any]] = field(default_factory=dict)  #: per-spec overrides on top
     eval_episodes: int = 2  #: evaluation episodes per member
     adapt_members: int | None = None  #: OOD members adapted to per seed (None: all)
+    #: the evaluation plan's adapters (``learners.adapters``: name -> settings), each run on every job
+    #: whose robot it applies to (Algorithm 2 and the online offset: PALM and its ablations)
+    adapters: dict[str, dict[str, Any]] = field(default_factory=lambda: {"algorithm2": {}})
     population_overrides: dict[str, Any] = field(default_factory=dict)  #: changes to every spec's co-opt budget
     spec_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)  #: per-spec field changes (e.g. seeds)
     archives: dict[str, str] = field(default_factory=dict)  #: specs evaluated on an archive already built (``zoo:NAME`` or a path) instead of building them
@@ -82,15 +85,15 @@ PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
         specs=("reacher", "itch-d1"),
-        learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20,
-                        "adapt_online": "offset"},  # PALM's within-episode adaptation too: palm+online rows
+        learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
+        adapters={"algorithm2": {}, "online-offset": {}},  # PALM's within-episode adaptation too: palm+online rows
         spec_overrides={"reacher": {"seeds": (0,)}},
     ),
     "smoke": Preset(  # for tests: the tiny itch population, a few iterations, one seed
         specs=("itch-mini",),
         seeds=(0,),
-        learner_config={"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1,
-                        "adapt_episodes": 2, "adapt_online": "offset"},
+        learner_config={"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1},
+        adapters={"algorithm2": {"episodes": 2}, "online-offset": {}},
         eval_episodes=1,
         adapt_members=1,
     ),

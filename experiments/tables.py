@@ -42,21 +42,33 @@ from learners.rl.jobs import JobKey
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ADAPTED_SUFFIX", "CEILING", "CLEARANCE", "GAIN_SOURCES", "GOAL_BLIND_FLOOR", "headroom", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
+__all__ = ["ADAPTED_SUFFIX", "CEILING", "DEFAULT_ADAPTER_LABELS", "adapter_labels", "CLEARANCE", "GAIN_SOURCES", "GOAL_BLIND_FLOOR", "headroom", "ONLINE_SAME_SUFFIX", "ONLINE_SUFFIX", "adaptation_gains", "job_machines", "SAME_MEMBERS_SUFFIX", "ordered_robots", "summarize", "write_results", "write_json"]
 
 #: the tables' split names: in distribution, the held-out task range (the paper's OOD), another draw's
 #: humans at trained task values (new people), and another draw's humans at held-out values (both)
 SPLIT_NAMES = {"train": "IND", "test": "OOD", "person": "OOD-person", "person_test": "OOD-both"}
+#: an adapter's rows are ``<learner>+<label>`` (adapted) and ``<learner>@<same_label>`` (the frozen policy on
+#: the same people), with the labels its evaluation stores (``adapters``); these are Algorithm 2's and the
+#: online offset's, which runs evaluated before adapters were named carry without saying
+DEFAULT_ADAPTER_LABELS = {"between": ("adapt", "adapted"), "within": ("online", "online")}
 ADAPTED_SUFFIX = "+adapt"
 SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
 ONLINE_SUFFIX = "+online"  #: adapting within the episode: the episodes after the first with each person
 ONLINE_SAME_SUFFIX = "@online"  #: the unadapted policy on the same consecutive episodes
-#: the paired after - before readings: (what, after, before (evaluation keys), split, which returns)
-GAIN_SOURCES = (("adapt", "adapted", "adapted_before", "test", "returns"),
-                ("online", "online_test", "online_test_before", "test", "returns"),
-                ("online, first episode", "online_test", "online_test_before", "test", "first_returns"),
-                ("online", "online_train", "online_train_before", "train", "returns"),
-                ("online, first episode", "online_train", "online_train_before", "train", "first_returns"))
+#: the paired after - before readings: (adapter kind, what it adds to the label, after, before (evaluation
+#: keys), split, which returns)
+GAIN_SOURCES = (("between", "", "adapted", "adapted_before", "test", "returns"),
+                ("within", "", "online_test", "online_test_before", "test", "returns"),
+                ("within", ", first episode", "online_test", "online_test_before", "test", "first_returns"),
+                ("within", "", "online_train", "online_train_before", "train", "returns"),
+                ("within", ", first episode", "online_train", "online_train_before", "train", "first_returns"))
+
+
+def adapter_labels(evaluation: dict[str, Any]) -> dict[str, tuple[str, str]]:
+    """Per adapter kind, the (label, same_label) of an evaluation's adapter rows."""
+    stored = evaluation.get("adapters", {})
+    return {kind: (stored[kind]["label"], stored[kind]["same_label"]) if kind in stored else default
+            for kind, default in DEFAULT_ADAPTER_LABELS.items()}
 
 
 def write_json(path: str, data: Any) -> None:
@@ -78,14 +90,15 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
     for key, value in sorted(results.items()):
         population, robot, seed = key
         spec = base_spec(population)  # a row gathers a spec's draws: each run normalized by its own draw's references
-        sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", robot + ADAPTED_SUFFIX, None)]
+        (adapted, same), (online, online_same) = adapter_labels(value)["between"], adapter_labels(value)["within"]
+        sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", f"{robot}+{adapted}", None)]
         sources += [(split, f"online_{split}{before}", robot + suffix, None) for split in ("train", "test")
-                    for before, suffix in (("", ONLINE_SUFFIX), ("_before", ONLINE_SAME_SUFFIX))]
+                    for before, suffix in (("", f"+{online}"), ("_before", f"@{online_same}"))]
         sources += [(split, source, robot, None) for source, split in PERSON_SPLITS.items()]
         if "adapted_before" in value:  # measured as the adapted ones were: one member at a time
-            sources.append(("test", "adapted_before", robot + SAME_MEMBERS_SUFFIX, None))
+            sources.append(("test", "adapted_before", f"{robot}@{same}", None))
         elif "adapted" in value and len(value["adapted"]["returns"]) < len(value["test"]["returns"]):
-            sources.append(("test", "test", robot + SAME_MEMBERS_SUFFIX, len(value["adapted"]["returns"])))
+            sources.append(("test", "test", f"{robot}@{same}", len(value["adapted"]["returns"])))
         for split, source, label, first in sources:
             if source not in value:
                 continue
@@ -198,9 +211,11 @@ def adaptation_gains(results: dict[JobKey, Any]) -> list[dict[str, Any]]:
         zero, expert = results.get(JobKey(spec, ZERO)), results.get(JobKey(spec, EXPERT))
         if robot in REFERENCES or zero is None or expert is None:
             continue
-        for what, after, before, split, field in GAIN_SOURCES:
+        labels = adapter_labels(value)
+        for kind, reading, after, before, split, field in GAIN_SOURCES:
             if before not in value:
                 continue
+            what = labels[kind][0] + reading
             n = len(value[after][field])
             gains.append(((spec, robot, what, split), {"after": np.array(value[after][field]), "before": np.array(value[before][field]),
                                                        "zero": np.array(zero[split]["returns"][:n]),
@@ -217,10 +232,13 @@ def adaptation_gains(results: dict[JobKey, Any]) -> list[dict[str, Any]]:
 
 
 def _about(difference: dict[str, Any], focus: str) -> bool:
-    """Whether a difference compares ``focus`` (or its adapted rows) with another robot."""
-    names = {difference["better"], difference["worse"]}
-    return any(n in names for n in (focus, focus + ADAPTED_SUFFIX, focus + SAME_MEMBERS_SUFFIX, focus + ONLINE_SUFFIX,
-                                    focus + ONLINE_SAME_SUFFIX))
+    """Whether a difference compares ``focus`` (or its adapter rows) with another robot."""
+    return any(_base(n) == focus for n in (difference["better"], difference["worse"]))
+
+
+def _base(robot: str) -> str:
+    """The learner a row belongs to: ``palm`` for ``palm``, ``palm+adapt`` and ``palm@adapted``."""
+    return robot.split("+", 1)[0].split("@", 1)[0]
 
 
 def _gap(d: dict[str, Any]) -> str:
@@ -242,10 +260,17 @@ def _poi(d: dict[str, Any]) -> str:
 
 
 def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
-    """Learners in the order given (each followed by its adapted row), the others by name, then the references."""
-    order = [x for name in learners
-             for x in (name, name + SAME_MEMBERS_SUFFIX, name + ADAPTED_SUFFIX, name + ONLINE_SAME_SUFFIX, name + ONLINE_SUFFIX)]
-    rest = sorted((n for n in names if n not in REFERENCES), key=lambda n: (order.index(n) if n in order else len(order), n))
+    """Learners in the order given (each followed by its adapter rows: Algorithm 2's, the online offset's,
+    any other's), the others by name, then the references."""
+    within = (SAME_MEMBERS_SUFFIX, ADAPTED_SUFFIX, ONLINE_SAME_SUFFIX, ONLINE_SUFFIX)
+
+    def place(n: str) -> tuple:
+        base, rest = _base(n), n[len(_base(n)):]
+        if base not in learners:
+            return (len(learners), 0, n)
+        return (learners.index(base), -1 if not rest else within.index(rest) if rest in within else len(within), n)
+
+    rest = sorted((n for n in names if n not in REFERENCES), key=place)
     return rest + [r for r in (ZERO, SCRIPTED, EXPERT) if r in names]
 
 

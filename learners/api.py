@@ -3,9 +3,8 @@
 A learner has a ``name`` and a typed config dataclass (``config_class``). ``train`` fits a robot
 policy against humans sampled from a population's train split and leaves a run directory;
 ``load`` rebuilds the trained policy from that directory alone (the checkpoint carries the network
-config); ``adapt`` may adapt the policy to one new human from a budget of episodes with it (PALM's
-test-time optimization), after ``prepare_adaptation`` chose its settings on train humans. The
-default is no adaptation (``adapts`` is False).
+config). Adapting a trained policy to a new person is not the learner's: it is an adapter's
+(:mod:`learners.adapters`), with a config of its own, so a loaded run's config is never changed.
 
 A :class:`RobotPolicy` acts for B scenes at once from the robot's observations, keeping its own
 history per scene: ``reset(B)`` starts B episodes, ``act`` gives actions, ``observe`` tells it what
@@ -26,6 +25,7 @@ import abc
 import dataclasses
 import importlib
 import json
+import logging
 import os
 import pkgutil
 from importlib.metadata import entry_points
@@ -34,7 +34,7 @@ from typing import Any, Callable, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from assistive_marl.files import write_json_atomic
-from learners.rl.knobs import check_knobs, knob
+from learners.rl.knobs import check_knobs, knob, typed_overrides
 
 __all__ = [
     "ENTRY_POINT_GROUP", "HumanPopulation", "Learner", "LearnerConfig", "RobotPolicy", "get_learner", "list_learners",
@@ -42,6 +42,7 @@ __all__ = [
 ]
 
 ENTRY_POINT_GROUP = "assistive_marl.learners"
+logger = logging.getLogger(__name__)
 RUN_INFO = "learner.json"
 
 
@@ -93,7 +94,6 @@ class Learner(abc.ABC):
 
     name: ClassVar[str] = ""
     config_class: ClassVar[type[LearnerConfig]] = LearnerConfig
-    adapts: ClassVar[bool] = False  #: whether ``adapt`` changes the policy (tables add a "<name>+adapt" row)
 
     def __init__(self, config: LearnerConfig | None = None) -> None:
         config = config if config is not None else self.config_class()
@@ -109,22 +109,6 @@ class Learner(abc.ABC):
     def load(cls, run_dir: str) -> RobotPolicy:
         """The trained policy of ``run_dir``, rebuilt from its files alone."""
         raise NotImplementedError(f"learner {cls.name!r} does not implement load")
-
-    def prepare_adaptation(self, policy: RobotPolicy, population: HumanPopulation) -> dict[str, Any]:
-        """Choose the adaptation's settings on train humans only (never test ones); returns what was chosen."""
-        return {}
-
-    def adapt(self, policy: RobotPolicy, population: HumanPopulation, member: Any) -> RobotPolicy:
-        """Adapt ``policy`` to one new human (a population member) from a budget of episodes with it;
-        by default, no change."""
-        return policy
-
-    def online_policy(self, policy: RobotPolicy, population: HumanPopulation) -> RobotPolicy | None:
-        """A policy that adapts to each person within the episode, as it plays (its ``interactions``
-        consecutive episodes with one person; prepared on ``population``'s train humans only, a
-        ValueError when it needs them and ``population`` is None), when the learner's config asks for one
-        (tables add "<name>+online" rows); by default None."""
-        return None
 
 
 _REGISTERED: dict[str, type[Learner]] = {}
@@ -181,20 +165,7 @@ def get_learner(name: str) -> type[Learner]:
 def make_config(name: str, overrides: dict[str, Any] | None = None) -> LearnerConfig:
     """The learner's config with ``overrides`` (unknown keys and wrong types are refused by name)."""
     cls = get_learner(name).config_class
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    overrides = dict(overrides or {})
-    for key, value in overrides.items():
-        if key not in fields:
-            raise ValueError(f"learner {name!r}: unknown config key {key!r}; expected {sorted(fields)}")
-        default = getattr(cls(), key)
-        if isinstance(default, bool) != isinstance(value, bool) or (
-            isinstance(default, (int, float)) and not isinstance(value, (int, float))
-        ) or (isinstance(default, tuple) and not isinstance(value, (tuple, list))):
-            form = f" (a list: e.g. --set '{key}={json.dumps(list(default))}')" if isinstance(default, tuple) else ""
-            raise ValueError(f"learner {name!r}: config key {key!r} expected {type(default).__name__}{form}, got {value!r}")
-        if isinstance(default, tuple):
-            overrides[key] = tuple(value)
-    return cls(**overrides)
+    return cls(**typed_overrides(cls, dict(overrides or {}), f"learner {name!r}"))
 
 
 def write_run_info(run_dir: str, learner: Learner) -> None:
@@ -210,9 +181,21 @@ RETIRED_KNOBS: dict[str, Any] = {
 }
 
 
+#: PALM's test-time adaptation settings, stored in the configs of runs written before adaptation became
+#: the adapters' (``algorithm2``, ``online-offset``): they never changed training, so a stored run reads
+#: without them (one log line says so); the adapters' own configs hold them now
+ADAPTATION_KEYS = ("adapt_episodes", "adapt_lr", "adapt_steps", "adapt_lr_candidates", "adapt_optimizer", "adapt_schedule",
+                   "adapt_parameters", "adapt_step_rule", "adapt_select_members", "adapt_select_by", "adapt_accept",
+                   "adapt_anchor_coeff", "adapt_online", "online_episodes", "online_prior_weight", "online_lr", "online_steps")
+
+
 def _without_retired(name: str, config: dict[str, Any]) -> dict[str, Any]:
     fields = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
-    return {k: v for k, v in config.items() if k in fields or k not in RETIRED_KNOBS or v != RETIRED_KNOBS[k]}
+    adaptation = sorted(k for k in config if k in ADAPTATION_KEYS and k not in fields)
+    if adaptation:
+        logger.info("learner %r: the stored config's adaptation settings %s are the adapters' now (eval --adapter NAME "
+                    "--set NAME.KEY=VALUE); not read", name, adaptation)
+    return {k: v for k, v in config.items() if k not in adaptation and (k in fields or k not in RETIRED_KNOBS or v != RETIRED_KNOBS[k])}
 
 
 def read_run_info(run_dir: str) -> tuple[Learner, dict[str, Any]]:

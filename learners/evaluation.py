@@ -12,10 +12,11 @@ robot is any :class:`~learners.api.RobotPolicy`, or a reference by name (``zero`
 ``expert``: :mod:`learners.references`).
 
 :func:`evaluate_learner` is the one evaluation protocol, of ``reproduce`` and of ``eval`` alike: the
-policy on every member of both splits, then, for a learner that adapts, the adaptation's settings
-chosen on train humans and the policy adapted to each test human and evaluated with it; and, for a
-learner whose config asks for adaptation within the episode (``Learner.online_policy``), that policy
-and the unadapted one on the same consecutive episodes with every member of both splits.
+policy on every member of both splits, then, for each adapter of the plan that applies to the
+policy (:mod:`learners.adapters`): one that adapts between episodes prepared on train humans and the
+policy adapted to each test human and evaluated with it; one that adapts within the episode, its
+policy and the unadapted one on the same consecutive episodes with every member of both splits. The
+adapters' names and row labels are stored with the evaluation (``adapters``), which the tables read.
 """
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ import numpy as np
 
 import assistive_marl
 from assistive_marl.core import reduce_episode
+from learners.adapters import Adapter, RunFacts
 from learners.api import HumanPopulation, Learner, RobotPolicy
 from learners.references import REFERENCES, reference_policy
 from learners.rollout import Step, interactions_of, play_scenes
 
-__all__ = ["MemberEvaluation", "PERSON_SPLITS", "evaluate_learner", "evaluate_online", "evaluate_people", "member_evaluation", "online_scores", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
+__all__ = ["MemberEvaluation", "PERSON_SPLITS", "applying_adapters", "evaluate_learner", "evaluate_online", "evaluate_people", "member_evaluation", "online_scores", "member_returns", "normalized_mean_return", "normalized_rewards", "scores"]
 
 
 @dataclass
@@ -145,18 +147,15 @@ def online_scores(evaluation: MemberEvaluation) -> dict[str, Any]:
             "interaction_returns": returns.tolist(), "interaction_metric": metric.tolist()}
 
 
-def evaluate_online(learner: Learner, policy: RobotPolicy, population: HumanPopulation,
+def evaluate_online(adapter: Adapter, state: dict[str, Any], policy: RobotPolicy, population: HumanPopulation, seed: int,
                     splits: Sequence[str] = ("train", "test")) -> dict[str, Any]:
-    """The learner's within-episode adaptation (``online_policy``; nothing when it has none): with each
-    member of each split, one scene of the online policy's K consecutive episodes (what it learned of
-    the person carried over), and the unadapted ``policy`` on the same episodes and scene seeds
-    (``online_<split>`` and ``online_<split>_before``, as :func:`online_scores`), seeded by the
-    learner's seed; ``online``: the settings."""
-    online = learner.online_policy(policy, population)
-    if online is None:
-        return {}
-    seed, count = learner.config.seed, interactions_of(online)
-    out: dict[str, Any] = {"online": dict(getattr(online, "settings", {}), episodes=count)}
+    """A ``"within"`` adapter's policy (prepared in ``state``) with each member of each split: one scene
+    of its K consecutive episodes (what it learned of the person carried over), and the unadapted
+    ``policy`` on the same episodes and scene seeds (``online_<split>`` and ``online_<split>_before``, as
+    :func:`online_scores`), seeded by ``seed``; ``online``: the adapter's record."""
+    online = adapter.adapt(policy, state, None)
+    count = interactions_of(online)
+    out: dict[str, Any] = {"online": dict(adapter.record(state), episodes=count)}
     plain_count = interactions_of(policy)
     try:
         policy.interactions = count  # the same consecutive episodes, without adapting
@@ -184,27 +183,42 @@ def evaluate_people(policy: RobotPolicy, people: HumanPopulation, episodes: int,
     return out
 
 
+def applying_adapters(adapters: Sequence[Adapter], policy: RobotPolicy) -> list[Adapter]:
+    """The adapters of a plan that apply to ``policy``; two of one kind are refused (an evaluation has one
+    place for each kind's results)."""
+    kinds = [adapter.kind for adapter in adapters]
+    for kind in set(kinds):
+        if kinds.count(kind) > 1:
+            names = [adapter.name for adapter in adapters if adapter.kind == kind]
+            raise ValueError(f"adapters {names}: an evaluation runs at most one adapter of kind {kind!r}; expected one of them")
+    return [adapter for adapter in adapters if adapter.applies_to(policy)]
+
+
 def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPopulation, episodes: int, *,
-                     adapt: bool = True, adapt_members: int | None = None,
+                     adapters: Sequence[Adapter] = (), adapt_members: int | None = None,
                      splits: Sequence[str] = ("train", "test"), adapt_split: str = "test") -> dict[str, Any]:
     """The evaluation protocol: ``policy`` on both splits (seeded by the learner's seed; ``splits``
-    may leave them out) and, for a learner that adapts (unless ``adapt`` is False), its settings
-    chosen on train humans, then one adapted policy per test human (the first ``adapt_members``, or
-    all) evaluated with that human, and the unadapted policy evaluated the same way on the same
-    humans (``adapted_before``). ``adapt_split="train"`` adapts to train humans instead: a diagnostic
-    of the adaptation itself, in distribution (the protocol's tables use the test humans). A
-    learner's within-episode adaptation, when its config asks for one, on ``splits`` too
-    (:func:`evaluate_online`)."""
+    may leave them out) and each of ``adapters`` that applies to it (:func:`applying_adapters`). One
+    that adapts between episodes: prepared on train humans, then one adapted policy per test human
+    (the first ``adapt_members``, or all) evaluated with that human, and the unadapted policy evaluated
+    the same way on the same humans (``adapted_before``); ``adapt_split="train"`` adapts to train humans
+    instead: a diagnostic of the adaptation itself, in distribution (the protocol's tables use the
+    test humans). One that adapts within the episode: on ``splits`` (:func:`evaluate_online`)."""
     seed = learner.config.seed
+    run = RunFacts(seed=seed, config=learner.config)
     out: dict[str, Any] = {split: scores(member_evaluation(population, population.members(split), policy, episodes, seed=seed))
                            for split in splits}
-    if adapt and learner.adapts:
-        out["adaptation"] = learner.prepare_adaptation(policy, population)
+    applying = applying_adapters(adapters, policy)
+    if applying:
+        out["adapters"] = {a.kind: {"name": a.name, "label": a.label, "same_label": a.same_label} for a in applying}
+    for adapter in (a for a in applying if a.kind == "between"):
         if adapt_split not in ("train", "test"):
             raise ValueError(f"adapt_split: expected 'train' or 'test', got {adapt_split!r}")
+        state = adapter.prepare(policy, population, run)
+        out["adaptation"] = adapter.record(state)
         members = population.members(adapt_split)
         members = members[:adapt_members] if adapt_members else members
-        policies = [learner.adapt(policy, population, m) for m in members]
+        policies = [adapter.adapt(policy, state, m) for m in members]
         adapted = [member_evaluation(population, [m], p, episodes, seed=seed) for m, p in zip(members, policies)]
         # what each adaptation did (steps, losses, how far the latent moved): the diagnostics read these
         out["adaptation_records"] = [getattr(p, "adaptation", None) for p in policies]
@@ -214,6 +228,6 @@ def evaluate_learner(learner: Learner, policy: RobotPolicy, population: HumanPop
         for key, evaluations in (("adapted", adapted), ("adapted_before", before)):
             out[key] = {"returns": [float(a.returns[0]) for a in evaluations], "metric": [float(a.metric[0]) for a in evaluations],
                         "metric_name": evaluations[0].metric_name}
-    if splits:  # the config asks for it (``adapt`` is Algorithm 2's switch)
-        out.update(evaluate_online(learner, policy, population, splits))
+    for adapter in (a for a in applying if a.kind == "within" and splits):
+        out.update(evaluate_online(adapter, adapter.prepare(policy, population, run), policy, population, seed, splits))
     return out

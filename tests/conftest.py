@@ -43,6 +43,21 @@ def mini_archive(tmp_path_factory):
     return build_population(load_spec("itch-mini"), str(out), backend="local", workers=1)
 
 
+@pytest.fixture(scope="module")
+def trained_palm(mini_archive, tmp_path_factory):
+    """(population, learner, run directory) of PALM trained 2 tiny iterations on itch-mini, once per test module
+    (a module's tests may resume it)."""
+    from learners.api import get_learner, make_config
+    from populations.archive import Population
+
+    run_dir = str(tmp_path_factory.mktemp("palm") / "run")
+    population = Population.load(mini_archive)
+    tiny = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1}
+    learner = get_learner("palm")(make_config("palm", tiny))
+    learner.train(population, run_dir)
+    return population, learner, run_dir
+
+
 @pytest.fixture(scope="session")
 def smoke_run(mini_archive, tmp_path_factory):
     """The smoke preset run once for the suite (one worker, the session's population): (results

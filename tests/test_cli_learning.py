@@ -17,15 +17,15 @@ def test_layers_add_their_commands():
 
 def test_train_then_eval_with_adaptation(mini_archive, tmp_path, capsys):
     run = str(tmp_path / "palm")
-    assert main(["train", "palm", "--population", mini_archive, "--out", run, *SMALL, "--set", "adapt_episodes=2",
-                 "--set", "adapt_select_members=1"]) == 0
+    assert main(["train", "palm", "--population", mini_archive, "--out", run, *SMALL]) == 0
     capsys.readouterr()
-    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt"]) == 0
+    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt", "--set", "episodes=2",
+                 "--set", "select_members=1"]) == 0
     out = capsys.readouterr().out
     assert "IND: normalized reward" in out and "OOD: normalized reward" in out and "scratches" in out
     assert "OOD adapted: normalized reward" in out  # the same protocol as reproduce: the rate chosen on train humans
     assert "adaptation settings chosen on train humans" in out and "eval_loss" in out
-    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--set", "adapt_online=offset"]) == 0
+    assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapter", "online-offset"]) == 0
     out = capsys.readouterr().out
     assert "OOD adapting online, episodes 2+ with each person: normalized reward" in out and "OOD adapted" not in out
     assert "IND without adapting, episodes 2+ with each person" in out and 'within-episode adaptation: {"method": "offset"' in out
@@ -35,12 +35,12 @@ def test_eval_adapt_only_with_settings_writes_json(mini_archive, tmp_path, capsy
     import json
 
     run = str(tmp_path / "palm")
-    assert main(["train", "palm", "--population", mini_archive, "--out", run, *SMALL, "--set", "adapt_episodes=2",
-                 "--set", "adapt_select_members=1"]) == 0
+    assert main(["train", "palm", "--population", mini_archive, "--out", run, *SMALL]) == 0
     capsys.readouterr()
     path = str(tmp_path / "eval.json")
+    settings = ["--set", "algorithm2.episodes=2", "--set", "algorithm2.select_members=1"]
     assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt", "--adapt-only", "--adapt-members", "2",
-                 "--set", "adapt_select_by=return", "--set", "adapt_anchor_coeff=1.0", "--json", path]) == 0
+                 *settings, "--set", "algorithm2.schedule=per-episode", "--json", path]) == 0
     out = capsys.readouterr().out
     assert "IND:" not in out and "OOD before adaptation (same members)" in out and "OOD adapted" in out
     result = json.loads(open(path).read())
@@ -49,17 +49,18 @@ def test_eval_adapt_only_with_settings_writes_json(mini_archive, tmp_path, capsy
 
     expected = len(Population.load(mini_archive).members("test")[:2])
     assert len(result["adapted"]["returns"]) == len(result["adapted_before"]["returns"]) == expected >= 1
-    assert result["config"]["adapt_select_by"] == "return" and result["config"]["adapt_anchor_coeff"] == 1.0
-    assert result["adaptation"]["by"] == "return" and "lr=0,steps=0" in result["adaptation"]["eval_return"]
+    assert result["adapter_configs"]["algorithm2"]["schedule"] == "per-episode" and "schedule" not in result["config"]
+    assert result["adaptation"]["schedule"] == "per-episode" and set(result["adaptation"]["eval_loss"]) == {
+        f"lr={lr:g},steps=5" for lr in (1e-4, 1e-3, 1e-2, 1e-1, 1.0)}  # the per-episode loop fixes the step count
     # the diagnostic in distribution: adapting to train humans, scored against the train split's references
     assert main(["eval", run, "--population", mini_archive, "--episodes", "1", "--adapt", "--adapt-only", "--adapt-members", "1",
-                 "--adapt-split", "train", "--json", path]) == 0
+                 *settings, "--adapt-split", "train", "--json", path]) == 0
     assert "IND adapted" in capsys.readouterr().out and json.loads(open(path).read())["adapt_split"] == "train"
-    # a setting the learner does not have, and --adapt-only without --adapt, are refused by name
-    assert main(["eval", run, "--population", mini_archive, "--set", "adapt_by=return"]) == 2
-    assert "unknown config key 'adapt_by'" in capsys.readouterr().err
+    # a setting no adapter has, and --adapt-only without an adapter that adapts between episodes, are refused by name
+    assert main(["eval", run, "--population", mini_archive, "--adapt", "--set", "adapt_by=return"]) == 2
+    assert "--set adapt_by: no adapter run here has it" in capsys.readouterr().err
     assert main(["eval", run, "--population", mini_archive, "--adapt-only"]) == 2
-    assert "--adapt-only: needs --adapt" in capsys.readouterr().err
+    assert "--adapt-only: needs an adapter that adapts between episodes" in capsys.readouterr().err
 
 
 def test_eval_of_a_directory_that_is_not_a_run(mini_archive, tmp_path, capsys):

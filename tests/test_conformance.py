@@ -17,8 +17,7 @@ from learners.evaluation import member_evaluation  # noqa: E402
 from learners.frozen import FrozenHumanVectorEnv  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
-TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapt_episodes": 2,
-        "adapt_select_members": 1, "adapter_iterations": 2}
+TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapter_iterations": 2}
 
 FRESH_PROCESS = (  # one process loads every run: the returns of each policy, as it plays from its files alone
     "import json, sys\n"
@@ -83,15 +82,20 @@ def conformance(name: str, archive: str, run_dir: str, learner=None, fresh: np.n
         policy.reset(3)
         np.testing.assert_array_equal(policy.act(observations[0]), first)
 
-    # evaluate, adapt (a learner that adapts gives a new policy and leaves the trained one as it was)
+    # evaluate, adapt (every adapter that applies gives a new policy and leaves the trained one as it was)
+    from learners.adapters import RunFacts, make_adapter
+
     member = population.members("test")[0]
     before = member_evaluation(population, [member], policy, episodes=1).returns
-    settings = learner.prepare_adaptation(policy, population)
-    assert isinstance(settings, dict)
-    adapted = learner.adapt(policy, population, member)
-    assert isinstance(adapted, RobotPolicy)
-    assert (adapted is not policy) == learner.adapts
-    assert np.isfinite(member_evaluation(population, [member], adapted, episodes=1).returns).all()
+    run = RunFacts(seed=learner.config.seed, config=learner.config)
+    for adapter in (make_adapter("algorithm2", {"episodes": 2, "select_members": 1}), make_adapter("online-offset")):
+        if not adapter.applies_to(policy):
+            continue
+        state = adapter.prepare(policy, population, run)
+        assert isinstance(adapter.record(state), dict)
+        adapted = adapter.adapt(policy, state, None if adapter.kind == "within" else member)
+        assert isinstance(adapted, RobotPolicy) and adapted is not policy
+        assert np.isfinite(member_evaluation(population, [member], adapted, episodes=1).returns).all()
     np.testing.assert_array_equal(member_evaluation(population, [member], policy, episodes=1).returns, before)
 
 

@@ -24,14 +24,14 @@ def test_a_spec_without_seeds_or_penalties_is_refused_at_once():
             dataclasses.replace(spec, **{field: ()})
 
 
-def test_palm_adaptation_knobs_that_leave_no_candidate_are_refused():
+def test_algorithm2_settings_that_leave_no_candidate_are_refused():
     pytest.importorskip("torchrl")
-    from learners.api import make_config
+    from learners.adapters import make_adapter
 
-    with pytest.raises(ValueError, match="adapt_steps: expected an int >= 1, got 0"):
-        make_config("palm", {"adapt_steps": 0})
-    with pytest.raises(ValueError, match=r"adapt_lr_candidates: expected a sequence of numbers > 0, got \(0,\)"):
-        make_config("palm", {"adapt_lr_candidates": [0]})
+    with pytest.raises(ValueError, match="steps: expected an int >= 1, got 0"):
+        make_adapter("algorithm2", {"steps": 0})
+    with pytest.raises(ValueError, match=r"lr_candidates: expected a sequence of numbers > 0, got \(0,\)"):
+        make_adapter("algorithm2", {"lr_candidates": [0]})
 
 
 def test_probe_refuses_a_window_longer_than_the_episode(mini_archive):

@@ -51,7 +51,9 @@ def test_the_trainer_knobs_named_in_the_issue():
                                ("gamma", 1.5, "a number >= 0 and <= 1"), ("critic_loss", "huber", "one of")):
         with pytest.raises(ValueError, match=f"{key}: expected {expected}"):
             make_config("mlp", {key: bad})
-    assert get_learner("palm").config_class().adapt_lr_candidates[0] == 1e-4  # the paper's rate is a candidate
+    from learners.adapters import get_adapter
+
+    assert get_adapter("algorithm2").config_class().lr_candidates[0] == 1e-4  # the paper's rate is a candidate
 
 
 def test_commands_refuse_bad_counts_before_any_work(tmp_path, capsys):
@@ -128,10 +130,12 @@ def _numeric(value) -> bool:
 
 def test_every_numeric_knob_declares_its_range():
     """A numeric field without ``knob(..., low=..)`` would take any value unchecked: a new one fails here."""
+    from learners.adapters import get_adapter, list_adapters
     from populations.specs import CoOptBudget
 
     configs = [make_config(name) for name in list_learners()] + [CoOptBudget()]
+    configs += [get_adapter(name).config_class(**({"kl_coeff": 0.1} if name == "algorithm2" else {})) for name in list_adapters()]
     undeclared = sorted({f"{type(c).__name__}.{f.name}" for c in configs for f in dataclasses.fields(c)
                          if _numeric(getattr(c, f.name)) and f.metadata.get("range") is None})
     assert undeclared == []
-    assert len({type(c) for c in configs}) >= 10  # every learner's config class, and the co-optimization budget's
+    assert len({type(c) for c in configs}) >= 12  # every learner's and adapter's config class, and the co-optimization budget's

@@ -39,9 +39,11 @@ def test_registry_errors(third_party):
         make_config("acme", {"hiden": 1})
     with pytest.raises(ValueError, match=r"'hidden' expected int"):
         make_config("acme", {"hidden": "wide"})
-    with pytest.raises(ValueError, match=r"'adapt_lr_candidates' expected tuple \(a list: e\.g\. --set 'adapt_lr_candidates=\[0\.0001, "):
-        make_config("palm", {"adapt_lr_candidates": "0.0001,0.001"})  # what a user types on the command line
-    assert make_config("palm", {"adapt_lr_candidates": [1e-4, 1e-3]}).adapt_lr_candidates == (1e-4, 1e-3)
+    from learners.adapters import make_adapter
+
+    with pytest.raises(ValueError, match=r"'lr_candidates' expected tuple \(a list: e\.g\. --set 'lr_candidates=\[0\.0001, "):
+        make_adapter("algorithm2", {"lr_candidates": "0.0001,0.001"})  # what a user types on the command line
+    assert make_adapter("algorithm2", {"lr_candidates": [1e-4, 1e-3]}).config.lr_candidates == (1e-4, 1e-3)
     with pytest.raises(ValueError, match="expected a AcmeConfig"):
         get_learner("acme")(LearnerConfig())
 

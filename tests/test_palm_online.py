@@ -7,7 +7,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from learners.palm.modules import PALMModel, PALMNetConfig  # noqa: E402
-from learners.palm.online import LatentOffsetPolicy, MemberPosteriorPolicy, PooledLatentPolicy, fit_offset  # noqa: E402
+from learners.palm.online import LatentOffsetPolicy, fit_offset  # noqa: E402
 from learners.policy import TrainedPolicy  # noqa: E402
 
 
@@ -38,7 +38,7 @@ def test_the_offset_moves_to_a_planted_latent():
     assert decoder.weight.equal(weights)  # the decoder is read, never changed
 
 
-def test_a_mask_leaves_out_the_last_persons_actions_and_the_cap_holds():
+def test_a_mask_leaves_out_the_last_persons_actions():
     weights = torch.eye(2)
     decoder = _linear_decoder(weights)
     latents = torch.zeros(1, 4, 2)
@@ -46,9 +46,6 @@ def test_a_mask_leaves_out_the_last_persons_actions_and_the_cap_holds():
     mask = torch.tensor([[False, False, True, True]])
     fitted = fit_offset(decoder, latents, actions, torch.zeros(1, 2), prior_weight=0.0, lr=0.2, steps=500, mask=mask)
     torch.testing.assert_close(fitted, torch.tensor([[1.0, 0.0]]), atol=1e-4, rtol=0)
-    capped = fit_offset(decoder, latents, actions, torch.zeros(1, 2), prior_weight=0.0, lr=0.2, steps=500, mask=mask,
-                        max_norm=0.25)
-    torch.testing.assert_close(capped, torch.tensor([[0.25, 0.0]]), atol=1e-5, rtol=0)
 
 
 def _model() -> PALMModel:
@@ -94,26 +91,6 @@ def test_the_offset_stays_with_the_person_and_goes_with_a_new_one():
     assert copy.model is policy.model and copy.bias is policy.bias and copy.history.size == 0 and copy.lr == policy.lr
 
 
-def test_pooling_acts_on_the_running_mean_and_blend_zero_is_palm():
-    model = _model()
-    plain = _play(TrainedPolicy(model), 6)
-    for a, b in zip(plain, _play(PooledLatentPolicy(model, blend=0.0), 6)):
-        np.testing.assert_array_equal(a, b)
-    policy = PooledLatentPolicy(model, blend=1.0)
-    rng = np.random.default_rng(1)
-    policy.reset(3)
-    seen = []
-    for _ in range(130):  # past the history's first capacity (128): entries kept in order
-        policy.act(rng.uniform(-1, 1, (3, 6)).astype(np.float32))
-        seen.append(policy._last_mu)
-        torch.testing.assert_close(torch.as_tensor(policy.latent()), torch.stack(seen).mean(0), rtol=1e-5, atol=1e-6)
-        policy.observe(rng.uniform(-1, 1, (3, 2)).astype(np.float32), np.zeros((3, 3), np.float32))
-    latents, _, mask = policy.history.seen()
-    assert latents.shape[1] == 130 and mask.all() and latents[:, 129].equal(seen[-1])
-    with pytest.raises(ValueError, match="blend"):
-        PooledLatentPolicy(model, blend=1.5)
-
-
 def test_the_relative_offset_subtracts_the_train_humans_offset_after_as_many_steps():
     model = _model()
     bias = torch.arange(8, dtype=torch.float32).reshape(2, 4) / 10  # after 1 step, after 2 steps (and on)
@@ -125,54 +102,3 @@ def test_the_relative_offset_subtracts_the_train_humans_offset_after_as_many_ste
         expected = policy._last_mu - (0 if t == 0 else bias[min(t, 2) - 1])
         torch.testing.assert_close(torch.as_tensor(policy.latent()), expected)
         policy.observe(rng.uniform(-1, 1, (3, 2)).astype(np.float32), np.zeros((3, 3), np.float32))
-
-
-def test_the_member_posterior_concentrates_on_the_member_a_synthetic_person_is():
-    # a linear decoder and four members' latents; the person acts as D(mu_t + offset of member 2) plus noise:
-    # after 30 steps the posterior puts almost all its weight on member 2, and the head reads that offset
-    model = _model()
-    gen = torch.Generator().manual_seed(3)
-    model.decoder = _linear_decoder(torch.randn(2, 4, generator=gen))
-    anchors = torch.randn(4, 4, generator=gen)
-    policy = MemberPosteriorPolicy(model, anchors, noise=0.1)
-    offsets = anchors - anchors.mean(0)
-    rng = np.random.default_rng(4)
-    policy.reset(3)
-    assert torch.allclose(policy.weights(), torch.full((3, 4), 0.25))
-    for _ in range(30):
-        policy.act(rng.uniform(-1, 1, (3, 6)).astype(np.float32))
-        with torch.no_grad():
-            person = model.decoder(policy._last_mu + offsets[2]) + 0.1 * torch.randn(3, 2, generator=gen)
-        policy.observe(person.numpy(), np.zeros((3, 3), np.float32))
-    assert (policy.weights()[:, 2] > 0.99).all()
-    policy.act(rng.uniform(-1, 1, (3, 6)).astype(np.float32))
-    torch.testing.assert_close(torch.as_tensor(policy.latent()), policy._last_mu + offsets[2], atol=1e-2, rtol=0)
-    policy.start_episode(np.array([False, True, False]))  # a new person in scene 1: back to the prior there
-    assert torch.allclose(policy.weights()[1], torch.full((4,), 0.25)) and (policy.weights()[[0, 2], 2] > 0.99).all()
-    with pytest.raises(ValueError, match="anchors"):
-        MemberPosteriorPolicy(model, torch.zeros(4, 3), noise=0.1)
-
-
-def test_the_recentred_posterior_finds_the_member_whose_mean_latent_the_person_has():
-    # the person acts as D(mu_t - mean_t + m_1): their latent's movement, at member 1's level (mean_t: the
-    # mean of mu_1..mu_t, worked out here from the latents the policy read)
-    model = _model()
-    gen = torch.Generator().manual_seed(5)
-    model.decoder = _linear_decoder(torch.randn(2, 4, generator=gen))
-    anchors = torch.randn(3, 4, generator=gen)
-    policy = MemberPosteriorPolicy(model, anchors, noise=0.1, recentre=True)
-    rng = np.random.default_rng(6)
-    policy.reset(2)
-    seen = []
-    for _ in range(30):
-        policy.act(rng.uniform(-1, 1, (2, 6)).astype(np.float32))
-        seen.append(policy._last_mu)
-        mean = torch.stack(seen).mean(0)
-        with torch.no_grad():
-            person = model.decoder(policy._last_mu - mean + anchors[1]) + 0.1 * torch.randn(2, 2, generator=gen)
-        policy.observe(person.numpy(), np.zeros((2, 3), np.float32))
-    assert (policy.weights()[:, 1] > 0.99).all()
-    policy.act(rng.uniform(-1, 1, (2, 6)).astype(np.float32))
-    seen.append(policy._last_mu)
-    expected = policy._last_mu - torch.stack(seen).mean(0) + anchors[1]
-    torch.testing.assert_close(torch.as_tensor(policy.latent()), expected, atol=1e-2, rtol=0)

@@ -24,12 +24,16 @@ def test_headless_session_with_scripted_keys(tmp_path, caplog):
 
     caplog.set_level(logging.INFO, logger="experiments.play")
     population = Population.load("zoo:reacher")
-    config = make_config("palm", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1,
-                                  "adapt_steps": 2})
+    from experiments.play import with_adapters
+    from learners.adapters import make_adapter
+
+    config = make_config("palm", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1})
     learner = get_learner("palm")(config)
     policy = learner.train(population, str(tmp_path / "palm"))
+    same, adapt = with_adapters(policy, learner, [make_adapter("algorithm2", {"steps": 2})], population)
+    assert same is policy  # an adapter between episodes changes nothing until the t key
     presses = ["d"] * 30 + ["w"] * 30 + [set()] * 40 + ["t"] + ["a"] * 30 + ["q"]
-    steps = play("AssistiveReacher-v1", policy, ScriptedKeys(presses), episodes=3, learner=learner,
+    steps = play("AssistiveReacher-v1", policy, ScriptedKeys(presses), episodes=3, adapt=adapt,
                  condition=population.members("test")[0].condition, seed=0)
     first = [s for s in steps if s.episode == 0]
     assert len(first) == 100 and steps[-1].episode == 1 and len(steps) == 100 + 31  # t, 30 a, then q ends it
@@ -47,16 +51,17 @@ def test_headless_session_with_scripted_keys(tmp_path, caplog):
 
 
 def test_a_robot_adapting_within_the_episode_shows_its_shift_and_keeps_it_across_episodes(tmp_path):
-    from experiments.play import describe
+    from experiments.play import describe, with_adapters
+    from learners.adapters import make_adapter
     from learners.palm.online import LatentOffsetPolicy
 
     population = Population.load("zoo:reacher")
-    config = make_config("palm", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1,
-                                  "adapt_online": "offset", "online_lr": 0.5})
+    config = make_config("palm", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1})
     learner = get_learner("palm")(config)
-    online = learner.online_policy(learner.train(population, str(tmp_path / "palm")), population)
+    plan = [make_adapter("online-offset", {"lr": 0.5})]
+    online, adapt = with_adapters(learner.train(population, str(tmp_path / "palm")), learner, plan, population)
     assert isinstance(online, LatentOffsetPolicy) and online.bias.shape == (100, 4)  # the train humans' offset, per step
-    steps = play("AssistiveReacher-v1", online, ScriptedKeys(["a"] * 150), episodes=2, learner=learner,
+    steps = play("AssistiveReacher-v1", online, ScriptedKeys(["a"] * 150), episodes=2, adapt=adapt,
                  condition=population.members("test")[0].condition, seed=0)
     assert len(steps) == 200 and all(s.latent_shift is not None and s.latent_shift.shape == (4,) for s in steps)
     assert steps[0].latent_shift.any() == False  # noqa: E712 (nothing seen of the person yet: no shift)

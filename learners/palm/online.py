@@ -1,27 +1,23 @@
-"""Within-episode adaptation of a trained PALM robot (issue 23; the candidates of docs/online-adaptation.md).
+"""Within-episode adaptation of a trained PALM robot: the mechanics of the ``online-offset`` adapter.
 
-The encoder, decoder and policy head stay frozen; only the latent the head reads changes. Each
-policy here acts on ``z_t = estimate(mu_1..mu_t, a_H,1..a_H,t-1)``, ``mu_s`` the encoder's mean latent
-of the 4-step window at step s (what PALM acts on), from what the robot has seen of the person so far:
-its own observations and the person's actions, never the reward. What a policy knows of a person is
-kept across consecutive episodes with them (``start_episode``) and forgotten for a new one.
+The encoder, decoder and policy head stay frozen; only the latent the head reads changes. The
+policy acts on ``z_t = mu_t + delta - bias_t``, ``mu_t`` the encoder's mean latent of the step's
+window (what PALM acts on), from what the robot has seen of the person so far: its own observations
+and the person's actions, never the reward. ``delta`` is one offset per person, fitted after every
+step to every action of the person so far under the decoder (which predicts the person's action at
+step t from the latent),
 
-- :class:`LatentOffsetPolicy` (candidate 1): ``z_t = mu_t + delta - bias_t``, one ``delta`` per person
-  fitted after every step to every action of the person so far under the decoder (which predicts the
-  person's action at step t from the latent),
+    delta <- argmin_delta  mean_s |D(mu_s + delta) - a_H,s|^2  +  prior_weight |delta|^2
 
-      delta <- argmin_delta  mean_s |D(mu_s + delta) - a_H,s|^2  +  prior_weight |delta|^2
+by ``steps`` gradient steps of size ``lr`` from the last offset (a warm start: the sum changes by one
+term a step). ``bias_t`` ([T, k], :func:`train_offsets`) is what the same fit gives on train humans
+after t steps, on average: a person like the train ones then gets no offset at all (measured over
+one episode; past its T steps the last row holds). What the policy knows of a person is kept across
+consecutive episodes with them (``start_episode``) and forgotten for a new one.
 
-  by ``steps`` gradient steps of size ``lr`` from the last offset (a warm start: the sum changes by one
-  term a step); ``max_norm`` caps ``|delta|``. ``bias_t`` (optional, [T, k]) is what the same fit gives on
-  train humans after t steps, on average: a person like the train ones then gets no offset at all
-  (measured over one episode; past its T steps the last row holds).
-- :class:`PooledLatentPolicy`: ``z_t = (1 - blend) mu_t + blend * mean(mu_1..mu_t)``: the window's
-  evidence pooled over every step with the person.
-- :class:`MemberPosteriorPolicy` (candidate 2): a Bayesian filter over the K train members: weights
-  ``w_k`` updated after every step by the decoder's likelihood of the person's action under member k's
-  latent offset ``m_k - m`` (member k's mean latent minus the members' mean), ``z_t = mu_t + sum_k w_k
-  (m_k - m)``. The offset never leaves the train members' hull.
+The other within-episode candidates of docs/online-adaptation.md (a pooled latent, a posterior over
+the train members, the offset without its bias) were measured and left the library; their readings
+stay in that page with the commit they were measured at.
 """
 
 from __future__ import annotations
@@ -29,23 +25,16 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from assistive_marl.randomness import derive_seed
 from learners.palm.modules import PALMModel
 from learners.policy import TrainedPolicy
 from learners.rl.rows import by_blocks
 from learners.rollout import Step, play_scenes
 
-__all__ = ["ONLINE_METHODS", "LatentOffsetPolicy", "MemberPosteriorPolicy", "OnlineLatentPolicy", "PooledLatentPolicy",
-           "fit_offset", "make_online_policy", "train_offsets"]
-
-#: PALM's ``adapt_online`` settings: no within-episode adaptation, or the kept candidate (1b: the relative
-#: latent offset; the other candidates stay classes here, measured in docs/online-adaptation.md)
-ONLINE_METHODS = ("none", "offset")
+__all__ = ["LatentOffsetPolicy", "OnlineLatentPolicy", "fit_offset", "train_offsets"]
 
 
 def fit_offset(decoder: torch.nn.Module, latents: torch.Tensor, actions: torch.Tensor, offset: torch.Tensor, *,
-               prior_weight: float, lr: float, steps: int, max_norm: float | None = None,
-               mask: torch.Tensor | None = None) -> torch.Tensor:
+               prior_weight: float, lr: float, steps: int, mask: torch.Tensor | None = None) -> torch.Tensor:
     """``steps`` gradient steps on each row's offset ([B, k]) for latents [B, S, k] and the actions [B, S, a]
     they should explain (``mask`` [B, S]: which of the S entries are real); the decoder is not changed."""
     offset = offset.detach().clone().requires_grad_(True)
@@ -57,9 +46,6 @@ def fit_offset(decoder: torch.nn.Module, latents: torch.Tensor, actions: torch.T
         (grad,) = torch.autograd.grad(loss, offset)
         with torch.no_grad():
             offset -= lr * grad
-            if max_norm is not None:
-                norms = offset.norm(dim=-1, keepdim=True).clamp(min=1e-12)
-                offset *= torch.clamp(max_norm / norms, max=1.0)
     return offset.detach()
 
 
@@ -165,12 +151,12 @@ class OnlineLatentPolicy(TrainedPolicy):
 
 
 class LatentOffsetPolicy(OnlineLatentPolicy):
-    """Candidate 1: ``z_t = mu_t + delta - bias_t``, ``delta`` fitted online (module docstring); with
-    ``bias`` (:func:`train_offsets`), candidate 1b, the form ``adapt_online="offset"`` runs."""
+    """``z_t = mu_t + delta - bias_t``, ``delta`` fitted online (module docstring); ``bias`` None: no
+    bias (what :func:`train_offsets` measures the bias with)."""
 
     def __init__(self, model: PALMModel, *, prior_weight: float = 1.0, lr: float = 0.1, steps: int = 3,
-                 max_norm: float | None = None, bias: torch.Tensor | None = None, interactions: int = 1) -> None:
-        self.prior_weight, self.lr, self.steps, self.max_norm = prior_weight, lr, steps, max_norm
+                 bias: torch.Tensor | None = None, interactions: int = 1) -> None:
+        self.prior_weight, self.lr, self.steps = prior_weight, lr, steps
         self.bias = bias  #: [T, k]: the train humans' mean offset after t steps (row t - 1), subtracted; None: none
         self.offset = torch.zeros(0, model.net_config.latent_dim)
         super().__init__(model, interactions=interactions)
@@ -183,7 +169,7 @@ class LatentOffsetPolicy(OnlineLatentPolicy):
     def fresh(self) -> "LatentOffsetPolicy":
         """A copy with the same frozen model, settings and bias that has seen nobody yet."""
         copy = LatentOffsetPolicy(self.model, prior_weight=self.prior_weight, lr=self.lr, steps=self.steps,
-                                  max_norm=self.max_norm, bias=self.bias, interactions=self.interactions)
+                                  bias=self.bias, interactions=self.interactions)
         copy.settings = dict(self.settings)
         return copy
 
@@ -197,89 +183,13 @@ class LatentOffsetPolicy(OnlineLatentPolicy):
     def learn(self) -> None:
         latents, actions, mask = self.history.seen()
         self.offset = fit_offset(self.model.decoder, latents, actions, self.offset, prior_weight=self.prior_weight,
-                                 lr=self.lr, steps=self.steps, max_norm=self.max_norm, mask=mask)
-
-
-class PooledLatentPolicy(OnlineLatentPolicy):
-    """``z_t = (1 - blend) mu_t + blend * mean(mu_1..mu_t)`` over the steps with this person."""
-
-    def __init__(self, model: PALMModel, *, blend: float = 1.0, interactions: int = 1) -> None:
-        if not 0.0 <= blend <= 1.0:
-            raise ValueError(f"blend: expected a number in [0, 1], got {blend!r}")
-        self.blend = blend
-        self.total = torch.zeros(0, model.net_config.latent_dim)
-        self.count = torch.zeros(0)
-        super().__init__(model, interactions=interactions)
-
-    def forget(self, rows: torch.Tensor) -> None:
-        if self.total.shape[0] != rows.shape[0]:
-            self.total, self.count = torch.zeros(rows.shape[0], self.model.net_config.latent_dim), torch.zeros(rows.shape[0])
-        self.total[rows], self.count[rows] = 0.0, 0.0
-
-    def estimate(self, mu: torch.Tensor) -> torch.Tensor:
-        pooled = (self.total + mu) / (self.count + 1.0)[:, None]  # this step's window counts too
-        return (1.0 - self.blend) * mu + self.blend * pooled
-
-    def learn(self) -> None:
-        self.total = self.total + self._last_mu
-        self.count = self.count + 1.0
-
-
-class MemberPosteriorPolicy(OnlineLatentPolicy):
-    """Candidate 2: a filter over the train members (module docstring). ``anchors`` [K, k]: the members'
-    mean latents; ``noise``: the std of the decoder's error per action entry (the likelihood's width,
-    e.g. measured on train humans); ``temperature`` > 1 flattens the posterior. Hypothesis k moves the
-    latent by member k's offset from the members' mean; with ``recentre``, it moves the person's mean
-    latent so far onto member k's (``mu_t - mean_t + m_k``: the window's movement kept, its level the
-    member's), which does not count a person's own offset twice."""
-
-    def __init__(self, model: PALMModel, anchors: torch.Tensor, *, noise: float, temperature: float = 1.0,
-                 recentre: bool = False, interactions: int = 1) -> None:
-        if anchors.ndim != 2 or anchors.shape[1] != model.net_config.latent_dim or anchors.shape[0] < 1:
-            raise ValueError(f"anchors: expected [K >= 1, {model.net_config.latent_dim}], got {tuple(anchors.shape)}")
-        if not noise > 0 or not temperature > 0:
-            raise ValueError(f"noise and temperature: expected numbers > 0, got {noise!r} and {temperature!r}")
-        self.anchors = anchors.float()
-        self.offsets = self.anchors - self.anchors.mean(0)  #: [K, k] member k's offset from the members' mean
-        self.noise, self.temperature, self.recentre = noise, temperature, recentre
-        self.log_weights = torch.zeros(0, anchors.shape[0])
-        self.total, self.count = torch.zeros(0, anchors.shape[1]), torch.zeros(0)
-        super().__init__(model, interactions=interactions)
-
-    def forget(self, rows: torch.Tensor) -> None:
-        if self.log_weights.shape[0] != rows.shape[0]:
-            self.log_weights = torch.zeros(rows.shape[0], self.offsets.shape[0])
-            self.total, self.count = torch.zeros(rows.shape[0], self.anchors.shape[1]), torch.zeros(rows.shape[0])
-        self.log_weights[rows] = 0.0  # a uniform prior over the members
-        self.total[rows], self.count[rows] = 0.0, 0.0
-
-    def weights(self) -> torch.Tensor:
-        """[B, K] the posterior over the members."""
-        return torch.softmax(self.log_weights, dim=-1)
-
-    def _hypotheses(self, mu: torch.Tensor) -> torch.Tensor:
-        """[B, K, k]: the latent under each member hypothesis at this step."""
-        if not self.recentre:
-            return mu[:, None, :] + self.offsets[None]
-        mean = (self.total + mu) / (self.count + 1.0)[:, None]  # the person's mean latent, this step's window included
-        return (mu - mean)[:, None, :] + self.anchors[None]
-
-    def estimate(self, mu: torch.Tensor) -> torch.Tensor:
-        return (self.weights()[:, :, None] * self._hypotheses(mu)).sum(1)
-
-    @torch.no_grad()
-    def learn(self) -> None:
-        mu, action = self._last_mu, self.history.actions[:, self.history.size - 1]
-        predicted = self.model.decoder(self._hypotheses(mu))  # [B, K, a]
-        error = (predicted - action[:, None, :]).pow(2).sum(-1)
-        self.log_weights = torch.log_softmax(self.log_weights - error / (2 * self.noise**2 * self.temperature), dim=-1)
-        self.total, self.count = self.total + mu, self.count + 1.0
+                                 lr=self.lr, steps=self.steps, mask=mask)
 
 
 def train_offsets(population, model: PALMModel, settings: dict, *, seed: int = 0) -> torch.Tensor:
-    """[T, k]: candidate 1's offset after t steps (row t - 1) with ``settings`` (LatentOffsetPolicy's
-    keywords), averaged over one episode with every train member (rollout seed ``seed``): the bias
-    candidate 1b subtracts, so that a person like the train ones gets no offset."""
+    """[T, k]: the offset after t steps (row t - 1) with ``settings`` (LatentOffsetPolicy's keywords),
+    averaged over one episode with every train member (rollout seed ``seed``): the bias the online
+    policy subtracts, so that a person like the train ones gets no offset."""
     members = population.members("train")
     policy = LatentOffsetPolicy(model, **settings)
     sums: dict[int, torch.Tensor] = {}
@@ -289,22 +199,3 @@ def train_offsets(population, model: PALMModel, settings: dict, *, seed: int = 0
 
     play_scenes(population, members, policy, np.arange(len(members)), seed=seed, on_step=add)
     return torch.stack([sums[t] / len(members) for t in sorted(sums)])
-
-
-def make_online_policy(policy: TrainedPolicy, population, config) -> LatentOffsetPolicy | None:
-    """The within-episode adaptation PALM's ``config.adapt_online`` names, on ``policy``'s frozen model,
-    its bias measured on ``population``'s train humans (never the humans it will meet); None for
-    ``"none"``. It plays ``config.online_episodes`` consecutive episodes with each person."""
-    if config.adapt_online == "none":
-        return None
-    if config.adapt_online != "offset":
-        raise ValueError(f"adapt_online: expected one of {ONLINE_METHODS}, got {config.adapt_online!r}")
-    if population is None:
-        raise ValueError(f"adapt_online={config.adapt_online!r}: needs a population (what the online latent offset "
-                         "subtracts is measured on its train humans)")
-    settings = {"prior_weight": config.online_prior_weight, "lr": config.online_lr, "steps": config.online_steps}
-    # its own rollout seed: an in-distribution evaluation (seeded by the learner's seed) meets other scenes
-    bias = train_offsets(population, policy.model, settings, seed=derive_seed(config.seed, "online-bias"))
-    online = LatentOffsetPolicy(policy.model, bias=bias, interactions=config.online_episodes, **settings)
-    online.settings = {"method": config.adapt_online, "episodes": config.online_episodes, **settings}
-    return online

@@ -1,6 +1,5 @@
 """The gradient steps of PALM's test-time adaptation (:mod:`learners.palm.adaptation`): a copy of a
-policy whose prediction network descends L_pred (+ its KL, + an optional anchor on the latent mean)
-on given windows, the loss it is scored by, and how far it moved the latent.
+policy whose prediction network descends L_pred (+ its KL) on given windows, the loss it is scored by, and how far it moved the latent.
 
 - :class:`PredictionAdapter`: the copy and its optimizer (``"sgd"``: exactly theta - delta * grad, the
   paper's Algorithm 2; ``"adam"``: a fresh Adam), one full-batch step at a time, each seeded;
@@ -26,14 +25,13 @@ OPTIMIZERS = ("sgd", "adam")  #: "sgd": theta - delta * grad (Algorithm 2); "ada
 PARAMETERS = ("encoder", "decoder", "both")  #: what the steps change
 
 
-def loss_value(model: Any, data: TensorDict, kl_coeff: float, base: torch.nn.Module | None = None,
-               anchor_coeff: float = 0.0) -> float:
+def loss_value(model: Any, data: TensorDict, kl_coeff: float) -> float:
     """The adaptation loss of ``model``'s prediction network on ``data``, with z = mu (no sampling):
-    L_pred + its KL, plus ``anchor_coeff`` times the latent mean's squared drift from ``base``'s."""
+    L_pred + its KL."""
     was_training = model.encoder.training
     model.encoder.eval()
     with torch.no_grad():
-        value = float(_objective(_prediction_loss(model, kl_coeff), data, base, anchor_coeff))
+        value = float(_objective(_prediction_loss(model, kl_coeff), data))
     model.encoder.train(was_training)
     return value
 
@@ -53,15 +51,9 @@ def _prediction_loss(model: Any, kl_coeff: float) -> PredictionLoss:
     return loss
 
 
-def _objective(loss: PredictionLoss, data: TensorDict, base: torch.nn.Module | None, anchor_coeff: float) -> torch.Tensor:
+def _objective(loss: PredictionLoss, data: TensorDict) -> torch.Tensor:
     out = loss(data)
-    total = out["loss_pred"] + out["loss_kl"]
-    if base is not None and anchor_coeff > 0:
-        with torch.no_grad():
-            anchor, _, _ = base(data["history"], sample=False)
-        mu, _, _ = loss.encoder(data["history"], sample=False)
-        total = total + anchor_coeff * (mu - anchor).pow(2).sum(-1).mean()
-    return total
+    return out["loss_pred"] + out["loss_kl"]
 
 
 def copy_policy(policy: TrainedPolicy, record: dict[str, Any] | None = None) -> TrainedPolicy:
@@ -75,33 +67,33 @@ def copy_policy(policy: TrainedPolicy, record: dict[str, Any] | None = None) -> 
 
 
 class PredictionAdapter:
-    """A copy of a policy whose prediction network takes gradient steps on L_pred (+ its KL, + the
-    latent anchor when ``anchor_coeff`` > 0); the original policy is left as it was.
+    """A copy of a policy whose prediction network takes gradient steps on L_pred (+ its KL); the
+    original policy is left as it was.
 
     Step k's latent samples come from torch seeded ``derive_seed(seed, "adaptation-steps", k)`` (the
     global RNG is restored after), so an adaptation does not depend on what the process ran before."""
 
     def __init__(self, policy: TrainedPolicy, *, lr: float, kl_coeff: float, optimizer: str = "sgd",
-                 parameters: str = "encoder", anchor_coeff: float = 0.0, seed: int = 0) -> None:
+                 parameters: str = "encoder", seed: int = 0) -> None:
         self.policy = copy_policy(policy)
         self.loss = _prediction_loss(self.policy.model, kl_coeff)
         chosen = {"encoder": [self.loss.encoder], "decoder": [self.loss.decoder], "both": [self.loss.encoder, self.loss.decoder]}
         if parameters not in chosen:
-            raise ValueError(f"adapt_parameters: expected one of {PARAMETERS}, got {parameters!r}")
+            raise ValueError(f"algorithm2 parameters: expected one of {PARAMETERS}, got {parameters!r}")
         params = [p for module in chosen[parameters] for p in module.parameters()]
         if optimizer == "sgd":  # no momentum, no weight decay: exactly theta - lr * grad
             self.optimizer: torch.optim.Optimizer = torch.optim.SGD(params, lr=lr)
         elif optimizer == "adam":
             self.optimizer = torch.optim.Adam(params, lr=lr)
         else:
-            raise ValueError(f"adapt_optimizer: expected one of {OPTIMIZERS}, got {optimizer!r}")
-        self.lr, self.kl_coeff, self.anchor_coeff, self.seed = lr, kl_coeff, anchor_coeff, seed
+            raise ValueError(f"algorithm2 optimizer: expected one of {OPTIMIZERS}, got {optimizer!r}")
+        self.lr, self.kl_coeff, self.seed = lr, kl_coeff, seed
         self.steps = 0
-        self.base = copy.deepcopy(policy.model.encoder).eval()  # the unadapted encoder: the anchor's and the shift's reference
+        self.base = copy.deepcopy(policy.model.encoder).eval()  # the unadapted encoder: the shift's reference
 
     def value(self, data: TensorDict) -> float:
         """The adaptation loss on ``data`` with z = mu (no sampling)."""
-        return loss_value(self.policy.model, data, self.kl_coeff, self.base, self.anchor_coeff)
+        return loss_value(self.policy.model, data, self.kl_coeff)
 
     def step(self, data: TensorDict) -> None:
         """One full-batch step on ``data``."""
@@ -111,7 +103,7 @@ class PredictionAdapter:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(derive_seed(self.seed, "adaptation-steps", self.steps))
             self.optimizer.zero_grad()
-            _objective(self.loss, data, self.base, self.anchor_coeff).backward()
+            _objective(self.loss, data).backward()
             self.optimizer.step()
         self.steps += 1
         self.loss.encoder.eval()
@@ -126,20 +118,18 @@ class PredictionAdapter:
 
 
 def optimize_encoder(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float,
-                     anchor_coeff: float = 0.0, seed: int = 0, *, optimizer: str = "sgd", parameters: str = "encoder",
-                     keep: str = "lowest") -> TrainedPolicy:
+                     seed: int = 0, *, optimizer: str = "sgd", parameters: str = "encoder", keep: str = "lowest") -> TrainedPolicy:
     """A copy of ``policy`` after ``steps`` full-batch steps on ``data``: the one after the last step
     (``keep="last"``) or after the step with the lowest loss on ``data`` (``"lowest"``). ``lr`` 0
     returns the copy unadapted. Its ``adaptation`` records the losses, the step kept and the shift."""
-    return descend(policy, data, lr, steps, kl_coeff, anchor_coeff, seed, optimizer, parameters, keep)
+    return descend(policy, data, lr, steps, kl_coeff, seed, optimizer, parameters, keep)
 
 
-def descend(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float, anchor_coeff: float,
+def descend(policy: TrainedPolicy, data: TensorDict, lr: float, steps: int, kl_coeff: float,
              seed: int, optimizer: str, parameters: str, keep: str,
              each: Callable[[int, TrainedPolicy], None] | None = None) -> TrainedPolicy:
     """:func:`optimize_encoder`, and ``each(k, policy after step k)`` for k = 1..steps."""
-    adapter = PredictionAdapter(policy, lr=lr, kl_coeff=kl_coeff, optimizer=optimizer, parameters=parameters,
-                                anchor_coeff=anchor_coeff, seed=seed)
+    adapter = PredictionAdapter(policy, lr=lr, kl_coeff=kl_coeff, optimizer=optimizer, parameters=parameters, seed=seed)
     before = adapter.value(data)
     best, best_step, best_policy = before, 0, adapter.snapshot()
     last = steps if lr > 0 else 0

@@ -13,11 +13,12 @@ field declared without ``knob`` is not range-checked (its type still is, by ``ma
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-__all__ = ["Range", "check_knobs", "knob", "knob_defaults"]
+__all__ = ["Range", "check_knobs", "knob", "knob_defaults", "typed_overrides"]
 
 
 @dataclass(frozen=True)
@@ -102,5 +103,25 @@ def check_knobs(config: Any) -> None:
     for field in dataclasses.fields(config):
         valid = field.metadata.get("range")
         value = getattr(config, field.name)
-        if valid is not None and not valid.accepts(value):
+        if valid is not None and value is not None and not valid.accepts(value):  # None: "not set" where a field allows it
             raise ValueError(f"{field.name}: expected {valid.describe()}, got {value!r}")
+
+
+def typed_overrides(config_class: type, overrides: dict[str, Any], owner: str) -> dict[str, Any]:
+    """``overrides`` of ``config_class``'s fields with lists made tuples where the field is a tuple;
+    an unknown key or a value of the wrong type is a ValueError that names ``owner`` (e.g. "learner
+    'palm'"), the key and what was expected."""
+    fields = {f.name for f in dataclasses.fields(config_class)}
+    defaults = config_class()
+    out = {}
+    for key, value in overrides.items():
+        if key not in fields:
+            raise ValueError(f"{owner}: unknown config key {key!r}; expected {sorted(fields)}")
+        default = getattr(defaults, key)
+        if isinstance(default, bool) != isinstance(value, bool) or (
+            isinstance(default, (int, float)) and not isinstance(value, (int, float))
+        ) or (isinstance(default, tuple) and not isinstance(value, (tuple, list))):
+            form = f" (a list: e.g. --set '{key}={json.dumps(list(default))}')" if isinstance(default, tuple) else ""
+            raise ValueError(f"{owner}: config key {key!r} expected {type(default).__name__}{form}, got {value!r}")
+        out[key] = tuple(value) if isinstance(default, tuple) else value
+    return out

@@ -9,7 +9,7 @@ task (goal angle, itch place) on the train members' second episodes (IND) and on
 (what pooling over the episode would give). If (b) decodes no better than (a), no within-episode
 method over this latent can add much.
 
-Run: ``python tools/latent_headroom.py RESULTS --spec itch-d1 --out headroom-itch-d1.json``.
+Run: ``python scripts/readings/latent_headroom.py RESULTS --spec itch-d1 --out headroom-itch-d1.json``.
 """
 
 from __future__ import annotations

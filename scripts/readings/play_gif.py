@@ -2,8 +2,8 @@
 robot of a run assists, and each frame carries the line the GUI would show (episode, step, reward,
 the robot's latent, its online shift, its prediction of the person's next action).
 
-    python tools/play_gif.py RUN --population zoo:reacher --member p0.5-s0/c048 --keys a:22,-:78 \\
-        --episodes 2 --set adapt_online=offset --out docs/img/play-online.gif
+    python scripts/readings/play_gif.py RUN --population zoo:reacher --member p0.5-s0/c048 --keys a:22,-:78 \\
+        --episodes 2 --adapter online-offset --out docs/img/play-online.gif
 
 ``--keys``: comma-separated ``KEYS:STEPS`` (``-`` holds nothing), repeated every episode.
 """
@@ -33,8 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     from PIL import Image, ImageDraw
 
     import assistive_marl
-    from experiments.cli import with_settings
-    from experiments.play import ScriptedKeys, describe, find_member, play, with_online
+    from experiments.cli import adapter_plan, checked_plan
+    from experiments.play import ScriptedKeys, describe, find_member, play, with_adapters
     from learners.api import read_run_info
     from populations.archive import Population
 
@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--member", required=True)
     parser.add_argument("--keys", required=True, help="KEYS:STEPS,... per episode")
     parser.add_argument("--episodes", type=int, default=1)
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--adapter", action="append", default=[], help="e.g. online-offset (as play's)")
+    parser.add_argument("--set", action="append", default=[], metavar="ADAPTER.KEY=VALUE")
     parser.add_argument("--fps", type=float, default=10.0)
     parser.add_argument("--every", type=int, default=2, help="keep every n-th frame")
     parser.add_argument("--out", required=True)
@@ -52,10 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1 or args.every < 1:
         raise ValueError(f"--episodes and --every: expected ints >= 1, got {args.episodes} and {args.every}")
     learner, _ = read_run_info(args.run)
-    with_settings(learner, args.set)
+    policy = type(learner).load(args.run)
+    plan = checked_plan(adapter_plan(args.adapter, args.set, learner, args.run), policy, learner, args.run)
     population = Population.load(args.population)
     member = find_member(population, args.member)
-    policy = with_online(type(learner).load(args.run), learner, population)
+    policy, adapt = with_adapters(policy, learner, plan, population)
     presses = key_script(args.keys)
     probe = assistive_marl.make(population.env_id)
     horizon = probe.unwrapped.max_steps
@@ -64,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--keys: {len(presses)} steps an episode; the env's episodes last {horizon}")
     frames: list = []
     steps = play(population.env_id, policy, ScriptedKeys(presses * args.episodes), episodes=args.episodes,
-                 learner=learner, condition=member.condition, seed=0, render_mode="rgb_array", frames=frames)
+                 adapt=adapt, condition=member.condition, seed=0, render_mode="rgb_array", frames=frames)
     images = []
     for step, frame in list(zip(steps, frames))[:: args.every]:
         image = Image.fromarray(np.asarray(frame)[..., :3]).resize((480, 360))

@@ -1,11 +1,11 @@
 """Measure the readings of the paper's Algorithm 2 on trained PALM runs: the same OOD humans before
 and after adaptation, per setting (issue 22, item 2).
 
-    python tools/adaptation_readings.py RESULTS_DIR --spec reacher --members 6 --out readings-reacher.json
+    python scripts/readings/adaptation_readings.py RESULTS_DIR --spec reacher --members 6 --out readings-reacher.json
 
 RESULTS_DIR is a ``reproduce`` directory (its ``runs/<spec>/palm-s*`` and the references in
-``populations/``). Every setting starts from the current defaults of the adaptation fields (the
-runs' own stored values of those fields are replaced), then changes what the setting names. Prints
+``populations/``). Every setting starts from the ``algorithm2`` adapter's defaults, then changes what
+the setting names. Prints
 one line per setting: the normalized mean return before and after on the same humans, the
 difference with its 95 % t interval over seeds, and what was chosen.
 """
@@ -13,7 +13,6 @@ difference with its 95 % t interval over seeds, and what was chosen.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import os
 import sys
@@ -26,11 +25,11 @@ from assistive_marl.files import write_json_atomic
 SETTINGS = {  # name: (what it is, the config changes)
     "letter": ("batch schedule, encoder, plain gradient steps, step count chosen on held-out data (the default)", {}),
     "letter-1e-4": ("the letter with the paper's rate alone (1e-4; the step count still chosen on held-out data)",
-                    {"adapt_lr_candidates": (1e-4,)}),
-    "per-episode": ("Algorithm 2's loop: one step after each episode, encoder", {"adapt_schedule": "per-episode"}),
-    "decoder": ("batch schedule, the decoder adapted (Algorithm 1's D_theta)", {"adapt_parameters": "decoder"}),
+                    {"lr_candidates": (1e-4,)}),
+    "per-episode": ("Algorithm 2's loop: one step after each episode, encoder", {"schedule": "per-episode"}),
+    "decoder": ("batch schedule, the decoder adapted (Algorithm 1's D_theta)", {"parameters": "decoder"}),
     "adam-fit": ("the earlier default: a fresh Adam, rates 1e-4..1e-3, the step with the lowest loss on the data fit",
-                 {"adapt_optimizer": "adam", "adapt_step_rule": "fit", "adapt_lr_candidates": (1e-4, 3e-4, 1e-3)}),
+                 {"optimizer": "adam", "step_rule": "fit", "lr_candidates": (1e-4, 3e-4, 1e-3)}),
 }
 
 
@@ -42,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     from readings_common import over_runs, paired_over_runs
     from learners.api import read_run_info
     from experiments.pipeline import learner_runs, reference_returns
+    from learners.adapters import make_adapter
     from learners.evaluation import evaluate_learner
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -62,12 +62,10 @@ def main(argv: list[str] | None = None) -> int:
             if key in found:
                 continue
             learner, _ = read_run_info(run_dir)
-            defaults = type(learner.config)()
-            fresh = {f.name: getattr(defaults, f.name) for f in dataclasses.fields(defaults) if f.name.startswith("adapt_")}
-            learner.config = dataclasses.replace(learner.config, **{**fresh, **SETTINGS[setting][1]})
             policy = type(learner).load(run_dir)
             t0 = time.perf_counter()
-            out = evaluate_learner(learner, policy, population, args.episodes, adapt_members=args.members, splits=())
+            out = evaluate_learner(learner, policy, population, args.episodes, adapters=[make_adapter("algorithm2", SETTINGS[setting][1])],
+                                   adapt_members=args.members, splits=())
             found[key] = {"before": out["adapted_before"]["returns"], "after": out["adapted"]["returns"],
                           "choice": out["adaptation"], "records": out["adaptation_records"], "seconds": time.perf_counter() - t0}
             logging.info("%s: %.0f s, chosen %s", key, found[key]["seconds"], {k: out["adaptation"].get(k) for k in ("lr", "steps")})
