@@ -87,6 +87,7 @@ nav:
       - assistive_marl.vector: api/vector.md
       - populations: api/populations.md
       - learners.api: api/learners.api.md
+      - learners.adapters: api/learners.adapters.md
       - learners.evaluation: api/learners.evaluation.md
       - learners.rl.knobs: api/learners.rl.knobs.md
       - experiments: api/experiments.md

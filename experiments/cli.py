@@ -176,16 +176,37 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    import pybullet as p
+
+    from experiments.sessions import load_session, replay
+
+    if args.env or args.robot or args.record:
+        raise ValueError("play --replay FILE: takes no ENV, --robot or --record (the file names its env and robot)")
+    session = load_session(args.replay)
+    print(f"replaying {args.replay}: {session.meta['env_id']}, {session.episodes} episodes, robot {session.meta['robot']}")
+    try:
+        rewards = replay(session, render_mode="human", fps=args.fps)
+    except p.error as err:
+        raise ValueError(f"play: could not open the PyBullet GUI ({err}); it needs a display (e.g. Xvfb)") from None
+    print(f"replayed {len(rewards)} steps; return {sum(rewards):.1f} (recorded {float(session.reward.sum()):.1f})")
+    return 0
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     import pybullet as p
 
     from experiments.play import find_member, play, with_adapters
     from learners.api import read_run_info
 
+    if args.replay:
+        return _replay(args)
+    if not (args.env and args.robot):
+        raise ValueError("play: expected ENV and --robot RUN (or --replay FILE)")
     learner, _ = read_run_info(args.robot)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.robot)
     plan = checked_plan(adapter_plan(args.adapter, args.set, learner, args.robot), policy, learner, args.robot)
-    condition, population = None, None
+    condition, population, member = None, None, None
     if args.population:
         from populations.archive import Population
 
@@ -203,6 +224,12 @@ def _cmd_play(args: argparse.Namespace) -> int:
     for step in steps:
         returns[step.episode] = returns.get(step.episode, 0.0) + step.reward
     print("episode returns: " + ", ".join(f"{k}: {v:.1f}" for k, v in returns.items()))
+    if args.record:
+        from experiments.sessions import save_session
+
+        save_session(args.record, steps, env_id=args.env, condition=condition, seed=0, robot=args.robot,
+                     adapters=[a.name for a in plan], member=None if member is None else member.id)
+        print(f"session saved to {args.record} ({len(steps)} steps; experiments.sessions.load_session reads it)")
     return 0
 
 
@@ -225,8 +252,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     from experiments.presets import PRESETS
 
     play = sub.add_parser("play", help="drive the human with the keyboard in the PyBullet GUI while a trained robot assists")
-    play.add_argument("env", help="env id, e.g. AssistiveReacher-v1")
-    play.add_argument("--robot", required=True, help="run directory written by train (its robot assists you)")
+    play.add_argument("env", nargs="?", default=None, help="env id, e.g. AssistiveReacher-v1")
+    play.add_argument("--robot", default=None, help="run directory written by train (its robot assists you)")
+    play.add_argument("--record", default=None, metavar="FILE",
+                      help="save the session (both agents' observations and actions, rewards, the robot's latent; .npz)")
+    play.add_argument("--replay", default=None, metavar="FILE", help="show a recorded session again in the GUI")
     play.add_argument("--population", default=None, help="population archive or zoo:NAME: play one of its members' conditions")
     play.add_argument("--member", default=None, help="with --population: the member id (default: the first test member)")
     play.add_argument("--episodes", type=positive_int, default=5, help="episodes to play (q quits early)")

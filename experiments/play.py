@@ -59,6 +59,8 @@ class PlayStep:
     latent_shift: np.ndarray | None = None  #: a robot adapting within the episode: its latent minus the window's
     human_observation: np.ndarray | None = None  #: the human's observation after the step
     info: dict[str, Any] = field(default_factory=dict)
+    human_acted_on: np.ndarray | None = None  #: the human's observation before the step (what the person's action answered)
+    robot_observation: np.ndarray | None = None  #: the robot's observation it acted on
 
 
 def human_action_from_keys(keys: set[str] | frozenset[str], act_dim: int) -> np.ndarray:
@@ -200,7 +202,8 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                         policy = adapt(policy, windows, actions)
                     policy.reset(1)
                 human_action = human_action_from_keys(pressed, act_dim)
-                robot_action = policy.act(obs[robot_agent][None].astype(np.float32))[0]
+                seen = {agent: np.asarray(obs[agent]).copy() for agent in (human_agent, robot_agent)}
+                robot_action = policy.act(seen[robot_agent][None].astype(np.float32))[0]
                 latent = policy.latent() if hasattr(policy, "latent") else None
                 predicted = _predicted_human_action(policy)
                 if getattr(policy, "inputs", None) and getattr(policy, "window_steps", 0):  # a robot that reads a history window
@@ -213,7 +216,8 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                 shift = policy.latent_shift() if hasattr(policy, "latent_shift") else None
                 step = PlayStep(episode, t, pressed, human_action, robot_action, float(rewards[robot_agent]),
                                 None if latent is None else latent[0], predicted, None if shift is None else shift[0],
-                                np.asarray(obs[human_agent]).copy(), infos.get(robot_agent, {}))
+                                np.asarray(obs[human_agent]).copy(), infos.get(robot_agent, {}), seen[human_agent],
+                                seen[robot_agent])
                 steps.append(step)
                 if render_mode == "human":
                     if t == 0:

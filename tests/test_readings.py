@@ -1,0 +1,44 @@
+"""The research readings of scripts/readings (outside the installed packages) still run: each on the
+suite's smoke run (the tiny itch population, one PALM seed), writing what it measures."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("torchrl")
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+READINGS = os.path.join(ROOT, "scripts", "readings")
+
+
+def _run(script: str, *args: str) -> str:
+    done = subprocess.run([sys.executable, os.path.join(READINGS, script), *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+@pytest.mark.slow
+def test_the_readings_run_on_a_tiny_population(smoke_run, tmp_path):
+    results = str(smoke_run[0])
+    out = tmp_path / "adaptation.json"
+    text = _run("adaptation_readings.py", results, "--spec", "itch-mini", "--members", "1", "--episodes", "1",
+                "--settings", "letter", "--out", str(out))
+    found = json.loads(out.read_text())
+    assert "itch-mini | letter | before" in text and len(found["letter|palm-s0"]["after"]) == 1
+    out = tmp_path / "headroom.json"
+    text = _run("latent_headroom.py", results, "--spec", "itch-mini", "--out", str(out))
+    assert "task decoding R^2" in text and json.loads(out.read_text())
+    gif = tmp_path / "play.gif"
+    member = json.loads((smoke_run[0] / "populations" / "itch-mini" / "manifest.json").read_text())
+    text = _run("play_gif.py", str(smoke_run[0] / "runs" / "itch-mini" / "palm-s0"), "--population",
+                str(smoke_run[0] / "populations" / "itch-mini"), "--member", _test_member(member), "--keys", "a:20,-:80",
+                "--adapter", "online-offset", "--every", "10", "--out", str(gif))
+    assert gif.read_bytes()[:6] == b"GIF89a" and "10 frames" in text
+
+
+def _test_member(manifest: dict) -> str:
+    return next(m["id"] for m in manifest["members"] if m["split"] == "test")
