@@ -310,3 +310,23 @@ def test_eval_refuses_training_settings_and_settings_of_adapters_it_does_not_run
                             (["--adapter", "algorithm3"], "unknown adapter 'algorithm3'")):
         assert main(base + extra) == 2, extra
         assert expected in capsys.readouterr().err, extra
+
+
+def test_a_run_stored_with_adaptation_settings_in_its_config_still_loads(trained_palm, tmp_path, caplog):
+    """Runs trained before adapters were named stored Algorithm 2's and the online offset's settings in
+    their learner config; they never changed training, so the run reads without them, saying so."""
+    import logging
+    import shutil
+
+    from learners.api import RUN_INFO, read_run_info
+
+    population, learner, run_dir = trained_palm
+    old = tmp_path / "old"
+    shutil.copytree(run_dir, old)
+    info = json.loads((old / RUN_INFO).read_text())
+    info["config"].update(adapt_online="offset", adapt_episodes=2, online_lr=0.5, adapt_accept=True)
+    (old / RUN_INFO).write_text(json.dumps(info))
+    with caplog.at_level(logging.INFO, logger="learners.api"):
+        loaded, _ = read_run_info(str(old))
+    assert loaded.config == learner.config
+    assert "['adapt_accept', 'adapt_episodes', 'adapt_online', 'online_lr'] are the adapters' now" in caplog.text
