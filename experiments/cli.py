@@ -30,11 +30,11 @@ def parse_overrides(pairs: list[str], owned: dict[str, str] | None = None) -> di
     return overrides
 
 
-def adapter_plan(names: list[str], pairs: list[str], learner, run: str) -> list:
+def adapter_plan(names: list[str], pairs: list[str], learner, policy, run: str) -> list:
     """The adapters ``names`` (``--adapter``) with their settings from ``pairs`` (``--set
-    ADAPTER.KEY=VALUE``, or ``KEY=VALUE`` when one adapter is named), each checked against ``learner``'s
-    frozen run ``run``: a training setting, a setting of an adapter not named, or an adapter that does
-    not apply to the run is refused with what is accepted."""
+    ADAPTER.KEY=VALUE``, or ``KEY=VALUE`` when one adapter owns the key), each checked against the frozen
+    run ``run`` (``learner`` and its ``policy``): a training setting, a setting of an adapter not named,
+    or an adapter that does not apply to the run is refused with what is accepted."""
     import dataclasses
 
     from learners.adapters import get_adapter, make_adapter
@@ -63,15 +63,10 @@ def adapter_plan(names: list[str], pairs: list[str], learner, run: str) -> list:
             raise ValueError(f"--set {key}: adapter {adapter!r} is not run by this command; add --adapter {adapter}")
         settings[adapter][field] = value
     plan = [make_adapter(name, values) for name, values in settings.items()]
-    return plan
-
-
-def checked_plan(plan: list, policy, learner, run: str) -> list:
-    """``plan`` with each adapter checked to apply to ``policy`` (a clear error otherwise)."""
     for adapter in plan:
         if not adapter.applies_to(policy):
-            raise ValueError(f"--adapter {adapter.name}: does not apply to {run} (learner {learner.name!r}); it adapts "
-                             "robots with PALM's model")
+            raise ValueError(f"--adapter {adapter.name}: does not apply to {run} (learner {learner.name!r}'s robot); "
+                             "expected a run whose robot it adapts (docs/learners.md, Adapters)")
     return plan
 
 
@@ -99,8 +94,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     learner, _ = read_run_info(args.run)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.run)
-    plan = adapter_plan(args.adapter + (["algorithm2"] if args.adapt else []), args.set, learner, args.run)
-    plan = checked_plan(plan, policy, learner, args.run)
+    plan = adapter_plan(args.adapter + (["algorithm2"] if args.adapt else []), args.set, learner, policy, args.run)
     population = Population.load(args.population)
     if args.adapt_only and not any(adapter.kind == "between" for adapter in plan):
         raise ValueError("--adapt-only: needs an adapter that adapts between episodes (--adapt, or --adapter algorithm2)")
@@ -205,7 +199,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         raise ValueError("play: expected ENV and --robot RUN (or --replay FILE)")
     learner, _ = read_run_info(args.robot)  # a clear error for a directory that is not a training run
     policy = type(learner).load(args.robot)
-    plan = checked_plan(adapter_plan(args.adapter, args.set, learner, args.robot), policy, learner, args.robot)
+    plan = adapter_plan(args.adapter, args.set, learner, policy, args.robot)
     condition, population, member = None, None, None
     if args.population:
         from populations.archive import Population

@@ -51,10 +51,10 @@ SPLIT_NAMES = {"train": "IND", "test": "OOD", "person": "OOD-person", "person_te
 #: the same people), with the labels its evaluation stores (``adapters``); these are Algorithm 2's and the
 #: online offset's, which runs evaluated before adapters were named carry without saying
 DEFAULT_ADAPTER_LABELS = {"between": ("adapt", "adapted"), "within": ("online", "online")}
-ADAPTED_SUFFIX = "+adapt"
-SAME_MEMBERS_SUFFIX = "@adapted"  #: the unadapted policy on the members that were adapted to
-ONLINE_SUFFIX = "+online"  #: adapting within the episode: the episodes after the first with each person
-ONLINE_SAME_SUFFIX = "@online"  #: the unadapted policy on the same consecutive episodes
+ADAPTED_SUFFIX = "+" + DEFAULT_ADAPTER_LABELS["between"][0]
+SAME_MEMBERS_SUFFIX = "@" + DEFAULT_ADAPTER_LABELS["between"][1]  #: the unadapted policy on the members that were adapted to
+ONLINE_SUFFIX = "+" + DEFAULT_ADAPTER_LABELS["within"][0]  #: adapting within the episode: the episodes after the first with each person
+ONLINE_SAME_SUFFIX = "@" + DEFAULT_ADAPTER_LABELS["within"][1]  #: the unadapted policy on the same consecutive episodes
 #: the paired after - before readings: (adapter kind, what it adds to the label, after, before (evaluation
 #: keys), split, which returns)
 GAIN_SOURCES = (("between", "", "adapted", "adapted_before", "test", "returns"),
@@ -90,7 +90,8 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
     for key, value in sorted(results.items()):
         population, robot, seed = key
         spec = base_spec(population)  # a row gathers a spec's draws: each run normalized by its own draw's references
-        (adapted, same), (online, online_same) = adapter_labels(value)["between"], adapter_labels(value)["within"]
+        labels = adapter_labels(value)
+        (adapted, same), (online, online_same) = labels["between"], labels["within"]
         sources = [("train", "train", robot, None), ("test", "test", robot, None), ("test", "adapted", f"{robot}+{adapted}", None)]
         sources += [(split, f"online_{split}{before}", robot + suffix, None) for split in ("train", "test")
                     for before, suffix in (("", f"+{online}"), ("_before", f"@{online_same}"))]

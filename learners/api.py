@@ -176,26 +176,28 @@ def write_run_info(run_dir: str, learner: Learner) -> None:
 
 #: knobs a learner's config no longer has, with the value every run written before had: a stored config
 #: that holds exactly that value reads as if the knob were not there (any other value is refused)
+#: a retired knob whose stored value never changed training: read as absent whatever it is (PALM's
+#: test-time adaptation settings, the ``algorithm2`` and ``online-offset`` adapters' own now)
+MOVED_TO_ADAPTERS = object()
+
 RETIRED_KNOBS: dict[str, Any] = {
     "interactions": 1,  # TrainerConfig's; now declared by the learners with memory across episodes (LILI, RILI)
+    **dict.fromkeys(("adapt_episodes", "adapt_lr", "adapt_steps", "adapt_lr_candidates", "adapt_optimizer", "adapt_schedule",
+                     "adapt_parameters", "adapt_step_rule", "adapt_select_members", "adapt_select_by", "adapt_accept",
+                     "adapt_anchor_coeff", "adapt_online", "online_episodes", "online_prior_weight", "online_lr",
+                     "online_steps"), MOVED_TO_ADAPTERS),
 }
-
-
-#: PALM's test-time adaptation settings, stored in the configs of runs written before adaptation became
-#: the adapters' (``algorithm2``, ``online-offset``): they never changed training, so a stored run reads
-#: without them (one log line says so); the adapters' own configs hold them now
-ADAPTATION_KEYS = ("adapt_episodes", "adapt_lr", "adapt_steps", "adapt_lr_candidates", "adapt_optimizer", "adapt_schedule",
-                   "adapt_parameters", "adapt_step_rule", "adapt_select_members", "adapt_select_by", "adapt_accept",
-                   "adapt_anchor_coeff", "adapt_online", "online_episodes", "online_prior_weight", "online_lr", "online_steps")
 
 
 def _without_retired(name: str, config: dict[str, Any]) -> dict[str, Any]:
     fields = {f.name for f in dataclasses.fields(get_learner(name).config_class)}
-    adaptation = sorted(k for k in config if k in ADAPTATION_KEYS and k not in fields)
-    if adaptation:
+    retired = {k for k, v in config.items() if k not in fields and k in RETIRED_KNOBS
+               and RETIRED_KNOBS[k] in (v, MOVED_TO_ADAPTERS)}
+    moved = sorted(k for k in retired if RETIRED_KNOBS[k] is MOVED_TO_ADAPTERS)
+    if moved:
         logger.info("learner %r: the stored config's adaptation settings %s are the adapters' now (eval --adapter NAME "
-                    "--set NAME.KEY=VALUE); not read", name, adaptation)
-    return {k: v for k, v in config.items() if k not in adaptation and (k in fields or k not in RETIRED_KNOBS or v != RETIRED_KNOBS[k])}
+                    "--set NAME.KEY=VALUE); not read", name, moved)
+    return {k: v for k, v in config.items() if k not in retired}
 
 
 def read_run_info(run_dir: str) -> tuple[Learner, dict[str, Any]]:

@@ -103,7 +103,8 @@ def check_knobs(config: Any) -> None:
     for field in dataclasses.fields(config):
         valid = field.metadata.get("range")
         value = getattr(config, field.name)
-        if valid is not None and value is not None and not valid.accepts(value):  # None: "not set" where a field allows it
+        unset = value is None and field.default is None  # a field whose default None means "not set"
+        if valid is not None and not unset and not valid.accepts(value):
             raise ValueError(f"{field.name}: expected {valid.describe()}, got {value!r}")
 
 

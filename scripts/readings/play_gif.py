@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     from PIL import Image, ImageDraw
 
     import assistive_marl
-    from experiments.cli import adapter_plan, checked_plan
+    from experiments.cli import adapter_plan
     from experiments.play import ScriptedKeys, describe, find_member, play, with_adapters
     from learners.api import read_run_info
     from populations.archive import Population
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--episodes and --every: expected ints >= 1, got {args.episodes} and {args.every}")
     learner, _ = read_run_info(args.run)
     policy = type(learner).load(args.run)
-    plan = checked_plan(adapter_plan(args.adapter, args.set, learner, args.run), policy, learner, args.run)
+    plan = adapter_plan(args.adapter, args.set, learner, policy, args.run)
     population = Population.load(args.population)
     member = find_member(population, args.member)
     policy, adapt = with_adapters(policy, learner, plan, population)
