@@ -5,6 +5,10 @@ site_name: assistive-marl
 site_description: Assistive human-robot tasks on PyBullet as PettingZoo environments, synthetic human populations, and the paper's PALM robot with its baselines.
 docs_dir: docs
 site_dir: site
+# The link to the source in the header: the project has no public address yet, so the one hosting the
+# site names it (`ASSISTIVE_MARL_REPO_URL=https://... mkdocs build`); unset, the header has no link.
+repo_url: !ENV [ASSISTIVE_MARL_REPO_URL, null]
+edit_uri: ""
 strict: true
 
 theme:
@@ -35,11 +39,13 @@ plugins:
           options:
             docstring_style: sphinx
             extensions:
-              - tools/docs_roles.py:SphinxRolesAsCode
+              - tools/docs_griffe.py:SphinxRolesAsCode
             show_source: false
             show_root_heading: true
             show_signature_annotations: true
             separate_signature: true
+            line_length: 88  # black (the dev extra) wraps long signatures
+            show_labels: false
             members_order: source
             filters: ["!^_"]
             heading_level: 2
@@ -68,25 +74,27 @@ nav:
       - "Protocol: intervals, replicates, held-out people": protocol.md
       - Reliability: reliability.md
   - Results:
-      - Results: results.md
-      - The standard preset: results-standard.md
       - The paper's claims: paper-claims.md
+      - The quick preset: results.md
+      - The standard preset: results-standard.md
       - Online adaptation: online-adaptation.md
-      - "New people: the plan": new-people.md
-      - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
-      - Tables re-read with t intervals: data/reread.md
-      - Standard preset tables (t intervals): data/standard-results.md
-      - Quick preset intervals: data/quick-results-intervals.md
-      - Paper-core tables so far: data/paper-core-results-partial.md
-      - Paper-core reacher MLP (AMD): data/paper-core-reacher-mlp.md
-      - Paper-core reacher on AMD: data/paper-core-reacher-amd.md
-      - Latent-size tables: data/latent-size-results.md
-      - Standard preset, first runs (Intel): data/standard-2026-12-14-intel.md
+      - New people: new-people.md
+      - Records (dated tables):
+          - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
+          - Tables re-read with t intervals: data/reread.md
+          - Standard preset tables (t intervals): data/standard-results.md
+          - Quick preset intervals: data/quick-results-intervals.md
+          - Paper-core tables so far: data/paper-core-results-partial.md
+          - Paper-core reacher MLP (AMD): data/paper-core-reacher-mlp.md
+          - Paper-core reacher on AMD: data/paper-core-reacher-amd.md
+          - Latent-size tables: data/latent-size-results.md
+          - Standard preset, first runs (Intel): data/standard-2026-12-14-intel.md
   - API reference:
       - assistive_marl: api/assistive_marl.md
       - assistive_marl.vector: api/vector.md
       - populations: api/populations.md
       - learners.api: api/learners.api.md
+      - "learners: configs": api/learners.configs.md
       - learners.adapters: api/learners.adapters.md
       - learners.evaluation: api/learners.evaluation.md
       - learners.rl.knobs: api/learners.rl.knobs.md

@@ -96,7 +96,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_docs(args: argparse.Namespace) -> int:
     from assistive_marl.docpages import write_env_pages
 
-    for path in write_env_pages(args.out):
+    for path in write_env_pages(args.out, args.images):
         print(f"wrote {path}")
     return 0
 
@@ -133,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     docs = sub.add_parser("docs", help="write the env doc pages from the env docstrings")
     docs.add_argument("--out", default="docs/envs", help="output directory")
+    docs.add_argument("--images", default="docs/img", help="directory of the envs' GIFs (<id>.gif; `render` makes them), shown on their pages")
     docs.set_defaults(func=_cmd_docs)
     for add_commands in _command_plugins():
         add_commands(sub)

@@ -16,10 +16,12 @@ __all__ = ["EnvSpec", "register", "make", "list_envs", "spec"]
 
 @dataclass(frozen=True)
 class EnvSpec:
-    id: str
+    """A registered env: what :func:`make` builds for an id."""
+
+    id: str  #: the versioned id, e.g. ``"ItchScratching-v0"``
     #: "module:ClassName" of the ParallelEnv; imported on first use.
     entry_point: str
-    summary: str
+    summary: str  #: one line on what the env is
 
     def load(self) -> type[AssistiveEnv]:
         module, _, name = self.entry_point.partition(":")

@@ -55,7 +55,9 @@ def test_bench_packing_compares_the_two_layouts(capsys):
 def test_doc_pages_match_docstrings():
     for env_id in assistive_marl.list_envs():
         with open(os.path.join(ROOT, "docs", "envs", f"{env_id}.md"), encoding="utf-8") as handle:
-            assert handle.read() == env_page(env_id), f"docs/envs/{env_id}.md is stale: run `assistive-marl docs`"
+            page = handle.read()
+        assert page == env_page(env_id, f"../img/{env_id}.gif"), f"docs/envs/{env_id}.md is stale: run `assistive-marl docs`"
+        assert os.path.exists(os.path.join(ROOT, "docs", "img", f"{env_id}.gif"))  # the GIF the page shows
 
 
 def test_env_library_imports_without_torch():
@@ -76,14 +78,44 @@ def test_env_library_imports_without_torch():
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
-def test_site_shows_sphinx_roles_as_code():
+def _tool(name: str):
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("docs_roles", os.path.join(ROOT, "tools", "docs_roles.py"))
-    roles = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(roles)
+    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "tools", f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_site_shows_sphinx_roles_as_code():
+    roles = _tool("docs_griffe")
     text = "See :class:`~learners.api.Learner`, :func:`learners.api.make_config` and :py:meth:`~a.B.c` (``x``)."
     assert roles.plain_roles(text) == "See `Learner`, `learners.api.make_config` and `c` (``x``)."
+
+
+def test_site_turns_doctests_and_literal_blocks_into_code():
+    griffe_ext = _tool("docs_griffe")
+    text = "Intro.\n\n>>> import a\n>>> a.f()\n3\n\nLayout::\n\n    x/  the root\n      y  a file\n\nAfter."
+    assert griffe_ext.code_blocks(text) == (
+        "Intro.\n\n```python\n>>> import a\n>>> a.f()\n3\n```\n\nLayout:\n\n```\nx/  the root\n  y  a file\n```\n\nAfter.")
+    assert griffe_ext.code_blocks("No code: a::b here.") == "No code: a::b here."
+
+
+def test_site_documents_fields_from_their_comments():
+    griffe_ext = _tool("docs_griffe")
+    lines = ["class C:", "    a: int = 1  #: the a", "    #: the b,", "    #: on two lines", "    b: int = 2",
+             "    c: int = 3  # not a doc", "    d: str = '#:'"]
+    assert [griffe_ext.comment_doc(lines, n) for n in (2, 5, 6)] == ["the a", "the b, on two lines", None]
+
+
+def test_home_page_opens_with_the_readme():
+    home = _tool("home_page")
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as handle:
+        door = home.front_door(handle.read())
+    with open(os.path.join(ROOT, "docs", "index.md"), encoding="utf-8") as handle:
+        page = handle.read()
+    assert page.startswith(door + home.OWN_PART), "docs/index.md's front door differs from the README's: run tools/home_page.py"
+    assert "](docs/" not in door and "img/ItchScratching-v0.gif" in door
 
 
 def test_every_doc_page_is_in_the_site():
