@@ -30,6 +30,19 @@ def test_torchrl_ippo_both_agents_raise_the_shared_return():
         assert last > first + 5.0, returns[group]
 
 
+@pytest.mark.slow
+def test_rllib_ppo_both_agents_raise_the_shared_return():
+    """RLlib's PPO through its PettingZoo wrapper, a module per agent (the rllib extra's environment:
+    .ci/run builds it; elsewhere this skips)."""
+    pytest.importorskip("ray.rllib")
+    example = runpy.run_path(os.path.join(ROOT, "examples", "rllib_ppo.py"))
+    returns = example["main"](["--iterations", "15", "--seed", "0"])
+    # measured on the development machine (2026-12-20, beside other work, 2 min 24 s): -73.8 at the
+    # first iteration, -58.5 over the last five
+    assert len(returns) == 15 and all(np.isfinite(returns))
+    assert sum(returns[-5:]) / 5 > returns[0] + 5.0, returns
+
+
 def test_supersuit_copies_step_worlds_of_their_own():
     """Four SuperSuit copies of the reacher, both agents idle: every copy's episode return is the idle
     pair's (about -44; with the copies sharing one PyBullet world it was about -2,000)."""
