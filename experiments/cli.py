@@ -154,7 +154,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     learners = tuple(args.learners.split(",")) if args.learners else None
     specs = tuple(s.strip() for s in args.specs.split(",") if s.strip()) if args.specs is not None else None
     report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners,
-                        address=args.address, tables_only=args.tables_only, specs=specs)
+                        address=args.address, tables_only=args.tables_only, specs=specs,
+                        build_populations=args.build_populations)
     with open(f"{args.out}/results.md", encoding="utf-8") as handle:
         print(handle.read())
     return 0 if report["rows"] else 1
@@ -319,6 +320,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                 "(needs the distributed extra; no shared disk: files travel with the tasks)")
     reproduce.add_argument("--tables-only", action="store_true",
                            help="run nothing: write the tables of the jobs finished so far (a running or interrupted directory)")
+    reproduce.add_argument("--build-populations", action="store_true",
+                           help="co-optimize the populations the preset takes from the zoo (the same specs; quick: "
+                                "byte-identical weights, about 15 min more on 2 cores) instead of reading them")
     reproduce.add_argument("--address", default=None, help="with --backend ray: address of a running Ray cluster (HEAD:PORT)")
     reproduce.add_argument("--workers", type=positive_int, default=None,
                            help="parallel jobs, co-optimization and training alike (default: one per core)")

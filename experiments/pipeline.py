@@ -47,7 +47,7 @@ import numpy as np
 from assistive_marl.files import remove_orphans, sync_tree, write_json_atomic
 from assistive_marl.locks import directory_lock
 from experiments.charts import write_bar_chart, write_learning_curve
-from experiments.presets import (PRESETS, base_spec, draw_index, learner_of, person_population, population_spec, preset_learners,
+from experiments.presets import (PRESETS, Preset, base_spec, draw_index, learner_of, person_population, population_spec, preset_learners,
                                  preset_populations, preset_specs)
 from experiments.tables import adaptation_gains, job_machines, summarize, write_json, write_results
 from experiments.timing import PEAK_PREFIX, Invocation, timing_totals
@@ -227,15 +227,19 @@ def seconds_per_frame(manifest: dict[str, Any]) -> float:
 
 def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
                learners: tuple[str, ...] | None = None, address: str | None = None, tables_only: bool = False,
-               specs: tuple[str, ...] | None = None) -> dict[str, Any]:
+               specs: tuple[str, ...] | None = None, build_populations: bool = False) -> dict[str, Any]:
     """Run (or resume) a preset in ``out``; with ``tables_only``, run nothing and write the tables of the
     jobs finished so far (a running or interrupted directory's snapshot; the latents already drawn).
-    ``learners`` / ``specs``: only these of the preset's rows / populations (default all). A run holds
+    ``learners`` / ``specs``: only these of the preset's rows / populations (default all).
+    ``build_populations``: co-optimize under ``out/populations`` the populations the preset would read
+    from the archives it names (``Preset.archives``: the zoo's), from the same specs. A run holds
     ``out``'s lock (:mod:`assistive_marl.locks`: a second run on it is refused) and first removes what
     interrupted writes left there; ``tables_only`` takes no lock."""
     if preset_name not in PRESETS:
         raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset_name!r}")
     preset = PRESETS[preset_name]
+    if build_populations:
+        preset = dataclasses.replace(preset, archives={})
     spec_names = preset_specs(preset, specs)
     names = tuple(learners or preset_learners(preset))  # row labels: a learner's name, or a variant's label
     check_preset_keys(preset)
@@ -246,19 +250,18 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     if backend == "local" and workers is not None and not tables_only:
         check_workers_fit(workers)
     if tables_only:  # reads a running directory as it stands: its own writes are the tables, each atomic
-        return _run_stages(preset_name, spec_names, names, out, backend, workers, address, tables_only)
+        return _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only)
     with directory_lock(out, f"reproduce --preset {preset_name}"):
         for orphan in remove_orphans(out):
             logger.info("removed %s, left by an interrupted write", orphan)
-        return _run_stages(preset_name, spec_names, names, out, backend, workers, address, tables_only)
+        return _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only)
 
 
-def _run_stages(preset_name: str, spec_names: tuple[str, ...], names: tuple[str, ...], out: str, backend: str,
-                workers: int | None, address: str | None, tables_only: bool) -> dict[str, Any]:
+def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], names: tuple[str, ...], out: str,
+                backend: str, workers: int | None, address: str | None, tables_only: bool) -> dict[str, Any]:
     """:func:`run_preset`'s stages: populations, references and learner jobs, tables, chart."""
     from populations.build import build_populations
 
-    preset = PRESETS[preset_name]
     workers = workers or os.cpu_count() or 1
     os.makedirs(out, exist_ok=True)
     timing: dict[str, float] = {}  # this invocation's stages

@@ -1,7 +1,7 @@
 """Presets of the pipeline: which populations, learners, seeds and budgets a ``reproduce`` runs.
 
-``quick`` (the README's default: reacher v1 and itch D1, PALM with and without adaptation, RNN and
-MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission: the
+``quick`` (the README's default: reacher v1 and itch D1 on the zoo's archives of them, PALM with and
+without adaptation, RNN and MLP, 3 seeds), ``smoke`` (seconds; for tests), ``standard`` (the five settings of the mission: the
 reacher on its ``reacher-far`` split, itch D1, D2, D3 and bathing; every registered learner and PALM
 ablation; 3 seeds; 40 iterations of the quick budget, where the quick preset's learning curves had
 flattened; its tables, rerun on the shipped populations with intervals, are docs/results-standard.md) and ``paper`` (the paper's settings and scale, the reacher on ``reacher-far`` with both
@@ -85,6 +85,9 @@ PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
         specs=("reacher", "itch-d1"),
+        # the zoo's archives are these specs' builds, byte for byte (weights compared 2026-12-20); `reproduce
+        # --build-populations` co-optimizes them instead (the spec override below keeps that build the zoo's)
+        archives={"reacher": "zoo:reacher", "itch-d1": "zoo:itch-d1"},
         learner_config={"iterations": 60, "num_envs": 32, "epochs": 4, "minibatches": 8, "checkpoint_every": 20},
         adapters={"algorithm2": {}, "online-offset": {}},  # PALM's within-episode adaptation too: palm+online rows
         spec_overrides={"reacher": {"seeds": (0,)}},
