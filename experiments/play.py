@@ -144,13 +144,12 @@ def _adapt(policy: Any, windows: list, actions: list, *, adapter: Any, run: Any)
     import torch
     from tensordict import TensorDict
 
-    from learners.palm.adaptation import optimize_encoder
+    from learners.palm.adaptation import kept_step, optimize_encoder
 
     data = TensorDict({"history": torch.cat(windows), "human_action": torch.cat(actions)}, batch_size=[len(windows)])
     settings = adapter.config
-    kl_coeff = run.config.kl_coeff if settings.kl_coeff is None else settings.kl_coeff
-    adapted = optimize_encoder(policy, data, settings.lr, settings.steps, kl_coeff, optimizer=settings.optimizer,
-                               parameters=settings.parameters, keep="last" if settings.step_rule == "held-out" else "lowest")
+    adapted = optimize_encoder(policy, data, settings.lr, settings.steps, settings.kl_weight(run), optimizer=settings.optimizer,
+                               parameters=settings.parameters, keep=kept_step(settings))
     logger.info("adapted to the person on %d steps: L_pred %.4f -> %.4f", len(windows), adapted.adaptation["loss_before"],
                 adapted.adaptation["loss_after"])
     return adapted

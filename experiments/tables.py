@@ -263,13 +263,13 @@ def _poi(d: dict[str, Any]) -> str:
 def ordered_robots(names: set[str], learners: Sequence[str] = ()) -> list[str]:
     """Learners in the order given (each followed by its adapter rows: Algorithm 2's, the online offset's,
     any other's), the others by name, then the references."""
-    within = (SAME_MEMBERS_SUFFIX, ADAPTED_SUFFIX, ONLINE_SAME_SUFFIX, ONLINE_SUFFIX)
+    suffixes = (SAME_MEMBERS_SUFFIX, ADAPTED_SUFFIX, ONLINE_SAME_SUFFIX, ONLINE_SUFFIX)
 
     def place(n: str) -> tuple:
         base, rest = _base(n), n[len(_base(n)):]
         if base not in learners:
             return (len(learners), 0, n)
-        return (learners.index(base), -1 if not rest else within.index(rest) if rest in within else len(within), n)
+        return (learners.index(base), -1 if not rest else suffixes.index(rest) if rest in suffixes else len(suffixes), n)
 
     rest = sorted((n for n in names if n not in REFERENCES), key=place)
     return rest + [r for r in (ZERO, SCRIPTED, EXPERT) if r in names]

@@ -34,11 +34,11 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from importlib.metadata import entry_points
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 from learners.api import HumanPopulation, RobotPolicy, list_learners
 from learners.rl.knobs import check_knobs, typed_overrides
+from learners.rl.registry import Registry
 
 __all__ = ["ADAPTER_ENTRY_POINT_GROUP", "KINDS", "Adapter", "AdapterConfig", "RunFacts", "get_adapter", "list_adapters",
            "make_adapter", "register_adapter"]
@@ -95,7 +95,8 @@ class Adapter(abc.ABC):
         return state
 
 
-_REGISTERED: dict[str, type[Adapter]] = {}
+_ADAPTERS: Registry[type[Adapter]] = Registry("adapter", Adapter, ADAPTER_ENTRY_POINT_GROUP,
+                                            list_learners)  # the learner packages register their adapters when imported
 
 
 def register_adapter(cls: type[Adapter]) -> type[Adapter]:
@@ -104,34 +105,17 @@ def register_adapter(cls: type[Adapter]) -> type[Adapter]:
         raise ValueError(f"{cls.__name__}: an adapter needs a non-empty name, label and same_label")
     if cls.kind not in KINDS:
         raise ValueError(f"adapter {cls.name!r}: kind expected one of {KINDS}, got {cls.kind!r}")
-    if cls.name in _REGISTERED and _REGISTERED[cls.name] is not cls:
-        raise ValueError(f"an adapter named {cls.name!r} is already registered")
-    _REGISTERED[cls.name] = cls
-    return cls
-
-
-def _entry_point_adapters() -> dict[str, Callable[[], type[Adapter]]]:
-    return {ep.name: ep.load for ep in entry_points(group=ADAPTER_ENTRY_POINT_GROUP)}
+    return _ADAPTERS.register(cls)
 
 
 def list_adapters() -> list[str]:
     """Names of the built-in adapters and of those that installed packages declare."""
-    list_learners()  # the learner packages register their adapters when imported
-    return sorted(set(_REGISTERED) | set(_entry_point_adapters()))
+    return _ADAPTERS.names()
 
 
 def get_adapter(name: str) -> type[Adapter]:
     """The adapter class registered (or declared by an entry point) as ``name``."""
-    list_learners()
-    if name in _REGISTERED:
-        return _REGISTERED[name]
-    plugins = _entry_point_adapters()
-    if name not in plugins:
-        raise ValueError(f"unknown adapter {name!r}: expected one of {list_adapters()}")
-    cls = plugins[name]()
-    if not (isinstance(cls, type) and issubclass(cls, Adapter)):
-        raise ValueError(f"entry point {name!r} of group {ADAPTER_ENTRY_POINT_GROUP!r} is not an Adapter subclass: {cls!r}")
-    return cls
+    return _ADAPTERS.get(name)
 
 
 def make_adapter(name: str, overrides: dict[str, Any] | None = None) -> Adapter:

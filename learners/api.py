@@ -28,13 +28,13 @@ import json
 import logging
 import os
 import pkgutil
-from importlib.metadata import entry_points
 from typing import Any, Callable, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
 from assistive_marl.files import write_json_atomic
 from learners.rl.knobs import check_knobs, knob, typed_overrides
+from learners.rl.registry import Registry
 
 __all__ = [
     "ENTRY_POINT_GROUP", "HumanPopulation", "Learner", "LearnerConfig", "RobotPolicy", "get_learner", "list_learners",
@@ -111,23 +111,6 @@ class Learner(abc.ABC):
         raise NotImplementedError(f"learner {cls.name!r} does not implement load")
 
 
-_REGISTERED: dict[str, type[Learner]] = {}
-
-
-def register_learner(cls: type[Learner]) -> type[Learner]:
-    """Class decorator: register a learner under ``cls.name``."""
-    if not cls.name:
-        raise ValueError(f"{cls.__name__}: a learner needs a non-empty name")
-    if cls.name in _REGISTERED and _REGISTERED[cls.name] is not cls:
-        raise ValueError(f"a learner named {cls.name!r} is already registered")
-    _REGISTERED[cls.name] = cls
-    return cls
-
-
-def _entry_point_learners() -> dict[str, Callable[[], type[Learner]]]:
-    return {ep.name: ep.load for ep in entry_points(group=ENTRY_POINT_GROUP)}
-
-
 _discovered = False
 
 
@@ -143,23 +126,22 @@ def _discover_builtins() -> None:
             importlib.import_module(f"{package}.{info.name}")
 
 
+_LEARNERS: Registry[type[Learner]] = Registry("learner", Learner, ENTRY_POINT_GROUP, _discover_builtins)
+
+
+def register_learner(cls: type[Learner]) -> type[Learner]:
+    """Class decorator: register a learner under ``cls.name``."""
+    return _LEARNERS.register(cls)
+
+
 def list_learners() -> list[str]:
     """Names of the built-in learners and of those that installed packages declare."""
-    _discover_builtins()
-    return sorted(set(_REGISTERED) | set(_entry_point_learners()))
+    return _LEARNERS.names()
 
 
 def get_learner(name: str) -> type[Learner]:
-    _discover_builtins()
-    if name in _REGISTERED:
-        return _REGISTERED[name]
-    plugins = _entry_point_learners()
-    if name not in plugins:
-        raise ValueError(f"unknown learner {name!r}: expected one of {list_learners()}")
-    cls = plugins[name]()
-    if not (isinstance(cls, type) and issubclass(cls, Learner)):
-        raise ValueError(f"entry point {name!r} of group {ENTRY_POINT_GROUP!r} is not a Learner subclass: {cls!r}")
-    return cls
+    """The learner class registered (or declared by an entry point) as ``name``."""
+    return _LEARNERS.get(name)
 
 
 def make_config(name: str, overrides: dict[str, Any] | None = None) -> LearnerConfig:
@@ -174,12 +156,12 @@ def write_run_info(run_dir: str, learner: Learner) -> None:
     write_json_atomic(os.path.join(run_dir, RUN_INFO), {"learner": learner.name, "config": dataclasses.asdict(learner.config)})
 
 
-#: knobs a learner's config no longer has, with the value every run written before had: a stored config
-#: that holds exactly that value reads as if the knob were not there (any other value is refused)
 #: a retired knob whose stored value never changed training: read as absent whatever it is (PALM's
 #: test-time adaptation settings, the ``algorithm2`` and ``online-offset`` adapters' own now)
 MOVED_TO_ADAPTERS = object()
 
+#: knobs a learner's config no longer has, with the value every run written before had: a stored config
+#: that holds exactly that value reads as if the knob were not there (any other value is refused)
 RETIRED_KNOBS: dict[str, Any] = {
     "interactions": 1,  # TrainerConfig's; now declared by the learners with memory across episodes (LILI, RILI)
     **dict.fromkeys(("adapt_episodes", "adapt_lr", "adapt_steps", "adapt_lr_candidates", "adapt_optimizer", "adapt_schedule",

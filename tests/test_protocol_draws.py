@@ -42,9 +42,15 @@ def test_a_run_with_draws_trains_each_seed_on_its_draw_and_meets_the_next(mini_a
     out = tmp_path / "results"
     (out / "populations").mkdir(parents=True)
     shutil.copytree(mini_archive, out / "populations" / "itch-mini@0")  # draw 0: the session's build (co-opt seed 0)
-    preset = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), seeds=(0, 1), draws=True)
+    # draw 0 named as an archive that is not there: refused; --build-populations builds the preset's named
+    # archives under out/populations instead (here draw 0's is there already, the session's build)
+    preset = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), seeds=(0, 1), draws=True,
+                                 archives={"itch-mini": str(tmp_path / "nowhere")})
     monkeypatch.setitem(pipeline.PRESETS, "draws", preset)
-    report = pipeline.run_preset("draws", str(out), workers=1)
+    with pytest.raises(FileNotFoundError, match=r"the archive of 'itch-mini' \(.*nowhere\) has no manifest.json"):
+        pipeline.run_preset("draws", str(out), workers=1)
+    report = pipeline.run_preset("draws", str(out), workers=1, build_populations=True)
+    assert not (tmp_path / "nowhere").exists()
 
     manifest = json.loads((out / "populations" / "itch-mini@1" / "manifest.json").read_text())
     assert manifest["spec"]["seeds"] == [1] and manifest["spec"]["name"] == "itch-mini@1"

@@ -44,7 +44,7 @@ from learners.rollout import Step, play_scenes
 from learners.policy import TrainedPolicy
 
 __all__ = ["OPTIMIZERS", "PARAMETERS", "SCHEDULES", "STEP_RULES", "PredictionAdapter", "adapter_for", "adapt_encoder",
-           "collect_prediction_data", "latent_shift", "loss_value", "optimize_encoder", "play_with_member", "select_adaptation"]
+           "collect_prediction_data", "kept_step", "latent_shift", "loss_value", "optimize_encoder", "play_with_member", "select_adaptation"]
 
 SCHEDULES = ("batch", "per-episode")  #: after all the episodes (D.2) / one step after each (Algorithm 2's loop)
 STEP_RULES = ("held-out", "fit")  #: the step count chosen on held-out train-human data / the lowest loss on the data fit
@@ -105,6 +105,17 @@ def _per_episode(policy: TrainedPolicy, population: HumanPopulation, member: Any
     return current
 
 
+def kept_step(settings: Any) -> str:
+    """Which of the descent's steps an adaptation keeps: ``"last"`` under the held-out rule (the count was
+    chosen on held-out data), ``"lowest"`` loss on the data fit under the fit rule."""
+    return "last" if settings.step_rule == "held-out" else "lowest"
+
+
+def _scores_every_count(settings: Any) -> bool:
+    """Whether the selection scores every step count 1..steps (batch schedule, held-out rule)."""
+    return settings.schedule == "batch" and settings.step_rule == "held-out"
+
+
 def _settings(settings: Any) -> dict[str, Any]:
     return {"schedule": settings.schedule, "optimizer": settings.optimizer, "parameters": settings.parameters,
             "step_rule": settings.step_rule}
@@ -117,7 +128,7 @@ def _adapt(policy: TrainedPolicy, population: HumanPopulation, member: Any, sett
         return _per_episode(policy, population, member, settings, kl_coeff, lr,
                             lambda e: derive_seed(data_seed, "adaptation-data", e), steps_seed)
     data = collect_prediction_data(policy, population, member, settings.episodes, data_seed)
-    keep = "last" if settings.step_rule == "held-out" else "lowest"
+    keep = kept_step(settings)
     return descend(policy, data, lr, steps, kl_coeff, steps_seed, settings.optimizer, settings.parameters, keep)
 
 
@@ -138,7 +149,7 @@ def _candidates(settings: Any) -> list[tuple[float, int]]:
     step count 1..steps per rate (all scored from one descent per rate); else one per rate (the fit
     rule or the schedule fixes the steps)."""
     rates = [lr for lr in settings.lr_candidates if lr > 0]
-    every_count = settings.schedule == "batch" and settings.step_rule == "held-out"
+    every_count = _scores_every_count(settings)
     return [(lr, k) for lr in rates for k in (range(1, settings.steps + 1) if every_count else (settings.steps,))]
 
 
@@ -156,7 +167,7 @@ def select_adaptation(policy: TrainedPolicy, population: HumanPopulation, settin
     score."""
     pairs = _candidates(settings)
     scores: dict[tuple[float, int], list[float]] = {pair: [] for pair in pairs}
-    every_count = settings.schedule == "batch" and settings.step_rule == "held-out"
+    every_count = _scores_every_count(settings)
     for index, member in enumerate(population.members("train")[: settings.select_members]):
         train_seed, eval_seed = derive_seed(seed, "selection-train", index), derive_seed(seed, "selection-eval", index)
         steps_seed = derive_seed(seed, "selection-steps", index)

@@ -49,6 +49,10 @@ class Algorithm2Config(AdapterConfig):
     select_members: int = knob(2, low=1)  #: train members the rate and step count are chosen on
     kl_coeff: float | None = knob(None, low=0)  #: c_KL of the adaptation loss (None: the run's own kl_coeff)
 
+    def kl_weight(self, run: RunFacts) -> float:
+        """c_KL of the adaptation loss for the frozen ``run``: this config's, else the run's own."""
+        return run.config.kl_coeff if self.kl_coeff is None else self.kl_coeff
+
 
 @register_adapter
 class Algorithm2(_PALMAdapter):
@@ -60,7 +64,7 @@ class Algorithm2(_PALMAdapter):
 
     def prepare(self, policy: RobotPolicy, train_humans: HumanPopulation, run: RunFacts) -> dict[str, Any]:
         settings = self.config
-        kl_coeff = run.config.kl_coeff if settings.kl_coeff is None else settings.kl_coeff
+        kl_coeff = settings.kl_weight(run)
         if not settings.lr_candidates:
             chosen: dict[str, Any] = {"lr": settings.lr, "steps": settings.steps}
         else:
