@@ -310,7 +310,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce = sub.add_parser("reproduce", help="the whole pipeline: populations, learners over seeds, table and chart")
     reproduce.add_argument("--preset", choices=sorted(PRESETS), default="quick",
                            help="scale: quick (README default: reacher v1 and itch D1, 3 seeds), smoke (seconds, for tests), "
-                                "standard (the five settings, every learner, 3 seeds), paper (the paper's), paper-core (the paper's budget on the zoo reacher and itch D1), paper-reacher (its reacher PALM and RNN over 10 seeds), protocol (10 replicates on population draws, docs/protocol.md), new-people-screen (longer memory on itch D2's draws 0-2, docs/new-people.md)")
+                                "standard (the five settings, every learner, 3 seeds), paper (the paper's), paper-core (the paper's budget on the zoo reacher and itch D1), paper-reacher (its reacher PALM and RNN over 10 seeds), protocol (10 replicates on population draws, docs/protocol.md), new-people-screen (the new-people candidates on itch D2's draws 0-2, docs/new-people.md)")
     reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
     reproduce.add_argument("--specs", default=None,
                            help="comma-separated populations of the preset to run (default all), e.g. reacher-far")

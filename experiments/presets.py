@@ -17,8 +17,8 @@ replicates of the whole pipeline, seed i trained on population draw i of reacher
 bathing (draw 0 the zoo's, draws 1-9 co-optimized anew) and evaluated also with the humans of draw
 i + 1: IND, OOD (held-out tasks), OOD-person and OOD-both rows; PALM, RNN, MLP, RMA one-hot and PALM
 with latent 16 at the standard budget, 10 replicates), ``new-people-screen`` (docs/new-people.md:
-the GRU and PALM with windows 4, 16 and 32 on itch D2's draws 0-2, the people of draw i + 1 mod 3
-as new people, standard budget) and ``latent-size`` (PALM with
+the GRU and PALM with windows 4, 16 and 32, the task belief with windows 4 and 32 and the MLP on itch
+D2's draws 0-2, the people of draw i + 1 mod 3 as new people, standard budget) and ``latent-size`` (PALM with
 latent 4 and 16 and ``palm-no-pred`` with latent 64 beside the RNN, standard budget, the same zoo
 populations: variants are learners with config changes, each a row of its own). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
@@ -140,10 +140,11 @@ PRESETS = {
         adapt_members=6,
         draws=True,
     ),
-    "new-people-screen": Preset(  # docs/new-people.md: candidate 1's screen, longer memory for the GRU and PALM
+    "new-people-screen": Preset(  # docs/new-people.md: the candidates' screens (1: longer memory; 2: the task belief), the MLP as the floor
         specs=("itch-d2",),
-        learners=("rnn", "palm"),
-        variants={f"{name}-w{window}": (name, {"window": window}) for name in ("rnn", "palm") for window in (16, 32)},
+        learners=("rnn", "palm", "mlp", "belief"),
+        variants={**{f"{name}-w{window}": (name, {"window": window}) for name in ("rnn", "palm") for window in (16, 32)},
+                  "belief-w32": ("belief", {"window": 32})},
         seeds=(0, 1, 2),
         learner_config=STANDARD_BUDGET,
         archives={"itch-d2": "zoo:itch-d2"},  # draw 0; draws 1 and 2 ship in the zoo
