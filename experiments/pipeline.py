@@ -47,13 +47,14 @@ import numpy as np
 from assistive_marl.files import remove_orphans, sync_tree, write_json_atomic
 from assistive_marl.locks import directory_lock
 from experiments.charts import write_bar_chart, write_learning_curve
-from experiments.presets import (PRESETS, Preset, base_spec, draw_index, learner_of, person_population, population_spec, preset_learners,
-                                 preset_populations, preset_specs)
+from experiments.presets import (PRESETS, Preset, base_spec, draw_index, learner_of, partner_populations, person_population,
+                                 population_spec, preset_learners, preset_populations, preset_specs)
 from experiments.tables import adaptation_gains, job_machines, summarize, write_json, write_results
 from experiments.timing import PEAK_PREFIX, Invocation, timing_totals
 from learners.adapters import make_adapter
 from learners.api import get_learner, load_policy, make_config
 from learners.evaluation import evaluate_learner, evaluate_people, evaluate_reference
+from learners.mixed_draws import PopulationUnion
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.checkpoint import CHECKPOINT_DIR, latest_pointer
 from learners.rl.jobs import Job, JobKey, run_jobs
@@ -104,12 +105,14 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
 
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,
                  adapt_members: int | None, adapters: dict[str, dict[str, Any]], progress: bool = True,
-                 person_archive: str | None = None, person_draw: str | None = None) -> dict[str, Any]:
+                 person_archive: str | None = None, person_draw: str | None = None,
+                 partner_archives: tuple[str, ...] = ()) -> dict[str, Any]:
     """Train (or resume) one learner, load it from its run directory, and run the evaluation protocol
     with the preset's ``adapters`` (name -> settings; those that apply to the policy run) (``progress``:
     the training run's own bar, for a job run alone). With ``person_archive`` (another
     population draw, named ``person_draw``), also on its humans: ``person`` (its train split: new
-    people at trained task values) and ``person_test`` (its test split: new people at held-out values)."""
+    people at trained task values) and ``person_test`` (its test split: new people at held-out values).
+    With ``partner_archives`` (other draws), it trains with their humans too and is evaluated on ``archive``'s."""
     import torch
 
     from learners.rl.job_progress import run_bars
@@ -121,9 +124,10 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
     resumed_from = 0 if latest is None else int(latest["step"])
     with PeakMemory() as peak:  # this job's peak resident memory, training and evaluation (what the scene budget bounds)
         population = Population.load(archive)
+        partners = PopulationUnion([population, *map(Population.load, partner_archives)]) if partner_archives else population
         learner = get_learner(name)(make_config(name, config))
         with run_bars(progress):
-            learner.train(population, run_dir)
+            learner.train(partners, run_dir)
         policy = type(learner).load(run_dir)
         if os.path.isfile(os.path.join(run_dir, "log.csv")):
             write_learning_curve(run_dir)
@@ -148,6 +152,14 @@ def _learner_job_with_people(archive: str, person_archive: str, run_dir: str, pe
     """:func:`_learner_job` on ``archive`` that also meets the humans of ``person_archive``, the draw
     ``person_draw`` (a job's inputs come before its output)."""
     return _learner_job(archive, run_dir, *args, person_archive=person_archive, person_draw=person_draw)
+
+
+def _learner_job_with_partners(archive: str, person_archive: str, *rest: Any) -> dict[str, Any]:
+    """:func:`_learner_job_with_people` that trains with the humans of partner draws too: called as
+    ``(archive, person_archive, *partner_archives, run_dir, person_draw, *args)``, args those of :func:`_learner_job`."""
+    *partners, run_dir, person_draw, name, config, episodes, adapt_members, adapters, progress = rest
+    return _learner_job(archive, run_dir, name, config, episodes, adapt_members, adapters, progress, person_archive=person_archive,
+                        person_draw=person_draw, partner_archives=tuple(partners))
 
 
 def _peak(results: dict[str, Any]) -> dict[str, float]:
@@ -315,6 +327,9 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
             args = (name, config, preset.eval_episodes, preset.adapt_members, preset.adapters, alone)
             function, inputs = ((_learner_job, (archive,)) if person is None
                                 else (_learner_job_with_people, (archive, every_archive[person])))
+            if label in preset.partner_draws:
+                function = _learner_job_with_partners
+                inputs = (*inputs, *(every_archive[draw] for draw in partner_populations(preset, spec_name, seed)))
             jobs.append(Job(JobKey(spec_name, label, seed), function, run_path(out, spec_name, label, seed),
                             inputs=inputs, args=args if person is None else (person, *args),
                             result=EVALUATION,

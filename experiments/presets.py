@@ -36,7 +36,7 @@ from learners.api import list_learners
 from learners.budgets import PAPER_BUDGET
 
 __all__ = ["DRAW_MARK", "PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "base_spec", "draw_index", "draw_name", "learner_of",
-           "person_population", "population_spec", "preset_archive", "preset_learners", "preset_populations", "preset_spec",
+           "partner_populations", "person_population", "population_spec", "preset_archive", "preset_learners", "preset_populations", "preset_spec",
            "preset_specs"]
 
 #: the standard preset's budget: 40 iterations of the quick budget (where its learning curves had flattened)
@@ -67,6 +67,9 @@ class Preset:
     #: co-optimization seed i; draw 0 is the spec's archive where ``archives`` names one) and is also
     #: evaluated on the humans of draw i + 1 (mod the seeds): the OOD-person and OOD-both splits
     draws: bool = False
+    #: labels (learners or variants) that train with the humans of every draw but the one they meet as
+    #: new people (docs/new-people.md's candidate 4, more diverse partners); evaluated as the others, on their own draw
+    partner_draws: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         # a per-spec setting keyed by a spec the preset does not run would be silently ignored
@@ -76,6 +79,9 @@ class Preset:
                 raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
         if self.draws and (tuple(self.seeds) != tuple(range(len(self.seeds))) or len(self.seeds) < 2):
             raise ValueError(f"Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2 (seed i on draw i), got {list(self.seeds)}")
+        if self.partner_draws and (not self.draws or len(self.seeds) < 3):
+            raise ValueError(f"Preset.partner_draws {list(self.partner_draws)}: expected draws with at least 3 seeds (a draw to train on "
+                             f"beside the replicate's own and the one it meets as new people), got draws={self.draws}, seeds {list(self.seeds)}")
 
 
 STANDARD_SPECS = ("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")  # reacher-far: its split passes the margin rule per run
@@ -144,7 +150,8 @@ PRESETS = {
         specs=("itch-d2",),
         learners=("rnn", "palm", "mlp", "belief"),
         variants={**{f"{name}-w{window}": (name, {"window": window}) for name in ("rnn", "palm") for window in (16, 32)},
-                  "belief-w32": ("belief", {"window": 32})},
+                  "belief-w32": ("belief", {"window": 32}), "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {})},
+        partner_draws=("rnn-partners", "mlp-partners"),  # candidate 4: trained with draws i and i + 2, meeting draw i + 1
         seeds=(0, 1, 2),
         learner_config=STANDARD_BUDGET,
         archives={"itch-d2": "zoo:itch-d2"},  # draw 0; draws 1 and 2 ship in the zoo
@@ -204,6 +211,14 @@ def person_population(preset: Preset, population: str, seed: int) -> str | None:
     if not preset.draws:
         return None
     return draw_name(base_spec(population), (seed + 1) % len(preset.seeds))
+
+
+def partner_populations(preset: Preset, population: str, seed: int) -> tuple[str, ...]:
+    """The other draws whose humans seed ``seed``'s row trains with beside its own (a label of
+    ``preset.partner_draws``): every draw of the spec but its own and the one it meets as new people."""
+    person = person_population(preset, population, seed)
+    return tuple(draw_name(base_spec(population), k) for k in preset.seeds
+                 if k != seed and draw_name(base_spec(population), k) != person)
 
 
 def population_spec(preset: Preset, population: str):

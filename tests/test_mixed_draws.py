@@ -1,0 +1,95 @@
+"""Populations mixed across draws (learners.mixed_draws): another draw's experts with a draw's people,
+and several draws' humans as one population of partners, in a preset's rows (``partner_draws``)."""
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+from learners.mixed_draws import BorrowedExperts, PopulationUnion, borrowed_expert_scores  # noqa: E402
+
+
+class _Draw:
+    """A stand-in population: members named by the draw's seed, humans and experts answering with the seed."""
+
+    def __init__(self, seed: int, conditions=({"task": 0}, {"task": 1}), env_id: str = "ItchScratching-v0", env_kwargs=None):
+        self.env_id, self.spec = env_id, SimpleNamespace(env_kwargs=env_kwargs or {})
+        self._members = [SimpleNamespace(id=f"s{seed}/c{i}", run=f"s{seed}", split="train" if i == 0 else "test", condition=c)
+                         for i, c in enumerate(conditions)]
+        self.seed = seed
+
+    def members(self, split=None):
+        return [m for m in self._members if split is None or m.split == split]
+
+    def human(self, member):
+        return lambda obs: np.full((len(obs), 1), self.seed + 0.5)
+
+    def expert(self, member):
+        return lambda obs: np.full((len(obs), 1), float(self.seed))
+
+
+def test_a_union_routes_each_member_to_its_own_draw():
+    first, second = _Draw(0), _Draw(1)
+    union = PopulationUnion([first, second])
+    assert [m.id for m in union.members("train")] == ["s0/c0", "s1/c0"] and len(union.members()) == 4
+    obs = np.zeros((3, 2))
+    for draw in (first, second):
+        for member in draw.members():
+            assert float(union.human(member)(obs)[0, 0]) == draw.seed + 0.5 and float(union.expert(member)(obs)[0, 0]) == draw.seed
+    with pytest.raises(ValueError, match="member id 's0/c0' is in two of the populations"):
+        PopulationUnion([first, _Draw(0)])
+    with pytest.raises(ValueError, match="expected draws of one spec"):
+        PopulationUnion([first, _Draw(1, env_kwargs={"variant": "far"})])
+    with pytest.raises(ValueError, match="at least one population"):
+        PopulationUnion([])
+
+
+def test_borrowed_experts_are_the_other_draws_matched_by_condition():
+    people, experts = _Draw(0), _Draw(1, conditions=({"task": 1}, {"task": 0}))  # the same conditions, in another order
+    borrowed = BorrowedExperts(people, experts)
+    obs = np.zeros((1, 2))
+    for member in people.members():
+        assert float(borrowed.human(member)(obs)[0, 0]) == 0.5 and float(borrowed.expert(member)(obs)[0, 0]) == 1.0
+    with pytest.raises(ValueError, match="have a condition that no member of the experts' population has"):
+        BorrowedExperts(people, _Draw(1, conditions=({"task": 2}, {"task": 0})))
+
+
+def test_a_draws_own_experts_borrowed_score_one(mini_archive):
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    scores = borrowed_expert_scores(population, population, splits=("train",), episodes=1)
+    assert scores["train"] == pytest.approx(1.0)
+
+
+def test_a_union_of_one_draw_trains_as_the_draw(mini_archive, tmp_path):
+    from learners.api import get_learner, make_config
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    tiny = {"iterations": 1, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "seed": 3}
+    for name, partners in (("alone", population), ("union", PopulationUnion([population]))):
+        get_learner("mlp")(make_config("mlp", tiny)).train(partners, str(tmp_path / name))
+    assert (tmp_path / "alone" / "log.csv").read_text().split("\n")[1].split(",")[:3] == \
+        (tmp_path / "union" / "log.csv").read_text().split("\n")[1].split(",")[:3]
+
+
+def test_partner_rows_train_with_every_other_draw_but_the_new_people(monkeypatch):
+    from experiments import pipeline
+    from experiments.presets import PRESETS, Preset, partner_populations
+
+    screen = PRESETS["new-people-screen"]
+    assert [partner_populations(screen, f"itch-d2@{i}", i) for i in range(3)] == [("itch-d2@2",), ("itch-d2@0",), ("itch-d2@1",)]
+    assert set(screen.partner_draws) <= set(screen.variants)
+    with pytest.raises(ValueError, match="Preset.partner_draws"):
+        dataclasses.replace(screen, seeds=(0, 1))
+    with pytest.raises(ValueError, match="Preset.partner_draws"):
+        Preset(specs=("itch-d2",), partner_draws=("mlp",))
+    seen = {}
+    monkeypatch.setattr(pipeline, "_learner_job", lambda *args, **kwargs: seen.update(args=args, kwargs=kwargs))
+    pipeline._learner_job_with_partners("own", "people", "p1", "p2", "run", "d@1", "mlp", {"seed": 0}, 2, None, {}, False)
+    assert seen["args"] == ("own", "run", "mlp", {"seed": 0}, 2, None, {}, False)
+    assert seen["kwargs"] == {"person_archive": "people", "person_draw": "d@1", "partner_archives": ("p1", "p2")}
