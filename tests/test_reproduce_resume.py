@@ -32,20 +32,7 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, smok
     import learners.rl.jobs
     from experiments.pipeline import run_preset
 
-    whole = _results_dir(tmp_path, "whole", mini_archive)
-    uninterrupted = run_preset("smoke", str(whole), workers=2)
-    single = smoke_run[0]  # one process against two: the same table, evaluations and weights
-    assert (single / "results.csv").read_text() == (whole / "results.csv").read_text()
-    assert "Learner jobs by the CPU that trained and evaluated them: " in (whole / "results.md").read_text()
-    for path in sorted((whole / "runs").rglob("*")):
-        if path.suffix == ".safetensors":
-            assert path.read_bytes() == (single / path.relative_to(whole)).read_bytes(), path
-        elif path.name == "evaluation.json":
-            one, two = json.loads(path.read_text()), json.loads((single / path.relative_to(whole)).read_text())
-            facts = ("peak_rss_mb", "peak_rss_scope", "job_seconds", "train_seconds", "evaluation_seconds")  # of the run, not its results
-            assert {k: v for k, v in one.items() if k not in facts} == {k: v for k, v in two.items() if k not in facts}, path
-            assert one["machine"]["cores"] == os.cpu_count() and one["job_seconds"] > 0 and one["evaluation_seconds"] > 0
-
+    single, uninterrupted = smoke_run  # the suite's one-process run: what the killed and resumed run must give back
     killed = _results_dir(tmp_path, "killed", mini_archive)
     command = [sys.executable, "-m", "assistive_marl.cli", "reproduce", "--preset", "smoke", "--out", str(killed), "--workers", "2"]
     proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -60,6 +47,15 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, smok
         _wait_for(lambda: not _alive_in_group(proc.pid), 10, "the run's workers to exit")
     done = _finished(killed)
     assert done and len(done) < 3, f"expected the kill between the first and the last job, finished: {done}"
+    for name in done:  # trained in the killed run's pool of two processes: the one-process run's weights and evaluations
+        for path in sorted((killed / "runs" / "itch-mini" / name).rglob("*")):
+            if path.suffix == ".safetensors":
+                assert path.read_bytes() == (single / path.relative_to(killed)).read_bytes(), path
+            elif path.name == "evaluation.json":
+                one, two = json.loads(path.read_text()), json.loads((single / path.relative_to(killed)).read_text())
+                facts = ("peak_rss_mb", "peak_rss_scope", "job_seconds", "train_seconds", "evaluation_seconds")  # of the run, not its results
+                assert {k: v for k, v in one.items() if k not in facts} == {k: v for k, v in two.items() if k not in facts}, path
+                assert one["machine"]["cores"] == os.cpu_count() and one["job_seconds"] > 0 and one["evaluation_seconds"] > 0
     stamps = {name: (killed / "runs" / "itch-mini" / name / "evaluation.json").stat().st_mtime_ns for name in done}
     logs = {name: (killed / "runs" / "itch-mini" / name / "log.csv").read_bytes() for name in done}
 
@@ -88,7 +84,8 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, smok
     assert resumed["rows"] == uninterrupted["rows"]
     this_run = resumed["timing"]["training and evaluation"] - killed_timing.get("training and evaluation", 0.0)
     assert this_run > 0  # the killed invocation's time, then the resumed one's, summed
-    assert (killed / "results.csv").read_text() == (whole / "results.csv").read_text()
+    assert (killed / "results.csv").read_text() == (single / "results.csv").read_text()
+    assert "Learner jobs by the CPU that trained and evaluated them: " in (killed / "results.md").read_text()
 
 
 def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path, ray_cluster):
