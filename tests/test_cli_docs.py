@@ -104,8 +104,9 @@ def test_site_turns_doctests_and_literal_blocks_into_code():
 def test_site_documents_fields_from_their_comments():
     griffe_ext = _tool("docs_griffe")
     lines = ["class C:", "    a: int = 1  #: the a", "    #: the b,", "    #: on two lines", "    b: int = 2",
-             "    c: int = 3  # not a doc"]
-    assert [griffe_ext.comment_doc(lines, n) for n in (2, 5, 6)] == ["the a", "the b, on two lines", None]
+             "    c: int = 3  # not a doc", '    d: str = "#: a string, not a doc"', '    e: str = "#:"  #: the e', "    f = g(1,  #: the f"]
+    assert [griffe_ext.comment_doc(lines, n) for n in (2, 5, 6, 7, 8, 9)] == [
+        "the a", "the b, on two lines", None, None, "the e", "the f"]
 
 
 def test_home_page_opens_with_the_readme():

@@ -13,8 +13,10 @@ mkdocs.yml loads it (``extensions`` of the python handler). Once an object is lo
 
 from __future__ import annotations
 
+import io
 import re
 import textwrap
+import tokenize
 from typing import Any
 
 import griffe
@@ -63,15 +65,29 @@ def code_blocks(text: str) -> str:
 def comment_doc(lines: list[str], lineno: int) -> str | None:
     """The ``#:`` documentation of the statement starting on line ``lineno`` (1-based) of ``lines``:
     its trailing ``#:`` comment, else the ``#:`` lines just above it; None when it has neither."""
-    code, marker, doc = lines[lineno - 1].partition("#:")
-    if marker and code.strip() and doc.strip():
-        return doc.strip()
+    line = lines[lineno - 1]
+    comment = _comment(line)
+    if comment and comment.startswith("#:") and not line.lstrip().startswith("#") and comment[2:].strip():
+        return comment[2:].strip()
     above = []
     row = lineno - 2
     while row >= 0 and lines[row].strip().startswith("#:"):
         above.insert(0, lines[row].strip()[2:].strip())
         row -= 1
     return " ".join(above) or None
+
+
+def _comment(line: str) -> str | None:
+    """The comment token of one source line (a ``#:`` inside a string is not one); None without one.
+    A line whose statement goes on past it still yields its tokens up to the line's end."""
+    comment = None
+    try:
+        for token in tokenize.generate_tokens(io.StringIO(line).readline):
+            if token.type == tokenize.COMMENT:
+                comment = token.string
+    except (tokenize.TokenError, SyntaxError):  # an unclosed bracket or string: the line is part of a longer statement
+        pass
+    return comment
 
 
 class SphinxRolesAsCode(griffe.Extension):
