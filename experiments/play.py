@@ -61,6 +61,8 @@ class PlayStep:
     info: dict[str, Any] = field(default_factory=dict)
     human_acted_on: np.ndarray | None = None  #: the human's observation before the step (what the person's action answered)
     robot_observation: np.ndarray | None = None  #: the robot's observation it acted on
+    latent_name: str = "z"  #: the robot model's name for its latent (``RobotModel.latent_name``)
+    task: np.ndarray | None = None  #: the scene's true task vector, where the latent estimates it (a task belief)
 
 
 def human_action_from_keys(keys: set[str] | frozenset[str], act_dim: int) -> np.ndarray:
@@ -174,6 +176,8 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
         keys = pybullet_keys(env.unwrapped._client)
     human_agent, robot_agent = HUMAN, ROBOT
     act_dim = env.action_space(human_agent).shape[0]
+    model = getattr(policy, "model", None)
+    latent_name, latent_is_task = getattr(model, "latent_name", "z"), getattr(model, "latent_is_task", False)
     steps: list[PlayStep] = []
     windows, actions = [], []
     text_id = -1
@@ -216,7 +220,8 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                 step = PlayStep(episode, t, pressed, human_action, robot_action, float(rewards[robot_agent]),
                                 None if latent is None else latent[0], predicted, None if shift is None else shift[0],
                                 np.asarray(obs[human_agent]).copy(), infos.get(robot_agent, {}), seen[human_agent],
-                                seen[robot_agent])
+                                seen[robot_agent], latent_name,
+                                np.asarray(infos[robot_agent]["task"]).copy() if latent_is_task else None)
                 steps.append(step)
                 if render_mode == "human":
                     if t == 0:
@@ -247,10 +252,13 @@ def _frame_camera(env: Any) -> None:
 
 
 def describe(step: PlayStep) -> str:
-    """A step as one line: episode, step, reward, the latent, its online shift, the predicted action."""
+    """A step as one line: episode, step, reward, the latent (with the true task beside a task belief), its
+    online shift, the predicted action."""
     parts = [f"episode {step.episode} step {step.t} reward {step.reward:+.2f}"]
     if step.latent is not None:
-        parts.append("z " + " ".join(f"{v:+.2f}" for v in step.latent))
+        parts.append(f"{step.latent_name} " + " ".join(f"{v:+.2f}" for v in step.latent))
+    if step.task is not None:
+        parts.append("task " + " ".join(f"{v:+.2f}" for v in step.task))
     if step.latent_shift is not None:
         parts.append(f"shift {float(np.linalg.norm(step.latent_shift)):.3f}")
     if step.predicted_human_action is not None:

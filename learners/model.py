@@ -128,6 +128,8 @@ class RobotModel(nn.Module):
     arch_class: ClassVar[type]  #: the learner's architecture knobs (a dataclass its config inherits)
     net_config_class: ClassVar[type]  #: ``with_dims(arch_class)`` unless a subclass sets it (saved in every checkpoint)
     in_keys: tuple[str, ...] = ("observation",)  #: the model's inputs, in the order its feature module takes them
+    latent_name: ClassVar[str] = "z"  #: what ``play`` calls the latent it shows live
+    latent_is_task: ClassVar[bool] = False  #: whether the latent estimates the task vector (``play`` then shows the true one beside it)
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

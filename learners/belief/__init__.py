@@ -93,6 +93,8 @@ class BeliefModel(RobotModel):
 
     arch_class = BeliefArch
     in_keys = ("history", "observation", "task")  # task: the training rollout's privileged target (training_inputs)
+    latent_name = "task belief"
+    latent_is_task = True
 
     def __init__(self, config: Any) -> None:
         super().__init__(config)
