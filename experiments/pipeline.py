@@ -136,6 +136,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
         out = evaluate_learner(learner, policy, population, episodes, adapters=plan, adapt_members=adapt_members)
         if person_archive is not None:
             out.update(evaluate_people(policy, Population.load(person_archive), episodes, learner.config.seed, person_draw))
+        if partner_archives:  # which draws' humans it trained with beside its own (archive folders are named by draw)
+            out["partner_draws"] = [os.path.basename(os.path.normpath(path)) for path in partner_archives]
     out.update(peak.record())
     # facts of the run, not results: this invocation's time (a resumed job counts from its resume) and the
     # checkpoint it resumed from, the training iterations' time over every invocation (from the log), the
@@ -156,10 +158,11 @@ def _learner_job_with_people(archive: str, person_archive: str, run_dir: str, pe
 
 def _learner_job_with_partners(archive: str, person_archive: str, *rest: Any) -> dict[str, Any]:
     """:func:`_learner_job_with_people` that trains with the humans of partner draws too: called as
-    ``(archive, person_archive, *partner_archives, run_dir, person_draw, *args)``, args those of :func:`_learner_job`."""
-    *partners, run_dir, person_draw, name, config, episodes, adapt_members, adapters, progress = rest
-    return _learner_job(archive, run_dir, name, config, episodes, adapt_members, adapters, progress, person_archive=person_archive,
-                        person_draw=person_draw, partner_archives=tuple(partners))
+    ``(archive, person_archive, *partner_archives, run_dir, person_draw, *args, count)``, ``args`` those of
+    :func:`_learner_job` and ``count`` the number of partner archives (last, so ``args`` may grow)."""
+    count = rest[-1]
+    partners, run_dir, person_draw, args = rest[:count], rest[count], rest[count + 1], rest[count + 2 : -1]
+    return _learner_job(archive, run_dir, *args, person_archive=person_archive, person_draw=person_draw, partner_archives=tuple(partners))
 
 
 def _peak(results: dict[str, Any]) -> dict[str, float]:
@@ -327,11 +330,12 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
             args = (name, config, preset.eval_episodes, preset.adapt_members, preset.adapters, alone)
             function, inputs = ((_learner_job, (archive,)) if person is None
                                 else (_learner_job_with_people, (archive, every_archive[person])))
+            job_args = args if person is None else (person, *args)
             if label in preset.partner_draws:
-                function = _learner_job_with_partners
-                inputs = (*inputs, *(every_archive[draw] for draw in partner_populations(preset, spec_name, seed)))
+                partners = tuple(every_archive[draw] for draw in partner_populations(preset, spec_name, seed))
+                function, inputs, job_args = _learner_job_with_partners, (*inputs, *partners), (*job_args, len(partners))
             jobs.append(Job(JobKey(spec_name, label, seed), function, run_path(out, spec_name, label, seed),
-                            inputs=inputs, args=args if person is None else (person, *args),
+                            inputs=inputs, args=job_args,
                             result=EVALUATION,
                             cost=frame_seconds * getattr(full, "iterations", 1) * getattr(full, "num_envs", 1)))
     t0 = time.perf_counter()

@@ -221,7 +221,7 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                                 None if latent is None else latent[0], predicted, None if shift is None else shift[0],
                                 np.asarray(obs[human_agent]).copy(), infos.get(robot_agent, {}), seen[human_agent],
                                 seen[robot_agent], latent_name,
-                                np.asarray(infos[robot_agent]["task"]).copy() if latent_is_task else None)
+                                np.asarray(infos[robot_agent]["task"]).copy() if latent_is_task and "task" in infos.get(robot_agent, {}) else None)
                 steps.append(step)
                 if render_mode == "human":
                     if t == 0:

@@ -79,6 +79,11 @@ class Preset:
                 raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
         if self.draws and (tuple(self.seeds) != tuple(range(len(self.seeds))) or len(self.seeds) < 2):
             raise ValueError(f"Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2 (seed i on draw i), got {list(self.seeds)}")
+        if self.partner_draws:  # a label the preset does not train would silently train nothing with partners
+            labels = set(self.variants) | set(self.learners if self.learners is not None else list_learners())
+            unknown = sorted(set(self.partner_draws) - labels)
+            if unknown:
+                raise ValueError(f"Preset.partner_draws names {unknown}, which the preset does not train; expected some of {sorted(labels)}")
         if self.partner_draws and (not self.draws or len(self.seeds) < 3):
             raise ValueError(f"Preset.partner_draws {list(self.partner_draws)}: expected draws with at least 3 seeds (a draw to train on "
                              f"beside the replicate's own and the one it meets as new people), got draws={self.draws}, seeds {list(self.seeds)}")

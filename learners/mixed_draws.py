@@ -36,11 +36,18 @@ class BorrowedExperts:
     is the robot of ``experts``'s member with m's condition (both draws of one spec have the same conditions)."""
 
     def __init__(self, people: HumanPopulation, experts: HumanPopulation) -> None:
-        if people.env_id != experts.env_id:
-            raise ValueError(f"borrowed experts: the people's env is {people.env_id!r}, the experts' {experts.env_id!r}; expected the same")
+        if people.env_id != experts.env_id or _env_kwargs(people) != _env_kwargs(experts):
+            raise ValueError(f"borrowed experts: the people's env is {people.env_id!r} with env_kwargs {_env_kwargs(people)}, the "
+                             f"experts' {experts.env_id!r} with {_env_kwargs(experts)}; expected draws of one spec")
         self.people, self.experts = people, experts
         self.env_id, self.spec = people.env_id, people.spec
-        by_condition = {_condition_key(m.condition): m for m in experts.members()}
+        by_condition: dict[str, Any] = {}
+        for member in experts.members():
+            key = _condition_key(member.condition)
+            if key in by_condition:  # two runs of one draw at the same condition (a spec with several seeds): no one match
+                raise ValueError(f"borrowed experts: members {by_condition[key].id!r} and {member.id!r} of the experts' population "
+                                 "share a condition; expected one member per condition (a draw of one co-optimization seed)")
+            by_condition[key] = member
         missing = [m.id for m in people.members() if _condition_key(m.condition) not in by_condition]
         if missing:
             raise ValueError(f"borrowed experts: {len(missing)} of the people's members (first {missing[0]!r}) have a condition that no "

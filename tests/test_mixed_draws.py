@@ -55,6 +55,10 @@ def test_borrowed_experts_are_the_other_draws_matched_by_condition():
         assert float(borrowed.human(member)(obs)[0, 0]) == 0.5 and float(borrowed.expert(member)(obs)[0, 0]) == 1.0
     with pytest.raises(ValueError, match="have a condition that no member of the experts' population has"):
         BorrowedExperts(people, _Draw(1, conditions=({"task": 2}, {"task": 0})))
+    with pytest.raises(ValueError, match="share a condition; expected one member per condition"):
+        BorrowedExperts(people, _Draw(1, conditions=({"task": 1}, {"task": 0}, {"task": 0})))
+    with pytest.raises(ValueError, match="expected draws of one spec"):
+        BorrowedExperts(people, _Draw(1, env_kwargs={"variant": "far"}))
 
 
 def test_a_draws_own_experts_borrowed_score_one(mini_archive):
@@ -88,8 +92,37 @@ def test_partner_rows_train_with_every_other_draw_but_the_new_people(monkeypatch
         dataclasses.replace(screen, seeds=(0, 1))
     with pytest.raises(ValueError, match="Preset.partner_draws"):
         Preset(specs=("itch-d2",), partner_draws=("mlp",))
-    seen = {}
+    with pytest.raises(ValueError, match=r"Preset.partner_draws names \['rnn-partner'\], which the preset does not train"):
+        dataclasses.replace(screen, partner_draws=("rnn-partner",))
+
+
+def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path, monkeypatch):
+    import shutil
+
+    from experiments import pipeline
+
+    out = tmp_path / "results"
+    for draw in range(3):  # three draws (copies: the jobs are only built here, never run)
+        shutil.copytree(mini_archive, out / "populations" / f"itch-mini@{draw}")
+    preset = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), variants={"mlp-partners": ("mlp", {})}, seeds=(0, 1, 2),
+                                 draws=True, partner_draws=("mlp-partners",))
+    monkeypatch.setitem(pipeline.PRESETS, "partners", preset)
+    built = {}
+
+    def capture(jobs, *args, **kwargs):
+        built.update({(job.key.robot, job.key.seed): job for job in jobs})
+        raise KeyboardInterrupt  # the jobs are what this test reads
+
+    monkeypatch.setattr(pipeline, "run_jobs", capture)
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.run_preset("partners", str(out), workers=1)
+    draw = lambda i: str(out / "populations" / f"itch-mini@{i}")  # noqa: E731
+    plain, partners = built[("mlp", 0)], built[("mlp-partners", 0)]
+    assert plain.function is pipeline._learner_job_with_people and plain.inputs == (draw(0), draw(1))
+    assert partners.function is pipeline._learner_job_with_partners and partners.inputs == (draw(0), draw(1), draw(2))
+    assert partners.args == (*plain.args, 1)
+    seen = {}  # the job's call, as the job runner makes it, reaches the learner job with its partners
     monkeypatch.setattr(pipeline, "_learner_job", lambda *args, **kwargs: seen.update(args=args, kwargs=kwargs))
-    pipeline._learner_job_with_partners("own", "people", "p1", "p2", "run", "d@1", "mlp", {"seed": 0}, 2, None, {}, False)
-    assert seen["args"] == ("own", "run", "mlp", {"seed": 0}, 2, None, {}, False)
-    assert seen["kwargs"] == {"person_archive": "people", "person_draw": "d@1", "partner_archives": ("p1", "p2")}
+    partners.function(*partners.inputs, partners.output, *partners.args)
+    assert seen["args"] == (draw(0), partners.output, *plain.args[1:])
+    assert seen["kwargs"] == {"person_archive": draw(1), "person_draw": "itch-mini@1", "partner_archives": (draw(2),)}
