@@ -62,7 +62,12 @@ class PlayStep:
     human_acted_on: np.ndarray | None = None  #: the human's observation before the step (what the person's action answered)
     robot_observation: np.ndarray | None = None  #: the robot's observation it acted on
     latent_name: str = "z"  #: the robot model's name for its latent (``RobotModel.latent_name``)
-    task: np.ndarray | None = None  #: the scene's true task vector, where the latent estimates it (a task belief)
+    latent_is_task: bool = False  #: whether the latent estimates the task vector (``RobotModel.latent_is_task``)
+
+    @property
+    def task(self) -> np.ndarray | None:
+        """The scene's true task vector (from the step's infos), where the latent estimates it; else None."""
+        return np.asarray(self.info["task"]) if self.latent_is_task and "task" in self.info else None
 
 
 def human_action_from_keys(keys: set[str] | frozenset[str], act_dim: int) -> np.ndarray:
@@ -220,8 +225,7 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
                 step = PlayStep(episode, t, pressed, human_action, robot_action, float(rewards[robot_agent]),
                                 None if latent is None else latent[0], predicted, None if shift is None else shift[0],
                                 np.asarray(obs[human_agent]).copy(), infos.get(robot_agent, {}), seen[human_agent],
-                                seen[robot_agent], latent_name,
-                                np.asarray(infos[robot_agent]["task"]).copy() if latent_is_task and "task" in infos.get(robot_agent, {}) else None)
+                                seen[robot_agent], latent_name, latent_is_task)
                 steps.append(step)
                 if render_mode == "human":
                     if t == 0:

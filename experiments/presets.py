@@ -16,9 +16,10 @@ reacher-far PALM and RNN jobs over 10 seeds, the same jobs for seeds 0-2: run it
 replicates of the whole pipeline, seed i trained on population draw i of reacher-far, itch D2 and
 bathing (draw 0 the zoo's, draws 1-9 co-optimized anew) and evaluated also with the humans of draw
 i + 1: IND, OOD (held-out tasks), OOD-person and OOD-both rows; PALM, RNN, MLP, RMA one-hot and PALM
-with latent 16 at the standard budget, 10 replicates), ``new-people-screen`` (docs/new-people.md:
-the GRU and PALM with windows 4, 16 and 32, the task belief with windows 4 and 32 and the MLP on itch
-D2's draws 0-2, the people of draw i + 1 mod 3 as new people, standard budget) and ``latent-size`` (PALM with
+with latent 16 at the standard budget, 10 replicates, and issue 40's candidates: the task belief
+with window 32 and the RNN and MLP trained with every draw's humans but the new people's),
+``new-people-screen`` (docs/new-people.md: the GRU and PALM with windows 4, 16 and 32, the task
+belief with windows 4 and 32, the MLP, and the RNN and MLP with partner draws on itch D2's draws 0-2, the people of draw i + 1 mod 3 as new people, standard budget) and ``latent-size`` (PALM with
 latent 4 and 16 and ``palm-no-pred`` with latent 64 beside the RNN, standard budget, the same zoo
 populations: variants are learners with config changes, each a row of its own). A preset
 names learners by their registry names; ``learners=None`` means every registered learner (built-in
@@ -79,12 +80,16 @@ class Preset:
                 raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
         if self.draws and (tuple(self.seeds) != tuple(range(len(self.seeds))) or len(self.seeds) < 2):
             raise ValueError(f"Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2 (seed i on draw i), got {list(self.seeds)}")
-        if self.partner_draws:  # a label the preset does not train would silently train nothing with partners
-            labels = set(self.variants) | set(self.learners if self.learners is not None else list_learners())
-            unknown = sorted(set(self.partner_draws) - labels)
-            if unknown:
-                raise ValueError(f"Preset.partner_draws names {unknown}, which the preset does not train; expected some of {sorted(labels)}")
-        if self.partner_draws and (not self.draws or len(self.seeds) < 3):
+        if self.partner_draws:
+            self._check_partner_draws()
+
+    def _check_partner_draws(self) -> None:
+        """A label the preset does not train would silently train nothing with partners; partners need a third draw."""
+        labels = set(self.variants) | set(self.learners if self.learners is not None else list_learners())
+        unknown = sorted(set(self.partner_draws) - labels)
+        if unknown:
+            raise ValueError(f"Preset.partner_draws names {unknown}, which the preset does not train; expected some of {sorted(labels)}")
+        if not self.draws or len(self.seeds) < 3:
             raise ValueError(f"Preset.partner_draws {list(self.partner_draws)}: expected draws with at least 3 seeds (a draw to train on "
                              f"beside the replicate's own and the one it meets as new people), got draws={self.draws}, seeds {list(self.seeds)}")
 
@@ -155,7 +160,7 @@ PRESETS = {
         adapt_members=6,
         draws=True,
     ),
-    "new-people-screen": Preset(  # docs/new-people.md: the candidates' screens (1: longer memory; 2: the task belief), the MLP as the floor
+    "new-people-screen": Preset(  # docs/new-people.md: the candidates' screens (1: longer memory; 2: the task belief; 4: more partners), the MLP as the floor
         specs=("itch-d2",),
         learners=("rnn", "palm", "mlp", "belief"),
         variants={**{f"{name}-w{window}": (name, {"window": window}) for name in ("rnn", "palm") for window in (16, 32)},

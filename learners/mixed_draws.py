@@ -36,9 +36,7 @@ class BorrowedExperts:
     is the robot of ``experts``'s member with m's condition (both draws of one spec have the same conditions)."""
 
     def __init__(self, people: HumanPopulation, experts: HumanPopulation) -> None:
-        if people.env_id != experts.env_id or _env_kwargs(people) != _env_kwargs(experts):
-            raise ValueError(f"borrowed experts: the people's env is {people.env_id!r} with env_kwargs {_env_kwargs(people)}, the "
-                             f"experts' {experts.env_id!r} with {_env_kwargs(experts)}; expected draws of one spec")
+        _check_one_spec("borrowed experts", people, experts)
         self.people, self.experts = people, experts
         self.env_id, self.spec = people.env_id, people.spec
         by_condition: dict[str, Any] = {}
@@ -87,9 +85,7 @@ class PopulationUnion:
             raise ValueError("population union: expected at least one population, got none")
         first = populations[0]
         for other in populations[1:]:
-            if other.env_id != first.env_id or _env_kwargs(other) != _env_kwargs(first):
-                raise ValueError(f"population union: {other.env_id!r} with env_kwargs {_env_kwargs(other)} against {first.env_id!r} with "
-                                 f"{_env_kwargs(first)}; expected draws of one spec (the same env and env_kwargs)")
+            _check_one_spec("population union", first, other)
         self.populations = tuple(populations)
         self.env_id, self.spec = first.env_id, first.spec
         self._owner: dict[str, HumanPopulation] = {}
@@ -112,3 +108,10 @@ class PopulationUnion:
 
 def _env_kwargs(population: HumanPopulation) -> dict[str, Any]:
     return dict(getattr(population.spec, "env_kwargs", None) or {})
+
+
+def _check_one_spec(what: str, first: HumanPopulation, other: HumanPopulation) -> None:
+    """A ValueError unless the two populations play one env with the same env_kwargs (draws of one spec)."""
+    if other.env_id != first.env_id or _env_kwargs(other) != _env_kwargs(first):
+        raise ValueError(f"{what}: {first.env_id!r} with env_kwargs {_env_kwargs(first)} against {other.env_id!r} with "
+                         f"{_env_kwargs(other)}; expected draws of one spec (the same env and env_kwargs)")

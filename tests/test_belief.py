@@ -52,7 +52,7 @@ def _fit(model: BeliefModel, window: int, steps: int = 400) -> None:
     loss = TaskBeliefLoss()
     for _ in range(steps):
         history, task = _planted(256, window, generator)
-        mean, log_std = model.encoder(history)
+        mean, log_std = model.features.belief(history)
         value = loss(TensorDict({"belief_mean": mean, "belief_log_std": log_std, "task": task}, [256]))["loss_belief"]
         optimizer.zero_grad()
         value.backward()

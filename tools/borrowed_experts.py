@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import time
 
 
 def main(spec: str, draws: int, out: str, next_only: bool = False) -> None:
+    from assistive_marl.files import write_json_atomic
     from learners.mixed_draws import borrowed_expert_scores
     from populations.archive import Population
     from populations.zoo import zoo_path
@@ -30,8 +30,7 @@ def main(spec: str, draws: int, out: str, next_only: bool = False) -> None:
               ", ".join(f"{split} {value:+.3f}" for split, value in figures[f"{own}->{people}"].items()), flush=True)
     record = {"spec": spec, "draws": draws, "episodes": 2, "seed": 0, "seconds": round(time.perf_counter() - started, 1),
               "normalized_mean_return": figures}
-    with open(out, "w") as handle:
-        json.dump(record, handle, indent=1)
+    write_json_atomic(out, record)  # a killed run leaves no half-written figures
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 reinforcement learning as task inference"; the belief half of VariBAD, Zintgraf et al. 2020), issue
 40's candidate 2 (docs/new-people.md).
 
-A GRU reads the robot's history window (PALM's input) and two linear heads give a diagonal Gaussian
+PALM's encoder (a GRU over the robot's history window, then two linear heads) gives a diagonal Gaussian
 belief over the task, N(m_t, s_t^2) with m_t, log s_t of the task vector's size: the privileged task
 the envs report (the itch's position, the reacher's goal, the bathing target), which the training env
 hands the learner per scene (``FrozenHumanVectorEnv.privileged``) and a deployed robot never sees.
@@ -32,11 +32,11 @@ from torchrl.objectives import LossModule
 from learners.api import register_learner
 from learners.model import FEATURES, FeatureActor, RobotModel, with_dims
 from learners.objectives import PPOBCLoss
-from learners.rl.gaussian import LOG_SIGMA_RANGE
+from learners.palm.modules import HistoryEncoder, PALMNetConfig
 from learners.rl.knobs import knob
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["BeliefArch", "BeliefConfig", "BeliefEncoder", "BeliefLearner", "BeliefLoss", "BeliefModel", "BeliefNetConfig",
+__all__ = ["BeliefArch", "BeliefConfig", "BeliefFeatures", "BeliefLearner", "BeliefLoss", "BeliefModel", "BeliefNetConfig",
            "TaskBeliefLoss"]
 
 
@@ -56,32 +56,21 @@ class BeliefConfig(BeliefArch, TrainerConfig):
 BeliefNetConfig = with_dims(BeliefArch)
 
 
-class BeliefEncoder(nn.Module):
-    """Window [N, w, entry] -> the belief (mean [N, task], log std [N, task]), log std clamped to LOG_SIGMA_RANGE."""
-
-    def __init__(self, config: Any) -> None:
-        super().__init__()
-        if config.task_dim <= 0:
-            raise ValueError(f"belief: the env reports no task vector (task_dim {config.task_dim}); a belief over the task needs one")
-        self.gru = nn.GRU(config.entry_dim, config.encoder_hidden, batch_first=True)
-        self.mean = nn.Linear(config.encoder_hidden, config.task_dim)
-        self.log_std = nn.Linear(config.encoder_hidden, config.task_dim)
-
-    def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        _, hidden = self.gru(window)
-        return self.mean(hidden[-1]), self.log_std(hidden[-1]).clamp(*LOG_SIGMA_RANGE)
-
-
 class BeliefFeatures(nn.Module):
     """(window, o_t[, task]) -> concat(o_t, belief mean, belief log std). The true task is a training
     input of the loss alone: the features never read it."""
 
-    def __init__(self, encoder: BeliefEncoder, policy_gradients: bool) -> None:
+    def __init__(self, encoder: HistoryEncoder, policy_gradients: bool) -> None:
         super().__init__()
         self.encoder, self.policy_gradients = encoder, policy_gradients
 
     def forward(self, history: torch.Tensor, observation: torch.Tensor, task: torch.Tensor | None = None) -> torch.Tensor:
-        return self.from_belief(observation, *self.encoder(history))
+        return self.from_belief(observation, *self.belief(history))
+
+    def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Window [N, w, entry] -> (mean, log std) of the belief, each [N, task] (never sampled)."""
+        mean, log_std, _ = self.encoder(history, sample=False)
+        return mean, log_std
 
     def from_belief(self, observation: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
         belief = torch.cat((mean, log_std), dim=-1)
@@ -98,12 +87,16 @@ class BeliefModel(RobotModel):
 
     def __init__(self, config: Any) -> None:
         super().__init__(config)
-        self.encoder = BeliefEncoder(config)
-        features = BeliefFeatures(self.encoder, config.belief_policy_gradients)
+        if config.task_dim <= 0:
+            raise ValueError(f"belief: the env reports no task vector (task_dim {config.task_dim}); a belief over the task needs one")
+        # PALM's encoder (a GRU, then a Gaussian's mean and clamped log std), sized to the task vector
+        self.encoder = HistoryEncoder(PALMNetConfig(config.obs_dim, config.human_act_dim, config.robot_act_dim, window=config.window,
+                                                    latent_dim=config.task_dim, encoder_hidden=config.encoder_hidden))
+        self.features = features = BeliefFeatures(self.encoder, config.belief_policy_gradients)
         actor = FeatureActor(features, config.obs_dim + 2 * config.task_dim, config.policy_hidden, config.robot_act_dim)
         # one GRU pass per mini-batch: the belief is written for L_belief, then the features read it
         feature_pass = TensorDictSequential(
-            TensorDictModule(self.encoder, in_keys=["history"], out_keys=["belief_mean", "belief_log_std"]),
+            TensorDictModule(features, in_keys=["history"], out_keys=["belief_mean", "belief_log_std"], method="belief"),
             TensorDictModule(features, in_keys=["observation", "belief_mean", "belief_log_std"], out_keys=[FEATURES],
                              method="from_belief"),
         )
@@ -111,11 +104,11 @@ class BeliefModel(RobotModel):
 
     def latent(self, history: torch.Tensor, observation: torch.Tensor, task: torch.Tensor | None = None) -> torch.Tensor:
         """The belief's mean: the task the robot thinks it is serving."""
-        return self.encoder(history)[0]
+        return self.features.belief(history)[0]
 
     def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, std) of the belief over the task from a window."""
-        mean, log_std = self.encoder(history)
+        mean, log_std = self.features.belief(history)
         return mean, log_std.exp()
 
     def training_inputs(self, env: Any) -> tuple[torch.Tensor, ...]:
