@@ -160,12 +160,15 @@ PRESETS = {
         adapt_members=6,
         draws=True,
     ),
-    "new-people-screen": Preset(  # docs/new-people.md: the candidates' screens (1: longer memory; 2: the task belief; 4: more partners), the MLP as the floor
+    "new-people-screen": Preset(  # docs/new-people.md: the candidates' screens (1: longer memory; 2: the task belief;
+        # 3: the posterior under a human model; 4: more partners), the MLP as the floor
         specs=("itch-d2",),
-        learners=("rnn", "palm", "mlp", "belief"),
+        learners=("rnn", "palm", "mlp", "belief", "bayes"),
         variants={**{f"{name}-w{window}": (name, {"window": window}) for name in ("rnn", "palm") for window in (16, 32)},
-                  "belief-w32": ("belief", {"window": 32}), "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {})},
-        partner_draws=("rnn-partners", "mlp-partners"),  # candidate 4: trained with draws i and i + 2, meeting draw i + 1
+                  "belief-w32": ("belief", {"window": 32}), "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}),
+                  "bayes-partners": ("bayes", {})},
+        # candidate 4 (and candidate 3 with it): trained with draws i and i + 2, meeting draw i + 1
+        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners"),
         seeds=(0, 1, 2),
         learner_config=STANDARD_BUDGET,
         archives={"itch-d2": "zoo:itch-d2"},  # draw 0; draws 1 and 2 ship in the zoo

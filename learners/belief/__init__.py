@@ -88,11 +88,9 @@ class BeliefModel(RobotModel):
     def __init__(self, config: Any) -> None:
         super().__init__(config)
         if config.task_dim <= 0:
-            raise ValueError(f"belief: the env reports no task vector (task_dim {config.task_dim}); a belief over the task needs one")
-        # PALM's encoder (a GRU, then a Gaussian's mean and clamped log std), sized to the task vector
-        self.encoder = HistoryEncoder(PALMNetConfig(config.obs_dim, config.human_act_dim, config.robot_act_dim, window=config.window,
-                                                    latent_dim=config.task_dim, encoder_hidden=config.encoder_hidden))
-        self.features = features = BeliefFeatures(self.encoder, config.belief_policy_gradients)
+            raise ValueError(f"{type(self).__name__}: the env reports no task vector (task_dim {config.task_dim}); a belief over "
+                             "the task needs one")
+        self.features = features = self._belief_features(config)
         actor = FeatureActor(features, config.obs_dim + 2 * config.task_dim, config.policy_hidden, config.robot_act_dim)
         # one GRU pass per mini-batch: the belief is written for L_belief, then the features read it
         feature_pass = TensorDictSequential(
@@ -101,6 +99,13 @@ class BeliefModel(RobotModel):
                              method="from_belief"),
         )
         self._finish(actor, config.policy_hidden, features_op=feature_pass)
+
+    def _belief_features(self, config: Any) -> BeliefFeatures:
+        """The feature module; a subclass with another source of the belief overrides it."""
+        # PALM's encoder (a GRU, then a Gaussian's mean and clamped log std), sized to the task vector
+        self.encoder = HistoryEncoder(PALMNetConfig(config.obs_dim, config.human_act_dim, config.robot_act_dim, window=config.window,
+                                                    latent_dim=config.task_dim, encoder_hidden=config.encoder_hidden))
+        return BeliefFeatures(self.encoder, config.belief_policy_gradients)
 
     def latent(self, history: torch.Tensor, observation: torch.Tensor, task: torch.Tensor | None = None) -> torch.Tensor:
         """The belief's mean: the task the robot thinks it is serving."""

@@ -1,0 +1,141 @@
+"""The ``bayes`` learner's traits (issue 40's candidate 3): the posterior on values worked out by hand, a
+posterior that concentrates on a scripted human's true task (inside and beyond the train range) once
+the human model is fitted, padding that adds nothing, and a human model the policy's loss never trains."""
+
+import math
+
+import pytest
+
+torch = pytest.importorskip("torch")
+from tensordict import TensorDict  # noqa: E402
+
+from learners.api import make_config  # noqa: E402
+from learners.bayes import BayesLoss, BayesModel, BayesNetConfig, HumanModelLoss, gaussian_task_posterior  # noqa: E402
+
+OBS, HUMAN, ROBOT, TASK = 3, 2, 2, 2
+NOISE = 0.5  # the scripted human's action noise
+
+
+def _model(window: int = 8, **arch) -> BayesModel:
+    return BayesModel(BayesNetConfig(obs_dim=OBS, human_act_dim=HUMAN, robot_act_dim=ROBOT, task_dim=TASK, window=window, **arch))
+
+
+def test_posterior_by_hand():
+    # one task number, one action number, a = 2 tau + noise(1), prior N(0, 1), two steps of a = 2:
+    # precision 1 + 4 + 4 = 9, information 2 * 2 + 2 * 2 = 8: mean 8 / 9, variance 1 / 9
+    args = dict(offset=torch.zeros(1, 3, 1), gain=torch.full((1, 3, 1, 1), 2.0), action=torch.tensor([[[2.0], [2.0], [50.0]]]),
+                noise_std=torch.ones(1), prior_mean=torch.zeros(1), prior_std=torch.ones(1))
+    mean, covariance = gaussian_task_posterior(mask=torch.tensor([[1.0, 1.0, 0.0]]), **args)  # the third step masked out
+    assert float(mean) == pytest.approx(8 / 9) and float(covariance) == pytest.approx(1 / 9)
+    # the offset is subtracted, the prior's mean and spread enter as a pseudo-observation: prior N(1, 0.5^2),
+    # one step a = 3 with offset 1 (so a - f = 2), gain 2: precision 4 + 4 = 8, information 4 * 1 + 2 * 2 = 8
+    mean, covariance = gaussian_task_posterior(
+        offset=torch.ones(1, 1, 1), gain=torch.full((1, 1, 1, 1), 2.0), action=torch.full((1, 1, 1), 3.0), mask=torch.ones(1, 1),
+        noise_std=torch.ones(1), prior_mean=torch.ones(1), prior_std=torch.full((1,), 0.5))
+    assert float(mean) == pytest.approx(1.0) and float(covariance) == pytest.approx(1 / 8)
+
+
+def test_human_model_loss_by_hand():
+    model = _model()
+    torch.nn.init.zeros_(model.human.body[-1].weight)
+    torch.nn.init.zeros_(model.human.body[-1].bias)  # the model predicts a^H = 0 at every task, sigma 1
+    td = TensorDict({"observation": torch.randn(2, OBS), "human_action": torch.tensor([[1.0, 0.0], [2.0, 2.0]]),
+                     "task": torch.tensor([[1.0, 0.0], [0.0, 0.0]])}, [2])
+    with torch.no_grad():
+        out = HumanModelLoss(model.human, model.prior)(td)
+    half_log_2pi = 0.5 * math.log(2 * math.pi)
+    assert float(out["loss_human"]) == pytest.approx(((2 * half_log_2pi + 0.5) + (2 * half_log_2pi + 4.0)) / 2, rel=1e-6)
+    assert float(out["loss_prior"]) == pytest.approx(((2 * half_log_2pi + 0.5) + 2 * half_log_2pi) / 2, rel=1e-6)
+
+
+def _scripted(batch: int, window: int, generator: torch.Generator, filled: torch.Tensor | None = None, low: float = -1.0,
+              high: float = 1.0):
+    """Windows of a scripted population: each scene's human pushes at its task vector (uniform in [low, high])
+    with Gaussian noise; the first ``window - filled`` entries zero (the padding before an episode's first steps)."""
+    task = low + (high - low) * torch.rand(batch, TASK, generator=generator)
+    if filled is None:
+        filled = torch.randint(1, window + 1, (batch,), generator=generator)
+    history = torch.zeros(batch, window, OBS + HUMAN + ROBOT)
+    history[:, :, :OBS] = torch.randn(batch, window, OBS, generator=generator)
+    history[:, :, OBS:OBS + HUMAN] = task[:, None] + NOISE * torch.randn(batch, window, HUMAN, generator=generator)
+    history[:, :, OBS + HUMAN:] = torch.randn(batch, window, ROBOT, generator=generator)
+    keep = torch.arange(window)[None, :] >= (window - filled)[:, None]
+    return history * keep[..., None], task
+
+
+@pytest.fixture(scope="module")
+def fitted() -> BayesModel:
+    """The human model and the prior fitted to the scripted population by their likelihood alone, as training fits them."""
+    torch.manual_seed(0)
+    model = _model(window=16, human_hidden=16)
+    loss = HumanModelLoss(model.human, model.prior)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(600):
+        history, task = _scripted(256, 1, generator, filled=torch.ones(256, dtype=torch.long))
+        td = TensorDict({"observation": history[:, 0, :OBS], "human_action": history[:, 0, OBS:OBS + HUMAN], "task": task}, [256])
+        out = loss(td)
+        optimizer.zero_grad()
+        (out["loss_human"] + out["loss_prior"]).backward()
+        optimizer.step()
+    return model.eval()
+
+
+def test_the_fit_finds_the_scripted_human(fitted):
+    assert fitted.human.noise_std().tolist() == pytest.approx([NOISE, NOISE], abs=0.05)
+    prior_std = fitted.prior.log_std.exp()
+    assert prior_std.tolist() == pytest.approx([1 / math.sqrt(3)] * TASK, abs=0.05)  # uniform on [-1, 1]
+
+
+# beyond the train range the fitted gain's small error (a few per cent) shows as a bias: z^2 1.2-1.5 there
+@pytest.mark.parametrize("low, high, z_high", [(-1.0, 1.0, 1.4), (1.5, 2.0, 1.7)], ids=["train range", "beyond it"])
+def test_the_posterior_concentrates_on_the_true_task(fitted, low, high, z_high):
+    errors, stds = [], []
+    for filled in (2, 4, 8, 16):  # filled - 1 past steps with both actions known
+        history, task = _scripted(2000, 16, torch.Generator().manual_seed(filled), torch.full((2000,), filled), low, high)
+        mean, std = fitted.belief(history)
+        errors.append(float((mean - task).pow(2).mean().sqrt()))
+        stds.append(float(std.mean()))
+        z = ((mean - task) / std).pow(2).mean()
+        assert 0.7 < float(z) < z_high, (filled, float(z))  # calibrated: the errors' z-scores have a variance near 1
+    assert all(a > b for a, b in zip(stds, stds[1:])) and all(a > b for a, b in zip(errors, errors[1:])), (stds, errors)
+    # 15 pushes of noise 0.5: the Gaussian mean's std 0.5 / sqrt(15) = 0.13 (the prior barely shrinks it)
+    assert stds[-1] == pytest.approx(NOISE / math.sqrt(15), rel=0.15) and errors[-1] < 0.16
+
+
+def test_padding_and_the_current_step_add_nothing(fitted):
+    history, _ = _scripted(4, 16, torch.Generator().manual_seed(3), filled=torch.ones(4, dtype=torch.long))
+    history[:, -1, OBS:] = torch.randn(4, HUMAN + ROBOT)  # the current entry's actions (zeros in a rollout) are not read
+    mean, std = fitted.belief(history)
+    torch.testing.assert_close(mean, fitted.prior.mean.detach().expand(4, -1))
+    torch.testing.assert_close(std, (2.0 * fitted.prior.log_std.exp()).detach().expand(4, -1))  # prior_scale 2
+
+
+def test_features_never_read_the_true_task():
+    model = _model().eval()
+    history, observation = torch.randn(5, 8, OBS + HUMAN + ROBOT), torch.randn(5, OBS)
+    with torch.no_grad():
+        deployed = model.actor_net(history, observation)
+        with_task = model.actor_net(history, observation, torch.randn(5, TASK))
+    for a, b in zip(deployed, with_task):
+        torch.testing.assert_close(a, b)
+
+
+def test_only_the_likelihood_trains_the_human_model():
+    torch.manual_seed(0)
+    model = _model()
+    n = 16
+    batch = TensorDict({"history": torch.randn(n, 8, OBS + HUMAN + ROBOT), "observation": torch.randn(n, OBS),
+                        "task": torch.randn(n, TASK), "human_action": torch.randn(n, HUMAN), "action": torch.rand(n, ROBOT) * 1.8 - 0.9,
+                        "action_log_prob": torch.randn(n), "advantage": torch.randn(n, 1), "value_target": torch.randn(n, 1),
+                        "expert_action": torch.rand(n, ROBOT) * 2 - 1}, [n])
+    grads = {}
+    for lambda_human in (0.0, 1.0):
+        model.zero_grad()
+        loss = BayesLoss(model, make_config("bayes", {"lambda_human": lambda_human}))
+        out = loss(batch)
+        sum(out[key] for key in loss.loss_keys).backward()
+        grads[lambda_human] = sum(float(p.grad.abs().sum()) for p in (*model.human.parameters(), *model.prior.parameters())
+                                  if p.grad is not None)
+        assert all(torch.isfinite(out[key]) for key in ("human_nll", "prior_nll", "belief_nll", "belief_error"))
+    assert grads[0.0] == 0.0 and grads[1.0] > 0
