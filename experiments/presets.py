@@ -149,11 +149,11 @@ PRESETS = {
     "protocol": Preset(  # docs/protocol.md: 10 replicates of the whole pipeline on the settings with headroom
         specs=PROTOCOL_SPECS,
         learners=("palm", "rnn", "mlp", "rma-onehot"),
-        # the new-people candidates that passed their screen (docs/new-people.md): the task belief, and the GRU
-        # and the MLP trained with every draw's humans but the new people's
+        # the new-people candidates that passed their screen (docs/new-people.md): the task belief, the posterior
+        # under a human model, and the GRU, the MLP and the posterior trained with every draw's humans but the new people's
         variants={"palm-z16": ("palm", {"latent_dim": 16}), "belief-w32": ("belief", {"window": 32}),
-                  "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {})},
-        partner_draws=("rnn-partners", "mlp-partners"),
+                  "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}), "bayes": ("bayes", {}), "bayes-partners": ("bayes", {})},
+        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built
