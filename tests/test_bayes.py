@@ -1,6 +1,8 @@
-"""The ``bayes`` learner's traits (issue 40's candidate 3): the posterior on values worked out by hand, a
-posterior that concentrates on a scripted human's true task (inside and beyond the train range) once
-the human model is fitted, padding that adds nothing, and a human model the policy's loss never trains."""
+"""The ``bayes`` learner's traits (issue 40's candidate 3): the posterior and its evidence on values worked
+out by hand and against a brute-force marginal, a posterior that concentrates on a scripted human's true
+task (inside and beyond the train range) once the human model is fitted, a mixture of conventions that
+tells which one a scripted person follows, padding that adds nothing, and a human model the policy's
+loss never trains."""
 
 import math
 
@@ -25,14 +27,31 @@ def test_posterior_by_hand():
     # precision 1 + 4 + 4 = 9, information 2 * 2 + 2 * 2 = 8: mean 8 / 9, variance 1 / 9
     args = dict(offset=torch.zeros(1, 3, 1), gain=torch.full((1, 3, 1, 1), 2.0), action=torch.tensor([[[2.0], [2.0], [50.0]]]),
                 noise_std=torch.ones(1), prior_mean=torch.zeros(1), prior_std=torch.ones(1))
-    mean, covariance = gaussian_task_posterior(mask=torch.tensor([[1.0, 1.0, 0.0]]), **args)  # the third step masked out
+    mean, covariance, evidence = gaussian_task_posterior(mask=torch.tensor([[1.0, 1.0, 0.0]]), **args)  # the third step masked out
     assert float(mean) == pytest.approx(8 / 9) and float(covariance) == pytest.approx(1 / 9)
+    # the evidence: (a_1, a_2) ~ N(0, [[5, 4], [4, 5]]), determinant 9, a^T S^-1 a = 8 / 9
+    assert float(evidence) == pytest.approx(-math.log(2 * math.pi) - 0.5 * math.log(9) - 4 / 9, rel=1e-6)
     # the offset is subtracted, the prior's mean and spread enter as a pseudo-observation: prior N(1, 0.5^2),
     # one step a = 3 with offset 1 (so a - f = 2), gain 2: precision 4 + 4 = 8, information 4 * 1 + 2 * 2 = 8
-    mean, covariance = gaussian_task_posterior(
+    mean, covariance, _ = gaussian_task_posterior(
         offset=torch.ones(1, 1, 1), gain=torch.full((1, 1, 1, 1), 2.0), action=torch.full((1, 1, 1), 3.0), mask=torch.ones(1, 1),
         noise_std=torch.ones(1), prior_mean=torch.ones(1), prior_std=torch.full((1,), 0.5))
     assert float(mean) == pytest.approx(1.0) and float(covariance) == pytest.approx(1 / 8)
+
+
+def test_evidence_is_the_marginal_likelihood():
+    generator = torch.Generator().manual_seed(0)
+    steps, act, task = 5, 2, 3
+    offset, gain = torch.randn(1, steps, act, generator=generator), torch.randn(1, steps, act, task, generator=generator)
+    action, noise = torch.randn(1, steps, act, generator=generator), torch.rand(act, generator=generator) + 0.3
+    prior_mean, prior_std = torch.randn(task, generator=generator), torch.rand(task, generator=generator) + 0.5
+    mask = torch.tensor([[1.0, 0.0, 1.0, 1.0, 0.0]])
+    _, _, evidence = gaussian_task_posterior(offset, gain, action, mask, noise, prior_mean, prior_std)
+    keep = mask[0].bool()
+    design = gain[0, keep].reshape(-1, task).double()  # the kept steps' actions stacked: a = f + X tau + e
+    covariance = design @ torch.diag(prior_std.double() ** 2) @ design.T + torch.diag((noise.double() ** 2).repeat(int(keep.sum())))
+    marginal = torch.distributions.MultivariateNormal((offset[0, keep].reshape(-1).double() + design @ prior_mean.double()), covariance)
+    assert float(evidence) == pytest.approx(float(marginal.log_prob(action[0, keep].reshape(-1).double())), rel=1e-4)
 
 
 def test_human_model_loss_by_hand():
@@ -82,7 +101,7 @@ def fitted() -> BayesModel:
 
 
 def test_the_fit_finds_the_scripted_human(fitted):
-    assert fitted.human.noise_std().tolist() == pytest.approx([NOISE, NOISE], abs=0.05)
+    assert fitted.human.noise_std()[0].tolist() == pytest.approx([NOISE, NOISE], abs=0.05)
     prior_std = fitted.prior.log_std.exp()
     assert prior_std.tolist() == pytest.approx([1 / math.sqrt(3)] * TASK, abs=0.05)  # uniform on [-1, 1]
 
@@ -139,3 +158,44 @@ def test_only_the_likelihood_trains_the_human_model():
                                   if p.grad is not None)
         assert all(torch.isfinite(out[key]) for key in ("human_nll", "prior_nll", "belief_nll", "belief_error"))
     assert grads[0.0] == 0.0 and grads[1.0] > 0
+
+
+def _two_conventions(batch: int, window: int, generator: torch.Generator):
+    """Full windows of a population with two conventions: half the people push at their task, half at it
+    plus what they see of the robot (the observation's first two numbers); returns the windows, the tasks
+    and each person's convention. (Two conventions that differ by a change of task alone, such as pushing
+    at the task turned by 90 degrees, cannot be told apart from the actions while the task is unknown.)"""
+    history, task = _scripted(batch, window, generator, filled=torch.full((batch,), window))
+    convention = torch.randint(0, 2, (batch,), generator=generator)
+    push = task[:, None] + convention[:, None, None] * history[:, :, :HUMAN]
+    history[:, :, OBS:OBS + HUMAN] = push + NOISE * torch.randn(batch, window, HUMAN, generator=generator)
+    return history, task, convention
+
+
+def test_a_mixture_of_conventions_tells_which_one_a_person_follows():
+    torch.manual_seed(0)
+    generator = torch.Generator().manual_seed(0)
+    models = {conventions: _model(window=8, human_hidden=16, conventions=conventions) for conventions in (1, 2)}
+    for conventions, model in models.items():
+        loss = HumanModelLoss(model.human, model.prior, OBS)
+        optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)
+        for _ in range(300):
+            history, task, _ = _two_conventions(128, 8, generator)
+            td = TensorDict({"history": history, "task": task, "observation": history[:, -2, :OBS],
+                             "human_action": history[:, -2, OBS:OBS + HUMAN]}, [128])
+            out = loss(td)
+            optimizer.zero_grad()
+            (out["loss_human"] + out["loss_prior"]).backward()
+            optimizer.step()
+    history, task, convention = _two_conventions(2000, 8, torch.Generator().manual_seed(1))
+    errors = {}
+    for conventions, model in models.items():
+        belief = model.eval().features.belief(history)
+        errors[conventions] = float((belief[0] - task).pow(2).mean().sqrt())
+    weights = belief[2]  # the two conventions' model: each person's posterior over the convention
+    matched = max(float((weights.argmax(-1) == convention).float().mean()), float((weights.argmax(-1) != convention).float().mean()))
+    assert matched > 0.95 and float(weights.max(-1).values.mean()) > 0.9  # told apart (the components' order is arbitrary)
+    # 7 past pushes: the mixture reaches a known convention's error, 0.5 / sqrt(7) = 0.19; one model of everyone
+    # carries the other convention's spread as noise, sqrt(0.25 + 0.25) / sqrt(7) = 0.27
+    assert errors[2] == pytest.approx(NOISE / math.sqrt(7), rel=0.15) and errors[1] == pytest.approx(math.sqrt(0.5 / 7), rel=0.15)
+    assert models[2].actor_net.feature_dim == OBS + 2 * TASK + 2

@@ -25,7 +25,7 @@ def test_presets_with_draws_name_each_replicate_its_population():
     assert (spec.name, spec.seeds, spec.human_action_penalties) == ("reacher-far@3", (3,), (0.5, 3.0))  # its own co-opt seed
     assert person_population(protocol, "itch-d2@9", 9) == "itch-d2@0" and person_population(PRESETS["standard"], "itch-d2", 0) is None
     screen = PRESETS["new-people-screen"]  # docs/new-people.md: longer memory, on the shipped draws 0-2
-    assert screen.seeds == (0, 1, 2) and {label: config["window"] for label, (_, config) in screen.variants.items() if config} == {
+    assert screen.seeds == (0, 1, 2) and {label: config["window"] for label, (_, config) in screen.variants.items() if "window" in config} == {
         "rnn-w16": 16, "rnn-w32": 32, "palm-w16": 16, "palm-w32": 32, "belief-w32": 32}
     assert person_population(screen, "itch-d2@2", 2) == "itch-d2@0"
     assert all("zoo" in path for path in preset_populations(screen, ("itch-d2",), "/out").values())  # nothing to build

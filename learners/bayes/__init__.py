@@ -24,12 +24,23 @@ log-likelihood of the person's action at the true task + the prior's of the true
 scene. The policy's loss never reaches the human model: the posterior is a function of the model, not
 one more layer of the policy. ``latent()`` is the posterior's mean, which ``play`` shows live.
 
+With ``conventions`` C > 1 the human model is a mixture: a person follows one of C conventions
+(each its own f_c, G_c and sigma_c, with mixing weights pi), fixed for the person, so the model is
+fitted by the likelihood of each window's past steps at the true task, log sum_c pi_c prod_j
+N(a^H_j; f_c + G_c tau, sigma_c^2), and the posterior is a mixture of the C Gaussian posteriors, each
+weighted by pi_c times its evidence (the window's marginal likelihood under convention c). The policy
+then reads the mixture's mean and log std (moment-matched) and the C weights: which convention this
+person follows. It is meant for partners from several co-optimization draws, whose conventions a
+single linear-Gaussian model averages away. With C = 1 (the default) each step is fitted once, at
+the step where it is the current one.
+
 It differs from ``belief`` (candidate 2) in where the belief comes from: ``belief`` regresses the task
 on the history (a discriminative encoder), ``bayes`` fits how people act at each task and inverts it.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,7 +60,7 @@ from learners.rl.mlp import MLPConfig, build_mlp
 from learners.trainer import TrainedLearner, TrainerConfig
 
 __all__ = ["BayesArch", "BayesConfig", "BayesFeatures", "BayesLearner", "BayesLoss", "BayesModel", "BayesNetConfig",
-           "HumanModel", "HumanModelLoss", "TaskPrior", "gaussian_task_posterior"]
+           "HumanModel", "HumanModelLoss", "TaskPrior", "gaussian_task_posterior", "split_window"]
 
 MIN_NOISE_STD = 1e-2  #: floor of the human model's sigma: a near-deterministic fit would make one step's action decide the task
 
@@ -60,6 +71,7 @@ class BayesArch:
     human_hidden: int = knob(64, low=1)  #: hidden size of the human model's MLP (two layers)
     policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
     prior_scale: float = knob(2.0, low=0.0, low_open=True)  #: the prior's std over the train tasks' fitted std
+    conventions: int = knob(1, low=1)  #: components of the human model: conventions a person may follow (1: one model of everyone)
 
 
 @dataclass
@@ -72,51 +84,72 @@ BayesNetConfig = with_dims(BayesArch)
 
 def gaussian_task_posterior(offset: torch.Tensor, gain: torch.Tensor, action: torch.Tensor, mask: torch.Tensor,
                             noise_std: torch.Tensor, prior_mean: torch.Tensor, prior_std: torch.Tensor
-                            ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The exact posterior over the task tau of a linear-Gaussian observation model.
+                            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The exact posterior over the task tau of a linear-Gaussian observation model, and its evidence.
 
-    ``action`` [N, w, A] observed as N(offset + gain tau, diag noise_std^2), ``offset`` [N, w, A], ``gain``
-    [N, w, A, T], ``mask`` [N, w] (1 where a step counts), ``noise_std`` [A]; the prior N(prior_mean,
-    diag prior_std^2), each [T]. Returns the posterior's mean [N, T] and covariance [N, T, T]."""
-    weight = mask[..., None] / noise_std.pow(2)  # [N, w, A]
+    ``action`` [..., w, A] observed as N(offset + gain tau, diag noise_std^2), ``offset`` [..., w, A], ``gain``
+    [..., w, A, T], ``mask`` [..., w] (1 where a step counts), ``noise_std`` broadcastable to [..., w, A]; the
+    prior N(prior_mean, diag prior_std^2), each [T]. Returns the posterior's mean [..., T], its covariance
+    [..., T, T] and the log evidence [...], the masked actions' marginal log-likelihood with tau integrated out."""
+    weight = mask[..., None] / noise_std.pow(2)  # [..., w, A]
+    residual = action - offset
     prior_precision = prior_std.pow(-2)
-    precision = torch.diag_embed(prior_precision).expand(*gain.shape[:-3], -1, -1) + torch.einsum(
-        "nwat,nwa,nwas->nts", gain, weight, gain)
-    information = prior_precision * prior_mean + torch.einsum("nwat,nwa->nt", gain, weight * (action - offset))
+    precision = torch.diag_embed(prior_precision) + torch.einsum("...wat,...wa,...was->...ts", gain, weight, gain)
+    information = prior_precision * prior_mean + torch.einsum("...wat,...wa->...t", gain, weight * residual)
     cholesky = torch.linalg.cholesky(precision)
     mean = torch.cholesky_solve(information[..., None], cholesky)[..., 0]
     covariance = torch.cholesky_inverse(cholesky)
-    return mean, covariance
+    # Bayesian linear regression's evidence: -n/2 log 2 pi + 1/2 log|D| + 1/2 log|P_0| - 1/2 log|P_N|
+    # - 1/2 (r^T D r + m_0^T P_0 m_0 - m_N^T P_N m_N), over the n observed numbers
+    observed = mask[..., None].expand_as(residual)
+    log_det_noise = (observed * weight.clamp_min(torch.finfo(weight.dtype).tiny).log()).sum((-1, -2))
+    log_det_posterior = 2 * torch.diagonal(cholesky, dim1=-2, dim2=-1).log().sum(-1)
+    quadratic = ((weight * residual.pow(2)).sum((-1, -2)) + (prior_precision * prior_mean.pow(2)).sum(-1)
+                 - (information * mean).sum(-1))
+    evidence = 0.5 * (log_det_noise + prior_precision.log().sum(-1) - log_det_posterior - quadratic
+                      - observed.sum((-1, -2)) * math.log(2 * math.pi))
+    return mean, covariance, evidence
 
 
 class HumanModel(nn.Module):
-    """a^H ~ N(f(o) + G(o) tau, diag sigma^2): one MLP of the robot's observation gives the offset f and the
-    gain G; sigma is a learned per-dimension std (at least ``MIN_NOISE_STD``)."""
+    """a^H ~ N(f_c(o) + G_c(o) tau, diag sigma_c^2) for convention c of C, drawn with weights pi: one MLP of
+    the robot's observation gives every convention's offset f_c and gain G_c; sigma_c is a learned
+    per-dimension std (at least ``MIN_NOISE_STD``), pi a learned softmax."""
 
-    def __init__(self, obs_dim: int, human_act_dim: int, task_dim: int, hidden: int) -> None:
+    def __init__(self, obs_dim: int, human_act_dim: int, task_dim: int, hidden: int, conventions: int = 1) -> None:
         super().__init__()
-        self.human_act_dim, self.task_dim = human_act_dim, task_dim
-        self.body = build_mlp(MLPConfig(obs_dim, human_act_dim * (1 + task_dim), (hidden, hidden)))
-        self.log_std = nn.Parameter(torch.zeros(human_act_dim))
+        self.human_act_dim, self.task_dim, self.conventions = human_act_dim, task_dim, conventions
+        self.body = build_mlp(MLPConfig(obs_dim, conventions * human_act_dim * (1 + task_dim), (hidden, hidden)))
+        self.log_std = nn.Parameter(torch.zeros(conventions, human_act_dim))
+        self.mixing_logits = nn.Parameter(torch.zeros(conventions))
 
     def terms(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Observations [..., obs] -> (offset [..., A], gain [..., A, T])."""
-        out = self.body(observation)
+        """Observations [..., obs] -> (offset [..., C, A], gain [..., C, A, T])."""
+        out = self.body(observation).reshape(*observation.shape[:-1], self.conventions, self.human_act_dim * (1 + self.task_dim))
         offset, gain = out[..., : self.human_act_dim], out[..., self.human_act_dim:]
         return offset, gain.reshape(*gain.shape[:-1], self.human_act_dim, self.task_dim)
 
     def noise_std(self) -> torch.Tensor:
+        """[C, A]."""
         return self.log_std.exp().clamp_min(MIN_NOISE_STD)
 
     def mean(self, observation: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
-        """The model's expected action of a person at ``task`` [..., T] seen as ``observation``."""
+        """Each convention's expected action [..., C, A] of a person at ``task`` [..., T] seen as ``observation``."""
         offset, gain = self.terms(observation)
-        return offset + (gain @ task[..., None])[..., 0]
+        return offset + (gain @ task[..., None, :, None])[..., 0]
 
     def nll(self, observation: torch.Tensor, task: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """The negative log-likelihood of ``action`` [..., A], summed over its dimensions ([...])."""
-        variance = self.noise_std().pow(2).expand_as(action)
-        return F.gaussian_nll_loss(self.mean(observation, task), action, variance, full=True, eps=0.0, reduction="none").sum(-1)
+        """Each convention's negative log-likelihood of ``action`` [..., A], summed over its dimensions ([..., C])."""
+        mean = self.mean(observation, task)
+        variance = self.noise_std().pow(2).expand_as(mean)
+        return F.gaussian_nll_loss(mean, action[..., None, :].expand_as(mean), variance, full=True, eps=0.0, reduction="none").sum(-1)
+
+    def window_nll(self, observation: torch.Tensor, action: torch.Tensor, mask: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        """-log sum_c pi_c prod_j N(a_j; f_c(o_j) + G_c(o_j) tau, sigma_c^2) of a window's masked steps:
+        ``observation`` [N, w, obs], ``action`` [N, w, A], ``mask`` [N, w], ``task`` [N, T] -> [N]."""
+        per_step = self.nll(observation, task[:, None].expand(-1, observation.shape[1], -1), action)  # [N, w, C]
+        per_convention = (per_step * mask[..., None]).sum(1)  # [N, C]
+        return -torch.logsumexp(F.log_softmax(self.mixing_logits, dim=-1) - per_convention, dim=-1)
 
 
 class TaskPrior(nn.Module):
@@ -132,65 +165,95 @@ class TaskPrior(nn.Module):
         return F.gaussian_nll_loss(self.mean.expand_as(task), task, variance, full=True, eps=0.0, reduction="none").sum(-1)
 
 
+def split_window(history: torch.Tensor, obs_dim: int, human_act_dim: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A window [N, w, entry] -> its past steps' (observations [N, w - 1, obs], human actions [N, w - 1, A],
+    mask [N, w - 1]): the current entry's actions are not known yet, and the zero padding before an
+    episode's first steps is masked out."""
+    past = history[:, :-1]
+    mask = (past.abs().sum(-1) > 0).to(history.dtype)
+    return past[..., :obs_dim], past[..., obs_dim: obs_dim + human_act_dim], mask
+
+
 class BayesFeatures(BeliefFeatures):
-    """(window, o_t[, task]) -> concat(o_t, posterior mean, posterior log std); its ``encoder`` is the
-    human model. The true task is a training input of the loss alone: the features never read it."""
+    """(window, o_t[, task]) -> concat(o_t, posterior mean, posterior log std[, convention weights]); its
+    ``encoder`` is the human model. The true task is a training input of the loss alone: the features
+    never read it."""
 
     def __init__(self, human: HumanModel, prior: TaskPrior, obs_dim: int, prior_scale: float) -> None:
-        super().__init__(human, policy_gradients=False)
+        super().__init__(human, policy_gradients=False, task_dim=human.task_dim)
         self.prior, self.obs_dim, self.prior_scale = prior, obs_dim, prior_scale
+        if human.conventions > 1:
+            self.belief_keys = (*BeliefFeatures.belief_keys, "convention_weights")
+            self.belief_dim += human.conventions
 
     @torch.no_grad()  # the posterior is read, never trained through: the human model learns from its likelihood alone
-    def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Window [N, w, entry] -> (mean, log std) of the posterior over the task, each [N, task]."""
+    def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Window [N, w, entry] -> (mean, log std) of the posterior over the task, each [N, task], and with
+        several conventions their posterior weights [N, C]."""
         human: HumanModel = self.encoder
-        past = history[:, :-1]  # the current entry's actions are not known yet
-        mask = (past.abs().sum(-1) > 0).to(history.dtype)  # the zero padding before an episode's first steps
-        observation = past[..., : self.obs_dim]
-        action = past[..., self.obs_dim: self.obs_dim + human.human_act_dim]
-        offset, gain = human.terms(observation)
-        mean, covariance = gaussian_task_posterior(offset, gain, action, mask, human.noise_std(), self.prior.mean,
-                                                   self.prior_scale * self.prior.log_std.exp())
-        return mean, 0.5 * torch.diagonal(covariance, dim1=-2, dim2=-1).log()
+        observation, action, mask = split_window(history, self.obs_dim, human.human_act_dim)
+        offset, gain = human.terms(observation)  # [N, w, C, A], [N, w, C, A, T]: conventions to the front
+        mean, covariance, evidence = gaussian_task_posterior(
+            offset.movedim(2, 1), gain.movedim(2, 1), action[:, None], mask[:, None], human.noise_std()[:, None],
+            self.prior.mean, self.prior_scale * self.prior.log_std.exp())
+        variance = torch.diagonal(covariance, dim1=-2, dim2=-1)  # [N, C, T]
+        if human.conventions == 1:
+            return mean[:, 0], 0.5 * variance[:, 0].log()
+        weights = torch.softmax(F.log_softmax(human.mixing_logits, dim=-1) + evidence, dim=-1)  # [N, C]
+        mixture_mean = (weights[..., None] * mean).sum(1)
+        mixture_variance = (weights[..., None] * (variance + mean.pow(2))).sum(1) - mixture_mean.pow(2)
+        return mixture_mean, 0.5 * mixture_variance.clamp_min(1e-12).log(), weights
 
 
 class BayesModel(BeliefModel):
-    """The human model, the task prior, the policy pi(o_t, posterior mean, posterior log std) and a critic."""
+    """The human model, the task prior, the policy pi(o_t, posterior mean, posterior log std[, convention
+    weights]) and a critic."""
 
     arch_class = BayesArch
     latent_name = "task posterior"
 
     def _belief_features(self, config: Any) -> BayesFeatures:
-        self.human = HumanModel(config.obs_dim, config.human_act_dim, config.task_dim, config.human_hidden)
+        self.human = HumanModel(config.obs_dim, config.human_act_dim, config.task_dim, config.human_hidden, config.conventions)
         self.prior = TaskPrior(config.task_dim)
         return BayesFeatures(self.human, self.prior, config.obs_dim, config.prior_scale)
 
 
 class HumanModelLoss(LossModule):
-    """The human model's negative log-likelihood of the person's action at the true task (``loss_human``)
-    and the prior's of the true task (``loss_prior``), each summed over dimensions, averaged over the batch."""
+    """The human model's negative log-likelihood of the person's actions at the true task (``loss_human``)
+    and the prior's of the true task (``loss_prior``), averaged over the batch. With one convention, of
+    the step's action a^H_t at o_t; with several, of the window's past actions together (a person keeps
+    one convention), divided by the window's steps, which needs ``history`` and the sizes to split it."""
 
     @dataclass
     class _AcceptedKeys:
         observation: NestedKey = "observation"  #: the robot's observation o_t
         human_action: NestedKey = "human_action"  #: the person's action a^H_t at the same step
+        history: NestedKey = "history"  #: the window of past steps (read with several conventions)
         task: NestedKey = "task"  #: the scene's true task vector
 
     default_keys = _AcceptedKeys
 
-    def __init__(self, human: HumanModel, prior: TaskPrior) -> None:
+    def __init__(self, human: HumanModel, prior: TaskPrior, obs_dim: int | None = None) -> None:
         super().__init__()
-        self.human, self.prior = human, prior
+        self.human, self.prior, self.obs_dim = human, prior, obs_dim
+        if human.conventions > 1 and obs_dim is None:
+            raise ValueError(f"HumanModelLoss: a human model of {human.conventions} conventions is fitted on windows; "
+                             "expected obs_dim to split them")
 
     def _forward_value_estimator_keys(self, **kwargs: Any) -> None:
         pass  # no value estimator
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         keys = self.tensor_keys
-        observation, action = tensordict.get(keys.observation), tensordict.get(keys.human_action)
+        action = tensordict.get(keys.human_action)
         task = tensordict.get(keys.task).reshape(*action.shape[:-1], -1)
-        return TensorDict({"loss_human": self.human.nll(observation, task, action).mean(), "loss_prior": self.prior.nll(task).mean()},
-                          batch_size=[])
+        if self.human.conventions == 1:
+            human = self.human.nll(tensordict.get(keys.observation), task, action)[..., 0]
+        else:
+            observation, past_action, mask = split_window(tensordict.get(keys.history), self.obs_dim, self.human.human_act_dim)
+            # per step of the window, so the term keeps one step's scale beside PPO and BC under the shared gradient clip
+            human = self.human.window_nll(observation, past_action, mask, task) / mask.sum(-1).clamp_min(1.0)
+        return TensorDict({"loss_human": human.mean(), "loss_prior": self.prior.nll(task).mean()}, batch_size=[])
 
 
 class BayesLoss(PPOBCLoss):
@@ -202,7 +265,7 @@ class BayesLoss(PPOBCLoss):
 
     def __init__(self, model: BayesModel, config: BayesConfig) -> None:
         super().__init__(model, config)
-        self.human_model = HumanModelLoss(model.human, model.prior)
+        self.human_model = HumanModelLoss(model.human, model.prior, model.net_config.obs_dim)
         self.posterior = TaskBeliefLoss()  # the posterior's fit to the true task: a diagnostic, never minimised
         self.lambda_human = config.lambda_human
 

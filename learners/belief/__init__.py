@@ -58,23 +58,26 @@ BeliefNetConfig = with_dims(BeliefArch)
 
 class BeliefFeatures(nn.Module):
     """(window, o_t[, task]) -> concat(o_t, belief mean, belief log std). The true task is a training
-    input of the loss alone: the features never read it."""
+    input of the loss alone: the features never read it. ``belief_keys`` name what :meth:`belief`
+    returns (a subclass may return more than the mean and the log std), ``belief_dim`` their total size."""
 
-    def __init__(self, encoder: HistoryEncoder, policy_gradients: bool) -> None:
+    belief_keys: tuple[str, ...] = ("belief_mean", "belief_log_std")
+
+    def __init__(self, encoder: nn.Module, policy_gradients: bool, task_dim: int) -> None:
         super().__init__()
-        self.encoder, self.policy_gradients = encoder, policy_gradients
+        self.encoder, self.policy_gradients, self.belief_dim = encoder, policy_gradients, 2 * task_dim
 
     def forward(self, history: torch.Tensor, observation: torch.Tensor, task: torch.Tensor | None = None) -> torch.Tensor:
         return self.from_belief(observation, *self.belief(history))
 
-    def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """Window [N, w, entry] -> (mean, log std) of the belief, each [N, task] (never sampled)."""
         mean, log_std, _ = self.encoder(history, sample=False)
         return mean, log_std
 
-    def from_belief(self, observation: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-        belief = torch.cat((mean, log_std), dim=-1)
-        return torch.cat((observation, belief if self.policy_gradients else belief.detach()), dim=-1)
+    def from_belief(self, observation: torch.Tensor, *belief: torch.Tensor) -> torch.Tensor:
+        belief_features = torch.cat(belief, dim=-1)
+        return torch.cat((observation, belief_features if self.policy_gradients else belief_features.detach()), dim=-1)
 
 
 class BeliefModel(RobotModel):
@@ -91,12 +94,12 @@ class BeliefModel(RobotModel):
             raise ValueError(f"{type(self).__name__}: the env reports no task vector (task_dim {config.task_dim}); a belief over "
                              "the task needs one")
         self.features = features = self._belief_features(config)
-        actor = FeatureActor(features, config.obs_dim + 2 * config.task_dim, config.policy_hidden, config.robot_act_dim)
-        # one GRU pass per mini-batch: the belief is written for L_belief, then the features read it
+        actor = FeatureActor(features, config.obs_dim + features.belief_dim, config.policy_hidden, config.robot_act_dim)
+        # one pass over the window per mini-batch: the belief is written for the loss, then the features read it
+        keys = list(features.belief_keys)
         feature_pass = TensorDictSequential(
-            TensorDictModule(features, in_keys=["history"], out_keys=["belief_mean", "belief_log_std"], method="belief"),
-            TensorDictModule(features, in_keys=["observation", "belief_mean", "belief_log_std"], out_keys=[FEATURES],
-                             method="from_belief"),
+            TensorDictModule(features, in_keys=["history"], out_keys=keys, method="belief"),
+            TensorDictModule(features, in_keys=["observation", *keys], out_keys=[FEATURES], method="from_belief"),
         )
         self._finish(actor, config.policy_hidden, features_op=feature_pass)
 
@@ -105,7 +108,7 @@ class BeliefModel(RobotModel):
         # PALM's encoder (a GRU, then a Gaussian's mean and clamped log std), sized to the task vector
         self.encoder = HistoryEncoder(PALMNetConfig(config.obs_dim, config.human_act_dim, config.robot_act_dim, window=config.window,
                                                     latent_dim=config.task_dim, encoder_hidden=config.encoder_hidden))
-        return BeliefFeatures(self.encoder, config.belief_policy_gradients)
+        return BeliefFeatures(self.encoder, config.belief_policy_gradients, config.task_dim)
 
     def latent(self, history: torch.Tensor, observation: torch.Tensor, task: torch.Tensor | None = None) -> torch.Tensor:
         """The belief's mean: the task the robot thinks it is serving."""
@@ -113,7 +116,7 @@ class BeliefModel(RobotModel):
 
     def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, std) of the belief over the task from a window."""
-        mean, log_std = self.features.belief(history)
+        mean, log_std = self.features.belief(history)[:2]
         return mean, log_std.exp()
 
     def training_inputs(self, env: Any) -> tuple[torch.Tensor, ...]:
