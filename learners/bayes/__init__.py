@@ -120,8 +120,9 @@ class HumanModel(nn.Module):
         super().__init__()
         self.human_act_dim, self.task_dim, self.conventions = human_act_dim, task_dim, conventions
         self.body = build_mlp(MLPConfig(obs_dim, conventions * human_act_dim * (1 + task_dim), (hidden, hidden)))
-        self.log_std = nn.Parameter(torch.zeros(conventions, human_act_dim))
-        self.mixing_logits = nn.Parameter(torch.zeros(conventions))
+        # one convention keeps the parameters of the learner before conventions existed, so its checkpoints load
+        self.log_std = nn.Parameter(torch.zeros(human_act_dim) if conventions == 1 else torch.zeros(conventions, human_act_dim))
+        self.mixing_logits = nn.Parameter(torch.zeros(conventions)) if conventions > 1 else None
 
     def terms(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Observations [..., obs] -> (offset [..., C, A], gain [..., C, A, T])."""
@@ -131,7 +132,7 @@ class HumanModel(nn.Module):
 
     def noise_std(self) -> torch.Tensor:
         """[C, A]."""
-        return self.log_std.exp().clamp_min(MIN_NOISE_STD)
+        return self.log_std.exp().clamp_min(MIN_NOISE_STD).reshape(self.conventions, self.human_act_dim)
 
     def mean(self, observation: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
         """Each convention's expected action [..., C, A] of a person at ``task`` [..., T] seen as ``observation``."""
@@ -149,7 +150,11 @@ class HumanModel(nn.Module):
         ``observation`` [N, w, obs], ``action`` [N, w, A], ``mask`` [N, w], ``task`` [N, T] -> [N]."""
         per_step = self.nll(observation, task[:, None].expand(-1, observation.shape[1], -1), action)  # [N, w, C]
         per_convention = (per_step * mask[..., None]).sum(1)  # [N, C]
-        return -torch.logsumexp(F.log_softmax(self.mixing_logits, dim=-1) - per_convention, dim=-1)
+        return -torch.logsumexp(self.log_mixing() - per_convention, dim=-1)
+
+    def log_mixing(self) -> torch.Tensor:
+        """log pi [C] (0 with one convention)."""
+        return torch.zeros(1) if self.mixing_logits is None else F.log_softmax(self.mixing_logits, dim=-1)
 
 
 class TaskPrior(nn.Module):
@@ -199,7 +204,7 @@ class BayesFeatures(BeliefFeatures):
         variance = torch.diagonal(covariance, dim1=-2, dim2=-1)  # [N, C, T]
         if human.conventions == 1:
             return mean[:, 0], 0.5 * variance[:, 0].log()
-        weights = torch.softmax(F.log_softmax(human.mixing_logits, dim=-1) + evidence, dim=-1)  # [N, C]
+        weights = torch.softmax(human.log_mixing() + evidence, dim=-1)  # [N, C]
         mixture_mean = (weights[..., None] * mean).sum(1)
         mixture_variance = (weights[..., None] * (variance + mean.pow(2))).sum(1) - mixture_mean.pow(2)
         return mixture_mean, 0.5 * mixture_variance.clamp_min(1e-12).log(), weights
