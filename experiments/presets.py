@@ -166,10 +166,11 @@ PRESETS = {
         learners=("rnn", "palm", "mlp", "belief", "bayes"),
         variants={**{f"{name}-w{window}": (name, {"window": window}) for name in ("rnn", "palm") for window in (16, 32)},
                   "belief-w32": ("belief", {"window": 32}), "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}),
-                  "bayes-partners": ("bayes", {}), "bayes-c2-partners": ("bayes", {"conventions": 2})},
-        # candidate 4 (and candidate 3 with it, with one model of every partner or a mixture of one convention
-        # per partner draw): trained with draws i and i + 2, meeting draw i + 1
-        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-c2-partners"),
+                  "bayes-partners": ("bayes", {}), "bayes-c2-partners": ("bayes", {"conventions": 2}),
+                  "bayes-c2l-partners": ("bayes", {"conventions": 2, "convention_labels": True})},
+        # candidate 4 (and candidate 3 with it: one model of every partner, a mixture of one convention per
+        # partner draw, or one fitted to each draw's people): trained with draws i and i + 2, meeting draw i + 1
+        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-c2-partners", "bayes-c2l-partners"),
         seeds=(0, 1, 2),
         learner_config=STANDARD_BUDGET,
         archives={"itch-d2": "zoo:itch-d2"},  # draw 0; draws 1 and 2 ship in the zoo

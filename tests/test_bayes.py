@@ -175,27 +175,54 @@ def _two_conventions(batch: int, window: int, generator: torch.Generator):
 def test_a_mixture_of_conventions_tells_which_one_a_person_follows():
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
-    models = {conventions: _model(window=8, human_hidden=16, conventions=conventions) for conventions in (1, 2)}
-    for conventions, model in models.items():
-        loss = HumanModelLoss(model.human, model.prior, OBS)
+    models = {name: _model(window=8, human_hidden=16, conventions=conventions, convention_labels=name == "labelled")
+              for name, conventions in ((1, 1), (2, 2), ("labelled", 2))}
+    for name, model in models.items():
+        loss = HumanModelLoss(model.human, model.prior, OBS, labelled=name == "labelled")
         optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)
         for _ in range(300):
-            history, task, _ = _two_conventions(128, 8, generator)
-            td = TensorDict({"history": history, "task": task, "observation": history[:, -2, :OBS],
+            history, task, convention = _two_conventions(128, 8, generator)
+            td = TensorDict({"history": history, "task": task, "observation": history[:, -2, :OBS], "convention": convention.float(),
                              "human_action": history[:, -2, OBS:OBS + HUMAN]}, [128])
             out = loss(td)
             optimizer.zero_grad()
             (out["loss_human"] + out["loss_prior"]).backward()
             optimizer.step()
     history, task, convention = _two_conventions(2000, 8, torch.Generator().manual_seed(1))
-    errors = {}
-    for conventions, model in models.items():
-        belief = model.eval().features.belief(history)
-        errors[conventions] = float((belief[0] - task).pow(2).mean().sqrt())
-    weights = belief[2]  # the two conventions' model: each person's posterior over the convention
+    errors, beliefs = {}, {}
+    for name, model in models.items():
+        beliefs[name] = model.eval().features.belief(history)
+        errors[name] = float((beliefs[name][0] - task).pow(2).mean().sqrt())
+    # fitted with each person's convention, component c is convention c
+    assert float((beliefs["labelled"][2].argmax(-1) == convention).float().mean()) > 0.95 and errors["labelled"] < 0.22
+    weights = beliefs[2][2]  # the two conventions' model: each person's posterior over the convention
     matched = max(float((weights.argmax(-1) == convention).float().mean()), float((weights.argmax(-1) != convention).float().mean()))
     assert matched > 0.95 and float(weights.max(-1).values.mean()) > 0.9  # told apart (the components' order is arbitrary)
     # 7 past pushes: the mixture reaches a known convention's error, 0.5 / sqrt(7) = 0.19; one model of everyone
     # carries the other convention's spread as noise, sqrt(0.25 + 0.25) / sqrt(7) = 0.27
     assert errors[2] == pytest.approx(NOISE / math.sqrt(7), rel=0.15) and errors[1] == pytest.approx(math.sqrt(0.5 / 7), rel=0.15)
     assert models[2].actor_net.feature_dim == OBS + 2 * TASK + 2
+
+
+class _Member:
+    def __init__(self, run: str) -> None:
+        self.run = run
+
+
+class _Env:  # what training_inputs reads of a training env: its members and the scenes' privileged infos
+    def __init__(self, runs: list[str], assigned: list[int]) -> None:
+        self.members, self.assigned = [_Member(run) for run in runs], assigned
+
+    def privileged(self):
+        import numpy as np
+
+        return {"task": np.zeros((len(self.assigned), TASK), np.float32), "member": np.array(self.assigned)}
+
+
+def test_convention_labels_name_each_scene_its_persons_run():
+    model = _model(conventions=2, convention_labels=True)
+    assert model.in_keys == ("history", "observation", "task", "convention") and _model().in_keys[-1] == "task"
+    task, labels = model.training_inputs(_Env(["p-s3", "p-s1", "p-s3"], [0, 1, 2, 1]))
+    assert labels.tolist() == [1.0, 0.0, 1.0, 0.0]  # runs by name: p-s1 is convention 0
+    with pytest.raises(ValueError, match="expected conventions 3"):
+        _model(conventions=2, convention_labels=True).training_inputs(_Env(["a", "b", "c"], [0]))

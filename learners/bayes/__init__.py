@@ -72,6 +72,9 @@ class BayesArch:
     policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
     prior_scale: float = knob(2.0, low=0.0, low_open=True)  #: the prior's std over the train tasks' fitted std
     conventions: int = knob(1, low=1)  #: components of the human model: conventions a person may follow (1: one model of everyone)
+    #: fit convention c to the train people of the c-th co-optimization run (by run name; their count must be
+    #: ``conventions``) instead of letting the mixture find its components
+    convention_labels: bool = False
 
 
 @dataclass
@@ -145,12 +148,16 @@ class HumanModel(nn.Module):
         variance = self.noise_std().pow(2).expand_as(mean)
         return F.gaussian_nll_loss(mean, action[..., None, :].expand_as(mean), variance, full=True, eps=0.0, reduction="none").sum(-1)
 
-    def window_nll(self, observation: torch.Tensor, action: torch.Tensor, mask: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    def window_nll(self, observation: torch.Tensor, action: torch.Tensor, mask: torch.Tensor, task: torch.Tensor,
+                   convention: torch.Tensor | None = None) -> torch.Tensor:
         """-log sum_c pi_c prod_j N(a_j; f_c(o_j) + G_c(o_j) tau, sigma_c^2) of a window's masked steps:
-        ``observation`` [N, w, obs], ``action`` [N, w, A], ``mask`` [N, w], ``task`` [N, T] -> [N]."""
+        ``observation`` [N, w, obs], ``action`` [N, w, A], ``mask`` [N, w], ``task`` [N, T] -> [N]; given each
+        window's ``convention`` [N] (its index), -log pi_c prod_j N(...) of that convention instead."""
         per_step = self.nll(observation, task[:, None].expand(-1, observation.shape[1], -1), action)  # [N, w, C]
-        per_convention = (per_step * mask[..., None]).sum(1)  # [N, C]
-        return -torch.logsumexp(self.log_mixing() - per_convention, dim=-1)
+        per_convention = (per_step * mask[..., None]).sum(1) - self.log_mixing()  # [N, C]
+        if convention is not None:
+            return per_convention.gather(-1, convention.long().reshape(-1, 1))[:, 0]
+        return -torch.logsumexp(-per_convention, dim=-1)
 
     def log_mixing(self) -> torch.Tensor:
         """log pi [C] (0 with one convention)."""
@@ -217,6 +224,25 @@ class BayesModel(BeliefModel):
     arch_class = BayesArch
     latent_name = "task posterior"
 
+    @property
+    def in_keys(self) -> tuple[str, ...]:  # type: ignore[override]
+        """With ``convention_labels``, each training scene's convention too (a training-only input, as the task)."""
+        return ("history", "observation", "task", "convention") if self.net_config.convention_labels else ("history", "observation", "task")
+
+    def training_inputs(self, env: Any) -> tuple[torch.Tensor, ...]:
+        """Each training scene's true task and, with ``convention_labels``, the index of its person's
+        co-optimization run among the training people's runs (by name)."""
+        task = super().training_inputs(env)
+        if not self.net_config.convention_labels:
+            return task
+        runs = sorted({member.run for member in env.members})
+        if len(runs) != self.net_config.conventions:
+            raise ValueError(f"bayes: convention_labels needs one convention per co-optimization run of the training people; "
+                             f"expected conventions {len(runs)} (runs {runs}), got {self.net_config.conventions}")
+        index = {run: i for i, run in enumerate(runs)}
+        labels = [index[env.members[i].run] for i in env.privileged()["member"]]
+        return (*task, torch.tensor(labels, dtype=torch.float32))
+
     def _belief_features(self, config: Any) -> BayesFeatures:
         self.human = HumanModel(config.obs_dim, config.human_act_dim, config.task_dim, config.human_hidden, config.conventions)
         self.prior = TaskPrior(config.task_dim)
@@ -235,12 +261,13 @@ class HumanModelLoss(LossModule):
         human_action: NestedKey = "human_action"  #: the person's action a^H_t at the same step
         history: NestedKey = "history"  #: the window of past steps (read with several conventions)
         task: NestedKey = "task"  #: the scene's true task vector
+        convention: NestedKey = "convention"  #: the scene's convention index (read with ``labelled``)
 
     default_keys = _AcceptedKeys
 
-    def __init__(self, human: HumanModel, prior: TaskPrior, obs_dim: int | None = None) -> None:
+    def __init__(self, human: HumanModel, prior: TaskPrior, obs_dim: int | None = None, labelled: bool = False) -> None:
         super().__init__()
-        self.human, self.prior, self.obs_dim = human, prior, obs_dim
+        self.human, self.prior, self.obs_dim, self.labelled = human, prior, obs_dim, labelled
         if human.conventions > 1 and obs_dim is None:
             raise ValueError(f"HumanModelLoss: a human model of {human.conventions} conventions is fitted on windows; "
                              "expected obs_dim to split them")
@@ -257,7 +284,8 @@ class HumanModelLoss(LossModule):
         else:
             observation, past_action, mask = split_window(tensordict.get(keys.history), self.obs_dim, self.human.human_act_dim)
             # per step of the window, so the term keeps one step's scale beside PPO and BC under the shared gradient clip
-            human = self.human.window_nll(observation, past_action, mask, task) / mask.sum(-1).clamp_min(1.0)
+            convention = tensordict.get(keys.convention) if self.labelled else None
+            human = self.human.window_nll(observation, past_action, mask, task, convention) / mask.sum(-1).clamp_min(1.0)
         return TensorDict({"loss_human": human.mean(), "loss_prior": self.prior.nll(task).mean()}, batch_size=[])
 
 
@@ -270,7 +298,7 @@ class BayesLoss(PPOBCLoss):
 
     def __init__(self, model: BayesModel, config: BayesConfig) -> None:
         super().__init__(model, config)
-        self.human_model = HumanModelLoss(model.human, model.prior, model.net_config.obs_dim)
+        self.human_model = HumanModelLoss(model.human, model.prior, model.net_config.obs_dim, model.net_config.convention_labels)
         self.posterior = TaskBeliefLoss()  # the posterior's fit to the true task: a diagnostic, never minimised
         self.lambda_human = config.lambda_human
 

@@ -67,7 +67,7 @@ class BeliefFeatures(nn.Module):
         super().__init__()
         self.encoder, self.policy_gradients, self.belief_dim = encoder, policy_gradients, 2 * task_dim
 
-    def forward(self, history: torch.Tensor, observation: torch.Tensor, task: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, history: torch.Tensor, observation: torch.Tensor, *training_inputs: torch.Tensor) -> torch.Tensor:
         return self.from_belief(observation, *self.belief(history))
 
     def belief(self, history: torch.Tensor) -> tuple[torch.Tensor, ...]:
