@@ -152,8 +152,9 @@ PRESETS = {
         # the new-people candidates that passed their screen (docs/new-people.md): the task belief, the posterior
         # under a human model, and the GRU, the MLP and the posterior trained with every draw's humans but the new people's
         variants={"palm-z16": ("palm", {"latent_dim": 16}), "belief-w32": ("belief", {"window": 32}),
-                  "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}), "bayes": ("bayes", {}), "bayes-partners": ("bayes", {})},
-        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners"),
+                  "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}), "bayes": ("bayes", {}), "bayes-partners": ("bayes", {}),
+                  "bayes-runs-partners": ("bayes", {"conventions": 0, "convention_labels": True})},  # one convention per partner run
+        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built

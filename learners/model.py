@@ -43,6 +43,7 @@ class RobotDims:
     robot_act_dim: int  #: robot action size
     task_dim: int = 0  #: size of the privileged task vector
     members: int = 0  #: train members the learner meets (for one-hot member ids)
+    runs: int = 0  #: co-optimization runs the train members come from (their human networks)
 
     @property
     def entry_dim(self) -> int:

@@ -226,3 +226,9 @@ def test_convention_labels_name_each_scene_its_persons_run():
     assert labels.tolist() == [1.0, 0.0, 1.0, 0.0]  # runs by name: p-s1 is convention 0
     with pytest.raises(ValueError, match="expected conventions 3"):
         _model(conventions=2, convention_labels=True).training_inputs(_Env(["a", "b", "c"], [0]))
+    # conventions 0: one per co-optimization run of the train people, counted from the env's sizes
+    per_run = BayesModel(BayesNetConfig(obs_dim=OBS, human_act_dim=HUMAN, robot_act_dim=ROBOT, task_dim=TASK, runs=3, conventions=0,
+                                        convention_labels=True))
+    assert per_run.human.conventions == 3 and per_run.training_inputs(_Env(["a", "b", "c"], [2]))[1].tolist() == [2.0]
+    with pytest.raises(ValueError, match="name no runs"):
+        _model(conventions=0)

@@ -71,10 +71,8 @@ class BayesArch:
     human_hidden: int = knob(64, low=1)  #: hidden size of the human model's MLP (two layers)
     policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
     prior_scale: float = knob(2.0, low=0.0, low_open=True)  #: the prior's std over the train tasks' fitted std
-    conventions: int = knob(1, low=1)  #: components of the human model: conventions a person may follow (1: one model of everyone)
-    #: fit convention c to the train people of the c-th co-optimization run (by run name; their count must be
-    #: ``conventions``) instead of letting the mixture find its components
-    convention_labels: bool = False
+    conventions: int = knob(1, low=0)  #: conventions a person may follow (1: one model of everyone; 0: one per co-optimization run)
+    convention_labels: bool = False  #: fit convention c to the people of the c-th co-optimization run (by name), not let the fit find it
 
 
 @dataclass
@@ -236,15 +234,19 @@ class BayesModel(BeliefModel):
         if not self.net_config.convention_labels:
             return task
         runs = sorted({member.run for member in env.members})
-        if len(runs) != self.net_config.conventions:
+        if len(runs) != self.human.conventions:
             raise ValueError(f"bayes: convention_labels needs one convention per co-optimization run of the training people; "
-                             f"expected conventions {len(runs)} (runs {runs}), got {self.net_config.conventions}")
+                             f"expected conventions {len(runs)} (runs {runs}) or 0, got {self.human.conventions}")
         index = {run: i for i, run in enumerate(runs)}
         labels = [index[env.members[i].run] for i in env.privileged()["member"]]
         return (*task, torch.tensor(labels, dtype=torch.float32))
 
     def _belief_features(self, config: Any) -> BayesFeatures:
-        self.human = HumanModel(config.obs_dim, config.human_act_dim, config.task_dim, config.human_hidden, config.conventions)
+        conventions = config.conventions or config.runs
+        if conventions < 1:
+            raise ValueError("bayes: conventions 0 means one per co-optimization run of the train people, but the env's sizes name "
+                             "no runs (RobotDims.runs 0)")
+        self.human = HumanModel(config.obs_dim, config.human_act_dim, config.task_dim, config.human_hidden, conventions)
         self.prior = TaskPrior(config.task_dim)
         return BayesFeatures(self.human, self.prior, config.obs_dim, config.prior_scale)
 
