@@ -69,14 +69,15 @@ def test_a_robot_adapting_within_the_episode_shows_its_shift_and_keeps_it_across
     assert online.history.counts().tolist() == [200]  # the second episode goes on from the first: the same person
 
 
-def test_a_task_belief_shows_live_beside_the_true_task(tmp_path):
+@pytest.mark.parametrize("learner, shown", [("belief", "task belief"), ("bayes", "task posterior")])
+def test_a_task_belief_shows_live_beside_the_true_task(tmp_path, learner, shown):
     from experiments.play import describe
 
     population = Population.load("zoo:reacher")
-    config = make_config("belief", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1})
-    policy = get_learner("belief")(config).train(population, str(tmp_path / "belief"))
+    config = make_config(learner, {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1})
+    policy = get_learner(learner)(config).train(population, str(tmp_path / learner))
     condition = population.members("test")[0].condition
     steps = play("AssistiveReacher-v1", policy, ScriptedKeys(["d"] * 5 + ["q"]), episodes=1, condition=condition, seed=0)
     assert len(steps) == 5 and steps[3].latent.shape == (2,) and steps[3].task.shape == (2,)  # the reacher's goal
     line = describe(steps[3])
-    assert "task belief " in line and " task " in line.replace("task belief", "")
+    assert f"{shown} " in line and " task " in line.replace(shown, "")
