@@ -170,7 +170,7 @@ def training_setup(learner: TrainedLearner, population: HumanPopulation
                          f"(num_envs {config.num_envs} x {horizon} steps), got {config.minibatches}")
     model = learner.build_model(RobotDims(env.robot_obs_dim, env.human_action_dim, env.robot_action_dim,
                                           env.vector.envs[0].task_dim, len(env.members),
-                                          len({getattr(member, "run", None) for member in env.members})))
+                                          len({member.run for member in env.members if hasattr(member, "run")})))
     loss = learner.loss_module(model)
     # foreach: one multi-tensor step instead of a loop over parameters (the same arithmetic, ~10 % of Adam's time)
     return pool, model, loss, torch.optim.Adam(loss.parameters(), lr=config.lr, foreach=True)

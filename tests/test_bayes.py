@@ -102,7 +102,7 @@ def fitted() -> BayesModel:
 
 def test_the_fit_finds_the_scripted_human(fitted):
     assert fitted.human.noise_std()[0].tolist() == pytest.approx([NOISE, NOISE], abs=0.05)
-    prior_std = fitted.prior.log_std.exp()
+    prior_std = fitted.prior.std()
     assert prior_std.tolist() == pytest.approx([1 / math.sqrt(3)] * TASK, abs=0.05)  # uniform on [-1, 1]
 
 
@@ -122,12 +122,37 @@ def test_the_posterior_concentrates_on_the_true_task(fitted, low, high, z_high):
     assert stds[-1] == pytest.approx(NOISE / math.sqrt(15), rel=0.15) and errors[-1] < 0.16
 
 
+def test_a_constant_task_number_keeps_a_floored_prior():
+    # a task number that never varies in training (itch D1's fixed angle): its prior's std stops at the floor
+    model = _model()
+    loss = HumanModelLoss(model.human, model.prior)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=5e-2)
+    for _ in range(200):
+        task = torch.stack((torch.rand(64), torch.zeros(64)), dim=-1)
+        out = loss(TensorDict({"observation": torch.randn(64, OBS), "human_action": torch.randn(64, HUMAN), "task": task}, [64]))
+        optimizer.zero_grad()
+        (out["loss_human"] + out["loss_prior"]).backward()
+        optimizer.step()
+    assert float(model.prior.std()[1].detach()) == pytest.approx(0.01) and math.isfinite(float(out["loss_prior"].detach()))
+
+
+def test_a_near_singular_precision_still_gives_the_posterior():
+    # sigma at its floor over 31 steps of two near-parallel gains: a precision whose Cholesky fails in float32 and
+    # float64 alike; the posterior is the prior's symmetric split of tau_1 + tau_2 = 1 / 100 (the actions pin only that)
+    gain = torch.tensor([[1e2, 1e2 * (1 + 1e-5)]]).expand(1, 31, 1, 2).contiguous()
+    mean, covariance, evidence = gaussian_task_posterior(torch.zeros(1, 31, 1), gain, torch.ones(1, 31, 1), torch.ones(1, 31),
+                                                         torch.full((1,), 1e-2), torch.zeros(2), torch.ones(2))
+    assert mean.dtype == torch.float32 and bool(torch.isfinite(covariance).all() & torch.isfinite(evidence).all())
+    assert mean[0].tolist() == pytest.approx([0.005, 0.005], rel=1e-3)
+    assert covariance[0].reshape(-1).tolist() == pytest.approx([0.5, -0.5, -0.5, 0.5], abs=1e-3)  # the unpinned direction keeps the prior
+
+
 def test_padding_and_the_current_step_add_nothing(fitted):
     history, _ = _scripted(4, 16, torch.Generator().manual_seed(3), filled=torch.ones(4, dtype=torch.long))
     history[:, -1, OBS:] = torch.randn(4, HUMAN + ROBOT)  # the current entry's actions (zeros in a rollout) are not read
     mean, std = fitted.belief(history)
     torch.testing.assert_close(mean, fitted.prior.mean.detach().expand(4, -1))
-    torch.testing.assert_close(std, (2.0 * fitted.prior.log_std.exp()).detach().expand(4, -1))  # prior_scale 2
+    torch.testing.assert_close(std, (2.0 * fitted.prior.std()).detach().expand(4, -1))  # prior_scale 2
 
 
 def test_features_never_read_the_true_task():
@@ -140,18 +165,20 @@ def test_features_never_read_the_true_task():
         torch.testing.assert_close(a, b)
 
 
-def test_only_the_likelihood_trains_the_human_model():
+@pytest.mark.parametrize("arch", [{}, {"conventions": 2, "convention_labels": True}], ids=["one model", "conventions"])
+def test_only_the_likelihood_trains_the_human_model(arch):
     torch.manual_seed(0)
-    model = _model()
+    model = _model(**arch)
     n = 16
     batch = TensorDict({"history": torch.randn(n, 8, OBS + HUMAN + ROBOT), "observation": torch.randn(n, OBS),
+                        "convention": torch.randint(0, 2, (n,)).float(),
                         "task": torch.randn(n, TASK), "human_action": torch.randn(n, HUMAN), "action": torch.rand(n, ROBOT) * 1.8 - 0.9,
                         "action_log_prob": torch.randn(n), "advantage": torch.randn(n, 1), "value_target": torch.randn(n, 1),
                         "expert_action": torch.rand(n, ROBOT) * 2 - 1}, [n])
     grads = {}
     for lambda_human in (0.0, 1.0):
         model.zero_grad()
-        loss = BayesLoss(model, make_config("bayes", {"lambda_human": lambda_human}))
+        loss = BayesLoss(model, make_config("bayes", {"lambda_human": lambda_human, **arch}))
         out = loss(batch)
         sum(out[key] for key in loss.loss_keys).backward()
         grads[lambda_human] = sum(float(p.grad.abs().sum()) for p in (*model.human.parameters(), *model.prior.parameters())

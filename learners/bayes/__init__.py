@@ -63,11 +63,13 @@ __all__ = ["BayesArch", "BayesConfig", "BayesFeatures", "BayesLearner", "BayesLo
            "HumanModel", "HumanModelLoss", "TaskPrior", "gaussian_task_posterior", "split_window"]
 
 MIN_NOISE_STD = 1e-2  #: floor of the human model's sigma: a near-deterministic fit would make one step's action decide the task
+#: floor of the prior's std: a task number that never varies in training (itch D1's fixed angle) would drive it to 0
+MIN_PRIOR_STD = 1e-2
 
 
 @dataclass
 class BayesArch:
-    window: int = knob(32, low=1)  #: history steps the posterior reads (the last w - 1 with both actions known)
+    window: int = knob(32, low=2)  #: history steps the posterior reads (the last w - 1 with both actions known)
     human_hidden: int = knob(64, low=1)  #: hidden size of the human model's MLP (two layers)
     policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
     prior_scale: float = knob(2.0, low=0.0, low_open=True)  #: the prior's std over the train tasks' fitted std
@@ -97,16 +99,25 @@ def gaussian_task_posterior(offset: torch.Tensor, gain: torch.Tensor, action: to
     prior_precision = prior_std.pow(-2)
     precision = torch.diag_embed(prior_precision) + torch.einsum("...wat,...wa,...was->...ts", gain, weight, gain)
     information = prior_precision * prior_mean + torch.einsum("...wat,...wa->...t", gain, weight * residual)
-    cholesky = torch.linalg.cholesky(precision)
+    cholesky, failed = torch.linalg.cholesky_ex(precision)
+    if bool(failed.any()):  # rounding broke a positive-definite precision (a sharp noise model, near-parallel gains)
+        if precision.dtype != torch.float64:  # redo in float64
+            inputs = (offset, gain, action, mask, noise_std, prior_mean, prior_std)
+            return tuple(out.to(offset.dtype) for out in gaussian_task_posterior(*(x.double() for x in inputs)))  # type: ignore[return-value]
+        # still indefinite in float64: a jitter of 1e-10 of the mean diagonal, far below any prior precision
+        scale = torch.diagonal(precision, dim1=-2, dim2=-1).mean(-1)[..., None, None]
+        precision = precision + 1e-10 * scale * torch.eye(precision.shape[-1], dtype=precision.dtype)
+        cholesky = torch.linalg.cholesky(precision)
     mean = torch.cholesky_solve(information[..., None], cholesky)[..., 0]
     covariance = torch.cholesky_inverse(cholesky)
     # Bayesian linear regression's evidence: -n/2 log 2 pi + 1/2 log|D| + 1/2 log|P_0| - 1/2 log|P_N|
-    # - 1/2 (r^T D r + m_0^T P_0 m_0 - m_N^T P_N m_N), over the n observed numbers
+    # - 1/2 (r^T D r + m_0^T P_0 m_0 - m_N^T P_N m_N), over the n observed numbers; the last bracket written as
+    # the fit's residuals and the posterior's distance from the prior, which does not cancel in float32
     observed = mask[..., None].expand_as(residual)
     log_det_noise = (observed * weight.clamp_min(torch.finfo(weight.dtype).tiny).log()).sum((-1, -2))
     log_det_posterior = 2 * torch.diagonal(cholesky, dim1=-2, dim2=-1).log().sum(-1)
-    quadratic = ((weight * residual.pow(2)).sum((-1, -2)) + (prior_precision * prior_mean.pow(2)).sum(-1)
-                 - (information * mean).sum(-1))
+    misfit = residual - torch.einsum("...wat,...t->...wa", gain, mean)
+    quadratic = (weight * misfit.pow(2)).sum((-1, -2)) + (prior_precision * (mean - prior_mean).pow(2)).sum(-1)
     evidence = 0.5 * (log_det_noise + prior_precision.log().sum(-1) - log_det_posterior - quadratic
                       - observed.sum((-1, -2)) * math.log(2 * math.pi))
     return mean, covariance, evidence
@@ -159,35 +170,45 @@ class HumanModel(nn.Module):
 
     def log_mixing(self) -> torch.Tensor:
         """log pi [C] (0 with one convention)."""
-        return torch.zeros(1) if self.mixing_logits is None else F.log_softmax(self.mixing_logits, dim=-1)
+        return self.log_std.new_zeros(1) if self.mixing_logits is None else F.log_softmax(self.mixing_logits, dim=-1)
 
 
 class TaskPrior(nn.Module):
-    """The train scenes' task distribution as a diagonal Gaussian, fitted by maximum likelihood."""
+    """The train scenes' task distribution as a diagonal Gaussian, fitted by maximum likelihood (its std
+    at least ``MIN_PRIOR_STD``)."""
 
     def __init__(self, task_dim: int) -> None:
         super().__init__()
         self.mean = nn.Parameter(torch.zeros(task_dim))
         self.log_std = nn.Parameter(torch.zeros(task_dim))
 
+    def floored_log_std(self) -> torch.Tensor:
+        return self.log_std.clamp_min(math.log(MIN_PRIOR_STD))
+
+    def std(self) -> torch.Tensor:
+        return self.floored_log_std().exp()
+
     def nll(self, task: torch.Tensor) -> torch.Tensor:
-        variance = (2 * self.log_std).exp().expand_as(task)
+        variance = (2 * self.floored_log_std()).exp().expand_as(task)
         return F.gaussian_nll_loss(self.mean.expand_as(task), task, variance, full=True, eps=0.0, reduction="none").sum(-1)
 
 
 def split_window(history: torch.Tensor, obs_dim: int, human_act_dim: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """A window [N, w, entry] -> its past steps' (observations [N, w - 1, obs], human actions [N, w - 1, A],
     mask [N, w - 1]): the current entry's actions are not known yet, and the zero padding before an
-    episode's first steps is masked out."""
+    episode's first steps is masked out (an entry of zeros only is taken for padding: a real step is never
+    all zeros, since its observation holds positions)."""
+    if history.ndim != 3:
+        raise ValueError(f"history: expected a window [N, w, entry], got shape {tuple(history.shape)}")
     past = history[:, :-1]
     mask = (past.abs().sum(-1) > 0).to(history.dtype)
     return past[..., :obs_dim], past[..., obs_dim: obs_dim + human_act_dim], mask
 
 
 class BayesFeatures(BeliefFeatures):
-    """(window, o_t[, task]) -> concat(o_t, posterior mean, posterior log std[, convention weights]); its
-    ``encoder`` is the human model. The true task is a training input of the loss alone: the features
-    never read it."""
+    """(window, o_t[, training inputs]) -> concat(o_t, posterior mean, posterior log std[, convention
+    weights]); its ``encoder`` is the human model. The training inputs (the true task, the convention)
+    are the loss's alone: the features never read them."""
 
     def __init__(self, human: HumanModel, prior: TaskPrior, obs_dim: int, prior_scale: float) -> None:
         super().__init__(human, policy_gradients=False, task_dim=human.task_dim)
@@ -202,16 +223,16 @@ class BayesFeatures(BeliefFeatures):
         several conventions their posterior weights [N, C]."""
         human: HumanModel = self.encoder
         observation, action, mask = split_window(history, self.obs_dim, human.human_act_dim)
-        offset, gain = human.terms(observation)  # [N, w, C, A], [N, w, C, A, T]: conventions to the front
+        offset, gain = human.terms(observation)  # [N, w, C, A], [N, w, C, A, T]: conventions in front, one posterior each
         mean, covariance, evidence = gaussian_task_posterior(
             offset.movedim(2, 1), gain.movedim(2, 1), action[:, None], mask[:, None], human.noise_std()[:, None],
-            self.prior.mean, self.prior_scale * self.prior.log_std.exp())
+            self.prior.mean, self.prior_scale * self.prior.std())
         variance = torch.diagonal(covariance, dim1=-2, dim2=-1)  # [N, C, T]
         if human.conventions == 1:
             return mean[:, 0], 0.5 * variance[:, 0].log()
         weights = torch.softmax(human.log_mixing() + evidence, dim=-1)  # [N, C]
         mixture_mean = (weights[..., None] * mean).sum(1)
-        mixture_variance = (weights[..., None] * (variance + mean.pow(2))).sum(1) - mixture_mean.pow(2)
+        mixture_variance = (weights[..., None] * (variance + (mean - mixture_mean[:, None]).pow(2))).sum(1)
         return mixture_mean, 0.5 * mixture_variance.clamp_min(1e-12).log(), weights
 
 
@@ -286,6 +307,7 @@ class HumanModelLoss(LossModule):
         else:
             observation, past_action, mask = split_window(tensordict.get(keys.history), self.obs_dim, self.human.human_act_dim)
             # per step of the window, so the term keeps one step's scale beside PPO and BC under the shared gradient clip
+            # (a step then weighs the sum of 1 / n over the windows holding it; an episode's last step is in none)
             convention = tensordict.get(keys.convention) if self.labelled else None
             human = self.human.window_nll(observation, past_action, mask, task, convention) / mask.sum(-1).clamp_min(1.0)
         return TensorDict({"loss_human": human.mean(), "loss_prior": self.prior.nll(task).mean()}, batch_size=[])
