@@ -14,7 +14,8 @@ from tensordict import TensorDict  # noqa: E402
 from learners.api import make_config  # noqa: E402
 from learners.bayes import BayesLoss, BayesModel, BayesNetConfig, HumanModelLoss, gaussian_task_posterior  # noqa: E402
 
-OBS, HUMAN, ROBOT, TASK = 3, 2, 2, 2
+from planted_windows import HUMAN, OBS, ROBOT, TASK, planted_windows  # noqa: E402
+
 NOISE = 0.5  # the scripted human's action noise
 
 
@@ -68,18 +69,9 @@ def test_human_model_loss_by_hand():
 
 
 def _scripted(batch: int, window: int, generator: torch.Generator, filled: torch.Tensor | None = None, low: float = -1.0,
-              high: float = 1.0):
-    """Windows of a scripted population: each scene's human pushes at its task vector (uniform in [low, high])
-    with Gaussian noise; the first ``window - filled`` entries zero (the padding before an episode's first steps)."""
-    task = low + (high - low) * torch.rand(batch, TASK, generator=generator)
-    if filled is None:
-        filled = torch.randint(1, window + 1, (batch,), generator=generator)
-    history = torch.zeros(batch, window, OBS + HUMAN + ROBOT)
-    history[:, :, :OBS] = torch.randn(batch, window, OBS, generator=generator)
-    history[:, :, OBS:OBS + HUMAN] = task[:, None] + NOISE * torch.randn(batch, window, HUMAN, generator=generator)
-    history[:, :, OBS + HUMAN:] = torch.randn(batch, window, ROBOT, generator=generator)
-    keep = torch.arange(window)[None, :] >= (window - filled)[:, None]
-    return history * keep[..., None], task
+              high: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Windows of the scripted population: each scene's human pushes at its task (uniform in [low, high]), noise NOISE."""
+    return planted_windows(batch, window, generator, filled, noise=NOISE, low=low, high=high)
 
 
 @pytest.fixture(scope="module")

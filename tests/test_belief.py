@@ -12,7 +12,7 @@ from tensordict import TensorDict  # noqa: E402
 from learners.api import make_config  # noqa: E402
 from learners.belief import BeliefLoss, BeliefModel, BeliefNetConfig, TaskBeliefLoss  # noqa: E402
 
-OBS, HUMAN, ROBOT, TASK = 3, 2, 2, 2
+from planted_windows import HUMAN, OBS, ROBOT, TASK, planted_windows as _planted  # noqa: E402
 
 
 def _model(window: int = 8, **arch) -> BeliefModel:
@@ -30,20 +30,6 @@ def test_loss_by_hand():
     second = 2 * (half_log_2pi + 1.0) + 0.5 * math.exp(-2.0)
     assert float(out["loss_belief"]) == pytest.approx((first + second) / 2, rel=1e-6)
     assert float(out["belief_error"]) == pytest.approx((1.0 + 1.0) / 2)
-
-
-def _planted(batch: int, window: int, generator: torch.Generator, filled: torch.Tensor | None = None, noise: float = 0.5):
-    """Windows of a synthetic population: each scene's human pushes at its task vector with Gaussian noise,
-    the first ``window - filled`` entries zero (the padding before an episode's first steps)."""
-    task = torch.rand(batch, TASK, generator=generator) * 2 - 1
-    if filled is None:
-        filled = torch.randint(1, window + 1, (batch,), generator=generator)
-    window_td = torch.zeros(batch, window, OBS + HUMAN + ROBOT)
-    window_td[:, :, :OBS] = torch.randn(batch, window, OBS, generator=generator)
-    window_td[:, :, OBS:OBS + HUMAN] = task[:, None] + noise * torch.randn(batch, window, HUMAN, generator=generator)
-    window_td[:, :, OBS + HUMAN:] = torch.randn(batch, window, ROBOT, generator=generator)
-    keep = torch.arange(window)[None, :] >= (window - filled)[:, None]
-    return window_td * keep[..., None], task
 
 
 def _fit(model: BeliefModel, window: int, steps: int = 400) -> None:

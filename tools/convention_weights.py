@@ -11,8 +11,10 @@ each draw's people their own convention; a collapsed one gives everyone the same
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
+import torch
 
 
 def main(run_dir: str, spec: str, draws: list[int]) -> None:
@@ -29,13 +31,14 @@ def main(run_dir: str, spec: str, draws: list[int]) -> None:
     for draw in draws:
         population = Population.load(zoo_path(spec if draw == 0 else f"{spec}@{draw}"))
         members = population.members("train")
-        last: dict[int, np.ndarray] = {}
+        last: dict[int, torch.Tensor] = {}
 
-        def on_step(step, part: slice) -> None:  # each step overwrites the last: the episode's final window stays
-            last[part.start] = features.belief(policy.inputs[0])[2].numpy()
+        def on_step(step: Any, part: slice) -> None:  # each step's window replaces the one before: the episode's last stays
+            last[part.start] = policy.inputs[0]
 
         play_scenes(population, members, policy, np.arange(len(members)), seed=0, on_step=on_step)
-        weights = np.concatenate([last[start] for start in sorted(last)])
+        with torch.no_grad():
+            weights = features.belief(torch.cat([last[start] for start in sorted(last)]))[2].numpy()
         print(f"draw {draw}: {len(members)} people, mean weights {np.round(weights.mean(0), 3).tolist()}, "
               f"people per convention {np.bincount(weights.argmax(1), minlength=weights.shape[1]).tolist()}, "
               f"mean top weight {weights.max(1).mean():.3f}")
