@@ -24,7 +24,9 @@ blocks keyed the same way (:func:`learners.rl.rows.by_blocks`).
 
 The expert's action is computed only where it is asked for: ``expert_labels=True`` puts it in every
 step's infos (the DAgger label of training); otherwise :meth:`expert_actions` computes it on demand
-(the expert reference robot), and evaluations of other robots never query the experts.
+(the expert reference robot), and evaluations of other robots never query the experts. With a
+``label_weight`` (member -> weight), each step's infos carry ``expert_weight`` [B] beside the labels:
+how much each scene's label counts in the BC loss (the trainer's ``partner_bc``).
 
 :class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
 (``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
@@ -36,7 +38,7 @@ never imported here. The TorchRL view of the same env is :mod:`learners.frozen_t
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import gymnasium
 import numpy as np
@@ -54,11 +56,11 @@ class FrozenHumanVectorEnv:
     """B scenes driven by frozen humans of ``population``'s ``split``; the robot acts from outside."""
 
     #: infos this view adds to the env's own
-    extra_infos = ("member", "new_member", "expert_action", "human_action", "human_observation")
+    extra_infos = ("member", "new_member", "expert_action", "expert_weight", "human_action", "human_observation")
 
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
                  members: Sequence[Any] | None = None, episodes_per_member: int = 1, expert_labels: bool = True,
-                 vector: VectorEnv | None = None) -> None:
+                 label_weight: Callable[[Any], float] | None = None, vector: VectorEnv | None = None) -> None:
         if isinstance(episodes_per_member, bool) or not isinstance(episodes_per_member, int) or episodes_per_member < 1:
             raise ValueError(f"episodes_per_member: expected a positive int, got {episodes_per_member!r}")
         self.episodes_per_member = episodes_per_member
@@ -75,6 +77,8 @@ class FrozenHumanVectorEnv:
         if self.vector.num_envs != num_envs:
             raise ValueError(f"vector: expected {num_envs} scenes, got {self.vector.num_envs}")
         self.expert_labels = bool(expert_labels)
+        # each member's weight of its expert label (infos["expert_weight"] beside the label); None: not reported
+        self._label_weights = None if label_weight is None else np.array([float(label_weight(m)) for m in self.members], np.float32)
         first = self.vector.envs[0]
         self.num_envs = num_envs
         self.max_steps = self.vector.max_steps
@@ -208,6 +212,8 @@ class FrozenHumanVectorEnv:
         self._expert_action = None
         if self.expert_labels:
             out["expert_action"] = self.expert_actions()
+            if self._label_weights is not None:
+                out["expert_weight"] = self._label_weights[self._assigned]
         return out
 
     def _human_actions(self, human_obs: np.ndarray) -> np.ndarray:

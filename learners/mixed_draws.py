@@ -105,6 +105,10 @@ class PopulationUnion:
     def expert(self, member: Any) -> Callable[[np.ndarray], np.ndarray]:
         return self._owner[member.id].expert(member)
 
+    def is_partner(self, member: Any) -> bool:
+        """Whether ``member`` is a partner draw's (any population but the first, the learner's own)."""
+        return self._owner[member.id] is not self.populations[0]
+
 
 def _env_kwargs(population: HumanPopulation) -> dict[str, Any]:
     return dict(getattr(population.spec, "env_kwargs", None) or {})

@@ -2,7 +2,8 @@
 weighted ``loss_*`` terms out (the trainer sums the names in ``loss_keys``, in that order).
 
 - :class:`BehaviourCloningLoss`: L_BC = E ||a^exp_t - a^R_t||^2, a^R_t the policy's deterministic
-  action on the on-policy state and a^exp_t the member expert's action there (DAgger labels);
+  action on the on-policy state and a^exp_t the member expert's action there (DAgger labels); with
+  per-step weights (``expert_weight``), the weighted mean;
 - :class:`PPOBCLoss`: ``loss_ppo`` = lambda_PPO (L_clip + c_V L_V - c_H H) with TorchRL's
   ``ClipPPOLoss``, and ``loss_bc`` = lambda_BC L_BC. It also reports the unweighted parts
   (``objective``, ``critic``, ``entropy``, ``bc``) for the logs. A learner with more terms (PALM's
@@ -32,6 +33,7 @@ class BehaviourCloningLoss(LossModule):
     @dataclass
     class _AcceptedKeys:
         expert_action: NestedKey = "expert_action"  #: the member expert's action on the visited state (DAgger labels)
+        expert_weight: NestedKey = "expert_weight"  #: optional: each label's weight (absent: every label counts 1)
 
     default_keys = _AcceptedKeys
 
@@ -46,7 +48,12 @@ class BehaviourCloningLoss(LossModule):
         loc = self.actor(tensordict.select(*self.actor.in_keys)).get("loc")
         action = torch.tanh(loc)  # the policy's mode-like action (see learners.rl.mlp)
         expert = tensordict.get(self.tensor_keys.expert_action).reshape(action.shape)
-        return TensorDict({"loss_bc": (expert - action).pow(2).sum(-1).mean()}, batch_size=[])
+        error = (expert - action).pow(2).sum(-1)
+        weight = tensordict.get(self.tensor_keys.expert_weight, None)
+        if weight is None:
+            return TensorDict({"loss_bc": error.mean()}, batch_size=[])
+        weight = weight.reshape(error.shape)  # the weighted mean; a mini-batch of weight 0 only gives 0
+        return TensorDict({"loss_bc": (weight * error).sum() / weight.sum().clamp_min(1e-8)}, batch_size=[])
 
 
 class PPOBCLoss(LossModule):
@@ -64,6 +71,7 @@ class PPOBCLoss(LossModule):
         advantage: NestedKey = "advantage"  #: GAE's advantage
         value_target: NestedKey = "value_target"  #: GAE's value target
         expert_action: NestedKey = "expert_action"  #: the member expert's action (DAgger labels)
+        expert_weight: NestedKey = "expert_weight"  #: optional: each label's weight (the trainer's ``partner_bc``)
 
     default_keys = _AcceptedKeys
     loss_keys: ClassVar[tuple[str, ...]] = ("loss_ppo", "loss_bc")
@@ -82,7 +90,7 @@ class PPOBCLoss(LossModule):
         # "state_value" is the critic's output key (the model's, as its inputs are), not a loss input
         self.ppo.set_keys(sample_log_prob=keys.action_log_prob, action=keys.action, value="state_value",
                           advantage=keys.advantage, value_target=keys.value_target)
-        self.bc.set_keys(expert_action=keys.expert_action)
+        self.bc.set_keys(expert_action=keys.expert_action, expert_weight=keys.expert_weight)
 
     def model_outputs(self, tensordict: TensorDictBase) -> TensorDictBase:
         """A shallow copy of ``tensordict`` with the model's feature pass written into it."""

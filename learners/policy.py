@@ -182,3 +182,6 @@ class SamplingRobot(TrainedPolicy):
             "done": torch.as_tensor(step.truncated).unsqueeze(-1),
             "next_observation": torch.as_tensor(step.next_observation, dtype=torch.float32),
         })
+        weight = step.info.get("expert_weight")  # only where the trainer weighs the labels (partner_bc)
+        if weight is not None:
+            self.steps[-1]["expert_weight"] = torch.as_tensor(weight, dtype=torch.float32)

@@ -126,3 +126,87 @@ def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path,
     partners.function(*partners.inputs, partners.output, *partners.args)
     assert seen["args"] == (draw(0), partners.output, *plain.args[1:])
     assert seen["kwargs"] == {"person_archive": draw(1), "person_draw": "itch-mini@1", "partner_archives": (draw(2),)}
+
+
+def test_the_bc_loss_weighs_each_label_by_its_weight():
+    import torch
+    from tensordict import TensorDict
+    from tensordict.nn import TensorDictModule
+
+    from learners.objectives import BehaviourCloningLoss
+
+    loss = BehaviourCloningLoss(TensorDictModule(torch.nn.Identity(), in_keys=["obs"], out_keys=["loc"]))
+    # loc 0: the policy's action is tanh(0) = 0, so each row's error is its label's squared norm: 1, 4, 25
+    batch = TensorDict({"obs": torch.zeros(3, 2), "expert_action": torch.tensor([[1.0, 0.0], [0.0, 2.0], [3.0, 4.0]])}, [3])
+    assert float(loss(batch)["loss_bc"]) == pytest.approx(10.0)  # no weights: the plain mean
+    batch["expert_weight"] = torch.tensor([1.0, 0.0, 1.0])
+    assert float(loss(batch)["loss_bc"]) == pytest.approx(13.0)  # (1 + 25) / 2
+    batch["expert_weight"] = torch.tensor([0.5, 1.0, 0.0])
+    assert float(loss(batch)["loss_bc"]) == pytest.approx((0.5 + 4.0) / 1.5)
+    batch["expert_weight"] = torch.zeros(3)  # a mini-batch of partners only: no BC at all
+    assert float(loss(batch)["loss_bc"]) == 0.0
+
+
+def test_partner_bc_weighs_only_the_partner_draws_labels(mini_archive):
+    from learners.frozen import FrozenHumanVectorEnv
+    from learners.trainer import partner_label_weight
+    from populations.archive import Population
+
+    union = PopulationUnion([_Draw(0), _Draw(1)])
+    weight = partner_label_weight(union, 0.25)
+    assert [weight(m) for m in union.members()] == [1.0, 1.0, 0.25, 0.25]
+    assert partner_label_weight(union, 1.0) is None  # the default: the unweighted mean, as before the knob
+    assert partner_label_weight(_Draw(0), 0.0) is None  # no partners: nothing to weigh
+
+    population = Population.load(mini_archive)
+    members = population.members("train")
+    zeroed = members[0].id  # the env reports each scene's member's weight beside its label
+    env = FrozenHumanVectorEnv(population, "train", 4, seed=0, label_weight=lambda m: 0.0 if m.id == zeroed else 1.0)
+    try:
+        _, info = env.reset(seed=0)
+        expected = [0.0 if members[i].id == zeroed else 1.0 for i in info["member"]]
+        assert info["expert_weight"].tolist() == expected and info["expert_action"].shape[0] == 4
+    finally:
+        env.close()
+    plain = FrozenHumanVectorEnv(population, "train", 2, seed=0)
+    try:
+        assert "expert_weight" not in plain.reset(seed=0)[1]
+    finally:
+        plain.close()
+
+
+def test_partner_bc_zero_trains_the_partner_scenes_by_reward_only(mini_archive, tmp_path):
+    from learners.api import get_learner, make_config
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    tiny = {"iterations": 1, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "seed": 3}
+    logs = {}
+    for name, partner_bc in (("default", 1.0), ("zero", 0.0)):
+        # one draw as its own partner (its members renamed): every scene a partner's but the own draw's
+        partner = _Renamed(population, "p")
+        get_learner("mlp")(make_config("mlp", {**tiny, "partner_bc": partner_bc})).train(PopulationUnion([population, partner]),
+                                                                                          str(tmp_path / name))
+        logs[name] = (tmp_path / name / "log.csv").read_text().split("\n")
+    header = logs["default"][0].split(",")
+    default, zero = (dict(zip(header, map(float, logs[k][1].split(",")))) for k in ("default", "zero"))
+    assert default["return"] == zero["return"]  # the same first rollout: the knob changes only the loss
+    assert default["bc"] > 0 and zero["bc"] > 0 and default["bc"] != zero["bc"]  # only the own draw's labels count
+
+
+class _Renamed:
+    """A population's members under other ids (``prefix/``), so a draw can stand beside itself in a union."""
+
+    def __init__(self, population, prefix):
+        self._population, self.env_id, self.spec = population, population.env_id, population.spec
+        self._members = {f"{prefix}/{m.id}": m for m in population.members()}
+        self._renamed = [SimpleNamespace(**{**vars(m), "id": key}) for key, m in self._members.items()]
+
+    def members(self, split=None):
+        return [m for m in self._renamed if split is None or m.split == split]
+
+    def human(self, member):
+        return self._population.human(self._members[member.id])
+
+    def expert(self, member):
+        return self._population.expert(self._members[member.id])
