@@ -153,8 +153,9 @@ PRESETS = {
         # under a human model, and the GRU, the MLP and the posterior trained with every draw's humans but the new people's
         variants={"palm-z16": ("palm", {"latent_dim": 16}), "belief-w32": ("belief", {"window": 32}),
                   "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}), "bayes": ("bayes", {}), "bayes-partners": ("bayes", {}),
-                  "bayes-runs-partners": ("bayes", {"conventions": 0, "convention_labels": True})},  # one convention per partner run
-        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners"),
+                  "bayes-runs-partners": ("bayes", {"conventions": 0, "convention_labels": True}),  # one convention per partner run
+                  "rnn-partners-rl": ("rnn", {"partner_bc": 0.0})},  # partners teach by reward only, the own expert by imitation
+        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built
