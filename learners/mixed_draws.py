@@ -59,7 +59,11 @@ class BorrowedExperts:
         return self.people.human(member)
 
     def expert(self, member: Any) -> Callable[[np.ndarray], np.ndarray]:
-        return self.experts.expert(self._match[member.id])
+        return self.experts.expert(self.match(member))
+
+    def match(self, member: Any) -> Any:
+        """The member of the experts' population with ``member``'s condition."""
+        return self._match[member.id]
 
 
 def borrowed_expert_scores(people: HumanPopulation, experts: HumanPopulation, splits: Sequence[str] = ("train", "test"),

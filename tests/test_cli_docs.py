@@ -10,8 +10,7 @@ from PIL import Image
 import assistive_marl
 from assistive_marl.cli import main
 from assistive_marl.docpages import env_page
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from project_tools import ROOT, load_tool
 
 
 def test_envs_json(capsys):
@@ -78,23 +77,14 @@ def test_env_library_imports_without_torch():
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
-def _tool(name: str):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "tools", f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_site_shows_sphinx_roles_as_code():
-    roles = _tool("docs_griffe")
+    roles = load_tool("docs_griffe")
     text = "See :class:`~learners.api.Learner`, :func:`learners.api.make_config` and :py:meth:`~a.B.c` (``x``)."
     assert roles.plain_roles(text) == "See `Learner`, `learners.api.make_config` and `c` (``x``)."
 
 
 def test_site_turns_doctests_and_literal_blocks_into_code():
-    griffe_ext = _tool("docs_griffe")
+    griffe_ext = load_tool("docs_griffe")
     text = "Intro.\n\n>>> import a\n>>> a.f()\n3\n\nLayout::\n\n    x/  the root\n      y  a file\n\nAfter."
     assert griffe_ext.code_blocks(text) == (
         "Intro.\n\n```python\n>>> import a\n>>> a.f()\n3\n```\n\nLayout:\n\n```\nx/  the root\n  y  a file\n```\n\nAfter.")
@@ -102,7 +92,7 @@ def test_site_turns_doctests_and_literal_blocks_into_code():
 
 
 def test_site_documents_fields_from_their_comments():
-    griffe_ext = _tool("docs_griffe")
+    griffe_ext = load_tool("docs_griffe")
     lines = ["class C:", "    a: int = 1  #: the a", "    #: the b,", "    #: on two lines", "    b: int = 2",
              "    c: int = 3  # not a doc", '    d: str = "#: a string, not a doc"', '    e: str = "#:"  #: the e', "    f = g(1,  #: the f"]
     assert [griffe_ext.comment_doc(lines, n) for n in (2, 5, 6, 7, 8, 9)] == [
@@ -110,7 +100,7 @@ def test_site_documents_fields_from_their_comments():
 
 
 def test_home_page_opens_with_the_readme():
-    home = _tool("home_page")
+    home = load_tool("home_page")
     with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as handle:
         door = home.front_door(handle.read())
     with open(os.path.join(ROOT, "docs", "index.md"), encoding="utf-8") as handle:

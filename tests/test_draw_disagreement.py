@@ -1,20 +1,15 @@
 """tools/draw_disagreement.py: how much the draws' experts and humans disagree on the same states."""
 
-import importlib.util
-import os
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from project_tools import load_tool
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("draw_disagreement", os.path.join(ROOT, "tools", "draw_disagreement.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("draw_disagreement")
 
 
 class _Draw:

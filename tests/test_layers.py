@@ -1,17 +1,11 @@
 """The layering of the packages: imports run down assistive_marl < learners < populations < experiments,
 with no cycle (tools/check_layers.py), and the checker itself catches both faults."""
 
-import importlib.util
-import os
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from project_tools import ROOT, load_tool
 
 
 def _checker():
-    spec = importlib.util.spec_from_file_location("check_layers", os.path.join(ROOT, "tools", "check_layers.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("check_layers")
 
 
 def test_the_tree_has_no_upward_import_and_no_cycle():

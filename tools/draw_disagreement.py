@@ -19,14 +19,9 @@ docs/new-people.md reads it against the BC error of the GRU trained with partner
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any, Callable
 
 import numpy as np
-
-
-def _by_condition(population: Any) -> dict[str, Any]:
-    return {json.dumps(member.condition, sort_keys=True): member for member in population.members()}
 
 
 class _Probe:
@@ -34,9 +29,11 @@ class _Probe:
     are called on, what they would do (kept in ``expert_rows`` and ``human_rows``: [draws, rows, dim])."""
 
     def __init__(self, draws: list[Any]) -> None:
-        self.draws, self.base = draws, draws[0]
+        from learners.mixed_draws import BorrowedExperts
+
+        self.base = draws[0]
         self.env_id, self.spec = self.base.env_id, self.base.spec
-        self._matches = [_by_condition(draw) for draw in draws]
+        self._borrowed = [BorrowedExperts(self.base, draw) for draw in draws]  # each draw's member of a condition
         self.expert_rows: list[np.ndarray] = []
         self.human_rows: list[np.ndarray] = []
 
@@ -44,8 +41,7 @@ class _Probe:
         return self.base.members(split)
 
     def _asking_every_draw(self, member: Any, role: str, rows: list[np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
-        key = json.dumps(member.condition, sort_keys=True)
-        policies = [getattr(draw, role)(match[key]) for draw, match in zip(self.draws, self._matches)]
+        policies = [getattr(borrowed.experts, role)(borrowed.match(member)) for borrowed in self._borrowed]
 
         def act(obs: np.ndarray) -> np.ndarray:
             actions = np.stack([np.asarray(policy(obs), dtype=np.float64) for policy in policies])
