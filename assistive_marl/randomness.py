@@ -32,6 +32,10 @@ purpose                key                         draws
 ``latent-offset``      (scene key, episode)        PALM's training latent offset for one episode
 ``online-bias``        ()                          the rollout seed of the train-human episodes PALM's
                                                    online offset measures its bias on
+``gate-data``          ()                          which partner people the gate's classifier data plays
+``gate-rollout``       (driver,)                   the rollout seed of that data, per driving GRU
+``gate-batches``       (0,) / (1,)                 torch's seed for the classifier's initial weights /
+                                                   its mini-batches
 =====================  ==========================  ===============================================
 
 A rollout seed is itself ``derive_seed(job seed, purpose, *key)``; the scenes of that rollout draw
@@ -51,7 +55,7 @@ __all__ = ["PURPOSES", "check_seed", "derive_seed", "generator", "seed_sequence"
 PURPOSES = (
     "train-rollout", "evaluation", "adaptation-data", "adaptation-check", "adaptation-steps", "selection-train",
     "selection-eval", "selection-steps", "adapter-rollout", "adapter-batches", "pair-evaluation", "scene",
-    "policy-noise", "latent-offset", "online-bias",
+    "policy-noise", "latent-offset", "online-bias", "gate-data", "gate-rollout", "gate-batches",
 )
 
 #: a purpose's code in the spawn key: a hash of its name, so that adding a purpose moves no other stream

@@ -103,6 +103,13 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
     return out
 
 
+def training_seconds(run_dir: str) -> float:
+    """A job's training time over every invocation: its training log's, and those of the runs a
+    composite learner keeps in its sub-folders (the gate's two GRUs and its classifier)."""
+    logs = [os.path.join(run_dir, "log.csv"), *sorted(glob.glob(os.path.join(run_dir, "*", "log.csv")))]
+    return sum(logged_seconds(path) for path in logs)
+
+
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,
                  adapt_members: int | None, adapters: dict[str, dict[str, Any]], progress: bool = True,
                  person_archive: str | None = None, person_draw: str | None = None,
@@ -143,7 +150,7 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
     # checkpoint it resumed from, the training iterations' time over every invocation (from the log), the
     # evaluation's, and the machine (of this invocation: the steps before resumed_from_step may have run elsewhere)
     out.update({"job_seconds": round(time.perf_counter() - started, 1), "resumed_from_step": resumed_from,
-                "train_seconds": round(logged_seconds(os.path.join(run_dir, "log.csv")), 1),
+                "train_seconds": round(training_seconds(run_dir), 1),
                 "evaluation_seconds": round(time.perf_counter() - evaluated, 1), "machine": machine_record()})
     sync_tree(run_dir)  # everything the evaluation names is on the disk before it says the job is done
     write_json_atomic(os.path.join(run_dir, EVALUATION), out, fsync=True)

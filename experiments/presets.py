@@ -33,7 +33,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
-from learners.api import list_learners
+from learners.api import get_learner, list_learners
 from learners.budgets import PAPER_BUDGET
 
 __all__ = ["DRAW_MARK", "PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "base_spec", "draw_index", "draw_name", "learner_of",
@@ -82,6 +82,11 @@ class Preset:
             raise ValueError(f"Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2 (seed i on draw i), got {list(self.seeds)}")
         if self.partner_draws:
             self._check_partner_draws()
+        named = (*(self.learners or ()), *self.variants)
+        alone = sorted(label for label in named if label not in self.partner_draws
+                       and get_learner(self.variants[label][0] if label in self.variants else label).needs_partners)
+        if alone:
+            raise ValueError(f"Preset: {alone} train only with partner draws' humans; expected them in partner_draws")
 
     def _check_partner_draws(self) -> None:
         """A label the preset does not train would silently train nothing with partners; partners need a third draw."""
@@ -154,8 +159,9 @@ PRESETS = {
         variants={"palm-z16": ("palm", {"latent_dim": 16}), "belief-w32": ("belief", {"window": 32}),
                   "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}), "bayes": ("bayes", {}), "bayes-partners": ("bayes", {}),
                   "bayes-runs-partners": ("bayes", {"conventions": 0, "convention_labels": True}),  # one convention per partner run
-                  "rnn-partners-rl": ("rnn", {"partner_bc": 0.0})},  # partners teach by reward only, the own expert by imitation
-        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl"),
+                  "rnn-partners-rl": ("rnn", {"partner_bc": 0.0}),  # partners teach by reward only, the own expert by imitation
+                  "gate": ("gate", {})},  # the GRU with its own people, the GRU with partners with strangers
+        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built
@@ -253,7 +259,8 @@ def population_spec(preset: Preset, population: str):
 
 def preset_learners(preset: Preset) -> tuple[str, ...]:
     """The labels of the learners a preset trains (from the registry when it names none), then its variants'."""
-    named = tuple(preset.learners) if preset.learners is not None else tuple(n for n in list_learners() if n != "oracle")
+    named = (tuple(preset.learners) if preset.learners is not None
+             else tuple(n for n in list_learners() if n != "oracle" and not get_learner(n).needs_partners))
     return named + tuple(label for label in preset.variants if label not in named)
 
 

@@ -94,6 +94,9 @@ class Learner(abc.ABC):
 
     name: ClassVar[str] = ""
     config_class: ClassVar[type[LearnerConfig]] = LearnerConfig
+    #: trains only with the humans of several population draws (a PopulationUnion, own draw first):
+    #: a preset trains it as a ``partner_draws`` row, and "every learner" leaves it out
+    needs_partners: ClassVar[bool] = False
 
     def __init__(self, config: LearnerConfig | None = None) -> None:
         config = config if config is not None else self.config_class()

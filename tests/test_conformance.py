@@ -15,9 +15,12 @@ pytest.importorskip("torchrl")
 from learners.api import RobotPolicy, get_learner, list_learners, load_policy, make_config  # noqa: E402
 from learners.evaluation import member_evaluation  # noqa: E402
 from learners.frozen import FrozenHumanVectorEnv  # noqa: E402
+from learners.mixed_draws import PopulationUnion  # noqa: E402
+from partner_draws import RenamedDraw  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
-TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapter_iterations": 2}
+TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapter_iterations": 2,
+        "gate_iterations": 3, "gate_own_scenes": 4, "gate_stranger_scenes": 4}
 
 FRESH_PROCESS = (  # one process loads every run: the returns of each policy, as it plays from its files alone
     "import json, sys\n"
@@ -47,7 +50,10 @@ def _privileged(policy) -> bool:
 
 def _train(name: str, archive: str, run_dir: str):
     learner = get_learner(name)(make_config(name, {**_config(name), "seed": 1}))
-    assert isinstance(learner.train(Population.load(archive), run_dir), RobotPolicy)
+    population = Population.load(archive)
+    if learner.needs_partners:  # a learner that trains only with partner draws: the draw beside itself renamed
+        population = PopulationUnion([population, RenamedDraw(population, "partner")])
+    assert isinstance(learner.train(population, run_dir), RobotPolicy)
     return learner
 
 

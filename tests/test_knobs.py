@@ -38,8 +38,10 @@ def test_every_learner_default_is_valid_and_every_bound_is_enforced(name):
             bad = (-1.0,) if valid.low is not None else None
         elif valid.low is not None:
             bad = valid.low if valid.low_open else valid.low - 1
-        else:
+        elif valid.high is not None:
             bad = valid.high + 1 if not valid.high_open else valid.high
+        else:  # any finite value (the gate's threshold, a logit)
+            bad = float("nan")
         if bad is None:
             continue
         with pytest.raises(ValueError, match=f"^{field.name}: expected .*, got {re.escape(repr(bad))}$"):

@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("torchrl")
 
 from learners.mixed_draws import BorrowedExperts, PopulationUnion, borrowed_expert_scores  # noqa: E402
+from partner_draws import RenamedDraw  # noqa: E402
 
 
 class _Draw:
@@ -184,7 +185,7 @@ def test_partner_bc_zero_trains_the_partner_scenes_by_reward_only(mini_archive, 
     logs = {}
     for name, partner_bc in (("default", 1.0), ("zero", 0.0)):
         # one draw as its own partner (its members renamed): every scene a partner's but the own draw's
-        partner = _Renamed(population, "p")
+        partner = RenamedDraw(population, "p")
         get_learner("mlp")(make_config("mlp", {**tiny, "partner_bc": partner_bc})).train(PopulationUnion([population, partner]),
                                                                                           str(tmp_path / name))
         logs[name] = (tmp_path / name / "log.csv").read_text().split("\n")
@@ -192,21 +193,3 @@ def test_partner_bc_zero_trains_the_partner_scenes_by_reward_only(mini_archive, 
     default, zero = (dict(zip(header, map(float, logs[k][1].split(",")))) for k in ("default", "zero"))
     assert default["return"] == zero["return"]  # the same first rollout: the knob changes only the loss
     assert default["bc"] > 0 and zero["bc"] > 0 and default["bc"] != zero["bc"]  # only the own draw's labels count
-
-
-class _Renamed:
-    """A population's members under other ids (``prefix/``), so a draw can stand beside itself in a union."""
-
-    def __init__(self, population, prefix):
-        self._population, self.env_id, self.spec = population, population.env_id, population.spec
-        self._members = {f"{prefix}/{m.id}": m for m in population.members()}
-        self._renamed = [SimpleNamespace(**{**vars(m), "id": key}) for key, m in self._members.items()]
-
-    def members(self, split=None):
-        return [m for m in self._renamed if split is None or m.split == split]
-
-    def human(self, member):
-        return self._population.human(self._members[member.id])
-
-    def expert(self, member):
-        return self._population.expert(self._members[member.id])

@@ -1,0 +1,153 @@
+"""The ``gate`` learner (docs/new-people.md's candidate 6): a robot that tells the people it trained
+with from strangers, and acts as a different GRU with each.
+
+A robot trained with one co-optimization draw's humans learns that draw's conventions, which mislead
+it with another draw's people; trained with many draws' humans it learns no convention and loses
+skill with its own. The gate keeps both robots and chooses between them:
+
+- ``own/``: a GRU (the ``rnn`` learner, this config's GRU knobs) trained with the own draw's people
+  alone, the first population of the :class:`~learners.mixed_draws.PopulationUnion` it is given;
+- ``strangers/``: the same GRU trained with the whole union (the own draw and the partner draws);
+- ``gate/``: a familiarity classifier (:mod:`learners.gate.familiarity`), a GRU over the last
+  ``gate_window`` steps of the robot's history, fitted to tell the own draw's train people (label 1)
+  from the partner draws' (label 0) on episodes both GRUs play.
+
+Deployed (:class:`GatedPolicy`), the classifier's logit is averaged over the episode so far; at or
+above ``gate_threshold`` the own GRU acts, else the strangers' GRU. At an episode's first step, before
+any of the person's actions is in the window, the logit is not counted (the classifier's data has no
+such window) and the mean is taken as 0: no evidence either way, so the own GRU acts at the default
+threshold. Both GRUs see every step, so each
+has its window whichever acted. The policy's latent is the probability that the person is one of its
+own, sigmoid of the mean logit.
+
+With the same seed and GRU knobs, ``own/`` and ``strangers/`` are the networks the ``rnn`` learner
+trains on the own draw and on the union (the protocol's ``rnn`` and ``rnn-partners`` rows). It needs
+partner draws: a population that is not a union is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+import torch
+
+from learners.api import HumanPopulation, Learner, read_run_info, register_learner, write_run_info
+from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, load_familiarity
+from learners.history import HistoryWindow
+from learners.policy import TrainedPolicy
+from learners.rl.knobs import knob
+from learners.rl.rows import by_blocks
+from learners.rnn import RNNConfig, RNNLearner
+
+__all__ = ["GateConfig", "GateLearner", "GatedPolicy"]
+
+OWN, STRANGERS, GATE = "own", "strangers", "gate"  #: the run directory's sub-folders
+
+
+@dataclasses.dataclass
+class GateConfig(RNNConfig):
+    """The GRU's knobs (both GRUs use them) and the familiarity classifier's."""
+
+    gate_window: int = knob(16, low=1)  #: history steps the familiarity classifier reads
+    gate_hidden: int = knob(64, low=1)  #: the classifier's GRU hidden size
+    gate_own_scenes: int = knob(144, low=2)  #: its data: episodes with the own draw's train people (cycling them)
+    gate_stranger_scenes: int = knob(288, low=2)  #: its data: episodes with partner draws' train people (drawn without replacement)
+    gate_iterations: int = knob(600, low=1)  #: Adam steps of the classifier
+    gate_batch: int = knob(512, low=2)  #: windows per step, half own and half strangers
+    gate_lr: float = knob(1e-3, low=0, low_open=True)  #: the classifier's Adam learning rate
+    gate_threshold: float = knob(0.0)  #: mean logit over the episode so far at or above which the own GRU acts
+
+    def gru_config(self) -> RNNConfig:
+        """This config's GRU knobs and trainer settings, as the ``rnn`` learner's config."""
+        return RNNConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(RNNConfig)})
+
+
+class GatedPolicy:
+    """The own GRU with the people the classifier calls familiar, the strangers' GRU with the rest
+    (per scene, from the classifier's mean logit over the episode's steps after the first)."""
+
+    def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy, classifier: FamiliarityClassifier, threshold: float) -> None:
+        self.own, self.strangers, self.classifier, self.threshold = own, strangers, classifier, float(threshold)
+        self.env = None
+        self.num_envs = 0
+        self.window: HistoryWindow | None = None
+        self.logit_sum = torch.zeros(0)
+        self.steps = self.pushed = 0  #: logits counted, steps acted since the reset
+
+    def attach(self, env) -> None:
+        self.env = env
+        self.own.attach(env)
+        self.strangers.attach(env)
+
+    def keys(self, rows: int) -> np.ndarray:
+        keys = getattr(self.env, "keys", None)
+        return keys if keys is not None and len(keys) == rows else np.arange(rows)
+
+    def reset(self, num_envs: int) -> None:
+        c = self.own.model.net_config
+        self.num_envs = num_envs
+        self.window = HistoryWindow(num_envs, self.classifier.window, c.obs_dim, c.human_act_dim, c.robot_act_dim)
+        self.logit_sum, self.steps, self.pushed = torch.zeros(num_envs), 0, 0
+        self.own.reset(num_envs)
+        self.strangers.reset(num_envs)
+
+    @torch.no_grad()
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        if self.window is None or observation.shape[0] != self.num_envs:
+            self.reset(observation.shape[0])
+        window = self.window.push(torch.as_tensor(observation, dtype=torch.float32))
+        if self.pushed:  # from the second step on, the window holds the person's actions
+            self.logit_sum += by_blocks(self.classifier, (window,), self.keys(observation.shape[0]))
+            self.steps += 1
+        self.pushed += 1
+        familiar = (self._mean_logit() >= self.threshold).numpy()
+        own, strangers = self.own.act(observation), self.strangers.act(observation)
+        return np.where(familiar[:, None], own, strangers)
+
+    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        self.window.record(torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32))
+        self.own.observe(human_action, robot_action)
+        self.strangers.observe(human_action, robot_action)
+
+    def _mean_logit(self) -> torch.Tensor:
+        return self.logit_sum / max(self.steps, 1)
+
+    def latent(self) -> np.ndarray | None:
+        """[B, 1]: the probability that the person is one of the own draw's (0.5 before any evidence;
+        None before the first step)."""
+        if not self.pushed:
+            return None
+        return torch.sigmoid(self._mean_logit()).unsqueeze(-1).numpy()
+
+
+@register_learner
+class GateLearner(Learner):
+    name = "gate"
+    config_class = GateConfig
+    needs_partners = True
+
+    def train(self, population: HumanPopulation, run_dir: str) -> GatedPolicy:
+        populations, is_partner = getattr(population, "populations", None), getattr(population, "is_partner", None)
+        if populations is None or is_partner is None or len(populations) < 2:
+            raise ValueError(f"learner 'gate': expected the humans of several population draws (a PopulationUnion: the own draw "
+                             f"first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
+        write_run_info(run_dir, self)
+        gru = RNNLearner(self.config.gru_config())
+        gru.train(populations[0], os.path.join(run_dir, OWN))
+        gru.train(population, os.path.join(run_dir, STRANGERS))
+        own, strangers = RNNLearner.load(os.path.join(run_dir, OWN)), RNNLearner.load(os.path.join(run_dir, STRANGERS))
+        directory = os.path.join(run_dir, GATE)
+        if load_familiarity(directory) is None:  # a killed fit starts again: its data and steps are seeded
+            fit_familiarity(self.config, population, [own, strangers], directory)
+        return self.load(run_dir)
+
+    @classmethod
+    def load(cls, run_dir: str) -> GatedPolicy:
+        own, strangers = (RNNLearner.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
+        classifier = load_familiarity(os.path.join(run_dir, GATE))
+        if classifier is None:
+            raise ValueError(f"{run_dir}: the gate's familiarity classifier ({GATE}/) has not been saved yet; train the run to the end")
+        learner, _ = read_run_info(run_dir)
+        return GatedPolicy(own, strangers, classifier, learner.config.gate_threshold)

@@ -1,0 +1,137 @@
+"""The ``gate`` learner (learners.gate): its choice by the mean logit so far, worked out by hand; that
+its two GRUs are the ``rnn`` learner's; that its classifier tells its own people from strangers; and
+that it is refused without partner draws, in and out of presets."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+import torch  # noqa: E402
+
+from learners.gate import GateConfig, GatedPolicy, GateLearner  # noqa: E402
+from learners.mixed_draws import PopulationUnion  # noqa: E402
+from partner_draws import RenamedDraw  # noqa: E402
+
+TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "seed": 2}
+
+
+class _Constant:
+    """A stand-in trained policy acting ``value`` everywhere and keeping what it observed."""
+
+    def __init__(self, value: float) -> None:
+        self.value, self.observed = value, []
+        self.model = SimpleNamespace(net_config=SimpleNamespace(obs_dim=1, human_act_dim=1, robot_act_dim=1))
+
+    def attach(self, env) -> None:
+        pass
+
+    def reset(self, num_envs: int) -> None:
+        self.observed = []
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        return np.full((observation.shape[0], 1), self.value)
+
+    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        self.observed.append(robot_action.copy())
+
+
+class _LastObservation(torch.nn.Module):
+    """A stand-in classifier: the logit is the current step's observation."""
+
+    window = 2
+
+    def forward(self, window: torch.Tensor) -> torch.Tensor:
+        return window[:, -1, 0]
+
+
+def test_the_gate_acts_by_the_mean_logit_so_far():
+    own, strangers = _Constant(1.0), _Constant(-1.0)
+    policy = GatedPolicy(own, strangers, _LastObservation(), threshold=0.0)
+    policy.reset(2)
+    assert policy.latent() is None
+    # the first step is the own GRU's, its logit not counted; then scene 0's logits -3, 4, -2 give means -3, 0.5, -1/3
+    # (strangers, own, strangers), scene 1's 2, -1, -3 give 2, 0.5, -2/3 (own, own, strangers)
+    chosen = []
+    for logits in ([5.0, -5.0], [-3.0, 2.0], [4.0, -1.0], [-2.0, -3.0]):
+        action = policy.act(np.array(logits, dtype=np.float32)[:, None])
+        policy.observe(np.zeros((2, 1)), action)
+        chosen.append(action[:, 0].tolist())
+    assert chosen == [[1.0, 1.0], [-1.0, 1.0], [1.0, 1.0], [-1.0, -1.0]]
+    # both GRUs saw every step, with the action the gate took
+    assert [a[:, 0].tolist() for a in own.observed] == chosen == [a[:, 0].tolist() for a in strangers.observed]
+    np.testing.assert_allclose(policy.latent()[:, 0], 1 / (1 + np.exp([1 / 3, 2 / 3])), rtol=1e-6)
+    policy.reset(2)  # a reset forgets the logits: the first step is the own GRU's again, and the second counts alone
+    assert policy.act(np.array([[-5.0], [-5.0]], dtype=np.float32))[:, 0].tolist() == [1.0, 1.0]
+    assert policy.latent()[:, 0].tolist() == [0.5, 0.5]
+    assert policy.act(np.array([[-1.0], [1.0]], dtype=np.float32))[:, 0].tolist() == [-1.0, 1.0]
+
+
+def test_the_gate_needs_partner_draws(mini_archive, tmp_path):
+    from populations.archive import Population
+
+    with pytest.raises(ValueError, match="expected the humans of several population draws"):
+        GateLearner(GateConfig(**TINY)).train(Population.load(mini_archive), str(tmp_path / "run"))
+
+
+def test_presets_train_the_gate_only_with_partner_draws():
+    from experiments.presets import PRESETS, Preset, preset_learners
+
+    assert "gate" not in preset_learners(PRESETS["standard"])  # "every learner" leaves out those that need partners
+    assert "gate" in PRESETS["protocol"].partner_draws
+    with pytest.raises(ValueError, match=r"\['gate'\] train only with partner draws' humans"):
+        Preset(specs=("itch-mini",), learners=("rnn", "gate"), seeds=(0, 1, 2), draws=True)
+
+
+def _strangers(original):
+    """Other people at the same tasks: a human that pushes one way whatever it sees."""
+    return lambda obs: np.full_like(np.asarray(original(obs), dtype=np.float64), 0.8)
+
+
+def test_the_gate_trains_the_rnn_learners_grus_and_tells_its_own_people_from_strangers(mini_archive, tmp_path):
+    from learners.api import load_policy
+    from learners.evaluation import member_evaluation
+    from learners.rnn import RNNConfig, RNNLearner
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=_strangers)])
+    config = GateConfig(**TINY, gate_own_scenes=8, gate_stranger_scenes=8, gate_iterations=60, gate_batch=64)
+    policy = GateLearner(config).train(union, str(tmp_path / "gate"))
+    assert isinstance(policy, GatedPolicy)
+
+    # its GRUs are the rnn learner's, trained on the own draw and on the union with the same knobs
+    for part, people in (("own", population), ("strangers", union)):
+        RNNLearner(RNNConfig(**TINY)).train(people, str(tmp_path / f"rnn-{part}"))
+        gate_log = (tmp_path / "gate" / part / "log.csv").read_text().splitlines()
+        rnn_log = (tmp_path / f"rnn-{part}" / "log.csv").read_text().splitlines()
+        header = gate_log[0].split(",")
+        drop = header.index("seconds")
+        assert [row.split(",")[:drop] for row in gate_log[1:]] == [row.split(",")[:drop] for row in rnn_log[1:]]
+
+    # the classifier tells the two apart on its own data, and the loaded gate acts as the own GRU with its own people
+    from learners.rl.checkpoint import checkpoint_extra
+
+    figures = checkpoint_extra(str(tmp_path / "gate" / "gate"))["figures"]
+    assert figures["windows_own"] == figures["windows_strangers"] > 0
+    assert figures["train_own_called_own"] > 0.9 and figures["train_strangers_called_own"] < 0.1
+    loaded = load_policy(str(tmp_path / "gate"))
+    members, strangers = population.members("train"), [m for m in union.members("train") if union.is_partner(m)]
+    member_evaluation(population, members, loaded, episodes=1, seed=0)
+    assert (loaded.latent()[:, 0] > 0.5).all()  # at the last step, every own person is called own
+    member_evaluation(union, strangers, loaded, episodes=1, seed=0)
+    assert (loaded.latent()[:, 0] < 0.5).all()  # and every stranger a stranger
+    # a threshold no logit reaches, or one every logit does: the strangers' GRU alone, or the own GRU alone
+    for threshold, part in ((np.inf, "strangers"), (-np.inf, "own")):
+        loaded.threshold = threshold
+        alone = RNNLearner.load(str(tmp_path / "gate" / part))
+        np.testing.assert_array_equal(member_evaluation(union, members + strangers, loaded, episodes=1, seed=0).returns,
+                                      member_evaluation(union, members + strangers, alone, episodes=1, seed=0).returns)
+
+    # a second train resumes every part (nothing retrained: the same classifier's weights)
+    before = {k: v.clone() for k, v in loaded.classifier.state_dict().items()}
+    again = GateLearner(config).train(union, str(tmp_path / "gate"))
+    for key, value in again.classifier.state_dict().items():
+        assert torch.equal(value, before[key])
