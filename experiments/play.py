@@ -182,7 +182,9 @@ def play(env_id: str, policy: Any, keys: Callable[[], frozenset[str]] | None, *,
     human_agent, robot_agent = HUMAN, ROBOT
     act_dim = env.action_space(human_agent).shape[0]
     model = getattr(policy, "model", None)
-    latent_name, latent_is_task = getattr(model, "latent_name", "z"), getattr(model, "latent_is_task", False)
+    # the name of what the latent shows: the policy's own (a composite robot's), else its model's
+    latent_name = getattr(policy, "latent_name", None) or getattr(model, "latent_name", "z")
+    latent_is_task = getattr(model, "latent_is_task", False)
     steps: list[PlayStep] = []
     windows, actions = [], []
     text_id = -1

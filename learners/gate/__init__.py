@@ -68,6 +68,8 @@ class GatedPolicy:
     """The own GRU with the people the classifier calls familiar, the strangers' GRU with the rest
     (per scene, from the classifier's mean logit over the episode's steps after the first)."""
 
+    latent_name = "familiar"  #: what ``play`` calls its latent: the probability that the person is one of its own
+
     def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy, classifier: FamiliarityClassifier, threshold: float) -> None:
         self.own, self.strangers, self.classifier, self.threshold = own, strangers, classifier, float(threshold)
         self.env = None
