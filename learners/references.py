@@ -24,6 +24,8 @@ ZERO, SCRIPTED, EXPERT = "zero", "scripted", "expert"
 class _Reference:
     """Shared no-op parts: references keep no history and have no latent."""
 
+    reads_scenes = True  #: acts only inside a rollout, on the scenes it is attached to (the member's expert, the goal)
+
     def __init__(self) -> None:
         self.env: Any = None
 

@@ -45,7 +45,7 @@ def _config(name: str) -> dict:
 
 
 def _privileged(policy) -> bool:
-    return hasattr(policy, "attach")  # the references read the scenes: they act only inside a rollout
+    return getattr(policy, "reads_scenes", False)  # the references read the scenes: they act only inside a rollout
 
 
 def _train(name: str, archive: str, run_dir: str):
