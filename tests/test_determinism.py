@@ -67,6 +67,7 @@ def _builds(tmp_path, variants: dict[str, tuple[dict[str, str], bool]]) -> dict[
     return hashes
 
 
+@pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_pinned_paths_give_the_same_weights_on_an_avx2_only_cpu(tmp_path):
     pytest.importorskip("torchrl")
     if not _has_avx512():

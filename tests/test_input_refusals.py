@@ -1,18 +1,18 @@
 """Bad input refused with one line naming the value and what is accepted, before any work."""
 
 import dataclasses
-import subprocess
-import sys
 
 import pytest
 
 
 @pytest.mark.parametrize("fps", ["0", "nan", "-3", "inf", "fast"])
-def test_play_refuses_a_frame_rate_that_is_not_a_positive_number(fps, tmp_path):
-    result = subprocess.run([sys.executable, "-m", "assistive_marl.cli", "play", "AssistiveReacher-v1", "--robot", str(tmp_path),
-                             "--fps", fps], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2
-    assert f"--fps: expected a finite number > 0, got '{fps}'" in result.stderr
+def test_play_refuses_a_frame_rate_that_is_not_a_positive_number(fps, tmp_path, capsys):
+    from assistive_marl.cli import build_parser  # the command line's own parser, in this process (the same refusal, no start-up)
+
+    with pytest.raises(SystemExit) as stopped:
+        build_parser().parse_args(["play", "AssistiveReacher-v1", "--robot", str(tmp_path), "--fps", fps])
+    assert stopped.value.code == 2
+    assert f"--fps: expected a finite number > 0, got '{fps}'" in capsys.readouterr().err
 
 
 def test_a_spec_without_seeds_or_penalties_is_refused_at_once():

@@ -230,6 +230,7 @@ def test_killed_run_resumes_from_checkpoint(tmp_path, monkeypatch):
         assert (run_dir / name).read_bytes() == (straight / name).read_bytes(), name
 
 
+@pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_ray_backend_builds_the_same_archive(tmp_path, mini_archive, ray_cluster):
     path = build_population(load_spec("itch-mini"), str(tmp_path / "ray-pop"), backend="ray", workers=1, address=ray_cluster)
     population = Population.load(path)

@@ -88,6 +88,7 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, smok
     assert "Learner jobs by the CPU that trained and evaluated them: " in (killed / "results.md").read_text()
 
 
+@pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path, ray_cluster):
     from learners.rl.jobs import read_tree, write_tree
     from experiments.pipeline import run_preset
