@@ -28,6 +28,9 @@ class _Constant:
     def attach(self, env) -> None:
         pass
 
+    def keys(self, rows: int) -> np.ndarray:
+        return np.arange(rows)
+
     def reset(self, num_envs: int) -> None:
         self.observed = []
 

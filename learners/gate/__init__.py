@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from learners.api import HumanPopulation, Learner, read_run_info, register_learner, write_run_info
-from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, load_familiarity
+from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, history_window, load_familiarity
 from learners.history import HistoryWindow
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
@@ -72,25 +72,18 @@ class GatedPolicy:
 
     def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy, classifier: FamiliarityClassifier, threshold: float) -> None:
         self.own, self.strangers, self.classifier, self.threshold = own, strangers, classifier, float(threshold)
-        self.env = None
         self.num_envs = 0
         self.window: HistoryWindow | None = None
         self.logit_sum = torch.zeros(0)
         self.steps = self.pushed = 0  #: logits counted, steps acted since the reset
 
     def attach(self, env) -> None:
-        self.env = env
         self.own.attach(env)
         self.strangers.attach(env)
 
-    def keys(self, rows: int) -> np.ndarray:
-        keys = getattr(self.env, "keys", None)
-        return keys if keys is not None and len(keys) == rows else np.arange(rows)
-
     def reset(self, num_envs: int) -> None:
-        c = self.own.model.net_config
         self.num_envs = num_envs
-        self.window = HistoryWindow(num_envs, self.classifier.window, c.obs_dim, c.human_act_dim, c.robot_act_dim)
+        self.window = history_window(self.own, num_envs, self.classifier.window)
         self.logit_sum, self.steps, self.pushed = torch.zeros(num_envs), 0, 0
         self.own.reset(num_envs)
         self.strangers.reset(num_envs)
@@ -101,7 +94,7 @@ class GatedPolicy:
             self.reset(observation.shape[0])
         window = self.window.push(torch.as_tensor(observation, dtype=torch.float32))
         if self.pushed:  # from the second step on, the window holds the person's actions
-            self.logit_sum += by_blocks(self.classifier, (window,), self.keys(observation.shape[0]))
+            self.logit_sum += by_blocks(self.classifier, (window,), self.own.keys(observation.shape[0]))  # the scenes' keys
             self.steps += 1
         self.pushed += 1
         familiar = (self._mean_logit() >= self.threshold).numpy()
@@ -141,9 +134,10 @@ class GateLearner(Learner):
         gru.train(population, os.path.join(run_dir, STRANGERS))
         own, strangers = RNNLearner.load(os.path.join(run_dir, OWN)), RNNLearner.load(os.path.join(run_dir, STRANGERS))
         directory = os.path.join(run_dir, GATE)
-        if load_familiarity(directory) is None:  # a killed fit starts again: its data and steps are seeded
-            fit_familiarity(self.config, population, [own, strangers], directory)
-        return self.load(run_dir)
+        classifier = load_familiarity(directory)
+        if classifier is None:  # a killed fit starts again: its data and steps are seeded
+            classifier = fit_familiarity(self.config, population, [own, strangers], directory)
+        return GatedPolicy(own, strangers, classifier, self.config.gate_threshold)
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:

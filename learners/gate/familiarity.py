@@ -28,7 +28,7 @@ from learners.rl.checkpoint import checkpoint_extra, latest_pointer, load_checkp
 from learners.rl.logger import MetricLog
 from learners.rollout import Step, play_scenes
 
-__all__ = ["FamiliarityClassifier", "FamiliarityNet", "fit_familiarity", "load_familiarity"]
+__all__ = ["FamiliarityClassifier", "FamiliarityNet", "fit_familiarity", "history_window", "load_familiarity"]
 
 KEEP_EVERY = 2  #: windows of every other step go into the data
 
@@ -65,6 +65,12 @@ class FamiliarityClassifier(nn.Module):
         return self.head(hidden[-1]).squeeze(-1)
 
 
+def history_window(policy: Any, num_envs: int, steps: int) -> HistoryWindow:
+    """A window of ``steps`` steps of the entries a trained policy's model reads, for ``num_envs`` scenes."""
+    c = policy.model.net_config
+    return HistoryWindow(num_envs, steps, c.obs_dim, c.human_act_dim, c.robot_act_dim)
+
+
 class _Recorder:
     """A trained policy acting, while the gate's own window of its history is kept at every step."""
 
@@ -77,8 +83,7 @@ class _Recorder:
         self.policy.attach(env)
 
     def reset(self, num_envs: int) -> None:
-        c = self.policy.model.net_config
-        self.window = HistoryWindow(num_envs, self.window_steps, c.obs_dim, c.human_act_dim, c.robot_act_dim)
+        self.window = history_window(self.policy, num_envs, self.window_steps)
         self.policy.reset(num_envs)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
