@@ -82,6 +82,7 @@ nav:
       - Records (dated tables):
           - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
           - "Protocol, reacher-far: 10 replicates": data/protocol-reacher-far.md
+          - "Protocol, bathing: 10 replicates": data/protocol-bathing.md
           - "New-people screens, itch D2": data/new-people-screen.md
           - Tables re-read with t intervals: data/reread.md
           - Standard preset tables (t intervals): data/standard-results.md
