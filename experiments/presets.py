@@ -157,6 +157,7 @@ PRESETS = {
         # the new-people candidates that passed their screen (docs/new-people.md): the task belief, the posterior
         # under a human model, and the GRU, the MLP and the posterior trained with every draw's humans but the new people's
         variants={"palm-z16": ("palm", {"latent_dim": 16}), "belief-w32": ("belief", {"window": 32}),
+                  "rnn-w32": ("rnn", {"window": 32}),  # the long-window GRU: the control issue 40's targets name
                   "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}), "bayes": ("bayes", {}), "bayes-partners": ("bayes", {}),
                   "bayes-runs-partners": ("bayes", {"conventions": 0, "convention_labels": True}),  # one convention per partner run
                   "rnn-partners-rl": ("rnn", {"partner_bc": 0.0}),  # partners teach by reward only, the own expert by imitation
