@@ -161,8 +161,10 @@ PRESETS = {
                   "rnn-partners": ("rnn", {}), "mlp-partners": ("mlp", {}), "bayes": ("bayes", {}), "bayes-partners": ("bayes", {}),
                   "bayes-runs-partners": ("bayes", {"conventions": 0, "convention_labels": True}),  # one convention per partner run
                   "rnn-partners-rl": ("rnn", {"partner_bc": 0.0}),  # partners teach by reward only, the own expert by imitation
-                  "gate": ("gate", {})},  # the GRU with its own people, the GRU with partners with strangers
-        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate"),
+                  "gate": ("gate", {}),  # the GRU with its own people, the GRU with partners with strangers
+                  "gate-return": ("gate", {"gate_labels": "return"})},  # the gate choosing the GRU that scores more
+        partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
+                       "gate-return"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built

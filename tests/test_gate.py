@@ -2,6 +2,7 @@
 its two GRUs are the ``rnn`` learner's; that its classifier tells its own people from strangers; and
 that it is refused without partner draws, in and out of presets."""
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,6 +12,7 @@ pytest.importorskip("torchrl")
 
 import torch  # noqa: E402
 
+from assistive_marl.randomness import derive_seed  # noqa: E402
 from learners.gate import GateConfig, GatedPolicy, GateLearner  # noqa: E402
 from learners.mixed_draws import PopulationUnion  # noqa: E402
 from partner_draws import RenamedDraw  # noqa: E402
@@ -132,6 +134,37 @@ def test_the_gate_trains_the_rnn_learners_grus_and_tells_its_own_people_from_str
         alone = RNNLearner.load(str(tmp_path / "gate" / part))
         np.testing.assert_array_equal(member_evaluation(union, members + strangers, loaded, episodes=1, seed=0).returns,
                                       member_evaluation(union, members + strangers, alone, episodes=1, seed=0).returns)
+
+    # labelled by return (gate_labels="return"): every scene played by both GRUs from the same start, a window's
+    # label whether its scene's own-GRU return is at least the strangers' GRU's, its weight the gap
+    from learners.gate.familiarity import _scenes, collect_return_windows, fit_familiarity
+    from learners.rollout import play_scenes
+
+    by_return = dataclasses.replace(config, gate_labels="return")
+    windows, labels, weights, people = collect_return_windows(by_return, union, loaded.own, loaded.strangers)
+    union_members, assign, own_people = _scenes(by_return, union)
+    returns = []
+    for driver in (loaded.own, loaded.strangers):  # each GRU alone on the same scenes, from the same seed
+        total = np.zeros(len(assign))
+
+        def add(step, part, total=total):
+            total[part] += step.reward
+
+        play_scenes(union, union_members, driver, assign, seed=derive_seed(config.seed, "gate-rollout", 0), on_step=add)
+        returns.append(total)
+    gap = returns[0] - returns[1]
+    assert (gap != 0).any()
+    steps = len(labels) // (2 * len(assign))  # windows per scene per GRU
+    assert len(labels) == 2 * len(assign) * steps and steps > 0
+    scene_of = np.tile(np.tile(np.arange(len(assign)), steps), 2)  # windows: GRU-major, step-major, scene-minor (one chunk)
+    np.testing.assert_array_equal(labels.numpy(), (gap[scene_of] >= 0).astype(np.float32))
+    np.testing.assert_allclose(weights.numpy(), np.abs(gap[scene_of]), rtol=1e-5)
+    np.testing.assert_array_equal(people.numpy(), own_people[scene_of])
+    refit = fit_familiarity(dataclasses.replace(by_return, gate_iterations=60), union, [loaded.own, loaded.strangers],
+                            str(tmp_path / "by-return"))
+    figures = checkpoint_extra(str(tmp_path / "by-return"))["figures"]
+    assert figures["labels"] == "return" and figures["train_gap_chosen"] > 0.8  # it learns the choice worth the return
+    assert refit.window == config.gate_window
 
     # a second train resumes every part (nothing retrained: the same classifier's weights)
     before = {k: v.clone() for k, v in loaded.classifier.state_dict().items()}

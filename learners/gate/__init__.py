@@ -10,7 +10,9 @@ skill with its own. The gate keeps both robots and chooses between them:
 - ``strangers/``: the same GRU trained with the whole union (the own draw and the partner draws);
 - ``gate/``: a familiarity classifier (:mod:`learners.gate.familiarity`), a GRU over the last
   ``gate_window`` steps of the robot's history, fitted to tell the own draw's train people (label 1)
-  from the partner draws' (label 0) on episodes both GRUs play.
+  from the partner draws' (label 0) on episodes both GRUs play; or, with ``gate_labels="return"``, to
+  tell the scenes where the own GRU scores at least as much as the strangers' GRU (both play every
+  scene from the same start) from the rest, each scene weighted by the return its choice decides.
 
 Deployed (:class:`GatedPolicy`), the classifier's logit is averaged over the episode so far; at or
 above ``gate_threshold`` the own GRU acts, else the strangers' GRU. At an episode's first step, before
@@ -57,6 +59,7 @@ class GateConfig(RNNConfig):
     gate_iterations: int = knob(600, low=1)  #: Adam steps of the classifier
     gate_batch: int = knob(512, low=2)  #: windows per step, half own and half strangers
     gate_lr: float = knob(1e-3, low=0, low_open=True)  #: the classifier's Adam learning rate
+    gate_labels: str = knob("people", choices=("people", "return"))  #: the classifier's labels: whose person, or which GRU scored more
     gate_threshold: float = knob(0.0)  #: mean logit over the episode so far at or above which the own GRU acts
 
     def gru_config(self) -> RNNConfig:

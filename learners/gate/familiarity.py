@@ -6,7 +6,11 @@ zero after the input normalization) and gives one logit, positive for the own dr
 :func:`fit_familiarity` collects its data by letting the trained GRUs play with the own draw's train
 people (label 1) and with partner draws' (label 0), the scenes split between the GRUs in turn, keeps
 the window of every other step (consecutive windows share all but one step), and fits it by binary
-cross-entropy with Adam, each mini-batch half own and half strangers. It saves one checkpoint in
+cross-entropy with Adam, each mini-batch half own and half strangers. With ``gate_labels="return"``
+the label is not whose person it is but which GRU scored more: every scene is played by both GRUs
+from the same start, its windows (from both) are labelled 1 where the own GRU's return is at least
+the strangers' GRU's, and mini-batches draw windows in proportion to the scene's return gap, so the
+fit minimizes the return the choice loses rather than the people it misnames. It saves one checkpoint in
 the gate's folder (:mod:`learners.rl.checkpoint`: safetensors, written atomically), with the fit's
 figures in its ``extra`` and a one-row ``log.csv`` beside it (the fit's seconds).
 """
@@ -117,26 +121,58 @@ def _scenes(config: Any, population: Any) -> tuple[list[Any], np.ndarray, np.nda
 
 def collect_windows(config: Any, population: Any, drivers: Sequence[Any]) -> tuple[torch.Tensor, torch.Tensor]:
     """(windows [N, w, entry], labels [N]): every other step's window of the scenes of :func:`_scenes`,
-    scene j driven by ``drivers[j % len(drivers)]``."""
+    scene j driven by ``drivers[j % len(drivers)]``; labels 1 for the own draw's people."""
     members, assign, labels = _scenes(config, population)
     windows, targets = [], []
     for d, driver in enumerate(drivers):
         scenes = np.arange(d, len(assign), len(drivers))
-        recorder = _Recorder(driver, config.gate_window)
-
-        def keep(step: Step, part: slice, scenes: np.ndarray = scenes, recorder: _Recorder = recorder) -> None:
-            if step.t % KEEP_EVERY == KEEP_EVERY - 1:
-                windows.append(recorder.last)
-                targets.append(torch.as_tensor(labels[scenes[part]]))
-
-        play_scenes(population, members, recorder, assign[scenes], seed=derive_seed(config.seed, "gate-rollout", d), on_step=keep)
+        got, _ = _play(population, members, driver, assign[scenes], config.gate_window, derive_seed(config.seed, "gate-rollout", d))
+        windows += [window for _, window in got]
+        targets += [torch.as_tensor(labels[scenes[rows]]) for rows, _ in got]
     return torch.cat(windows), torch.cat(targets)
+
+
+def collect_return_windows(config: Any, population: Any, own: Any, strangers: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(windows [N, w, entry], labels [N], weights [N], people [N]): every scene of :func:`_scenes` played
+    by both GRUs from the same start (one seed), every other step's window of both; a window's label is
+    1 where its scene's own-GRU return is at least the strangers' GRU's, its weight that return gap,
+    ``people`` 1 for the own draw's people."""
+    members, assign, people = _scenes(config, population)
+    seed = derive_seed(config.seed, "gate-rollout", 0)
+    played = [_play(population, members, driver, assign, config.gate_window, seed) for driver in (own, strangers)]
+    gap = played[0][1] - played[1][1]  # [scenes] own GRU's return - strangers' GRU's
+    windows, labels, weights, owners = [], [], [], []
+    for got, _ in played:
+        for rows, window in got:
+            windows.append(window)
+            labels.append(torch.as_tensor((gap[rows] >= 0).astype(np.float32)))
+            weights.append(torch.as_tensor(np.abs(gap[rows]), dtype=torch.float32))
+            owners.append(torch.as_tensor(people[rows]))
+    return torch.cat(windows), torch.cat(labels), torch.cat(weights), torch.cat(owners)
+
+
+def _play(population: Any, members: list[Any], driver: Any, assign: np.ndarray, window: int,
+          seed: int) -> tuple[list[tuple[np.ndarray, torch.Tensor]], np.ndarray]:
+    """``driver`` plays the scenes ``assign``: ([(scene rows, windows)] of every other step, [scenes] returns)."""
+    recorder, got, returns = _Recorder(driver, window), [], np.zeros(len(assign))
+
+    def keep(step: Step, part: slice) -> None:
+        returns[part] += step.reward
+        if step.t % KEEP_EVERY == KEEP_EVERY - 1:
+            got.append((np.arange(len(assign))[part], recorder.last))
+
+    play_scenes(population, members, recorder, assign, seed=seed, on_step=keep)
+    return got, returns
 
 
 def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], directory: str) -> FamiliarityClassifier:
     """Collect the data with ``drivers`` (trained policies), fit the classifier, save it in ``directory``."""
     started = time.perf_counter()
-    windows, labels = collect_windows(config, population, drivers)
+    if config.gate_labels == "return":
+        windows, labels, weights, people = collect_return_windows(config, population, *drivers)
+    else:
+        windows, labels = collect_windows(config, population, drivers)
+        weights, people = None, labels
     collected = time.perf_counter()
     with torch.random.fork_rng():  # the classifier's initial weights, from its own stream; the global RNG is left as it was
         torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
@@ -144,12 +180,18 @@ def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], direct
     classifier.set_normalization(windows)
     optimizer = torch.optim.Adam(classifier.parameters(), lr=config.gate_lr)
     batches = torch.Generator().manual_seed(derive_seed(config.seed, "gate-batches", 1))
-    own, strangers = torch.nonzero(labels > 0.5).squeeze(-1), torch.nonzero(labels < 0.5).squeeze(-1)
+    own, strangers = torch.nonzero(people > 0.5).squeeze(-1), torch.nonzero(people < 0.5).squeeze(-1)
     half = config.gate_batch // 2
+    if weights is not None and not weights.sum() > 0:
+        raise ValueError("gate: the two GRUs scored the same on every scene of the classifier's data; "
+                         "expected a return gap to learn from (gate_labels='return')")
     losses = []
     for _ in range(config.gate_iterations):
-        rows = torch.cat([own[torch.randint(len(own), (half,), generator=batches)],
-                          strangers[torch.randint(len(strangers), (half,), generator=batches)]])
+        if weights is None:  # half own people, half strangers
+            rows = torch.cat([own[torch.randint(len(own), (half,), generator=batches)],
+                              strangers[torch.randint(len(strangers), (half,), generator=batches)]])
+        else:  # windows in proportion to the return their scene's choice decides
+            rows = torch.multinomial(weights, config.gate_batch, replacement=True, generator=batches)
         loss = nn.functional.binary_cross_entropy_with_logits(classifier(windows[rows]), labels[rows])
         optimizer.zero_grad()
         loss.backward()
@@ -162,7 +204,12 @@ def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], direct
                "final_loss": float(np.mean(losses[-50:])),  # the last 50 steps' mean
                "train_own_called_own": float(called_own[own].float().mean()),
                "train_strangers_called_own": float(called_own[strangers].float().mean()),
+               "labels": config.gate_labels,
                "collect_seconds": round(collected - started, 1), "fit_seconds": round(time.perf_counter() - collected, 1)}
+    if weights is not None:  # the share of the return at stake that the classifier's choice keeps, on its data
+        figures["train_gap_chosen"] = float((weights * (called_own.float() == labels).float()).sum() / weights.sum())
+        figures["own_gru_better_own_people"] = float((labels[own] > 0.5).float().mean())
+        figures["own_gru_better_strangers"] = float((labels[strangers] > 0.5).float().mean())
     save_checkpoint(directory, config.gate_iterations, {"classifier": classifier}, {},
                     {"net": dataclasses.asdict(classifier.net), "figures": figures})
     log = MetricLog(os.path.join(directory, "log.csv"))
