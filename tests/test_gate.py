@@ -72,6 +72,9 @@ def test_the_gate_acts_by_the_mean_logit_so_far():
     assert policy.act(np.array([[-5.0], [-5.0]], dtype=np.float32))[:, 0].tolist() == [1.0, 1.0]
     assert policy.latent()[:, 0].tolist() == [0.5, 0.5]
     assert policy.act(np.array([[-1.0], [1.0]], dtype=np.float32))[:, 0].tolist() == [-1.0, 1.0]
+    # what play calls its latent follows the classifier's labels
+    assert policy.latent_name == "familiar"
+    assert GatedPolicy(own, strangers, _LastObservation(), 0.0, labels="return").latent_name == "own GRU better"
 
 
 def test_the_gate_needs_partner_draws(mini_archive, tmp_path):

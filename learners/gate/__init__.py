@@ -19,8 +19,8 @@ above ``gate_threshold`` the own GRU acts, else the strangers' GRU. At an episod
 any of the person's actions is in the window, the logit is not counted (the classifier's data has no
 such window) and the mean is taken as 0: no evidence either way, so the own GRU acts at the default
 threshold. Both GRUs see every step, so each
-has its window whichever acted. The policy's latent is the probability that the person is one of its
-own, sigmoid of the mean logit.
+has its window whichever acted. The policy's latent is sigmoid of the mean logit: the probability
+that the person is one of its own (or, labelled by return, that the own GRU scores more with them).
 
 With the same seed and GRU knobs, ``own/`` and ``strangers/`` are the networks the ``rnn`` learner
 trains on the own draw and on the union (the protocol's ``rnn`` and ``rnn-partners`` rows). It needs
@@ -71,10 +71,14 @@ class GatedPolicy:
     """The own GRU with the people the classifier calls familiar, the strangers' GRU with the rest
     (per scene, from the classifier's mean logit over the episode's steps after the first)."""
 
-    latent_name = "familiar"  #: what ``play`` calls its latent: the probability that the person is one of its own
+    #: what ``play`` calls its latent, by the classifier's labels: the probability that the person is one of its
+    #: own, or that the own GRU scores more with them
+    LATENT_NAMES = {"people": "familiar", "return": "own GRU better"}
 
-    def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy, classifier: FamiliarityClassifier, threshold: float) -> None:
+    def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy, classifier: FamiliarityClassifier, threshold: float,
+                 labels: str = "people") -> None:
         self.own, self.strangers, self.classifier, self.threshold = own, strangers, classifier, float(threshold)
+        self.latent_name = self.LATENT_NAMES[labels]
         self.num_envs = 0
         self.window: HistoryWindow | None = None
         self.logit_sum = torch.zeros(0)
@@ -140,7 +144,7 @@ class GateLearner(Learner):
         classifier = load_familiarity(directory)
         if classifier is None:  # a killed fit starts again: its data and steps are seeded
             classifier = fit_familiarity(self.config, population, [own, strangers], directory)
-        return GatedPolicy(own, strangers, classifier, self.config.gate_threshold)
+        return GatedPolicy(own, strangers, classifier, self.config.gate_threshold, self.config.gate_labels)
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:
@@ -149,4 +153,4 @@ class GateLearner(Learner):
         if classifier is None:
             raise ValueError(f"{run_dir}: the gate's familiarity classifier ({GATE}/) has not been saved yet; train the run to the end")
         learner, _ = read_run_info(run_dir)
-        return GatedPolicy(own, strangers, classifier, learner.config.gate_threshold)
+        return GatedPolicy(own, strangers, classifier, learner.config.gate_threshold, learner.config.gate_labels)
