@@ -251,6 +251,7 @@ def test_build_errors(tmp_path):
         build_population(spec, str(tmp_path / "x"), address="10.0.0.1:6379")
 
 
+@pytest.mark.slow  # an equivalence; CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_several_populations_share_one_pool_and_equal_separate_builds(tmp_path, mini_archive, monkeypatch):
     """build_populations runs every run of every spec in one pool; seeded, each archive equals its
     own build (the session's itch-mini, built alone)."""

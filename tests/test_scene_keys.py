@@ -83,6 +83,7 @@ def _random_palm(population):
     return TrainedPolicy(learner.build_model(dims).eval())
 
 
+@pytest.mark.slow  # an equivalence; CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_an_evaluation_gives_the_same_numbers_in_chunks_of_any_size(mini_archive):
     from learners.evaluation import member_evaluation
     from populations.archive import Population
