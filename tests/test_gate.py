@@ -174,3 +174,16 @@ def test_the_gate_trains_the_rnn_learners_grus_and_tells_its_own_people_from_str
     again = GateLearner(config).train(union, str(tmp_path / "gate"))
     for key, value in again.classifier.state_dict().items():
         assert torch.equal(value, before[key])
+
+
+def test_return_labels_with_no_return_gap_are_refused(monkeypatch, tmp_path):
+    from learners.gate import familiarity
+
+    windows = torch.zeros(4, 2, 3)
+    zeros = torch.zeros(4)
+    monkeypatch.setattr(familiarity, "collect_return_windows", lambda *args: (windows, zeros, zeros, torch.tensor([1.0, 1.0, 0.0, 0.0])))
+    config = GateConfig(**TINY, gate_labels="return", gate_window=2)
+    with pytest.raises(ValueError, match="scored the same on every scene"):
+        familiarity.fit_familiarity(config, None, [None, None], str(tmp_path / "gate"))
+    with pytest.raises(ValueError, match="gate_labels"):  # an unknown label kind is refused when the config is made
+        GateConfig(**TINY, gate_labels="whose")

@@ -83,7 +83,8 @@ def test_a_task_belief_shows_live_beside_the_true_task(tmp_path, learner, shown)
     assert f"{shown} " in line and " task " in line.replace(shown, "")
 
 
-def test_the_gate_shows_live_how_familiar_the_person_looks(tmp_path):
+@pytest.mark.parametrize("labels, name", [("people", "familiar"), ("return", "own GRU better")])
+def test_the_gate_shows_live_how_familiar_the_person_looks(tmp_path, labels, name):
     from experiments.play import describe
     from learners.mixed_draws import PopulationUnion
     from partner_draws import RenamedDraw
@@ -91,9 +92,10 @@ def test_the_gate_shows_live_how_familiar_the_person_looks(tmp_path):
     population = Population.load("zoo:reacher")
     union = PopulationUnion([population, RenamedDraw(population, "partner")])
     config = make_config("gate", {"iterations": 1, "num_envs": 2, "epochs": 1, "minibatches": 1, "checkpoint_every": 1,
-                                  "gate_iterations": 2, "gate_own_scenes": 2, "gate_stranger_scenes": 2, "gate_batch": 8})
+                                  "gate_iterations": 2, "gate_own_scenes": 2, "gate_stranger_scenes": 2, "gate_batch": 8,
+                                  "gate_labels": labels})
     policy = get_learner("gate")(config).train(union, str(tmp_path / "gate"))
     steps = play("AssistiveReacher-v1", policy, ScriptedKeys(["d"] * 5 + ["q"]), episodes=1,
                  condition=population.members("train")[0].condition, seed=0)
     assert len(steps) == 5 and steps[0].latent.tolist() == [0.5]  # no evidence at the first step
-    assert all(0 < s.latent[0] < 1 for s in steps) and "familiar " in describe(steps[3])
+    assert all(0 < s.latent[0] < 1 for s in steps) and f"{name} " in describe(steps[3])

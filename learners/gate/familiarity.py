@@ -173,6 +173,9 @@ def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], direct
     else:
         windows, labels = collect_windows(config, population, drivers)
         weights, people = None, labels
+    if weights is not None and not weights.sum() > 0:
+        raise ValueError("gate: the two GRUs scored the same on every scene of the classifier's data; "
+                         "expected a return gap to learn from (gate_labels='return')")
     collected = time.perf_counter()
     with torch.random.fork_rng():  # the classifier's initial weights, from its own stream; the global RNG is left as it was
         torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
@@ -182,9 +185,6 @@ def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], direct
     batches = torch.Generator().manual_seed(derive_seed(config.seed, "gate-batches", 1))
     own, strangers = torch.nonzero(people > 0.5).squeeze(-1), torch.nonzero(people < 0.5).squeeze(-1)
     half = config.gate_batch // 2
-    if weights is not None and not weights.sum() > 0:
-        raise ValueError("gate: the two GRUs scored the same on every scene of the classifier's data; "
-                         "expected a return gap to learn from (gate_labels='return')")
     losses = []
     for _ in range(config.gate_iterations):
         if weights is None:  # half own people, half strangers
