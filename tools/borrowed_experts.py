@@ -6,22 +6,30 @@ spec (draw 0 the zoo's archive of it, the others the zoo's ``SPEC@i``), draw i's
 only: what a preset with draws meets as OOD-person), matched member by member on their condition, and
 prints each pair's normalized mean return on both splits (draw j's zero robot and own experts
 normalize it: 1 is as good as their own). Writes the figures to OUT.json (docs/new-people.md).
+``--populations DIR`` reads draws 1 .. n - 1 from ``DIR/SPEC@i`` instead of the zoo (the protocol's
+reacher-far and bathing draws: ``records/protocol/populations``).
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import os
 import time
 
 
-def main(spec: str, draws: int, out: str, next_only: bool = False) -> None:
+def main(spec: str, draws: int, out: str, next_only: bool = False, directory: str | None = None) -> None:
     from assistive_marl.files import write_json_atomic
     from learners.mixed_draws import borrowed_expert_scores
     from populations.archive import Population
     from populations.zoo import zoo_path
 
-    populations = {i: Population.load(zoo_path(spec if i == 0 else f"{spec}@{i}")) for i in range(draws)}
+    def path(i: int) -> str:
+        if i == 0:
+            return zoo_path(spec)
+        return os.path.join(directory, f"{spec}@{i}") if directory else zoo_path(f"{spec}@{i}")
+
+    populations = {i: Population.load(path(i)) for i in range(draws)}
     started, figures = time.perf_counter(), {}
     pairs = [(i, (i + 1) % draws) for i in range(draws)] if next_only else list(itertools.permutations(range(draws), 2))
     for own, people in pairs:
@@ -39,5 +47,6 @@ if __name__ == "__main__":
     parser.add_argument("draws", type=int, help="draws 0 .. DRAWS - 1")
     parser.add_argument("out", help="where the figures go (JSON)")
     parser.add_argument("--next", action="store_true", help="only the pairs i -> i + 1 mod DRAWS (the OOD-person pairs)")
+    parser.add_argument("--populations", default=None, metavar="DIR", help="read draws 1 .. DRAWS - 1 from DIR/SPEC@i, not the zoo")
     args = parser.parse_args()
-    main(args.spec, args.draws, args.out, args.next)
+    main(args.spec, args.draws, args.out, args.next, args.populations)
