@@ -57,7 +57,7 @@ class GateConfig(RNNConfig):
     gate_own_scenes: int = knob(144, low=2)  #: its data: episodes with the own draw's train people (cycling them)
     gate_stranger_scenes: int = knob(288, low=2)  #: its data: episodes with partner draws' train people (drawn without replacement)
     gate_iterations: int = knob(600, low=1)  #: Adam steps of the classifier
-    gate_batch: int = knob(512, low=2)  #: windows per step, half own and half strangers
+    gate_batch: int = knob(512, low=2)  #: windows per step: half own, half strangers (labelled by return: drawn by the return gap)
     gate_lr: float = knob(1e-3, low=0, low_open=True)  #: the classifier's Adam learning rate
     gate_labels: str = knob("people", choices=("people", "return"))  #: the classifier's labels: whose person, or which GRU scored more
     gate_threshold: float = knob(0.0)  #: mean logit over the episode so far at or above which the own GRU acts

@@ -154,12 +154,12 @@ def collect_return_windows(config: Any, population: Any, own: Any, strangers: An
 def _play(population: Any, members: list[Any], driver: Any, assign: np.ndarray, window: int,
           seed: int) -> tuple[list[tuple[np.ndarray, torch.Tensor]], np.ndarray]:
     """``driver`` plays the scenes ``assign``: ([(scene rows, windows)] of every other step, [scenes] returns)."""
-    recorder, got, returns = _Recorder(driver, window), [], np.zeros(len(assign))
+    recorder, got, returns, rows = _Recorder(driver, window), [], np.zeros(len(assign)), np.arange(len(assign))
 
     def keep(step: Step, part: slice) -> None:
         returns[part] += step.reward
         if step.t % KEEP_EVERY == KEEP_EVERY - 1:
-            got.append((np.arange(len(assign))[part], recorder.last))
+            got.append((rows[part], recorder.last))
 
     play_scenes(population, members, recorder, assign, seed=seed, on_step=keep)
     return got, returns
