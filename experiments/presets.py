@@ -162,9 +162,11 @@ PRESETS = {
                   "bayes-runs-partners": ("bayes", {"conventions": 0, "convention_labels": True}),  # one convention per partner run
                   "rnn-partners-rl": ("rnn", {"partner_bc": 0.0}),  # partners teach by reward only, the own expert by imitation
                   "gate": ("gate", {}),  # the GRU with its own people, the GRU with partners with strangers
-                  "gate-return": ("gate", {"gate_labels": "return"})},  # the gate choosing the GRU that scores more
+                  "gate-return": ("gate", {"gate_labels": "return"}),  # the gate choosing the GRU that scores more
+                  # RMA's policy with its own people at the true task, its adapter reading the task with every draw's people
+                  "rma-adapter-partners": ("rma-param", {"adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
-                       "gate-return"),
+                       "gate-return", "rma-adapter-partners"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built

@@ -74,3 +74,45 @@ def test_the_deployed_policy_never_reads_the_factors(mini_archive, tmp_path):
         expected = torch.tanh(policy.model.actor_net.head(features)[0])
     torch.testing.assert_close(torch.as_tensor(policy.latent()), z)
     torch.testing.assert_close(torch.as_tensor(action), expected)
+
+
+def _strangers(original):
+    """Other people at the same tasks: a human that pushes one way whatever it sees."""
+    return lambda obs: np.full_like(np.asarray(original(obs), dtype=np.float64), 0.8)
+
+
+def test_an_adapter_fitted_with_partners_meets_every_draw_while_the_policy_trains_with_the_own(mini_archive, tmp_path, monkeypatch):
+    import learners.rma as rma
+    from learners.mixed_draws import PopulationUnion
+    from partner_draws import RenamedDraw
+
+    population = Population.load(mini_archive)
+    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=_strangers)])
+    met, pool = [], rma.ScenePool
+    monkeypatch.setattr(rma, "ScenePool", lambda people, *args, **kwargs: met.append(people) or pool(people, *args, **kwargs))
+    knobs = {**TINY, "adapter_iterations": 2}
+    get_learner("rma-param")(make_config("rma-param", {**knobs, "adapter_people": "partners"})).train(union, str(tmp_path / "partners"))
+    assert met == [union]  # phase 2's rollouts: every draw's people
+    get_learner("rma-param")(make_config("rma-param", knobs)).train(population, str(tmp_path / "own"))
+    assert met == [union, population]
+
+    def rows(path):  # a log's rows without their timings
+        lines = path.read_text().splitlines()
+        keep = [i for i, name in enumerate(lines[0].split(",")) if name != "seconds"]
+        return [[row.split(",")[i] for i in keep] for row in lines[1:]]
+
+    # phase 1 is the rma-param run on the own draw alone, step for step; phase 2 fits phi on other data
+    assert rows(tmp_path / "partners" / "log.csv") == rows(tmp_path / "own" / "log.csv")
+    partners, own = rows(tmp_path / "partners" / "adapter_log.csv"), rows(tmp_path / "own" / "adapter_log.csv")
+    assert len(partners) == len(own) == 2 and partners != own
+    assert load_policy(str(tmp_path / "partners")).model.in_keys == ("history", "observation")
+
+
+def test_an_adapter_with_partners_is_refused_without_draws_or_with_member_ids(mini_archive, tmp_path):
+    population = Population.load(mini_archive)
+    with pytest.raises(ValueError, match="expects the humans of several population draws"):
+        get_learner("rma-param")(make_config("rma-param", {**TINY, "adapter_people": "partners"})).train(population, str(tmp_path / "a"))
+    with pytest.raises(ValueError, match="a member id does not"):
+        get_learner("rma-onehot")(make_config("rma-onehot", {**TINY, "adapter_people": "partners"})).train(population, str(tmp_path / "b"))
+    with pytest.raises(ValueError, match="adapter_people"):
+        make_config("rma-param", {**TINY, "adapter_people": "everyone"})

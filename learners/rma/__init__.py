@@ -11,6 +11,14 @@ out with the student itself (its own z and actions: on-policy, as RMA does), ``a
 times. The deployed policy, the one ``load`` returns, is pi(o_t, phi(window)); its ``latent()`` is
 phi's output. Phase 2 checkpoints in ``adapter/`` and resumes like phase 1; its losses go to
 ``adapter_log.csv``.
+
+With ``adapter_people="partners"`` (``rma-param`` only; docs/new-people.md's candidate 7) the two
+phases meet different people: given the humans of several population draws (a
+:class:`~learners.mixed_draws.PopulationUnion`, the own draw first), phase 1 trains the policy with
+the own draw's people alone, so it keeps what it knows of acting at a known task with them, and
+phase 2 fits phi with every draw's people, so that reading the task from a person's actions is not
+learned from one draw's conventions. The factors (the task and C_H) mean the same in every draw of a
+spec; a one-hot member id does not, so ``rma-onehot`` refuses it.
 """
 
 from __future__ import annotations
@@ -55,6 +63,9 @@ class RMAConfig(RMAArch, TrainerConfig):
     adapter_epochs: int = knob(4, low=1)  #: passes over each phase-2 iteration's data
     adapter_minibatches: int = knob(8, low=1)  #: mini-batches per pass
     adapter_lr: float = knob(1e-3, low=0, low_open=True)  #: Adam learning rate of phi
+    #: whose people phase 2 fits phi with: the same as phase 1's ("own"), or, given several draws' people, every
+    #: draw's while phase 1 trains with the own draw's alone ("partners")
+    adapter_people: str = knob("own", choices=("own", "partners"))
 
 
 @dataclasses.dataclass
@@ -203,9 +214,23 @@ class RMALearner(TrainedLearner):
         return dataclasses.replace(super().net_config(dims), factors=self.factors)
 
     def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
-        teacher = super().train(population, run_dir)
+        teacher = super().train(self._phase_one_people(population), run_dir)
         train_adapter(self, teacher.model, population, run_dir)
         return TrainedPolicy(teacher.model)
+
+    def _phase_one_people(self, population: HumanPopulation) -> HumanPopulation:
+        """Phase 1's people: ``population``, or with ``adapter_people="partners"`` its own draw's alone."""
+        if self.config.adapter_people == "own":
+            return population
+        if self.factors != "param":
+            raise ValueError(f"learner {self.name!r}: adapter_people 'partners' needs factors that mean the same in every draw "
+                             f"(rma-param's task and C_H); a member id does not")
+        populations = getattr(population, "populations", None)
+        if populations is None or getattr(population, "is_partner", None) is None or len(populations) < 2:
+            raise ValueError(f"learner {self.name!r}: adapter_people 'partners' expects the humans of several population draws "
+                             f"(a PopulationUnion: the own draw first, then partner draws; a preset's partner_draws row), "
+                             f"got {type(population).__name__}")
+        return populations[0]
 
     @classmethod
     def load(cls, run_dir: str) -> TrainedPolicy:
