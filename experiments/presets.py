@@ -163,6 +163,7 @@ PRESETS = {
                   "rnn-partners-rl": ("rnn", {"partner_bc": 0.0}),  # partners teach by reward only, the own expert by imitation
                   "gate": ("gate", {}),  # the GRU with its own people, the GRU with partners with strangers
                   "gate-return": ("gate", {"gate_labels": "return"}),  # the gate choosing the GRU that scores more
+                  "rma-param": ("rma-param", {}),  # RMA's policy at the true task, its adapter fitted with its own people
                   # RMA's policy with its own people at the true task, its adapter reading the task with every draw's people
                   "rma-adapter-partners": ("rma-param", {"adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
