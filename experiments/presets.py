@@ -165,9 +165,10 @@ PRESETS = {
                   "gate-return": ("gate", {"gate_labels": "return"}),  # the gate choosing the GRU that scores more
                   "rma-param": ("rma-param", {}),  # RMA's policy at the true task, its adapter fitted with its own people
                   # RMA's policy with its own people at the true task, its adapter reading the task with every draw's people
-                  "rma-adapter-partners": ("rma-param", {"adapter_people": "partners"})},
+                  "rma-adapter-partners": ("rma-param", {"adapter_people": "partners"}),
+                  "rma-gate": ("rma-gate", {})},  # that policy read by either adapter, chosen per scene by which scores more
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
-                       "gate-return", "rma-adapter-partners"),
+                       "gate-return", "rma-adapter-partners", "rma-gate"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built

@@ -187,3 +187,31 @@ def test_return_labels_with_no_return_gap_are_refused(monkeypatch, tmp_path):
         familiarity.fit_familiarity(config, None, [None, None], str(tmp_path / "gate"))
     with pytest.raises(ValueError, match="gate_labels"):  # an unknown label kind is refused when the config is made
         GateConfig(**TINY, gate_labels="whose")
+
+
+def test_the_rma_gate_reads_one_policy_with_its_own_peoples_adapter_or_every_draws(mini_archive, tmp_path):
+    from learners.api import get_learner, load_policy, make_config
+    from learners.rl.checkpoint import checkpoint_extra
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=_strangers)])
+    knobs = {**TINY, "adapter_iterations": 2, "gate_own_scenes": 8, "gate_stranger_scenes": 8, "gate_iterations": 20,
+             "gate_batch": 64}
+    config = make_config("rma-gate", knobs)
+    assert config.gate_labels == "return"  # its classifier asks which member will score more by default
+    get_learner("rma-gate")(config).train(union, str(tmp_path / "gate"))
+
+    def rows(path):  # a log's rows without their timings
+        lines = path.read_text().splitlines()
+        keep = [i for i, name in enumerate(lines[0].split(",")) if name != "seconds"]
+        return [[row.split(",")[i] for i in keep] for row in lines[1:]]
+
+    # the two members share phase 1 (the policy at the true task, with the own draw's people) and differ in phase 2
+    own, strangers = tmp_path / "gate" / "own", tmp_path / "gate" / "strangers"
+    assert rows(own / "log.csv") == rows(strangers / "log.csv")
+    assert rows(own / "adapter_log.csv") != rows(strangers / "adapter_log.csv")
+    assert checkpoint_extra(str(tmp_path / "gate" / "gate"))["figures"]["labels"] == "return"
+    loaded = load_policy(str(tmp_path / "gate"))
+    assert isinstance(loaded, GatedPolicy) and loaded.latent_name == "own adapter better"
+    assert loaded.own.model.in_keys == loaded.strangers.model.in_keys == ("history", "observation")  # no factors when deployed

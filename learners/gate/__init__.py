@@ -25,6 +25,12 @@ that the person is one of its own (or, labelled by return, that the own GRU scor
 With the same seed and GRU knobs, ``own/`` and ``strangers/`` are the networks the ``rnn`` learner
 trains on the own draw and on the union (the protocol's ``rnn`` and ``rnn-partners`` rows). It needs
 partner draws: a population that is not a union is refused.
+
+``rma-gate`` (docs/new-people.md's next step after candidate 7) is the same gate between two
+``rma-param`` runs that share phase 1 (RMA's policy at the true task, trained with the own draw's
+people; the same seed, so the same network) and differ in phase 2: ``own/`` reads the task with an
+adapter fitted with the own draw's people, ``strangers/`` with one fitted with every draw's
+(``adapter_people="partners"``). Its classifier's labels default to ``"return"``.
 """
 
 from __future__ import annotations
@@ -41,16 +47,17 @@ from learners.history import HistoryWindow
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
 from learners.rl.rows import by_blocks
+from learners.rma import RMAConfig, RMAParam
 from learners.rnn import RNNConfig, RNNLearner
 
-__all__ = ["GateConfig", "GateLearner", "GatedPolicy"]
+__all__ = ["GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner"]
 
 OWN, STRANGERS, GATE = "own", "strangers", "gate"  #: the run directory's sub-folders
 
 
 @dataclasses.dataclass
-class GateConfig(RNNConfig):
-    """The GRU's knobs (both GRUs use them) and the familiarity classifier's."""
+class GateKnobs:
+    """The familiarity classifier's knobs."""
 
     gate_window: int = knob(16, low=1)  #: history steps the familiarity classifier reads
     gate_hidden: int = knob(64, low=1)  #: the classifier's GRU hidden size
@@ -62,9 +69,26 @@ class GateConfig(RNNConfig):
     gate_labels: str = knob("people", choices=("people", "return"))  #: the classifier's labels: whose person, or which GRU scored more
     gate_threshold: float = knob(0.0)  #: mean logit over the episode so far at or above which the own GRU acts
 
+
+@dataclasses.dataclass
+class GateConfig(GateKnobs, RNNConfig):
+    """The GRU's knobs (both GRUs use them) and the familiarity classifier's."""
+
     def gru_config(self) -> RNNConfig:
         """This config's GRU knobs and trainer settings, as the ``rnn`` learner's config."""
         return RNNConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(RNNConfig)})
+
+
+@dataclasses.dataclass
+class RMAGateConfig(GateKnobs, RMAConfig):
+    """RMA's knobs (both runs use them but ``adapter_people``, which each run sets) and the classifier's."""
+
+    gate_labels: str = knob("return", choices=("people", "return"))  #: the classifier's labels: whose person, or which run scored more
+
+    def rma_config(self, adapter_people: str) -> RMAConfig:
+        """This config's RMA knobs and trainer settings, as the ``rma-param`` learner's config."""
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(RMAConfig)}
+        return RMAConfig(**{**fields, "adapter_people": adapter_people})
 
 
 class GatedPolicy:
@@ -73,12 +97,12 @@ class GatedPolicy:
 
     #: what ``play`` calls its latent, by the classifier's labels: the probability that the person is one of its
     #: own, or that the own GRU scores more with them
-    LATENT_NAMES = {"people": "familiar", "return": "own GRU better"}
+    LATENT_NAMES = {"people": "familiar", "return": "own {member} better"}
 
     def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy, classifier: FamiliarityClassifier, threshold: float,
-                 labels: str = "people") -> None:
+                 labels: str = "people", member: str = "GRU") -> None:
         self.own, self.strangers, self.classifier, self.threshold = own, strangers, classifier, float(threshold)
-        self.latent_name = self.LATENT_NAMES[labels]
+        self.latent_name = self.LATENT_NAMES[labels].format(member=member)
         self.num_envs = 0
         self.window: HistoryWindow | None = None
         self.logit_sum = torch.zeros(0)
@@ -130,27 +154,50 @@ class GateLearner(Learner):
     config_class = GateConfig
     needs_partners = True
 
+    member_class: type[Learner] = RNNLearner  #: the learner of both members (its ``load`` reads them back)
+    member_name: str = "GRU"  #: what ``play`` calls a member
+
+    def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
+        """(learner, people) of the own member and of the strangers' member: the GRU on the own draw and on the union."""
+        gru = RNNLearner(self.config.gru_config())
+        return (gru, population.populations[0]), (gru, population)
+
     def train(self, population: HumanPopulation, run_dir: str) -> GatedPolicy:
         populations, is_partner = getattr(population, "populations", None), getattr(population, "is_partner", None)
         if populations is None or is_partner is None or len(populations) < 2:
-            raise ValueError(f"learner 'gate': expected the humans of several population draws (a PopulationUnion: the own draw "
-                             f"first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
+            raise ValueError(f"learner {self.name!r}: expected the humans of several population draws (a PopulationUnion: the own "
+                             f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
         write_run_info(run_dir, self)
-        gru = RNNLearner(self.config.gru_config())
-        gru.train(populations[0], os.path.join(run_dir, OWN))
-        gru.train(population, os.path.join(run_dir, STRANGERS))
-        own, strangers = RNNLearner.load(os.path.join(run_dir, OWN)), RNNLearner.load(os.path.join(run_dir, STRANGERS))
+        for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
+            learner.train(people, os.path.join(run_dir, part))
+        own, strangers = (self.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         directory = os.path.join(run_dir, GATE)
         classifier = load_familiarity(directory)
         if classifier is None:  # a killed fit starts again: its data and steps are seeded
             classifier = fit_familiarity(self.config, population, [own, strangers], directory)
-        return GatedPolicy(own, strangers, classifier, self.config.gate_threshold, self.config.gate_labels)
+        return GatedPolicy(own, strangers, classifier, self.config.gate_threshold, self.config.gate_labels, self.member_name)
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:
-        own, strangers = (RNNLearner.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
+        own, strangers = (cls.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         classifier = load_familiarity(os.path.join(run_dir, GATE))
         if classifier is None:
             raise ValueError(f"{run_dir}: the gate's familiarity classifier ({GATE}/) has not been saved yet; train the run to the end")
         learner, _ = read_run_info(run_dir)
-        return GatedPolicy(own, strangers, classifier, learner.config.gate_threshold, learner.config.gate_labels)
+        return GatedPolicy(own, strangers, classifier, learner.config.gate_threshold, learner.config.gate_labels, cls.member_name)
+
+
+@register_learner
+class RMAGateLearner(GateLearner):
+    """The gate between RMA's policy read by its own people's adapter and by every draw's people's."""
+
+    name = "rma-gate"
+    config_class = RMAGateConfig
+    member_class = RMAParam
+    member_name = "adapter"
+
+    def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
+        """``rma-param`` on the own draw, and on the union with its adapter fitted with every draw's people (both
+        phase 1s with the own draw's people)."""
+        return ((RMAParam(self.config.rma_config("own")), population.populations[0]),
+                (RMAParam(self.config.rma_config("partners")), population))
