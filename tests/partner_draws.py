@@ -3,6 +3,8 @@ replaced, for tests of the learners that train with partner draws."""
 
 from types import SimpleNamespace
 
+import numpy as np
+
 
 class RenamedDraw:
     """``population``'s members under other ids (``prefix/``); ``human``, if given, replaces each
@@ -23,3 +25,15 @@ class RenamedDraw:
 
     def expert(self, member):
         return self._population.expert(self._members[member.id])
+
+
+def other_people(original):
+    """Other people at the same tasks (a ``RenamedDraw`` ``human``): a human that pushes one way whatever it sees."""
+    return lambda obs: np.full_like(np.asarray(original(obs), dtype=np.float64), 0.8)
+
+
+def log_rows(path):
+    """A training log's rows (``log.csv``, ``adapter_log.csv``) without their timings: what a seeded run repeats."""
+    lines = path.read_text().splitlines()
+    keep = [i for i, name in enumerate(lines[0].split(",")) if name != "seconds"]
+    return [[row.split(",")[i] for i in keep] for row in lines[1:]]

@@ -15,7 +15,7 @@ import torch  # noqa: E402
 from assistive_marl.randomness import derive_seed  # noqa: E402
 from learners.gate import GateConfig, GatedPolicy, GateLearner  # noqa: E402
 from learners.mixed_draws import PopulationUnion  # noqa: E402
-from partner_draws import RenamedDraw  # noqa: E402
+from partner_draws import RenamedDraw, log_rows, other_people  # noqa: E402
 
 TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "seed": 2}
 
@@ -93,10 +93,6 @@ def test_presets_train_the_gate_only_with_partner_draws():
         Preset(specs=("itch-mini",), learners=("rnn", "gate"), seeds=(0, 1, 2), draws=True)
 
 
-def _strangers(original):
-    """Other people at the same tasks: a human that pushes one way whatever it sees."""
-    return lambda obs: np.full_like(np.asarray(original(obs), dtype=np.float64), 0.8)
-
 
 def test_the_gate_trains_the_rnn_learners_grus_and_tells_its_own_people_from_strangers(mini_archive, tmp_path):
     from learners.api import load_policy
@@ -105,7 +101,7 @@ def test_the_gate_trains_the_rnn_learners_grus_and_tells_its_own_people_from_str
     from populations.archive import Population
 
     population = Population.load(mini_archive)
-    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=_strangers)])
+    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=other_people)])
     config = GateConfig(**TINY, gate_own_scenes=8, gate_stranger_scenes=8, gate_iterations=60, gate_batch=64)
     policy = GateLearner(config).train(union, str(tmp_path / "gate"))
     assert isinstance(policy, GatedPolicy)
@@ -195,22 +191,17 @@ def test_the_rma_gate_reads_one_policy_with_its_own_peoples_adapter_or_every_dra
     from populations.archive import Population
 
     population = Population.load(mini_archive)
-    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=_strangers)])
+    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=other_people)])
     knobs = {**TINY, "adapter_iterations": 2, "gate_own_scenes": 8, "gate_stranger_scenes": 8, "gate_iterations": 20,
              "gate_batch": 64}
     config = make_config("rma-gate", knobs)
     assert config.gate_labels == "return"  # its classifier asks which member will score more by default
     get_learner("rma-gate")(config).train(union, str(tmp_path / "gate"))
 
-    def rows(path):  # a log's rows without their timings
-        lines = path.read_text().splitlines()
-        keep = [i for i, name in enumerate(lines[0].split(",")) if name != "seconds"]
-        return [[row.split(",")[i] for i in keep] for row in lines[1:]]
-
     # the two members share phase 1 (the policy at the true task, with the own draw's people) and differ in phase 2
     own, strangers = tmp_path / "gate" / "own", tmp_path / "gate" / "strangers"
-    assert rows(own / "log.csv") == rows(strangers / "log.csv")
-    assert rows(own / "adapter_log.csv") != rows(strangers / "adapter_log.csv")
+    assert log_rows(own / "log.csv") == log_rows(strangers / "log.csv")
+    assert log_rows(own / "adapter_log.csv") != log_rows(strangers / "adapter_log.csv")
     assert checkpoint_extra(str(tmp_path / "gate" / "gate"))["figures"]["labels"] == "return"
     loaded = load_policy(str(tmp_path / "gate"))
     assert isinstance(loaded, GatedPolicy) and loaded.latent_name == "own adapter better"

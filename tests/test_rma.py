@@ -76,18 +76,14 @@ def test_the_deployed_policy_never_reads_the_factors(mini_archive, tmp_path):
     torch.testing.assert_close(torch.as_tensor(action), expected)
 
 
-def _strangers(original):
-    """Other people at the same tasks: a human that pushes one way whatever it sees."""
-    return lambda obs: np.full_like(np.asarray(original(obs), dtype=np.float64), 0.8)
-
 
 def test_an_adapter_fitted_with_partners_meets_every_draw_while_the_policy_trains_with_the_own(mini_archive, tmp_path, monkeypatch):
     import learners.rma as rma
     from learners.mixed_draws import PopulationUnion
-    from partner_draws import RenamedDraw
+    from partner_draws import RenamedDraw, log_rows, other_people
 
     population = Population.load(mini_archive)
-    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=_strangers)])
+    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=other_people)])
     met, pool = [], rma.ScenePool
     monkeypatch.setattr(rma, "ScenePool", lambda people, *args, **kwargs: met.append(people) or pool(people, *args, **kwargs))
     knobs = {**TINY, "adapter_iterations": 2}
@@ -96,14 +92,9 @@ def test_an_adapter_fitted_with_partners_meets_every_draw_while_the_policy_train
     get_learner("rma-param")(make_config("rma-param", knobs)).train(population, str(tmp_path / "own"))
     assert met == [union, population]
 
-    def rows(path):  # a log's rows without their timings
-        lines = path.read_text().splitlines()
-        keep = [i for i, name in enumerate(lines[0].split(",")) if name != "seconds"]
-        return [[row.split(",")[i] for i in keep] for row in lines[1:]]
-
     # phase 1 is the rma-param run on the own draw alone, step for step; phase 2 fits phi on other data
-    assert rows(tmp_path / "partners" / "log.csv") == rows(tmp_path / "own" / "log.csv")
-    partners, own = rows(tmp_path / "partners" / "adapter_log.csv"), rows(tmp_path / "own" / "adapter_log.csv")
+    assert log_rows(tmp_path / "partners" / "log.csv") == log_rows(tmp_path / "own" / "log.csv")
+    partners, own = log_rows(tmp_path / "partners" / "adapter_log.csv"), log_rows(tmp_path / "own" / "adapter_log.csv")
     assert len(partners) == len(own) == 2 and partners != own
     assert load_policy(str(tmp_path / "partners")).model.in_keys == ("history", "observation")
 
