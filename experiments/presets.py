@@ -166,9 +166,13 @@ PRESETS = {
                   "rma-param": ("rma-param", {}),  # RMA's policy at the true task, its adapter fitted with its own people
                   # RMA's policy with its own people at the true task, its adapter reading the task with every draw's people
                   "rma-adapter-partners": ("rma-param", {"adapter_people": "partners"}),
-                  "rma-gate": ("rma-gate", {})},  # that policy read by either adapter, chosen per scene by which scores more
+                  "rma-gate": ("rma-gate", {}),  # that policy read by either adapter, chosen per scene by which scores more
+                  "rma-teacher": ("rma-teacher", {}),  # that policy on the true task: a bound on any reader, not a robot
+                  # its readers reading the last 32 steps instead of 4
+                  "rma-param-w32": ("rma-param", {"window": 32}),
+                  "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
-                       "gate-return", "rma-adapter-partners", "rma-gate"),
+                       "gate-return", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built

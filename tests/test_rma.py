@@ -107,3 +107,30 @@ def test_an_adapter_with_partners_is_refused_without_draws_or_with_member_ids(mi
         get_learner("rma-onehot")(make_config("rma-onehot", {**TINY, "adapter_people": "partners"})).train(population, str(tmp_path / "b"))
     with pytest.raises(ValueError, match="adapter_people"):
         make_config("rma-param", {**TINY, "adapter_people": "everyone"})
+
+
+def test_the_teacher_is_phase_one_acting_on_the_true_factors(mini_archive, tmp_path):
+    from partner_draws import log_rows
+
+    population = Population.load(mini_archive)
+    get_learner("rma-teacher")(make_config("rma-teacher", TINY)).train(population, str(tmp_path / "teacher"))
+    get_learner("rma-param")(make_config("rma-param", {**TINY, "adapter_iterations": 1})).train(population, str(tmp_path / "param"))
+    assert log_rows(tmp_path / "teacher" / "log.csv") == log_rows(tmp_path / "param" / "log.csv")  # rma-param's phase 1
+    assert not (tmp_path / "teacher" / "adapter").exists()  # and no phase 2
+
+    teacher = load_policy(str(tmp_path / "teacher"))
+    env = FrozenHumanVectorEnv(population, "test", 3, seed=2)  # held-out task values: the factors come from the scenes
+    obs, _ = env.reset(seed=2)
+    teacher.attach(env)
+    teacher.reset(3)
+    action = teacher.act(obs)
+    with torch.no_grad():
+        z = teacher.model.factor_encoder(teacher.model.factors(env.privileged()))
+        expected = torch.tanh(teacher.model.actor_net.head(torch.cat((torch.as_tensor(obs), z), dim=-1))[0])
+    torch.testing.assert_close(torch.as_tensor(teacher.latent()), z)  # its latent is the true z
+    torch.testing.assert_close(torch.as_tensor(action), expected)
+    env.close()
+
+    unattached = load_policy(str(tmp_path / "teacher"))
+    with pytest.raises(ValueError, match="needs the scenes it plays attached"):
+        unattached.act(obs)

@@ -19,6 +19,11 @@ the own draw's people alone, so it keeps what it knows of acting at a known task
 phase 2 fits phi with every draw's people, so that reading the task from a person's actions is not
 learned from one draw's conventions. The factors (the task and C_H) mean the same in every draw of a
 spec; a one-hot member id does not, so ``rma-onehot`` refuses it.
+
+``rma-teacher`` is ``rma-param``'s phase 1 alone, deployed as trained: pi(o_t, mu(e)) with the scene's
+true factors (:class:`TeacherPolicy`). It reads what a deployed robot never sees, so it is a bound, not
+a robot: what ``rma-param``'s policy scores with a reader that makes no error (docs/new-people.md's
+candidate 8). With the same seed and people its network is ``rma-param``'s before phase 2.
 """
 
 from __future__ import annotations
@@ -45,7 +50,8 @@ from learners.model import FeatureActor, RobotModel, with_dims
 from learners.policy import TrainedPolicy
 from learners.trainer import TrainedLearner, TrainerConfig
 
-__all__ = ["RMAArch", "RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "train_adapter"]
+__all__ = ["RMAArch", "RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "RMATeacher", "TeacherPolicy",
+           "train_adapter"]
 
 
 @dataclasses.dataclass
@@ -157,6 +163,22 @@ class _StudentRollout(TrainedPolicy):
             self.targets.append(by_blocks(self.model.factor_encoder, (factors,), self.keys(factors.shape[0])))
 
 
+class TeacherPolicy(TrainedPolicy):
+    """RMA's teacher deployed: it acts on pi(o_t, mu(e)), e the privileged factors of the scenes it is
+    attached to (:meth:`FrozenHumanVectorEnv.privileged`); its latent is the true z = mu(e)."""
+
+    def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
+        privileged = getattr(self.env, "privileged", None)
+        if privileged is None:
+            raise ValueError(f"rma-teacher acts on the scenes' privileged factors (the task and C_H), so it needs the scenes it plays "
+                             f"attached (a FrozenHumanVectorEnv); got {type(self.env).__name__}")
+        factors = self.model.factors(privileged())
+        if factors.shape[0] != observation.shape[0]:
+            raise ValueError(f"rma-teacher: {observation.shape[0]} observations for {factors.shape[0]} attached scenes")
+        self.inputs = (*super()._inputs(observation), factors)
+        return self.inputs
+
+
 def train_adapter(learner: "RMALearner", model: RMAModel, population: HumanPopulation, run_dir: str) -> None:
     """Phase 2: regress phi(window) onto the frozen teacher's z on the student's own rollouts (resumable)."""
     config = learner.config
@@ -246,6 +268,22 @@ class RMALearner(TrainedLearner):
 class RMAParam(RMALearner):
     name = "rma-param"
     factors = "param"
+
+
+@register_learner
+class RMATeacher(RMALearner):
+    """Phase 1 alone, deployed with the true factors: a bound on any reader of this policy, not a robot."""
+
+    name = "rma-teacher"
+    factors = "param"
+
+    def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
+        teacher = super(RMALearner, self).train(self._phase_one_people(population), run_dir)  # the trainer's, no phase 2
+        return TeacherPolicy(teacher.model)
+
+    @classmethod
+    def load(cls, run_dir: str) -> TrainedPolicy:
+        return TeacherPolicy(super(RMALearner, cls).load(run_dir).model)
 
 
 @register_learner
