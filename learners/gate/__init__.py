@@ -92,8 +92,9 @@ class RMAGateConfig(GateKnobs, RMAConfig):
 
 
 class GatedPolicy:
-    """The own GRU with the people the classifier calls familiar, the strangers' GRU with the rest
-    (per scene, from the classifier's mean logit over the episode's steps after the first)."""
+    """The own member (the own GRU, or RMA's own reader) with the people the classifier calls familiar,
+    the strangers' member with the rest (per scene, from the classifier's mean logit over the episode's
+    steps after the first)."""
 
     #: what ``play`` calls its latent, by the classifier's labels: the probability that the person is one of its
     #: own, or that the own GRU scores more with them

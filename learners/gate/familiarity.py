@@ -12,7 +12,8 @@ from the same start, its windows (from both) are labelled 1 where the own GRU's 
 the strangers' GRU's, and mini-batches draw windows in proportion to the scene's return gap, so the
 fit minimizes the return the choice loses rather than the people it misnames. It saves one checkpoint in
 the gate's folder (:mod:`learners.rl.checkpoint`: safetensors, written atomically), with the fit's
-figures in its ``extra`` and a one-row ``log.csv`` beside it (the fit's seconds).
+figures in its ``extra`` and a one-row ``log.csv`` beside it (the fit's seconds). "The GRUs" here are
+the gate's two members: ``rma-gate``'s are two RMA runs.
 """
 
 from __future__ import annotations
