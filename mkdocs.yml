@@ -78,7 +78,10 @@ nav:
       - The quick preset: results.md
       - The standard preset: results-standard.md
       - Online adaptation: online-adaptation.md
-      - New people: new-people.md
+      - New people:
+          - The verdict and the plan: new-people.md
+          - "Candidates 1-5: the task and more partners": new-people-task-and-partners.md
+          - "Candidates 6-8: the gates and RMA's readers": new-people-gates-and-rma.md
       - Records (dated tables):
           - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
           - "Protocol, reacher-far: 10 replicates": data/protocol-reacher-far.md
