@@ -170,9 +170,14 @@ PRESETS = {
                   "rma-teacher": ("rma-teacher", {}),  # that policy on the true task: a bound on any reader, not a robot
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
-                  "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"})},
+                  "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
+                  # its readers fitted 5x as long (phase 2's loss still falls at the standard 20 iterations), and the gate between them
+                  "rma-param-a100": ("rma-param", {"adapter_iterations": 100}),
+                  "rma-adapter-partners-a100": ("rma-param", {"adapter_iterations": 100, "adapter_people": "partners"}),
+                  "rma-gate-a100": ("rma-gate", {"adapter_iterations": 100})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
-                       "gate-return", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32"),
+                       "gate-return", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
+                       "rma-adapter-partners-a100", "rma-gate-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built
