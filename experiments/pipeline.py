@@ -104,9 +104,11 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
 
 
 def training_seconds(run_dir: str) -> float:
-    """A job's training time over every invocation: its training log's, and those of the runs a
-    composite learner keeps in its sub-folders (the gate's two GRUs and its classifier)."""
-    logs = [os.path.join(run_dir, "log.csv"), *sorted(glob.glob(os.path.join(run_dir, "*", "log.csv")))]
+    """A job's training time over every invocation: its training log's and its second phase's (RMA's
+    ``adapter_log.csv``), and those of the runs a composite learner keeps in its sub-folders (the gate's
+    two members and its classifier)."""
+    logs = [path for folder in (run_dir, os.path.join(run_dir, "*")) for name in ("log.csv", "adapter_log.csv")
+            for path in sorted(glob.glob(os.path.join(folder, name)))]
     return sum(logged_seconds(path) for path in logs)
 
 

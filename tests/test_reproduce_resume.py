@@ -195,3 +195,19 @@ def test_an_exported_unfinished_job_resumes_from_its_checkpoint(mini_archive, tm
         [f"ckpt-{steps[1]:08d}.json", f"ckpt-{steps[1]:08d}.safetensors", "latest.json"]
     assert main(["export", "--unfinished", str(cut), str(again)]) == 0  # an unfinished copy never goes over a finished one
     assert (again / "runs" / "itch-mini" / "mlp-s0" / "evaluation.json").exists()
+
+
+def test_a_jobs_training_time_counts_every_phase_and_member(tmp_path):
+    from experiments.pipeline import training_seconds
+
+    def log(path, *seconds):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("iteration,seconds\n" + "".join(f"{i},{s}\n" for i, s in enumerate(seconds)))
+
+    log(tmp_path / "log.csv", 1, 2)  # phase 1
+    log(tmp_path / "adapter_log.csv", 3)  # RMA's phase 2
+    log(tmp_path / "own" / "log.csv", 4)  # a gate's members, each with its two phases, and its classifier
+    log(tmp_path / "own" / "adapter_log.csv", 5)
+    log(tmp_path / "gate" / "log.csv", 6)
+    (tmp_path / "gate" / "notes.csv").write_text("iteration,seconds\n0,100\n")  # not a training log
+    assert training_seconds(str(tmp_path)) == pytest.approx(21.0)
