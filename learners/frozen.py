@@ -169,6 +169,9 @@ class FrozenHumanVectorEnv:
     def privileged(self) -> dict[str, np.ndarray]:
         """What a deployed robot never sees, for learners that train on it (RMA's factors): each scene's
         task vector [B, task_dim], its human's action penalty C_H [B] and its member index [B]."""
+        if len(self.vector.envs) != self.num_envs:
+            raise ValueError(f"privileged: this env holds {len(self.vector.envs)} of its {self.num_envs} scenes (closed?); "
+                             "the factors are read from open scenes")
         return {
             "task": np.stack([scene.task for scene in self.vector.envs]).astype(np.float32),
             "human_action_penalty": np.array([float(self.members[i].condition["human_action_penalty"]) for i in self._assigned],

@@ -166,6 +166,10 @@ def ray_cluster(tmp_path_factory):
     import subprocess
     import sys
 
+    # Ray 2.61 asks `ray start` for an authentication token by default; this one-machine test cluster runs
+    # without one, and its client (this process, before it imports Ray) must say so too
+    client = pytest.MonkeyPatch()
+    client.setenv("RAY_AUTH_MODE", "disabled")
     pytest.importorskip("ray")
     from assistive_marl.determinism import NATIVE_VARIABLE, PINNED_CPU_PATHS
     from assistive_marl.vector import SCENE_BUDGET_VARIABLE
@@ -182,3 +186,4 @@ def ray_cluster(tmp_path_factory):
         yield f"127.0.0.1:{port}"
     finally:
         subprocess.run([ray, "stop", "--force"], env=clean, capture_output=True, timeout=120)
+        client.undo()

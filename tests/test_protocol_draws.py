@@ -24,7 +24,8 @@ def test_presets_with_draws_name_each_replicate_its_population():
     spec = population_spec(protocol, "reacher-far@3")
     assert (spec.name, spec.seeds, spec.human_action_penalties) == ("reacher-far@3", (3,), (0.5, 3.0))  # its own co-opt seed
     assert {label: config["window"] for label, (_, config) in protocol.variants.items() if "window" in config} == {
-        "belief-w32": 32, "rnn-w32": 32}  # the long-window GRU beside the default one: issue 40's control
+        "belief-w32": 32, "rnn-w32": 32,  # the long-window GRU beside the default one: issue 40's control
+        "rma-param-w32": 32, "rma-adapter-partners-w32": 32}  # RMA's readers of 32 steps (candidate 8)
     assert person_population(protocol, "itch-d2@9", 9) == "itch-d2@0" and person_population(PRESETS["standard"], "itch-d2", 0) is None
     screen = PRESETS["new-people-screen"]  # docs/new-people.md: longer memory, on the shipped draws 0-2
     assert screen.seeds == (0, 1, 2) and {label: config["window"] for label, (_, config) in screen.variants.items() if "window" in config} == {

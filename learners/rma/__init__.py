@@ -167,6 +167,8 @@ class TeacherPolicy(TrainedPolicy):
     """RMA's teacher deployed: it acts on pi(o_t, mu(e)), e the privileged factors of the scenes it is
     attached to (:meth:`FrozenHumanVectorEnv.privileged`); its latent is the true z = mu(e)."""
 
+    reads_scenes = True  #: acts only inside a rollout, on the scenes it is attached to (their true factors)
+
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         privileged = getattr(self.env, "privileged", None)
         if privileged is None:
