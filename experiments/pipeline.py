@@ -145,6 +145,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
         out = evaluate_learner(learner, policy, population, episodes, adapters=plan, adapt_members=adapt_members)
         if person_archive is not None:
             out.update(evaluate_people(policy, Population.load(person_archive), episodes, learner.config.seed, person_draw))
+        if learner.privileged:  # a bound that reads the true task, not a robot (its rows' kind in the tables)
+            out["privileged"] = True
         if partner_archives:  # which draws' humans it trained with beside its own (archive folders are named by draw)
             out["partner_draws"] = [os.path.basename(os.path.normpath(path)) for path in partner_archives]
     out.update(peak.record())

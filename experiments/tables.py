@@ -80,6 +80,13 @@ def _std(values: list[float]) -> float:
     return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
 
 
+def _privileged_learner(robot: str) -> bool:
+    """Whether ``robot`` names a registered learner that reads the true task at deployment (Learner.privileged)."""
+    from learners.api import get_learner, list_learners
+
+    return robot in list_learners() and get_learner(robot).privileged
+
+
 def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Rows per (spec, robot, split) with normalized reward and task metric over seeds; and the
     difference of every pair of learners' means with the pooled std, per spec and split."""
@@ -87,8 +94,11 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
     draws: dict[tuple[str, str, str], list[str | None]] = {}  # per row, each run's population draw (None: no draws)
     runs: dict[tuple[str, str, str], list[str]] = {}  # per row, the jobs its runs come from
     metric_names: dict[str, str] = {}
+    bounds = set()  # rows of a privileged learner (flagged by its job; named after it for jobs evaluated before the flag)
     for key, value in sorted(results.items()):
         population, robot, seed = key
+        if value.get("privileged") or _privileged_learner(robot):
+            bounds.add(robot)
         spec = base_spec(population)  # a row gathers a spec's draws: each run normalized by its own draw's references
         labels = adapter_labels(value)
         (adapted, same), (online, online_same) = labels["between"], labels["within"]
@@ -125,7 +135,8 @@ def summarize(results: dict[JobKey, Any]) -> tuple[list[dict[str, Any]], list[di
         scores, metrics, pooled = ([v[k] for v in values] for k in range(3))
         points[(spec, robot, shown)] = np.array(pooled)
         estimate = mean_interval(pooled)
-        rows.append({"spec": spec, "robot": robot, "kind": "reference" if robot in REFERENCES else "learner",
+        kind = "reference" if robot in REFERENCES else "bound" if robot.split("+")[0].split("@")[0] in bounds else "learner"
+        rows.append({"spec": spec, "robot": robot, "kind": kind,
                      "split": shown, "mean": float(np.mean(scores)), "std": _std(scores),
                      "seeds": len(scores), "metric": metric_names[spec], "metric_mean": float(np.mean(metrics)),
                      "metric_std": _std(metrics), "pooled_mean": float(np.mean(pooled)), "pooled_std": _std(pooled),

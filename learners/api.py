@@ -97,6 +97,9 @@ class Learner(abc.ABC):
     #: trains only with the humans of several population draws (a PopulationUnion, own draw first):
     #: a preset trains it as a ``partner_draws`` row, and "every learner" leaves it out
     needs_partners: ClassVar[bool] = False
+    #: reads at deployment what a deployed robot never sees (the scene's true task): a bound, not a robot;
+    #: its tables' rows are kind "bound", left out of the learners' differences and headroom
+    privileged: ClassVar[bool] = False
 
     def __init__(self, config: LearnerConfig | None = None) -> None:
         config = config if config is not None else self.config_class()

@@ -311,3 +311,13 @@ def test_headroom_marks_splits_that_cannot_separate_learners():
     assert "goal-blind robot reaches 0.50" in room[("s", "OOD")]["why_not"]
     assert room[("t", "IND")]["separates"] and room[("t", "OOD")]["separates"] and room[("t", "OOD")]["goal_blind"] is None
     assert not room[("u", "OOD")]["separates"] and "no learner clears the goal-blind robot (0.12) by 0.1" in room[("u", "OOD")]["why_not"]
+
+
+def test_a_privileged_learners_rows_are_a_bound_left_out_of_the_headroom():
+    from experiments.tables import _privileged_learner, headroom
+
+    assert _privileged_learner("rma-teacher") and not _privileged_learner("rma-param") and not _privileged_learner("expert")
+    rows = [{"spec": "s", "split": "IND", "robot": robot, "kind": kind, "pooled_mean": score}
+            for robot, kind, score in (("rma-teacher", "bound", 1.01), ("rnn", "learner", 0.7), ("zero", "reference", 0.0))]
+    (cell,) = headroom(rows)
+    assert cell["best"] == "rnn" and cell["separates"]  # the bound at 1.01 would have put the split at its ceiling

@@ -278,6 +278,7 @@ class RMATeacher(RMALearner):
 
     name = "rma-teacher"
     factors = "param"
+    privileged = True
 
     def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
         teacher = super(RMALearner, self).train(self._phase_one_people(population), run_dir)  # the trainer's, no phase 2
