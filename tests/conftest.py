@@ -4,6 +4,12 @@ from assistive_marl.determinism import pin_cpu_paths
 
 pin_cpu_paths()
 
+import os
+
+# Ray 2.61 asks for an authentication token by default, of `ray start` and of every client; the suite's
+# clusters run on this one machine without one. Set before anything imports Ray, which reads it once.
+os.environ.setdefault("RAY_AUTH_MODE", "disabled")
+
 import numpy as np
 import pytest
 
@@ -166,10 +172,6 @@ def ray_cluster(tmp_path_factory):
     import subprocess
     import sys
 
-    # Ray 2.61 asks `ray start` for an authentication token by default; this one-machine test cluster runs
-    # without one, and its client (this process, before it imports Ray) must say so too
-    client = pytest.MonkeyPatch()
-    client.setenv("RAY_AUTH_MODE", "disabled")
     pytest.importorskip("ray")
     from assistive_marl.determinism import NATIVE_VARIABLE, PINNED_CPU_PATHS
     from assistive_marl.vector import SCENE_BUDGET_VARIABLE
@@ -186,4 +188,3 @@ def ray_cluster(tmp_path_factory):
         yield f"127.0.0.1:{port}"
     finally:
         subprocess.run([ray, "stop", "--force"], env=clean, capture_output=True, timeout=120)
-        client.undo()
