@@ -168,16 +168,27 @@ class TeacherPolicy(TrainedPolicy):
     attached to (:meth:`FrozenHumanVectorEnv.privileged`); its latent is the true z = mu(e)."""
 
     reads_scenes = True  #: acts only inside a rollout, on the scenes it is attached to (their true factors)
+    _factors: torch.Tensor | None = None  #: the episode's factors, read at its first step (the task and C_H hold)
+
+    def reset(self, num_envs: int) -> None:
+        super().reset(num_envs)
+        self._factors = None
+
+    def start_episode(self, new_human: np.ndarray) -> None:
+        super().start_episode(new_human)
+        self._factors = None
 
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
-        privileged = getattr(self.env, "privileged", None)
-        if privileged is None:
-            raise ValueError(f"rma-teacher acts on the scenes' privileged factors (the task and C_H), so it needs the scenes it plays "
-                             f"attached (a FrozenHumanVectorEnv); got {type(self.env).__name__}")
-        factors = self.model.factors(privileged())
-        if factors.shape[0] != observation.shape[0]:
-            raise ValueError(f"rma-teacher: {observation.shape[0]} observations for {factors.shape[0]} attached scenes")
-        self.inputs = (*super()._inputs(observation), factors)
+        inputs = super()._inputs(observation)
+        if self._factors is None:
+            privileged = getattr(self.env, "privileged", None)
+            if privileged is None:
+                raise ValueError(f"rma-teacher acts on the scenes' privileged factors (the task and C_H), so it needs the scenes it "
+                                 f"plays attached (a FrozenHumanVectorEnv); got {type(self.env).__name__}")
+            self._factors = self.model.factors(privileged())
+        if self._factors.shape[0] != observation.shape[0]:
+            raise ValueError(f"rma-teacher: {observation.shape[0]} observations for {self._factors.shape[0]} attached scenes")
+        self.inputs = (*inputs, self._factors)
         return self.inputs
 
 
