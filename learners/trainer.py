@@ -28,6 +28,7 @@ import contextlib
 import dataclasses
 import logging
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Iterator
@@ -44,7 +45,7 @@ try:
 except ModuleNotFoundError as err:  # the env library alone was installed
     raise missing_extra(err, "learners (the shared trainer)") from err
 
-from assistive_marl.files import remove_orphans
+from assistive_marl.files import STAGING_MARK, atomic_path, fsync_directory, remove_orphans, sync_tree
 from assistive_marl.locks import directory_lock
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
@@ -59,7 +60,8 @@ from learners.rl.ppo import ppo_update
 from learners.rl.ppo_config import PPOConfig
 from learners.rollout import ScenePool, play_episode
 
-__all__ = ["TrainedLearner", "TrainerConfig", "TrainingHooks", "collect", "partner_label_weight", "train_robot", "training_setup", "update"]
+__all__ = ["TrainedLearner", "TrainerConfig", "TrainingHooks", "collect", "copy_training", "partner_label_weight", "train_robot",
+           "training_setup", "update"]
 
 logger = logging.getLogger(__name__)
 
@@ -240,6 +242,27 @@ def claimed_run_dir(run_dir: str, command: str) -> Iterator[None]:
             for orphan in remove_orphans(run_dir):
                 logger.info("removed %s, left by an interrupted write", orphan)
         yield
+
+
+def copy_training(source: str, target: str) -> bool:
+    """Give ``target`` the finished training of the run in ``source`` (its ``checkpoints/`` and ``log.csv``),
+    where ``target`` has no checkpoint yet: training there then resumes at the last iteration, as if it had
+    run, so a run that would train the same network (the same learner config, seed and people) need not.
+    Returns whether it copied. Holds ``target``'s lock; the checkpoints arrive in one rename (a killed copy
+    leaves a staging folder, which the next claim of ``target`` removes)."""
+    if latest_pointer(os.path.join(source, CHECKPOINT_DIR)) is None:
+        raise ValueError(f"{source}: no checkpoint to copy (expected a finished training's {CHECKPOINT_DIR}/)")
+    with claimed_run_dir(target, "copy training"):
+        if os.path.isdir(os.path.join(target, CHECKPOINT_DIR)):
+            return False
+        with atomic_path(os.path.join(target, "log.csv"), fsync=True) as partial:
+            shutil.copyfile(os.path.join(source, "log.csv"), partial)
+        staging = os.path.join(target, CHECKPOINT_DIR + STAGING_MARK + "copy")
+        shutil.copytree(os.path.join(source, CHECKPOINT_DIR), staging)
+        sync_tree(staging)
+        os.rename(staging, os.path.join(target, CHECKPOINT_DIR))
+        fsync_directory(target)
+    return True
 
 
 def _train_locked(learner: TrainedLearner, population: HumanPopulation, run_dir: str, progress: bool,

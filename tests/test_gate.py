@@ -198,9 +198,13 @@ def test_the_rma_gate_reads_one_policy_with_its_own_peoples_adapter_or_every_dra
     assert config.gate_labels == "return"  # its classifier asks which member will score more by default
     get_learner("rma-gate")(config).train(union, str(tmp_path / "gate"))
 
-    # the two members share phase 1 (the policy at the true task, with the own draw's people) and differ in phase 2
+    # the two members share phase 1 (the policy at the true task, with the own draw's people), trained once: the
+    # strangers' member has the own member's log to its timings and its checkpoints to the byte; they differ in phase 2
     own, strangers = tmp_path / "gate" / "own", tmp_path / "gate" / "strangers"
-    assert log_rows(own / "log.csv") == log_rows(strangers / "log.csv")
+    assert (own / "log.csv").read_bytes() == (strangers / "log.csv").read_bytes()
+    assert sorted(p.name for p in (own / "checkpoints").iterdir()) == sorted(p.name for p in (strangers / "checkpoints").iterdir())
+    for path in (own / "checkpoints").glob("*.safetensors"):
+        assert path.read_bytes() == (strangers / "checkpoints" / path.name).read_bytes()
     assert log_rows(own / "adapter_log.csv") != log_rows(strangers / "adapter_log.csv")
     assert checkpoint_extra(str(tmp_path / "gate" / "gate"))["figures"]["labels"] == "return"
     loaded = load_policy(str(tmp_path / "gate"))

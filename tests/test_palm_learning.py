@@ -153,6 +153,29 @@ def test_a_preset_variant_is_a_learner_with_config_changes_and_a_row_of_its_own(
     assert not (tmp_path / "broken" / "populations" / "itch-mini").exists()
 
 
+def test_a_copied_training_resumes_where_its_source_ended(trained_palm, tmp_path):
+    import dataclasses
+
+    from assistive_marl.files import STAGING_MARK
+    from learners.trainer import copy_training
+
+    population, learner, run_dir = trained_palm
+    target = tmp_path / "copy"
+    (target / ("checkpoints" + STAGING_MARK + "copy")).mkdir(parents=True)  # what a killed copy leaves
+    assert copy_training(run_dir, str(target))
+    assert not copy_training(run_dir, str(target))  # a run with checkpoints of its own keeps them
+    assert not list(target.glob("*" + STAGING_MARK + "*"))
+    log = (target / "log.csv").read_bytes()
+    assert log == open(os.path.join(run_dir, "log.csv"), "rb").read()
+    step = json.load(open(target / "checkpoints" / "latest.json"))["step"]
+    get_learner("palm")(dataclasses.replace(learner.config, iterations=step)).train(population, str(target))
+    assert (target / "log.csv").read_bytes() == log  # nothing trained again
+    a, b = load_policy(run_dir).model.state_dict(), load_policy(str(target)).model.state_dict()
+    assert all(torch.equal(a[key], b[key]) for key in a)
+    with pytest.raises(ValueError, match="no checkpoint to copy"):
+        copy_training(str(tmp_path / "nothing"), str(tmp_path / "other"))
+
+
 @pytest.mark.parametrize("name", ["mlp", "rili"])
 def test_resumed_training_equals_uninterrupted(name, mini_archive, tmp_path):
     """Rollout seeds come from the iteration, the RNGs are checkpointed and so is what a rollout carries

@@ -28,15 +28,17 @@ partner draws: a population that is not a union is refused.
 
 ``rma-gate`` (docs/new-people.md's next step after candidate 7) is the same gate between two
 ``rma-param`` runs that share phase 1 (RMA's policy at the true task, trained with the own draw's
-people; the same seed, so the same network) and differ in phase 2: ``own/`` reads the task with an
-adapter fitted with the own draw's people, ``strangers/`` with one fitted with every draw's
-(``adapter_people="partners"``). Its classifier's labels default to ``"return"``.
+people; the same seed, so the same network: trained once, in ``own/``, and copied to ``strangers/``)
+and differ in phase 2: ``own/`` reads the task with an adapter fitted with the own draw's people,
+``strangers/`` with one fitted with every draw's (``adapter_people="partners"``). Its classifier's
+labels default to ``"return"``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -49,6 +51,7 @@ from learners.rl.knobs import knob
 from learners.rl.rows import by_blocks
 from learners.rma import RMAConfig, RMAParam
 from learners.rnn import RNNConfig, RNNLearner
+from learners.trainer import copy_training
 
 __all__ = ["GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner"]
 
@@ -156,6 +159,9 @@ class GateLearner(Learner):
     needs_partners = True
 
     member_class: type[Learner] = RNNLearner  #: the learner of both members (its ``load`` reads them back)
+    #: whether the members' shared trainer runs train the same network (then the strangers' member starts from a
+    #: copy of the own member's: :func:`~learners.trainer.copy_training`)
+    shared_training: ClassVar[bool] = False
     member_name: str = "GRU"  #: what ``play`` calls a member
 
     def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
@@ -170,6 +176,8 @@ class GateLearner(Learner):
                              f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
         write_run_info(run_dir, self)
         for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
+            if part == STRANGERS and self.shared_training:  # trained once, in own/
+                copy_training(os.path.join(run_dir, OWN), os.path.join(run_dir, part))
             learner.train(people, os.path.join(run_dir, part))
         own, strangers = (self.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         directory = os.path.join(run_dir, GATE)
@@ -196,6 +204,7 @@ class RMAGateLearner(GateLearner):
     config_class = RMAGateConfig
     member_class = RMAParam
     member_name = "adapter"
+    shared_training = True  # phase 1: the same config, seed and (own draw's) people in both members
 
     def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
         """``rma-param`` on the own draw, and on the union with its adapter fitted with every draw's people (both
