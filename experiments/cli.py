@@ -148,6 +148,17 @@ def _cmd_latents(args: argparse.Namespace) -> int:
     return 0
 
 
+def draw_list(text: str) -> tuple[int, ...]:
+    """``--draws``: comma-separated replicate numbers (0, 1, ...)."""
+    try:
+        draws = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated draw numbers such as 0,1,2, got {text!r}") from None
+    if not draws:
+        raise argparse.ArgumentTypeError(f"expected at least one draw number, got {text!r}")
+    return draws
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from experiments.pipeline import run_preset
 
@@ -155,7 +166,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     specs = tuple(s.strip() for s in args.specs.split(",") if s.strip()) if args.specs is not None else None
     report = run_preset(args.preset, args.out, backend=args.backend, workers=args.workers, learners=learners,
                         address=args.address, tables_only=args.tables_only, specs=specs,
-                        build_populations=args.build_populations)
+                        build_populations=args.build_populations, draws=args.draws)
     with open(f"{args.out}/results.md", encoding="utf-8") as handle:
         print(handle.read())
     return 0 if report["rows"] else 1
@@ -314,6 +325,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     reproduce.add_argument("--learners", default=None, help="comma-separated learners to train (default: the preset's)")
     reproduce.add_argument("--specs", default=None,
                            help="comma-separated populations of the preset to run (default all), e.g. reacher-far")
+    reproduce.add_argument("--draws", type=draw_list, default=None,
+                           help="with a preset of population draws (protocol): only these replicates, e.g. 0,1,2 for a "
+                                "screen (each still meets the next draw's people, and trains with the others' where its row does)")
     reproduce.add_argument("--out", default="results/quick", help="results directory")
     reproduce.add_argument("--backend", choices=("local", "ray"), default="local",
                            help="where co-optimization runs and training jobs go: local processes, or Ray tasks "

@@ -253,10 +253,13 @@ def seconds_per_frame(manifest: dict[str, Any]) -> float:
 
 def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: int | None = None,
                learners: tuple[str, ...] | None = None, address: str | None = None, tables_only: bool = False,
-               specs: tuple[str, ...] | None = None, build_populations: bool = False) -> dict[str, Any]:
+               specs: tuple[str, ...] | None = None, build_populations: bool = False,
+               draws: tuple[int, ...] | None = None) -> dict[str, Any]:
     """Run (or resume) a preset in ``out``; with ``tables_only``, run nothing and write the tables of the
     jobs finished so far (a running or interrupted directory's snapshot; the latents already drawn).
-    ``learners`` / ``specs``: only these of the preset's rows / populations (default all).
+    ``learners`` / ``specs``: only these of the preset's rows / populations (default all); ``draws``, with a
+    preset of draws, only these replicates' jobs (the other draws' populations are still there for the
+    people a job meets or trains with).
     ``build_populations``: co-optimize under ``out/populations`` the populations the preset would read
     from the archives it names (``Preset.archives``: the zoo's), from the same specs. A run holds
     ``out``'s lock (:mod:`assistive_marl.locks`: a second run on it is refused) and first removes what
@@ -267,6 +270,12 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     if build_populations:
         preset = dataclasses.replace(preset, archives={})
     spec_names = preset_specs(preset, specs)
+    if draws is not None:
+        if not preset.draws:
+            raise ValueError(f"draws: preset {preset_name!r} has no population draws; only a preset of draws (protocol) takes them")
+        unknown = sorted(set(draws) - set(preset.seeds))
+        if unknown or not draws:
+            raise ValueError(f"draws: {unknown or 'none'} not among the preset's; expected some of {list(preset.seeds)}")
     names = tuple(learners or preset_learners(preset))  # row labels: a learner's name, or a variant's label
     check_preset_keys(preset)
     for label, spec_name in itertools.product(names, spec_names):  # an unknown learner or a bad value: refused before any work
@@ -276,15 +285,16 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     if backend == "local" and workers is not None and not tables_only:
         check_workers_fit(workers)
     if tables_only:  # reads a running directory as it stands: its own writes are the tables, each atomic
-        return _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only)
+        return _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only, draws)
     with directory_lock(out, f"reproduce --preset {preset_name}"):
         for orphan in remove_orphans(out):
             logger.info("removed %s, left by an interrupted write", orphan)
-        return _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only)
+        return _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only, draws)
 
 
 def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], names: tuple[str, ...], out: str,
-                backend: str, workers: int | None, address: str | None, tables_only: bool) -> dict[str, Any]:
+                backend: str, workers: int | None, address: str | None, tables_only: bool,
+                draws: tuple[int, ...] | None = None) -> dict[str, Any]:
     """:func:`run_preset`'s stages: populations, references and learner jobs, tables, chart."""
     from populations.build import build_populations
 
@@ -326,6 +336,8 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
     jobs: list[Job] = []
     alone = backend == "local" and workers <= 1  # a job's own bar would write over the pool's and the others'
     for spec_name, archive in archives.items():
+        if draws is not None and draw_index(spec_name) not in draws:
+            continue
         population = Population.load(archive)
         frame_seconds = seconds_per_frame(population.manifest)
         env_class = assistive_marl.spec(population.env_id).load()

@@ -54,6 +54,14 @@ def test_a_run_with_draws_trains_each_seed_on_its_draw_and_meets_the_next(mini_a
     monkeypatch.setitem(pipeline.PRESETS, "draws", preset)
     with pytest.raises(FileNotFoundError, match=r"the archive of 'itch-mini' \(.*nowhere\) has no manifest.json"):
         pipeline.run_preset("draws", str(out), workers=1)
+    with pytest.raises(ValueError, match=r"draws: \[2\] not among the preset's; expected some of \[0, 1\]"):
+        pipeline.run_preset("draws", str(out), workers=1, draws=(1, 2))
+    with pytest.raises(ValueError, match="draws: preset 'smoke' has no population draws"):
+        pipeline.run_preset("smoke", str(out), workers=1, draws=(0,))
+    # a screen of one replicate: draw 1's job alone, meeting draw 0's people; then the rest of the run
+    screen = pipeline.run_preset("draws", str(out), workers=1, build_populations=True, draws=(1,))
+    assert sorted(p.parent.name for p in (out / "runs").glob("*/*/evaluation.json")) == ["mlp-s1"]
+    assert {r["draws"] == ["itch-mini@1"] for r in screen["rows"] if r["robot"] == "mlp"} == {True}
     report = pipeline.run_preset("draws", str(out), workers=1, build_populations=True)
     assert not (tmp_path / "nowhere").exists()
 
@@ -87,3 +95,14 @@ def test_a_run_with_draws_trains_each_seed_on_its_draw_and_meets_the_next(mini_a
     assert rows[("mlp", "OOD-person")]["pooled_mean"] == pytest.approx(np.mean(expected))
     text = (out / "results.md").read_text()
     assert "OOD-person norm. mean return" in text and "OOD-both norm. mean return" in text and "### itch-mini@1" in text
+
+
+def test_draws_on_the_command_line_are_replicate_numbers():
+    import argparse
+
+    from experiments.cli import draw_list
+
+    assert draw_list("0, 2") == (0, 2)
+    for text in ("one", ","):
+        with pytest.raises(argparse.ArgumentTypeError, match="draw number"):
+            draw_list(text)
