@@ -1,0 +1,66 @@
+"""Which member a trained gate lets act, per split, on the protocol's runs (docs/new-people-rma-readers.md).
+
+    python scripts/readings/gate_choices.py RESULTS --spec reacher-far --row rma-gate-a100 --draws 0,1,2
+
+RESULTS is a ``reproduce --preset protocol`` directory whose jobs kept their weights. For each draw,
+the gate plays one episode of ``--scenes`` scenes with IND (the draw's train members), OOD-task (its
+test members) and OOD-person (the next draw's train members) people, and prints the share of steps,
+and of scenes at the last step, where the own member acts (its latent, the probability that the own
+member scores more or that the person is one of its own, at or above 0.5: the default threshold).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+from readings_common import start
+
+SPLITS = (("IND", 0, "train"), ("OOD-task", 0, "test"), ("OOD-person", 1, "train"))  #: (name, draw offset, split)
+
+
+def own_shares(policy, population, split: str, scenes: int, seed: int) -> tuple[float, float]:
+    """(share of steps, share of scenes at the last step) where the gate's own member acts."""
+    from learners.rollout import ScenePool, play_episode
+
+    pool = ScenePool(population, split, scenes, expert_labels=False)
+    chunks = []
+    try:
+        for env, _ in pool.chunks():
+            steps: list[np.ndarray] = []
+            play_episode(env, policy, seed=seed, on_step=lambda step: steps.append(policy.latent()[:, 0].copy()))
+            chunks.append(np.stack(steps, 1))
+    finally:
+        pool.close()
+    own = np.concatenate(chunks) >= 0.5  # [scenes, steps]
+    return float(own.mean()), float(own[:, -1].mean())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("results")
+    parser.add_argument("--spec", required=True, help="a protocol setting, e.g. reacher-far")
+    parser.add_argument("--row", required=True, help="a gate row of the preset (gate-return, rma-gate, rma-gate-a100)")
+    parser.add_argument("--draws", default="0,1,2", help="comma-separated replicates (population draws)")
+    parser.add_argument("--scenes", type=int, default=32, help="scenes of the one episode the gate plays per split")
+    args = parser.parse_args()
+    start()
+    from experiments.presets import PRESETS, preset_populations
+    from learners.api import load_policy
+    from populations.archive import Population
+
+    protocol = PRESETS["protocol"]
+    archives = preset_populations(protocol, (args.spec,), args.results)
+    for draw in map(int, args.draws.split(",")):
+        people = [Population.load(archives[f"{args.spec}@{(draw + offset) % len(protocol.seeds)}"]) for offset in (0, 1)]
+        policy = load_policy(os.path.join(args.results, "runs", f"{args.spec}@{draw}", f"{args.row}-s{draw}"))
+        shares = {name: own_shares(policy, people[offset], split, args.scenes, seed=7) for name, offset, split in SPLITS}
+        print(f"{args.spec}@{draw} {args.row}: " + " | ".join(
+            f"{name} own member {steps:.2f} of steps, {last:.2f} of scenes at the end" for name, (steps, last) in shares.items()),
+            flush=True)
+
+
+if __name__ == "__main__":
+    main()
