@@ -335,8 +335,10 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
 
     jobs: list[Job] = []
     alone = backend == "local" and workers <= 1  # a job's own bar would write over the pool's and the others'
+    chosen = None if draws is None else {p for p in archives if draw_index(p) in draws}
+    people_of_chosen = set() if chosen is None else {person_population(preset, p, draw_index(p)) for p in chosen}
     for spec_name, archive in archives.items():
-        if draws is not None and draw_index(spec_name) not in draws:
+        if chosen is not None and spec_name not in chosen | people_of_chosen:
             continue
         population = Population.load(archive)
         frame_seconds = seconds_per_frame(population.manifest)
@@ -345,6 +347,8 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
         for reference in references:  # first (seconds each, and every row is normalized by them)
             jobs.append(Job(JobKey(spec_name, reference), _reference_job, reference_path(out, spec_name, reference),
                             inputs=(archive,), args=(reference, preset.eval_episodes), cost=float("inf")))
+        if chosen is not None and spec_name not in chosen:
+            continue  # the people a chosen replicate meets: their references alone (they normalize its OOD-person scores)
         seeds = [draw_index(spec_name)] if preset.draws else preset.seeds  # a draw: its own replicate only
         for label, seed in itertools.product(names, seeds):
             name, config = _job_config(preset, base_spec(spec_name), label, seed)

@@ -62,6 +62,9 @@ def test_a_run_with_draws_trains_each_seed_on_its_draw_and_meets_the_next(mini_a
     screen = pipeline.run_preset("draws", str(out), workers=1, build_populations=True, draws=(1,))
     assert sorted(p.parent.name for p in (out / "runs").glob("*/*/evaluation.json")) == ["mlp-s1"]
     assert {r["draws"] == ["itch-mini@1"] for r in screen["rows"] if r["robot"] == "mlp"} == {True}
+    # its new people's references ran with it (draw 0's, which normalize its OOD-person scores)
+    assert (out / "populations" / "itch-mini@0.expert.json").is_file()
+    assert [r["seeds"] for r in screen["rows"] if r["robot"] == "mlp" and r["split"] == "OOD-person"] == [1]
     report = pipeline.run_preset("draws", str(out), workers=1, build_populations=True)
     assert not (tmp_path / "nowhere").exists()
 
