@@ -42,3 +42,19 @@ def test_the_readings_run_on_a_tiny_population(smoke_run, tmp_path):
 
 def _test_member(manifest: dict) -> str:
     return next(m["id"] for m in manifest["members"] if m["split"] == "test")
+
+
+def test_the_rma_reader_error_is_what_the_hand_gives():
+    import numpy as np
+
+    sys.path.insert(0, READINGS)
+    try:
+        from rma_reader_error import reading
+    finally:
+        sys.path.remove(READINGS)
+    # one scene, two steps, a 1-d z: read 1 then 2 where the teacher's z is 1 then 3
+    read, target = np.array([[[1.0], [2.0]]]), np.array([[[1.0], [3.0]]])
+    found = reading(read, target, trained_mean=np.array([1.0]))
+    assert found["error"] == 0.5  # (0 + 1) / 2 over both steps
+    assert found["error_late"] == 1.0 and found["bias"] == 1.0  # the second half: the last step alone
+    assert found["slope"] == 0.5  # about the trained mean 1: the teacher moved 2, the reader 1
