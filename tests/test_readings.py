@@ -58,3 +58,19 @@ def test_the_rma_reader_error_is_what_the_hand_gives():
     assert found["error"] == 0.5  # (0 + 1) / 2 over both steps
     assert found["error_late"] == 1.0 and found["bias"] == 1.0  # the second half: the last step alone
     assert found["slope"] == 0.5  # about the trained mean 1: the teacher moved 2, the reader 1
+
+
+def test_protocol_pairs_pairs_by_draw_and_takes_the_better_gru(tmp_path):
+    import csv
+
+    scores = {("cand", "IND"): [0.8, 1.0], ("rnn", "IND"): [0.5, 0.9], ("rnn-w32", "IND"): [0.6, 0.6],
+              ("cand", "OOD-person"): [0.6, 0.8]}
+    with open(tmp_path / "results.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, ["spec", "robot", "split", "pooled_per_seed", "draws"])
+        writer.writeheader()
+        for (robot, split), values in scores.items():
+            writer.writerow({"spec": "s", "robot": robot, "split": split, "pooled_per_seed": repr(values), "draws": repr(["s@0", "s@1"])})
+    text = _run("protocol_pairs.py", str(tmp_path), "--spec", "s", "--row", "cand", "--against", "gru")
+    assert "IND        cand 0.900" in text and "- rnn: +0.200" in text  # the better GRU by mean (0.7 against 0.6), paired
+    # keeps 0.7 / 0.9; OOD-person - 0.8 IND per draw: 0.6 - 0.64 and 0.8 - 0.8
+    assert "keeps 0.78 of its IND score" in text and "OOD-person - 0.8 IND -0.020" in text

@@ -16,10 +16,7 @@ import os
 
 import numpy as np
 
-from readings_common import start
-
-SPLITS = (("IND", 0, "train"), ("OOD-task", 0, "test"), ("OOD-person", 1, "train"))  #: (name, draw offset, split)
-
+from readings_common import PROTOCOL_SPLITS, protocol_people, start
 
 def own_shares(policy, population, split: str, scenes: int, seed: int) -> tuple[float, float]:
     """(share of steps, share of scenes at the last step) where the gate's own member acts."""
@@ -47,16 +44,12 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=32, help="scenes of the one episode the gate plays per split")
     args = parser.parse_args()
     start()
-    from experiments.presets import PRESETS, preset_populations
     from learners.api import load_policy
-    from populations.archive import Population
 
-    protocol = PRESETS["protocol"]
-    archives = preset_populations(protocol, (args.spec,), args.results)
     for draw in map(int, args.draws.split(",")):
-        people = [Population.load(archives[f"{args.spec}@{(draw + offset) % len(protocol.seeds)}"]) for offset in (0, 1)]
+        people = protocol_people(args.results, args.spec, draw)
         policy = load_policy(os.path.join(args.results, "runs", f"{args.spec}@{draw}", f"{args.row}-s{draw}"))
-        shares = {name: own_shares(policy, people[offset], split, args.scenes, seed=7) for name, offset, split in SPLITS}
+        shares = {name: own_shares(policy, people[offset], split, args.scenes, seed=7) for name, offset, split in PROTOCOL_SPLITS}
         print(f"{args.spec}@{draw} {args.row}: " + " | ".join(
             f"{name} own member {steps:.2f} of steps, {last:.2f} of scenes at the end" for name, (steps, last) in shares.items()),
             flush=True)

@@ -29,6 +29,20 @@ def results_population(results: str, spec: str) -> Any:
     return Population.load(os.path.join(results, "populations", spec))
 
 
+#: the people a protocol replicate is read with: (split name, offset of their draw from its own, archive split)
+PROTOCOL_SPLITS = (("IND", 0, "train"), ("OOD-task", 0, "test"), ("OOD-person", 1, "train"))
+
+
+def protocol_people(results: str, spec: str, draw: int) -> tuple[Any, Any]:
+    """(its own draw's population, the next draw's: its new people) of a ``reproduce --preset protocol`` replicate."""
+    from experiments.presets import PRESETS, preset_populations
+    from populations.archive import Population
+
+    protocol = PRESETS["protocol"]
+    archives = preset_populations(protocol, (spec,), results)
+    return tuple(Population.load(archives[f"{spec}@{(draw + offset) % len(protocol.seeds)}"]) for offset in (0, 1))
+
+
 def measured(out: str) -> dict[str, Any]:
     """What an earlier invocation wrote to ``out`` (a tool resumes from it), or nothing."""
     if not os.path.isfile(out):

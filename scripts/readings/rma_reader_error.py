@@ -21,10 +21,7 @@ import sys
 
 import numpy as np
 
-from readings_common import start
-
-SPLITS = (("IND", 0, "train"), ("OOD-task", 0, "test"), ("OOD-person", 1, "train"))  #: (name, draw offset, split)
-
+from readings_common import PROTOCOL_SPLITS, protocol_people, start
 
 def reader_steps(policy, population, split: str, scenes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(phi(window), mu(e)), each [scenes, steps, latent], of the deployed reader's episode with ``split``'s people."""
@@ -70,19 +67,15 @@ def main() -> None:
     parser.add_argument("--json", help="also write every reading to this file")
     args = parser.parse_args()
     start()
-    from experiments.presets import PRESETS, preset_populations
     from learners.rma import RMAParam
-    from populations.archive import Population
 
-    protocol = PRESETS["protocol"]
-    archives = preset_populations(protocol, (args.spec,), args.results)
     out: dict[str, dict[str, dict[str, float]]] = {}
     for draw in map(int, args.draws.split(",")):
-        people = [Population.load(archives[f"{args.spec}@{(draw + offset) % len(protocol.seeds)}"]) for offset in (0, 1)]
+        people = protocol_people(args.results, args.spec, draw)
         for row in args.rows.split(","):
             policy = RMAParam.load(os.path.join(args.results, "runs", f"{args.spec}@{draw}", f"{row}-s{draw}"))
             readings, trained_mean = {}, None
-            for name, offset, split in SPLITS:
+            for name, offset, split in PROTOCOL_SPLITS:
                 read, target = reader_steps(policy, people[offset], split, args.scenes, seed=7)
                 readings[name] = reading(read, target, trained_mean)
                 if trained_mean is None:
