@@ -336,9 +336,10 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
     jobs: list[Job] = []
     alone = backend == "local" and workers <= 1  # a job's own bar would write over the pool's and the others'
     chosen = None if draws is None else {p for p in archives if draw_index(p) in draws}
-    people_of_chosen = set() if chosen is None else {person_population(preset, p, draw_index(p)) for p in chosen}
+    # with draws chosen, the populations with jobs: theirs, and the people they meet (for those, the references)
+    kept = None if chosen is None else chosen | {person_population(preset, p, draw_index(p)) for p in chosen}
     for spec_name, archive in archives.items():
-        if chosen is not None and spec_name not in chosen | people_of_chosen:
+        if kept is not None and spec_name not in kept:
             continue
         population = Population.load(archive)
         frame_seconds = seconds_per_frame(population.manifest)

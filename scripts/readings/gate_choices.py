@@ -16,22 +16,20 @@ import os
 
 import numpy as np
 
-from readings_common import PROTOCOL_SPLITS, protocol_people, start
+from experiments.cli import draw_list
+from readings_common import PROTOCOL_SPLITS, over_chunks, protocol_people, start
+
 
 def own_shares(policy, population, split: str, scenes: int, seed: int) -> tuple[float, float]:
     """(share of steps, share of scenes at the last step) where the gate's own member acts."""
-    from learners.rollout import ScenePool, play_episode
+    from learners.rollout import play_episode
 
-    pool = ScenePool(population, split, scenes, expert_labels=False)
-    chunks = []
-    try:
-        for env, _ in pool.chunks():
-            steps: list[np.ndarray] = []
-            play_episode(env, policy, seed=seed, on_step=lambda step: steps.append(policy.latent()[:, 0].copy()))
-            chunks.append(np.stack(steps, 1))
-    finally:
-        pool.close()
-    own = np.concatenate(chunks) >= 0.5  # [scenes, steps]
+    def play(env) -> np.ndarray:
+        steps: list[np.ndarray] = []
+        play_episode(env, policy, seed=seed, on_step=lambda step: steps.append(policy.latent()[:, 0].copy()))
+        return np.stack(steps, 1)
+
+    own = np.concatenate(over_chunks(population, split, scenes, play)) >= 0.5  # [scenes, steps]
     return float(own.mean()), float(own[:, -1].mean())
 
 
@@ -40,13 +38,13 @@ def main() -> None:
     parser.add_argument("results")
     parser.add_argument("--spec", required=True, help="a protocol setting, e.g. reacher-far")
     parser.add_argument("--row", required=True, help="a gate row of the preset (gate-return, rma-gate, rma-gate-a100)")
-    parser.add_argument("--draws", default="0,1,2", help="comma-separated replicates (population draws)")
+    parser.add_argument("--draws", type=draw_list, default=(0, 1, 2), help="comma-separated replicates (population draws)")
     parser.add_argument("--scenes", type=int, default=32, help="scenes of the one episode the gate plays per split")
     args = parser.parse_args()
     start()
     from learners.api import load_policy
 
-    for draw in map(int, args.draws.split(",")):
+    for draw in args.draws:
         people = protocol_people(args.results, args.spec, draw)
         policy = load_policy(os.path.join(args.results, "runs", f"{args.spec}@{draw}", f"{args.row}-s{draw}"))
         shares = {name: own_shares(policy, people[offset], split, args.scenes, seed=7) for name, offset, split in PROTOCOL_SPLITS}

@@ -8,7 +8,9 @@ import argparse
 import json
 import logging
 import os
-from typing import Any, Callable
+from typing import Any, Callable, TypeVar
+
+T = TypeVar("T")
 
 
 def start() -> None:
@@ -41,6 +43,17 @@ def protocol_people(results: str, spec: str, draw: int) -> tuple[Any, Any]:
     protocol = PRESETS["protocol"]
     archives = preset_populations(protocol, (spec,), results)
     return tuple(Population.load(archives[f"{spec}@{(draw + offset) % len(protocol.seeds)}"]) for offset in (0, 1))
+
+
+def over_chunks(population: Any, split: str, scenes: int, play: Callable[[Any], T]) -> list[T]:
+    """``play(env)`` on each chunk of a pool of ``scenes`` scenes with ``split``'s people (the pool closed after)."""
+    from learners.rollout import ScenePool
+
+    pool = ScenePool(population, split, scenes, expert_labels=False)
+    try:
+        return [play(env) for env, _ in pool.chunks()]
+    finally:
+        pool.close()
 
 
 def measured(out: str) -> dict[str, Any]:

@@ -21,35 +21,40 @@ import sys
 
 import numpy as np
 
-from readings_common import PROTOCOL_SPLITS, protocol_people, start
+from experiments.cli import draw_list
+from readings_common import PROTOCOL_SPLITS, over_chunks, protocol_people, start
+
 
 def reader_steps(policy, population, split: str, scenes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(phi(window), mu(e)), each [scenes, steps, latent], of the deployed reader's episode with ``split``'s people."""
     import torch
 
     from learners.rma import _StudentRollout
-    from learners.rollout import ScenePool, play_episode
+    from learners.rollout import play_episode
 
-    pool = ScenePool(population, split, scenes, expert_labels=False)
     student = _StudentRollout(policy.model)
-    windows, targets = [], []
-    try:
-        for env, _ in pool.chunks():
-            student.windows, student.targets = [], []
-            play_episode(env, student, seed=seed, on_step=student.keep)
-            windows.append(torch.stack(student.windows, 1))
-            targets.append(torch.stack(student.targets, 1))
-    finally:
-        pool.close()
+
+    def play(env) -> tuple[torch.Tensor, torch.Tensor]:
+        student.windows, student.targets = [], []
+        play_episode(env, student, seed=seed, on_step=student.keep)
+        return torch.stack(student.windows, 1), torch.stack(student.targets, 1)
+
+    windows, targets = zip(*over_chunks(population, split, scenes, play))
     window, target = torch.cat(windows), torch.cat(targets)
     with torch.no_grad():
         read = policy.model.adapter(window.flatten(0, 1)).reshape(target.shape)
     return read.numpy(), target.numpy()
 
 
+def second_half(steps: np.ndarray) -> np.ndarray:
+    """[scenes, steps, latent] -> the episode's second half, [scenes * steps / 2, latent]."""
+    return steps[:, steps.shape[1] // 2:].reshape(-1, steps.shape[-1])
+
+
 def reading(read: np.ndarray, target: np.ndarray, trained_mean: np.ndarray | None) -> dict[str, float]:
-    half = read.shape[1] // 2
-    late_read, late_target = read[:, half:].reshape(-1, read.shape[-1]), target[:, half:].reshape(-1, target.shape[-1])
+    """The errors of ``read`` against ``target`` ([scenes, steps, latent]); the slope about ``trained_mean``
+    (None: about the target's own second-half mean)."""
+    late_read, late_target = second_half(read), second_half(target)
     centre = late_target.mean(0) if trained_mean is None else trained_mean
     about_target, about_read = late_target - centre, late_read - centre
     return {"error": float(((read - target) ** 2).sum(-1).mean()), "error_late": float(((late_read - late_target) ** 2).sum(-1).mean()),
@@ -62,7 +67,7 @@ def main() -> None:
     parser.add_argument("results")
     parser.add_argument("--spec", required=True, help="a protocol setting, e.g. reacher-far")
     parser.add_argument("--rows", required=True, help="comma-separated rma-param rows of the preset")
-    parser.add_argument("--draws", default="0,1,2", help="comma-separated replicates (population draws)")
+    parser.add_argument("--draws", type=draw_list, default=(0, 1, 2), help="comma-separated replicates (population draws)")
     parser.add_argument("--scenes", type=int, default=32, help="scenes of the one episode each reader plays per split")
     parser.add_argument("--json", help="also write every reading to this file")
     args = parser.parse_args()
@@ -70,7 +75,7 @@ def main() -> None:
     from learners.rma import RMAParam
 
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for draw in map(int, args.draws.split(",")):
+    for draw in args.draws:
         people = protocol_people(args.results, args.spec, draw)
         for row in args.rows.split(","):
             policy = RMAParam.load(os.path.join(args.results, "runs", f"{args.spec}@{draw}", f"{row}-s{draw}"))
@@ -79,7 +84,7 @@ def main() -> None:
                 read, target = reader_steps(policy, people[offset], split, args.scenes, seed=7)
                 readings[name] = reading(read, target, trained_mean)
                 if trained_mean is None:
-                    trained_mean = target[:, target.shape[1] // 2:].reshape(-1, target.shape[-1]).mean(0)
+                    trained_mean = second_half(target).mean(0)  # IND's: the trained range
             out[f"{args.spec}@{draw}/{row}"] = readings
             sys.stdout.write(f"{args.spec}@{draw} {row}: " + " | ".join(
                 f"{name} error {r['error']:.3f} (2nd half {r['error_late']:.3f}) bias {r['bias']:.2f} slope {r['slope']:.2f}"
