@@ -177,14 +177,16 @@ PRESETS = {
                   "rma-gate-a100": ("rma-gate", {"adapter_iterations": 100}),
                   # the same gate asking whose person it sees (own people: the own reader, at any goal), not which scores more
                   "rma-gate-people-a100": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "people"}),
+                  # both classifiers: every draw's reader acts only where both call for it (the own people's reader elsewhere)
+                  "rma-gate-both-a100": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both"}),
                   # the reader of every draw's people, whose loss stops falling at about 0.1: fitted 15x as long, or 4x as wide
                   "rma-adapter-partners-a300": ("rma-param", {"adapter_iterations": 300, "adapter_people": "partners"}),
                   "rma-adapter-partners-h256-a100": ("rma-param", {"adapter_iterations": 100, "adapter_hidden": 256,
                                                                    "adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
                        "gate-return", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
-                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-adapter-partners-a300",
-                       "rma-adapter-partners-h256-a100"),
+                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100",
+                       "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built

@@ -77,6 +77,38 @@ def test_the_gate_acts_by_the_mean_logit_so_far():
     assert GatedPolicy(own, strangers, _LastObservation(), 0.0, labels="return").latent_name == "own GRU better"
 
 
+def test_with_two_classifiers_the_strangers_gru_acts_only_where_both_call_for_it():
+    class _Feature(torch.nn.Module):  # a stand-in classifier: the logit is one entry of the current step's observation
+        window = 2
+
+        def __init__(self, index: int) -> None:
+            super().__init__()
+            self.index = index
+
+        def forward(self, window: torch.Tensor) -> torch.Tensor:
+            return window[:, -1, self.index]
+
+    own, strangers = _Constant(1.0), _Constant(-1.0)
+    own.model.net_config.obs_dim = 2
+    policy = GatedPolicy(own, strangers, [_Feature(0), _Feature(1)], threshold=0.0, labels="both")
+    policy.reset(3)
+    # the first step is the own GRU's, uncounted; then per scene the first classifier's logits 1, -3 | -1, -1 | -2, 4 and
+    # the second's -1, 0 | 2, -4 | -3, 1 give means after one step 1 | -1 | -2 and -1 | 2 | -3 (the larger: 1, 2, -2: own,
+    # own, strangers), after two 1 - 3 = -1 | -1 | 1 and -1/2 | -1 | -1 (the larger: -1/2, -1, 1: strangers, strangers, own)
+    chosen = []
+    for first, second in (([9.0] * 3, [9.0] * 3), ([1.0, -1.0, -2.0], [-1.0, 2.0, -3.0]), ([-3.0, -1.0, 4.0], [0.0, -4.0, 1.0])):
+        action = policy.act(np.stack([first, second], axis=1).astype(np.float32))
+        policy.observe(np.zeros((3, 1)), action)
+        chosen.append(action[:, 0].tolist())
+    assert chosen == [[1.0, 1.0, 1.0], [1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]]
+    np.testing.assert_allclose(policy.latent()[:, 0], 1 / (1 + np.exp([0.5, 1.0, -1.0])), rtol=1e-6)  # of the larger mean
+    assert policy.latent_name == "own GRU chosen"
+    short = _Feature(0)
+    short.window = 3
+    with pytest.raises(ValueError, match="the same window"):
+        GatedPolicy(own, strangers, [_Feature(0), short], threshold=0.0)
+
+
 def test_the_gate_needs_partner_draws(mini_archive, tmp_path):
     from populations.archive import Population
 
@@ -210,3 +242,23 @@ def test_the_rma_gate_reads_one_policy_with_its_own_peoples_adapter_or_every_dra
     loaded = load_policy(str(tmp_path / "gate"))
     assert isinstance(loaded, GatedPolicy) and loaded.latent_name == "own adapter better"
     assert loaded.own.model.in_keys == loaded.strangers.model.in_keys == ("history", "observation")  # no factors when deployed
+
+    # with both labels it fits the classifier by people beside the one by return, from the same data seeds: started
+    # from this run's members and classifier, it fits only the one by people, the network that labels alone would fit
+    import shutil
+
+    from learners.gate.familiarity import fit_familiarity
+
+    shutil.copytree(tmp_path / "gate", tmp_path / "both")
+    (tmp_path / "both" / "learner.json").unlink()
+    both = get_learner("rma-gate")(make_config("rma-gate", {**knobs, "gate_labels": "both"})).train(union, str(tmp_path / "both"))
+    assert checkpoint_extra(str(tmp_path / "both" / "gate-people"))["figures"]["labels"] == "people"
+    by_people = fit_familiarity(dataclasses.replace(config, gate_labels="people"), union, [loaded.own, loaded.strangers],
+                                str(tmp_path / "by-people"))
+    for classifier, alone in zip(both.classifiers, (loaded.classifier, by_people)):
+        for key, value in classifier.state_dict().items():
+            assert torch.equal(value, alone.state_dict()[key]), key
+    reloaded = load_policy(str(tmp_path / "both"))
+    assert len(reloaded.classifiers) == 2 and reloaded.latent_name == "own adapter chosen"
+    with pytest.raises(ValueError, match="gate_labels='both'"):  # one classifier is fitted by one kind of label
+        fit_familiarity(dataclasses.replace(config, gate_labels="both"), union, [loaded.own, loaded.strangers], str(tmp_path / "x"))

@@ -14,13 +14,19 @@ skill with its own. The gate keeps both robots and chooses between them:
   tell the scenes where the own GRU scores at least as much as the strangers' GRU (both play every
   scene from the same start) from the rest, each scene weighted by the return its choice decides.
 
+With ``gate_labels="both"`` both classifiers are fitted (by return in ``gate/``, by people in
+``gate-people/``: the same data seeds, so the same networks as the single-label gates'), and the
+strangers' GRU acts only where both call for it (docs/new-people-rma-readers.md's candidate 11).
+
 Deployed (:class:`GatedPolicy`), the classifier's logit is averaged over the episode so far; at or
-above ``gate_threshold`` the own GRU acts, else the strangers' GRU. At an episode's first step, before
+above ``gate_threshold`` the own GRU acts, else the strangers' GRU (with two classifiers: the own GRU
+where either mean logit is at or above it). At an episode's first step, before
 any of the person's actions is in the window, the logit is not counted (the classifier's data has no
 such window) and the mean is taken as 0: no evidence either way, so the own GRU acts at the default
 threshold. Both GRUs see every step, so each
 has its window whichever acted. The policy's latent is sigmoid of the mean logit: the probability
-that the person is one of its own (or, labelled by return, that the own GRU scores more with them).
+that the person is one of its own (or, labelled by return, that the own GRU scores more with them;
+with two classifiers, of the larger mean logit).
 
 With the same seed and GRU knobs, ``own/`` and ``strangers/`` are the networks the ``rnn`` learner
 trains on the own draw and on the union (the protocol's ``rnn`` and ``rnn-partners`` rows). It needs
@@ -38,7 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import ClassVar
+from typing import ClassVar, Sequence
 
 import numpy as np
 import torch
@@ -53,9 +59,18 @@ from learners.rma import RMAConfig, RMAParam
 from learners.rnn import RNNConfig, RNNLearner
 from learners.trainer import copy_training
 
-__all__ = ["GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner"]
+__all__ = ["CLASSIFIER_LABELS", "GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner",
+           "classifier_dirs"]
 
 OWN, STRANGERS, GATE = "own", "strangers", "gate"  #: the run directory's sub-folders
+#: the classifiers each ``gate_labels`` fits, by their labels; the first is saved in ``gate/``, a second in ``gate-<labels>/``
+CLASSIFIER_LABELS = {"people": ("people",), "return": ("return",), "both": ("return", "people")}
+
+
+def classifier_dirs(run_dir: str, gate_labels: str) -> list[tuple[str, str]]:
+    """(labels, folder) of each classifier a gate with ``gate_labels`` keeps in ``run_dir``."""
+    return [(labels, os.path.join(run_dir, GATE if i == 0 else f"{GATE}-{labels}"))
+            for i, labels in enumerate(CLASSIFIER_LABELS[gate_labels])]
 
 
 @dataclasses.dataclass
@@ -69,7 +84,8 @@ class GateKnobs:
     gate_iterations: int = knob(600, low=1)  #: Adam steps of the classifier
     gate_batch: int = knob(512, low=2)  #: windows per step: half own, half strangers (labelled by return: drawn by the return gap)
     gate_lr: float = knob(1e-3, low=0, low_open=True)  #: the classifier's Adam learning rate
-    gate_labels: str = knob("people", choices=("people", "return"))  #: the classifier's labels: whose person, or which GRU scored more
+    #: the classifier's labels: whose person, which GRU scored more, or both (two classifiers; the strangers' GRU where both call for it)
+    gate_labels: str = knob("people", choices=tuple(CLASSIFIER_LABELS))
     gate_threshold: float = knob(0.0)  #: mean logit over the episode so far at or above which the own GRU acts
 
 
@@ -86,7 +102,7 @@ class GateConfig(GateKnobs, RNNConfig):
 class RMAGateConfig(GateKnobs, RMAConfig):
     """RMA's knobs (both runs use them but ``adapter_people``, which each run sets) and the classifier's."""
 
-    gate_labels: str = knob("return", choices=("people", "return"))  #: the classifier's labels: whose person, or which run scored more
+    gate_labels: str = knob("return", choices=tuple(CLASSIFIER_LABELS))  #: as GateKnobs', by return by default
 
     def rma_config(self, adapter_people: str) -> RMAConfig:
         """This config's RMA knobs and trainer settings, as the ``rma-param`` learner's config."""
@@ -101,11 +117,18 @@ class GatedPolicy:
 
     #: what ``play`` calls its latent, by the classifier's labels: the probability that the person is one of its
     #: own, or that the own GRU scores more with them
-    LATENT_NAMES = {"people": "familiar", "return": "own {member} better"}
+    LATENT_NAMES = {"people": "familiar", "return": "own {member} better", "both": "own {member} chosen"}
 
-    def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy, classifier: FamiliarityClassifier, threshold: float,
+    def __init__(self, own: TrainedPolicy, strangers: TrainedPolicy,
+                 classifier: FamiliarityClassifier | Sequence[FamiliarityClassifier], threshold: float,
                  labels: str = "people", member: str = "GRU") -> None:
-        self.own, self.strangers, self.classifier, self.threshold = own, strangers, classifier, float(threshold)
+        """``classifier``: one, or several (the own GRU acts where any one's mean logit is at or above ``threshold``)."""
+        self.classifiers = list(classifier) if isinstance(classifier, (list, tuple)) else [classifier]
+        windows = {c.window for c in self.classifiers}
+        if len(windows) != 1:
+            raise ValueError(f"gate: expected classifiers reading the same window, got windows {sorted(windows)}")
+        self.own, self.strangers, self.threshold = own, strangers, float(threshold)
+        self.classifier = self.classifiers[0]
         self.latent_name = self.LATENT_NAMES[labels].format(member=member)
         self.num_envs = 0
         self.window: HistoryWindow | None = None
@@ -119,7 +142,7 @@ class GatedPolicy:
     def reset(self, num_envs: int) -> None:
         self.num_envs = num_envs
         self.window = history_window(self.own, num_envs, self.classifier.window)
-        self.logit_sum, self.steps, self.pushed = torch.zeros(num_envs), 0, 0
+        self.logit_sum, self.steps, self.pushed = torch.zeros(len(self.classifiers), num_envs), 0, 0
         self.own.reset(num_envs)
         self.strangers.reset(num_envs)
 
@@ -129,7 +152,8 @@ class GatedPolicy:
             self.reset(observation.shape[0])
         window = self.window.push(torch.as_tensor(observation, dtype=torch.float32))
         if self.pushed:  # from the second step on, the window holds the person's actions
-            self.logit_sum += by_blocks(self.classifier, (window,), self.own.keys(observation.shape[0]))  # the scenes' keys
+            keys = self.own.keys(observation.shape[0])  # the scenes' keys
+            self.logit_sum += torch.stack([by_blocks(classifier, (window,), keys) for classifier in self.classifiers])
             self.steps += 1
         self.pushed += 1
         familiar = (self._mean_logit() >= self.threshold).numpy()
@@ -142,7 +166,8 @@ class GatedPolicy:
         self.strangers.observe(human_action, robot_action)
 
     def _mean_logit(self) -> torch.Tensor:
-        return self.logit_sum / max(self.steps, 1)
+        """[B]: the mean logit so far (of the classifier calling most for the own GRU)."""
+        return (self.logit_sum / max(self.steps, 1)).max(dim=0).values
 
     def latent(self) -> np.ndarray | None:
         """[B, 1]: the probability that the person is one of the own draw's (0.5 before any evidence;
@@ -180,20 +205,27 @@ class GateLearner(Learner):
                 copy_training(os.path.join(run_dir, OWN), os.path.join(run_dir, part))
             learner.train(people, os.path.join(run_dir, part))
         own, strangers = (self.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
-        directory = os.path.join(run_dir, GATE)
-        classifier = load_familiarity(directory)
-        if classifier is None:  # a killed fit starts again: its data and steps are seeded
-            classifier = fit_familiarity(self.config, population, [own, strangers], directory)
-        return GatedPolicy(own, strangers, classifier, self.config.gate_threshold, self.config.gate_labels, self.member_name)
+        classifiers = []
+        for labels, directory in classifier_dirs(run_dir, self.config.gate_labels):
+            classifier = load_familiarity(directory)
+            if classifier is None:  # a killed fit starts again: its data and steps are seeded
+                config = dataclasses.replace(self.config, gate_labels=labels)
+                classifier = fit_familiarity(config, population, [own, strangers], directory)
+            classifiers.append(classifier)
+        return GatedPolicy(own, strangers, classifiers, self.config.gate_threshold, self.config.gate_labels, self.member_name)
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:
         own, strangers = (cls.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
-        classifier = load_familiarity(os.path.join(run_dir, GATE))
-        if classifier is None:
-            raise ValueError(f"{run_dir}: the gate's familiarity classifier ({GATE}/) has not been saved yet; train the run to the end")
         learner, _ = read_run_info(run_dir)
-        return GatedPolicy(own, strangers, classifier, learner.config.gate_threshold, learner.config.gate_labels, cls.member_name)
+        classifiers = []
+        for _, directory in classifier_dirs(run_dir, learner.config.gate_labels):
+            classifier = load_familiarity(directory)
+            if classifier is None:
+                raise ValueError(f"{run_dir}: the gate's familiarity classifier ({os.path.basename(directory)}/) has not been saved "
+                                 "yet; train the run to the end")
+            classifiers.append(classifier)
+        return GatedPolicy(own, strangers, classifiers, learner.config.gate_threshold, learner.config.gate_labels, cls.member_name)
 
 
 @register_learner

@@ -168,6 +168,8 @@ def _play(population: Any, members: list[Any], driver: Any, assign: np.ndarray, 
 
 def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], directory: str) -> FamiliarityClassifier:
     """Collect the data with ``drivers`` (trained policies), fit the classifier, save it in ``directory``."""
+    if config.gate_labels not in ("people", "return"):
+        raise ValueError(f"gate: one classifier is fitted by 'people' or by 'return' labels, got gate_labels={config.gate_labels!r}")
     started = time.perf_counter()
     if config.gate_labels == "return":
         windows, labels, weights, people = collect_return_windows(config, population, *drivers)
