@@ -83,7 +83,7 @@ def test_a_task_belief_shows_live_beside_the_true_task(tmp_path, learner, shown)
     assert f"{shown} " in line and " task " in line.replace(shown, "")
 
 
-@pytest.mark.parametrize("labels, name", [("people", "familiar"), ("return", "own GRU better")])
+@pytest.mark.parametrize("labels, name", [("people", "familiar"), ("return", "own GRU better"), ("both", "own GRU chosen")])
 def test_the_gate_shows_live_how_familiar_the_person_looks(tmp_path, labels, name):
     from experiments.play import describe
     from learners.mixed_draws import PopulationUnion
