@@ -82,7 +82,8 @@ nav:
           - The verdict and the plan: new-people.md
           - "Candidates 1-5: the task and more partners": new-people-task-and-partners.md
           - "Candidates 6-7: the gates and RMA's readers": new-people-gates-and-rma.md
-          - "Candidates 8 on: where RMA's readers lose": new-people-rma-readers.md
+          - "Candidates 8-11: where RMA's readers lose": new-people-rma-readers.md
+          - "Candidates 12 on: the gates' members": new-people-gate-windows.md
       - Records (dated tables):
           - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
           - "Protocol, reacher-far: 10 replicates": data/protocol-reacher-far.md

@@ -163,6 +163,7 @@ PRESETS = {
                   "rnn-partners-rl": ("rnn", {"partner_bc": 0.0}),  # partners teach by reward only, the own expert by imitation
                   "gate": ("gate", {}),  # the GRU with its own people, the GRU with partners with strangers
                   "gate-return": ("gate", {"gate_labels": "return"}),  # the gate choosing the GRU that scores more
+                  "gate-return-w32": ("gate", {"gate_labels": "return", "window": 32}),  # the same between GRUs of 32 steps
                   "rma-param": ("rma-param", {}),  # RMA's policy at the true task, its adapter fitted with its own people
                   # RMA's policy with its own people at the true task, its adapter reading the task with every draw's people
                   "rma-adapter-partners": ("rma-param", {"adapter_people": "partners"}),
@@ -184,7 +185,7 @@ PRESETS = {
                   "rma-adapter-partners-h256-a100": ("rma-param", {"adapter_iterations": 100, "adapter_hidden": 256,
                                                                    "adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
-                       "gate-return", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
+                       "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100",
                        "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
