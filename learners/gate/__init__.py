@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import ClassVar, Sequence
+from typing import Callable, ClassVar, Sequence
 
 import numpy as np
 import torch
@@ -60,7 +60,7 @@ from learners.rnn import RNNConfig, RNNLearner
 from learners.trainer import copy_training
 
 __all__ = ["CLASSIFIER_LABELS", "GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner",
-           "classifier_dirs"]
+           "classifier_dirs", "saved_classifiers"]
 
 OWN, STRANGERS, GATE = "own", "strangers", "gate"  #: the run directory's sub-folders
 #: the classifiers each ``gate_labels`` fits, by their labels; the first is saved in ``gate/``, a second in ``gate-<labels>/``
@@ -71,6 +71,22 @@ def classifier_dirs(run_dir: str, gate_labels: str) -> list[tuple[str, str]]:
     """(labels, folder) of each classifier a gate with ``gate_labels`` keeps in ``run_dir``."""
     return [(labels, os.path.join(run_dir, GATE if i == 0 else f"{GATE}-{labels}"))
             for i, labels in enumerate(CLASSIFIER_LABELS[gate_labels])]
+
+
+def saved_classifiers(run_dir: str, gate_labels: str,
+                      fit: Callable[[str, str], FamiliarityClassifier] | None = None) -> list[FamiliarityClassifier]:
+    """The classifiers a gate with ``gate_labels`` keeps in ``run_dir``; one not saved yet is ``fit(labels, folder)``,
+    or without ``fit`` refused."""
+    classifiers = []
+    for labels, directory in classifier_dirs(run_dir, gate_labels):
+        classifier = load_familiarity(directory)
+        if classifier is None:
+            if fit is None:
+                raise ValueError(f"{run_dir}: the gate's familiarity classifier ({os.path.basename(directory)}/) has not been saved "
+                                 "yet; train the run to the end")
+            classifier = fit(labels, directory)
+        classifiers.append(classifier)
+    return classifiers
 
 
 @dataclasses.dataclass
@@ -205,26 +221,17 @@ class GateLearner(Learner):
                 copy_training(os.path.join(run_dir, OWN), os.path.join(run_dir, part))
             learner.train(people, os.path.join(run_dir, part))
         own, strangers = (self.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
-        classifiers = []
-        for labels, directory in classifier_dirs(run_dir, self.config.gate_labels):
-            classifier = load_familiarity(directory)
-            if classifier is None:  # a killed fit starts again: its data and steps are seeded
-                config = dataclasses.replace(self.config, gate_labels=labels)
-                classifier = fit_familiarity(config, population, [own, strangers], directory)
-            classifiers.append(classifier)
+        def fit(labels: str, directory: str) -> FamiliarityClassifier:  # a killed fit starts again: its data and steps are seeded
+            return fit_familiarity(dataclasses.replace(self.config, gate_labels=labels), population, [own, strangers], directory)
+
+        classifiers = saved_classifiers(run_dir, self.config.gate_labels, fit)
         return GatedPolicy(own, strangers, classifiers, self.config.gate_threshold, self.config.gate_labels, self.member_name)
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:
         own, strangers = (cls.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         learner, _ = read_run_info(run_dir)
-        classifiers = []
-        for _, directory in classifier_dirs(run_dir, learner.config.gate_labels):
-            classifier = load_familiarity(directory)
-            if classifier is None:
-                raise ValueError(f"{run_dir}: the gate's familiarity classifier ({os.path.basename(directory)}/) has not been saved "
-                                 "yet; train the run to the end")
-            classifiers.append(classifier)
+        classifiers = saved_classifiers(run_dir, learner.config.gate_labels)
         return GatedPolicy(own, strangers, classifiers, learner.config.gate_threshold, learner.config.gate_labels, cls.member_name)
 
 
