@@ -180,11 +180,14 @@ def headroom(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     learners: not where the best learner reaches :data:`CEILING` (no headroom left), the goal-blind
     robot :data:`GOAL_BLIND_FLOOR` (a robot that ignores the person gets half of it), or no learner
     clears the goal-blind robot (the zero robot where there is none) by :data:`CLEARANCE` (the minimum
-    detectable difference of the power plan: nothing learns the split)."""
+    detectable difference of the power plan: nothing learns the split). The best learner is taken among
+    the rows with the cell's most replicates: a row of fewer (a screen's) is not the split's best."""
     out = []
     for spec, split in sorted({(r["spec"], r["split"]) for r in rows}):
         cell = {r["robot"]: r for r in rows if r["spec"] == spec and r["split"] == split}
         learners = [r for r in cell.values() if r["kind"] == "learner"]
+        most = max((r.get("seeds", 1) for r in learners), default=1)
+        learners = [r for r in learners if r.get("seeds", 1) == most]
         best = max(learners, key=lambda r: r["pooled_mean"], default=None)
         blind = cell.get(SCRIPTED, {}).get("pooled_mean")
         reasons = []

@@ -313,6 +313,17 @@ def test_headroom_marks_splits_that_cannot_separate_learners():
     assert not room[("u", "OOD")]["separates"] and "no learner clears the goal-blind robot (0.12) by 0.1" in room[("u", "OOD")]["why_not"]
 
 
+def test_a_row_of_fewer_replicates_is_not_the_splits_best_learner():
+    """A screen's row (3 replicates) above a full row (10) at 0.97: the ceiling is the full row's 0.70."""
+    from experiments.tables import headroom
+
+    rows = [{"spec": "s", "split": "IND", "robot": robot, "kind": kind, "pooled_mean": score, "seeds": seeds}
+            for robot, kind, score, seeds in (("screened", "learner", 0.97, 3), ("rnn", "learner", 0.7, 10),
+                                              ("zero", "reference", 0.0, 10))]
+    (cell,) = headroom(rows)
+    assert cell["best"] == "rnn" and cell["best_score"] == 0.7 and cell["separates"]
+
+
 def test_a_privileged_learners_rows_are_a_bound_left_out_of_the_headroom():
     from experiments.tables import _privileged_learner, headroom
 
