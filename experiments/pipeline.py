@@ -263,7 +263,9 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     ``build_populations``: co-optimize under ``out/populations`` the populations the preset would read
     from the archives it names (``Preset.archives``: the zoo's), from the same specs. A run holds
     ``out``'s lock (:mod:`assistive_marl.locks`: a second run on it is refused) and first removes what
-    interrupted writes left there; ``tables_only`` takes no lock."""
+    interrupted writes left there; ``tables_only`` takes no lock. A run of some rows, populations or draws
+    writes the tables of every finished job in ``out`` (as ``tables_only`` without them does) and returns
+    that report: the directory's tables never show a part of it; ``tables_only`` with them shows that part."""
     if preset_name not in PRESETS:
         raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset_name!r}")
     preset = PRESETS[preset_name]
@@ -289,7 +291,11 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     with directory_lock(out, f"reproduce --preset {preset_name}"):
         for orphan in remove_orphans(out):
             logger.info("removed %s, left by an interrupted write", orphan)
-        return _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only, draws)
+        report = _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only, draws)
+        if learners is None and specs is None and draws is None:
+            return report
+        every_row = preset_learners(preset) + tuple(n for n in names if n not in preset_learners(preset))
+        return _run_stages(preset_name, preset, preset_specs(preset), every_row, out, backend, workers, address, True, None)
 
 
 def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], names: tuple[str, ...], out: str,

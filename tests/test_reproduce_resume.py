@@ -88,6 +88,22 @@ def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, smok
     assert "Learner jobs by the CPU that trained and evaluated them: " in (killed / "results.md").read_text()
 
 
+def test_a_run_of_some_rows_writes_the_tables_of_the_whole_directory(smoke_run, tmp_path):
+    """A run of one row (finished, so nothing trains) in the smoke run's directory: its tables are the
+    whole directory's, every row of it; ``tables_only`` with the row shows that row alone."""
+    from experiments.pipeline import run_preset
+
+    single, uninterrupted = smoke_run
+    copy = tmp_path / "copy"
+    shutil.copytree(single, copy)
+    (copy / "results.csv").unlink()
+    report = run_preset("smoke", str(copy), workers=1, learners=("mlp",))
+    assert report["rows"] == uninterrupted["rows"]
+    assert (copy / "results.csv").read_text() == (single / "results.csv").read_text()
+    part = run_preset("smoke", str(copy), tables_only=True, learners=("mlp",))
+    assert {r["robot"] for r in part["rows"] if r["kind"] == "learner"} == {"mlp"}
+
+
 @pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_ray_backend_ships_files_and_gives_the_same_table(mini_archive, tmp_path, ray_cluster):
     from learners.rl.jobs import read_tree, write_tree
