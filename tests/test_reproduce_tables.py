@@ -261,10 +261,10 @@ def test_reproduce_runs_only_the_populations_asked_for(tmp_path, monkeypatch):
 
     assert preset_specs(PRESETS["paper-core"]) == ("reacher-far", "itch-d1")
     assert preset_specs(PRESETS["paper-core"], ("itch-d1", "reacher-far")) == ("reacher-far", "itch-d1")
-    seen = []
+    seen, tabled = [], []
 
-    def fake_run_jobs(jobs, *args, **kwargs):
-        seen.extend(job.key for job in jobs)
+    def fake_run_jobs(jobs, *args, read_only=False, **kwargs):
+        (tabled if read_only else seen).extend(job.key for job in jobs)
         return {}
 
     monkeypatch.setattr(pipeline, "run_jobs", fake_run_jobs)
@@ -272,6 +272,8 @@ def test_reproduce_runs_only_the_populations_asked_for(tmp_path, monkeypatch):
     learner_jobs = sorted(key for key in seen if key.seed is not None)
     assert learner_jobs == [K("reacher-far", "mlp", seed) for seed in (0, 1, 2)]
     assert {key[0] for key in seen} == {"reacher-far"}  # its reference robots too, and nothing of itch-d1
+    # then the directory's tables: every row of the preset read (none run), where its populations are built
+    assert {key.robot for key in tabled if key.seed is not None} == {"palm", "rnn", "mlp"}
     for bad in (("itch-d9",), ()):
         with pytest.raises(ValueError, match=r"specs: .*; expected some of \['reacher-far', 'itch-d1'\]"):
             pipeline.run_preset("paper-core", str(tmp_path / "bad"), specs=bad)
