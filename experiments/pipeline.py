@@ -291,8 +291,10 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
     with directory_lock(out, f"reproduce --preset {preset_name}"):
         for orphan in remove_orphans(out):
             logger.info("removed %s, left by an interrupted write", orphan)
-        report = _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only, draws)
-        if learners is None and specs is None and draws is None:
+        whole = learners is None and specs is None and draws is None
+        report = _run_stages(preset_name, preset, spec_names, names, out, backend, workers, address, tables_only, draws,
+                             tables=whole)
+        if whole:
             return report
         every_row = preset_learners(preset) + tuple(n for n in names if n not in preset_learners(preset))
         return _run_stages(preset_name, preset, preset_specs(preset), every_row, out, backend, workers, address, True, None)
@@ -300,8 +302,9 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
 
 def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], names: tuple[str, ...], out: str,
                 backend: str, workers: int | None, address: str | None, tables_only: bool,
-                draws: tuple[int, ...] | None = None) -> dict[str, Any]:
-    """:func:`run_preset`'s stages: populations, references and learner jobs, tables, chart."""
+                draws: tuple[int, ...] | None = None, tables: bool = True) -> dict[str, Any]:
+    """:func:`run_preset`'s stages: populations, references and learner jobs, tables, chart (``tables=False``:
+    no tables, an empty report; a run of part of a preset leaves them to a tables-only pass over all of it)."""
     from populations.build import build_populations
 
     workers = workers or os.cpu_count() or 1
@@ -393,6 +396,11 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
     else:
         timing["training and evaluation"] = time.perf_counter() - t0
         timing.update(_peak(results))
+    if not tables:  # the run's own stages are timed; the latents it trained are drawn
+        t0 = time.perf_counter()
+        _latent_figures_by_spec(preset, archives, out, names, draw=True)
+        invocation.record({**timing, "latent figures": time.perf_counter() - t0})
+        return {}
     rows, differences = summarize(results)
     reports = {}
     for spec_name, archive in archives.items():  # a spec's draws: each draw's report under its name
@@ -403,11 +411,7 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
             reports[base] = reports.get(base, "") + (f"\n\n### {spec_name}\n\n" + text.split("\n", 2)[-1].strip()
                                                       if base != spec_name else text)
     t0 = time.perf_counter()
-    latents = {spec_name: _latent_figures(archive, os.path.join(out, "runs", spec_name), names, preset.seeds[0], preset.eval_episodes,
-                                          draw=not tables_only)
-               for spec_name, archive in archives.items()
-               if not preset.draws or draw_index(spec_name) == preset.seeds[0]}  # with draws: the first replicate's
-    latents = {base_spec(p): figures for p, figures in latents.items()}
+    latents = _latent_figures_by_spec(preset, archives, out, names, draw=not tables_only)
     if not tables_only:
         timing["latent figures"] = time.perf_counter() - t0
     invocations = invocation.record(timing) if not tables_only else invocation.earlier
@@ -416,3 +420,12 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
                   job_machines(results))
     write_bar_chart(os.path.join(out, "results.png"), rows, names)
     return {"rows": rows, "differences": differences, "timing": timing}
+
+
+def _latent_figures_by_spec(preset: Preset, archives: dict[str, str], out: str, names: tuple[str, ...], draw: bool) -> dict[str, Any]:
+    """Each spec's latent figures (with draws: the first replicate's), drawn or, with ``draw=False``, read."""
+    latents = {spec_name: _latent_figures(archive, os.path.join(out, "runs", spec_name), names, preset.seeds[0], preset.eval_episodes,
+                                          draw=draw)
+               for spec_name, archive in archives.items()
+               if not preset.draws or draw_index(spec_name) == preset.seeds[0]}
+    return {base_spec(p): figures for p, figures in latents.items()}
