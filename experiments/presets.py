@@ -180,13 +180,16 @@ PRESETS = {
                   "rma-gate-people-a100": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "people"}),
                   # both classifiers: every draw's reader acts only where both call for it (the own people's reader elsewhere)
                   "rma-gate-both-a100": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both"}),
+                  # candidate 14: the same, with the GRU of 32 steps trained with every draw's people as the strangers' member
+                  "rma-gate-both-a100-gru32": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
+                                                            "strangers_member": "gru", "strangers_window": 32}),
                   # the reader of every draw's people, whose loss stops falling at about 0.1: fitted 15x as long, or 4x as wide
                   "rma-adapter-partners-a300": ("rma-param", {"adapter_iterations": 300, "adapter_people": "partners"}),
                   "rma-adapter-partners-h256-a100": ("rma-param", {"adapter_iterations": 100, "adapter_hidden": 256,
                                                                    "adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
                        "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
-                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100",
+                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
                        "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,

@@ -262,3 +262,39 @@ def test_the_rma_gate_reads_one_policy_with_its_own_peoples_adapter_or_every_dra
     assert len(reloaded.classifiers) == 2 and reloaded.latent_name == "own adapter chosen"
     with pytest.raises(ValueError, match="gate_labels='both'"):  # one classifier is fitted by one kind of label
         fit_familiarity(dataclasses.replace(config, gate_labels="both"), union, [loaded.own, loaded.strangers], str(tmp_path / "x"))
+
+
+
+def test_the_rma_gate_with_a_gru_for_strangers_is_rma_param_and_the_rnn_learner(mini_archive, tmp_path):
+    from learners.api import get_learner, load_policy, make_config
+    from learners.rma import RMAParam
+    from learners.rnn import RNNConfig, RNNLearner
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    union = PopulationUnion([population, RenamedDraw(population, "stranger", human=other_people)])
+    knobs = {**TINY, "adapter_iterations": 2, "gate_own_scenes": 4, "gate_stranger_scenes": 4, "gate_iterations": 3,
+             "gate_batch": 16, "strangers_member": "gru", "strangers_window": 6}
+    config = make_config("rma-gate", knobs)
+    get_learner("rma-gate")(config).train(union, str(tmp_path / "gate"))
+
+    # own/ is rma-param on the own draw (phase 1 and its own people's adapter); strangers/ is the rnn learner's GRU
+    # of strangers_window steps on the union, trained alone (no copy of RMA's phase 1), with the same trainer knobs
+    RMAParam(config.rma_config("own")).train(population, str(tmp_path / "rma"))
+    RNNLearner(RNNConfig(**TINY, window=6)).train(union, str(tmp_path / "rnn"))
+    for part, alone in (("own", "rma"), ("strangers", "rnn")):
+        gate_log = (tmp_path / "gate" / part / "log.csv").read_text().splitlines()
+        alone_log = (tmp_path / alone / "log.csv").read_text().splitlines()
+        drop = gate_log[0].split(",").index("seconds")
+        assert [row.split(",")[:drop] for row in gate_log[1:]] == [row.split(",")[:drop] for row in alone_log[1:]]
+    assert not (tmp_path / "gate" / "strangers" / "adapter_log.csv").exists()
+
+    loaded = load_policy(str(tmp_path / "gate"))
+    assert isinstance(loaded, GatedPolicy) and loaded.latent_name == "own adapter better"
+    from learners.api import read_run_info
+
+    member, _ = read_run_info(str(tmp_path / "gate" / "strangers"))
+    assert member.name == "rnn" and member.config.window == 6
+    with pytest.raises(ValueError, match="strangers_member"):  # an unknown member is refused when the config is made
+        make_config("rma-gate", {**knobs, "strangers_member": "palm"})
+

@@ -37,7 +37,10 @@ partner draws: a population that is not a union is refused.
 people; the same seed, so the same network: trained once, in ``own/``, and copied to ``strangers/``)
 and differ in phase 2: ``own/`` reads the task with an adapter fitted with the own draw's people,
 ``strangers/`` with one fitted with every draw's (``adapter_people="partners"``). Its classifier's
-labels default to ``"return"``.
+labels default to ``"return"``. With ``strangers_member="gru"`` its strangers' member is instead the
+GRU of ``strangers_window`` steps trained with every draw's people (the ``rnn`` learner on the union:
+``gate-return-w32``'s strangers' member), and only ``own/`` runs RMA (docs/new-people-gate-windows.md's
+candidate 14).
 """
 
 from __future__ import annotations
@@ -57,10 +60,10 @@ from learners.rl.knobs import knob
 from learners.rl.rows import by_blocks
 from learners.rma import RMAConfig, RMAParam
 from learners.rnn import RNNConfig, RNNLearner
-from learners.trainer import copy_training
+from learners.trainer import TrainerConfig, copy_training
 
 __all__ = ["CLASSIFIER_LABELS", "GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner",
-           "classifier_dirs", "saved_classifiers"]
+           "classifier_dirs", "load_member", "saved_classifiers"]
 
 OWN, STRANGERS, GATE = "own", "strangers", "gate"  #: the run directory's sub-folders
 #: the classifiers each ``gate_labels`` fits, by their labels; the first is saved in ``gate/``, a second in ``gate-<labels>/``
@@ -71,6 +74,12 @@ def classifier_dirs(run_dir: str, gate_labels: str) -> list[tuple[str, str]]:
     """(labels, folder) of each classifier a gate with ``gate_labels`` keeps in ``run_dir``."""
     return [(labels, os.path.join(run_dir, GATE if i == 0 else f"{GATE}-{labels}"))
             for i, labels in enumerate(CLASSIFIER_LABELS[gate_labels])]
+
+
+def load_member(member_dir: str) -> TrainedPolicy:
+    """A gate member trained in ``member_dir``, by the learner its run info names."""
+    learner, _ = read_run_info(member_dir)
+    return type(learner).load(member_dir)
 
 
 def saved_classifiers(run_dir: str, gate_labels: str,
@@ -119,11 +128,20 @@ class RMAGateConfig(GateKnobs, RMAConfig):
     """RMA's knobs (both runs use them but ``adapter_people``, which each run sets) and the classifier's."""
 
     gate_labels: str = knob("return", choices=tuple(CLASSIFIER_LABELS))  #: as GateKnobs', by return by default
+    #: the strangers' member: RMA's policy read by an adapter fitted with every draw's people ("rma"), or a GRU
+    #: trained with every draw's people ("gru", its other knobs the ``rnn`` learner's defaults)
+    strangers_member: str = knob("rma", choices=("rma", "gru"))
+    strangers_window: int = knob(32, low=1)  #: with strangers_member="gru": the steps of history that GRU reads
 
     def rma_config(self, adapter_people: str) -> RMAConfig:
         """This config's RMA knobs and trainer settings, as the ``rma-param`` learner's config."""
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(RMAConfig)}
         return RMAConfig(**{**fields, "adapter_people": adapter_people})
+
+    def gru_config(self) -> RNNConfig:
+        """The strangers' GRU with ``strangers_member="gru"``: this config's trainer settings, ``strangers_window``."""
+        trainer = {f.name: getattr(self, f.name) for f in dataclasses.fields(TrainerConfig)}
+        return RNNConfig(**{**trainer, "window": self.strangers_window})
 
 
 class GatedPolicy:
@@ -199,11 +217,14 @@ class GateLearner(Learner):
     config_class = GateConfig
     needs_partners = True
 
-    member_class: type[Learner] = RNNLearner  #: the learner of both members (its ``load`` reads them back)
     #: whether the members' shared trainer runs train the same network (then the strangers' member starts from a
     #: copy of the own member's: :func:`~learners.trainer.copy_training`)
     shared_training: ClassVar[bool] = False
-    member_name: str = "GRU"  #: what ``play`` calls a member
+    member_name: str = "GRU"  #: what ``play`` calls the own member
+
+    def shares_training(self) -> bool:
+        """Whether this gate's two members train the same network in their shared trainer runs."""
+        return self.shared_training
 
     def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
         """(learner, people) of the own member and of the strangers' member: the GRU on the own draw and on the union."""
@@ -217,10 +238,10 @@ class GateLearner(Learner):
                              f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
         write_run_info(run_dir, self)
         for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
-            if part == STRANGERS and self.shared_training:  # trained once, in own/
+            if part == STRANGERS and self.shares_training():  # trained once, in own/
                 copy_training(os.path.join(run_dir, OWN), os.path.join(run_dir, part))
             learner.train(people, os.path.join(run_dir, part))
-        own, strangers = (self.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
+        own, strangers = (load_member(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         def fit(labels: str, directory: str) -> FamiliarityClassifier:  # a killed fit starts again: its data and steps are seeded
             return fit_familiarity(dataclasses.replace(self.config, gate_labels=labels), population, [own, strangers], directory)
 
@@ -229,7 +250,7 @@ class GateLearner(Learner):
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:
-        own, strangers = (cls.member_class.load(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
+        own, strangers = (load_member(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         learner, _ = read_run_info(run_dir)
         classifiers = saved_classifiers(run_dir, learner.config.gate_labels)
         return GatedPolicy(own, strangers, classifiers, learner.config.gate_threshold, learner.config.gate_labels, cls.member_name)
@@ -241,12 +262,16 @@ class RMAGateLearner(GateLearner):
 
     name = "rma-gate"
     config_class = RMAGateConfig
-    member_class = RMAParam
     member_name = "adapter"
     shared_training = True  # phase 1: the same config, seed and (own draw's) people in both members
 
+    def shares_training(self) -> bool:
+        return self.config.strangers_member == "rma"
+
     def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
         """``rma-param`` on the own draw, and on the union with its adapter fitted with every draw's people (both
-        phase 1s with the own draw's people)."""
-        return ((RMAParam(self.config.rma_config("own")), population.populations[0]),
-                (RMAParam(self.config.rma_config("partners")), population))
+        phase 1s with the own draw's people); or, with ``strangers_member="gru"``, the ``rnn`` learner on the union."""
+        own = (RMAParam(self.config.rma_config("own")), population.populations[0])
+        if self.config.strangers_member == "gru":
+            return own, (RNNLearner(self.config.gru_config()), population)
+        return own, (RMAParam(self.config.rma_config("partners")), population)
