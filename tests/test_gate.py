@@ -264,9 +264,8 @@ def test_the_rma_gate_reads_one_policy_with_its_own_peoples_adapter_or_every_dra
         fit_familiarity(dataclasses.replace(config, gate_labels="both"), union, [loaded.own, loaded.strangers], str(tmp_path / "x"))
 
 
-
 def test_the_rma_gate_with_a_gru_for_strangers_is_rma_param_and_the_rnn_learner(mini_archive, tmp_path):
-    from learners.api import get_learner, load_policy, make_config
+    from learners.api import get_learner, load_policy, make_config, read_run_info
     from learners.rma import RMAParam
     from learners.rnn import RNNConfig, RNNLearner
     from populations.archive import Population
@@ -291,10 +290,7 @@ def test_the_rma_gate_with_a_gru_for_strangers_is_rma_param_and_the_rnn_learner(
 
     loaded = load_policy(str(tmp_path / "gate"))
     assert isinstance(loaded, GatedPolicy) and loaded.latent_name == "own adapter better"
-    from learners.api import read_run_info
-
     member, _ = read_run_info(str(tmp_path / "gate" / "strangers"))
     assert member.name == "rnn" and member.config.window == 6
     with pytest.raises(ValueError, match="strangers_member"):  # an unknown member is refused when the config is made
         make_config("rma-gate", {**knobs, "strangers_member": "palm"})
-

@@ -47,12 +47,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import Callable, ClassVar, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
 
-from learners.api import HumanPopulation, Learner, read_run_info, register_learner, write_run_info
+from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
 from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, history_window, load_familiarity
 from learners.history import HistoryWindow
 from learners.policy import TrainedPolicy
@@ -63,7 +63,7 @@ from learners.rnn import RNNConfig, RNNLearner
 from learners.trainer import TrainerConfig, copy_training
 
 __all__ = ["CLASSIFIER_LABELS", "GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner",
-           "classifier_dirs", "load_member", "saved_classifiers"]
+           "classifier_dirs", "saved_classifiers"]
 
 OWN, STRANGERS, GATE = "own", "strangers", "gate"  #: the run directory's sub-folders
 #: the classifiers each ``gate_labels`` fits, by their labels; the first is saved in ``gate/``, a second in ``gate-<labels>/``
@@ -74,12 +74,6 @@ def classifier_dirs(run_dir: str, gate_labels: str) -> list[tuple[str, str]]:
     """(labels, folder) of each classifier a gate with ``gate_labels`` keeps in ``run_dir``."""
     return [(labels, os.path.join(run_dir, GATE if i == 0 else f"{GATE}-{labels}"))
             for i, labels in enumerate(CLASSIFIER_LABELS[gate_labels])]
-
-
-def load_member(member_dir: str) -> TrainedPolicy:
-    """A gate member trained in ``member_dir``, by the learner its run info names."""
-    learner, _ = read_run_info(member_dir)
-    return type(learner).load(member_dir)
 
 
 def saved_classifiers(run_dir: str, gate_labels: str,
@@ -217,14 +211,12 @@ class GateLearner(Learner):
     config_class = GateConfig
     needs_partners = True
 
-    #: whether the members' shared trainer runs train the same network (then the strangers' member starts from a
-    #: copy of the own member's: :func:`~learners.trainer.copy_training`)
-    shared_training: ClassVar[bool] = False
     member_name: str = "GRU"  #: what ``play`` calls the own member
 
     def shares_training(self) -> bool:
-        """Whether this gate's two members train the same network in their shared trainer runs."""
-        return self.shared_training
+        """Whether the members' shared trainer runs train the same network (then the strangers' member starts
+        from a copy of the own member's: :func:`~learners.trainer.copy_training`)."""
+        return False
 
     def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
         """(learner, people) of the own member and of the strangers' member: the GRU on the own draw and on the union."""
@@ -241,7 +233,7 @@ class GateLearner(Learner):
             if part == STRANGERS and self.shares_training():  # trained once, in own/
                 copy_training(os.path.join(run_dir, OWN), os.path.join(run_dir, part))
             learner.train(people, os.path.join(run_dir, part))
-        own, strangers = (load_member(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
+        own, strangers = (load_policy(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         def fit(labels: str, directory: str) -> FamiliarityClassifier:  # a killed fit starts again: its data and steps are seeded
             return fit_familiarity(dataclasses.replace(self.config, gate_labels=labels), population, [own, strangers], directory)
 
@@ -250,7 +242,7 @@ class GateLearner(Learner):
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:
-        own, strangers = (load_member(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
+        own, strangers = (load_policy(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         learner, _ = read_run_info(run_dir)
         classifiers = saved_classifiers(run_dir, learner.config.gate_labels)
         return GatedPolicy(own, strangers, classifiers, learner.config.gate_threshold, learner.config.gate_labels, cls.member_name)
@@ -263,10 +255,8 @@ class RMAGateLearner(GateLearner):
     name = "rma-gate"
     config_class = RMAGateConfig
     member_name = "adapter"
-    shared_training = True  # phase 1: the same config, seed and (own draw's) people in both members
-
     def shares_training(self) -> bool:
-        return self.config.strangers_member == "rma"
+        return self.config.strangers_member == "rma"  # phase 1: the same config, seed and (own draw's) people in both
 
     def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
         """``rma-param`` on the own draw, and on the union with its adapter fitted with every draw's people (both
