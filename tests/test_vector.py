@@ -63,6 +63,34 @@ def test_vector_bad_actions_and_masked_reset():
     vec.close()
 
 
+@pytest.mark.xfail(strict=True, reason="known bug: Bullet's contact manifolds (and the impulses they warm-start) survive a "
+                   "reset that moves the bodies without resetSimulation, so a contact scene's episode depends on the "
+                   "one before it (docs/reliability.md, what is not yet true)")
+@pytest.mark.parametrize("zoo", ["itch-d2", "bathing"])
+def test_a_contact_scene_plays_as_a_fresh_one_after_an_episode(zoo):
+    """Scene keys 0-7 of the shipped population's train humans: the episode of seed 1 played in scenes
+    that have just played seed 0 must equal it played in scenes built for it. Measured on both envs:
+    one scene differs (by 2e-3 to 7e-3 in its observation) from its first step on."""
+    from learners.frozen import FrozenHumanVectorEnv
+    from populations.archive import Population
+
+    population = Population.load(f"zoo:{zoo}")
+
+    def episode(scenes: FrozenHumanVectorEnv, seed: int) -> np.ndarray:
+        scenes.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        seen = [scenes._obs["robot_0"].copy()]
+        for _ in range(scenes.max_steps):
+            scenes.step(rng.uniform(-1, 1, (scenes.num_envs, scenes.robot_action_dim)))
+            seen.append(scenes._obs["robot_0"].copy())
+        return np.stack(seen)
+
+    fresh = FrozenHumanVectorEnv(population, "train", 8, seed=0)
+    used = FrozenHumanVectorEnv(population, "train", 8, seed=0)
+    episode(used, 0)
+    np.testing.assert_array_equal(episode(used, 1), episode(fresh, 1))
+
+
 def test_torch_env_matches_pettingzoo_wrapper_specs(env_id):
     pytest.importorskip("torchrl")
     from torchrl.envs import PettingZooWrapper
