@@ -12,12 +12,13 @@ their numbers would depend on which scenes share a client. Either way scene ``i`
 same actions by default (tested); ``reset(seed=[s_0, ..., s_{B-1}])`` seeds each scene itself, as
 Gymnasium's vector envs take a list. A reacher scene's reset depends on its seed and condition alone,
 not on what it played before (tested), so :meth:`VectorEnv.view` can lend the first n scenes to a
-smaller batch without building new ones. A contact scene's (itch scratching, bed bathing) does not,
-yet: Bullet keeps a touching pair's contact manifold, and the impulses it warm-starts the solver
-with, across a reset that moves the bodies without ``resetSimulation``, so an episode after one that
-ended in contact can differ from its first step on (by about 1e-3 in an observation; a strict xfail
-in ``tests/test_vector.py``). Seeded runs still repeat (the same scenes play the same episodes in the
-same order); a resumed training run agrees with an uninterrupted one only statistically. Actions are checked once for the whole batch (shape [B, dim], finite),
+smaller batch without building new ones. A contact scene's (itch scratching, bed bathing) does so
+only with ``reset_clears_contacts=True``: by default (v0 as released) Bullet keeps a touching pair's
+contact manifold, and the impulses it warm-starts the solver with, across a reset that moves the
+bodies without ``resetSimulation``, so an episode after one that ended in contact can differ from its
+first step on (by about 1e-3 in an observation; both tested in ``tests/test_vector.py``). Seeded runs
+repeat either way (the same scenes play the same episodes in the same order); by default a resumed
+training run agrees with an uninterrupted one only statistically. Actions are checked once for the whole batch (shape [B, dim], finite),
 then clipped to [-1, 1].
 
 Auto-reset (``autoreset=True``, the default) is Gymnasium's *same-step* mode: when a scene's

@@ -63,32 +63,48 @@ def test_vector_bad_actions_and_masked_reset():
     vec.close()
 
 
-@pytest.mark.xfail(strict=True, reason="known bug: Bullet's contact manifolds (and the impulses they warm-start) survive a "
-                   "reset that moves the bodies without resetSimulation, so a contact scene's episode depends on the "
-                   "one before it (docs/reliability.md, what is not yet true)")
-@pytest.mark.parametrize("zoo", ["itch-d2", "bathing"])
-def test_a_contact_scene_plays_as_a_fresh_one_after_an_episode(zoo):
-    """Scene keys 0-7 of the shipped population's train humans: the episode of seed 1 played in scenes
-    that have just played seed 0 must equal it played in scenes built for it. Measured on both envs:
-    one scene differs (by 2e-3 to 7e-3 in its observation) from its first step on."""
+def _played_after(zoo: str, clears: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Scene keys 0-7 with the shipped population's train humans and random robot actions: seed 1's
+    episode in scenes built for it, the same in scenes that have just played seed 0, and v0's default
+    scenes built for it (robot observations, [steps, scenes, dims])."""
     from learners.frozen import FrozenHumanVectorEnv
     from populations.archive import Population
 
     population = Population.load(f"zoo:{zoo}")
 
-    def episode(scenes: FrozenHumanVectorEnv, seed: int) -> np.ndarray:
-        scenes.reset(seed=seed)
+    def scenes(reset_clears_contacts: bool) -> FrozenHumanVectorEnv:
+        vector = VectorEnv(population.env_id, 8, autoreset=False, robot_observes_task=True,
+                           reset_clears_contacts=reset_clears_contacts)
+        return FrozenHumanVectorEnv(population, "train", 8, seed=0, vector=vector)
+
+    def episode(env: FrozenHumanVectorEnv, seed: int) -> np.ndarray:
+        env.reset(seed=seed)
         rng = np.random.default_rng(seed)
-        seen = [scenes._obs["robot_0"].copy()]
-        for _ in range(scenes.max_steps):
-            scenes.step(rng.uniform(-1, 1, (scenes.num_envs, scenes.robot_action_dim)))
-            seen.append(scenes._obs["robot_0"].copy())
+        seen = [env._obs["robot_0"].copy()]
+        for _ in range(env.max_steps):
+            env.step(rng.uniform(-1, 1, (env.num_envs, env.robot_action_dim)))
+            seen.append(env._obs["robot_0"].copy())
         return np.stack(seen)
 
-    fresh = FrozenHumanVectorEnv(population, "train", 8, seed=0)
-    used = FrozenHumanVectorEnv(population, "train", 8, seed=0)
+    used = scenes(clears)
     episode(used, 0)
-    np.testing.assert_array_equal(episode(used, 1), episode(fresh, 1))
+    return episode(scenes(clears), 1), episode(used, 1), episode(scenes(False), 1)
+
+
+@pytest.mark.parametrize("zoo", ["itch-d2", "bathing"])
+def test_a_contact_scene_resets_as_a_fresh_one_only_when_asked(zoo):
+    """v0 (frozen): Bullet keeps a touching pair's contact manifold across a reset that moves the
+    bodies, so an episode after one that ended in contact differs (measured: one scene of the eight,
+    by 2e-3 to 7e-3, from its first step). ``reset_clears_contacts=True``: the same episode in used and
+    in fresh scenes, and a first episode as v0's."""
+    with pytest.raises(ValueError, match="reset_clears_contacts: expected True or False, got 1"):
+        assistive_marl.make("BedBathing-v0", reset_clears_contacts=1)
+    fresh, used, first_v0 = _played_after(zoo, clears=False)
+    assert not np.array_equal(fresh, used)
+    assert np.abs(fresh - used).max() < 0.1  # a warm start's difference, not another episode
+    fresh, used, first_v0 = _played_after(zoo, clears=True)
+    np.testing.assert_array_equal(used, fresh)
+    np.testing.assert_array_equal(fresh, first_v0)
 
 
 def test_torch_env_matches_pettingzoo_wrapper_specs(env_id):

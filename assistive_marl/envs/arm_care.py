@@ -9,7 +9,7 @@ actions, reads the state in a few batched calls, and builds the observations bot
 
 from __future__ import annotations
 
-from typing import ClassVar, Sequence
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 import pybullet as p
@@ -45,6 +45,14 @@ class ArmCareEnv(AssistiveEnv):
     _robot: ToolArm
     human_max_delta: float
     robot_max_delta: float
+    #: A reset first breaks every contact pair of the robot (off by default: v0's frozen behaviour)
+    reset_clears_contacts: bool
+
+    def __init__(self, *, reset_clears_contacts: bool = False, **common: Any) -> None:
+        if not isinstance(reset_clears_contacts, bool):
+            raise ValueError(f"reset_clears_contacts: expected True or False, got {reset_clears_contacts!r}")
+        self.reset_clears_contacts = reset_clears_contacts
+        super().__init__(**common)
 
     # ------------------------------------------------------------------ hooks
     def _read_target(self, links: Sequence[tuple]) -> None:
@@ -62,6 +70,8 @@ class ArmCareEnv(AssistiveEnv):
     # ------------------------------------------------------------------ shared mechanics
     def _reset_bodies(self, rng: np.random.Generator) -> None:
         cid = self._client
+        if self.reset_clears_contacts:
+            self._break_robot_contacts()
         noise_h = rng.uniform(-self.human_noise, self.human_noise, 4)
         q_human = clip(self.human_rest + noise_h, self._arm.limits[:, 0], self._arm.limits[:, 1])
         q_robot = self.robot_rest + rng.uniform(-self.robot_noise, self.robot_noise, 7)
@@ -71,6 +81,18 @@ class ArmCareEnv(AssistiveEnv):
         self._hold(self._robot.body, self._robot.joints, q_robot, ROBOT_FORCE)
         p.performCollisionDetection(physicsClientId=cid)
         self._read_state()
+
+    def _break_robot_contacts(self) -> None:
+        """Drop the contact manifolds of the robot's pairs: Bullet keeps a touching pair's manifold, and
+        the impulses it warm-starts the solver with, across a reset that only moves the bodies, so the
+        episode after one that ended in contact would start from them. The robot goes 50 m away for one
+        collision pass (its pairs stop overlapping and are removed) and comes back; a first episode plays
+        as without this (tested)."""
+        cid, body = self._client, self._robot.body
+        position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+        p.resetBasePositionAndOrientation(body, [position[0] + 50.0, position[1], position[2]], orientation, physicsClientId=cid)
+        p.performCollisionDetection(physicsClientId=cid)
+        p.resetBasePositionAndOrientation(body, position, orientation, physicsClientId=cid)
 
     def _hold(self, body: int, joints: list[int], target: np.ndarray, force: float) -> None:
         p.setJointMotorControlArray(
