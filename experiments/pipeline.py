@@ -106,10 +106,16 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
 def training_seconds(run_dir: str) -> float:
     """A job's training time over every invocation: its training log's and its second phase's (RMA's
     ``adapter_log.csv``), and those of the runs a composite learner keeps in its sub-folders (the gate's
-    two members and its classifier)."""
+    two members and its classifier). A log copied with a finished training
+    (:func:`~learners.trainer.copy_training`: the members that share phase 1) is the same bytes as its
+    source and counts once: its steps ran once."""
     logs = [path for folder in (run_dir, os.path.join(run_dir, "*")) for name in ("log.csv", "adapter_log.csv")
             for path in sorted(glob.glob(os.path.join(folder, name)))]
-    return sum(logged_seconds(path) for path in logs)
+    distinct: dict[bytes, str] = {}
+    for path in logs:
+        with open(path, "rb") as handle:
+            distinct.setdefault(handle.read(), path)
+    return sum(logged_seconds(path) for path in distinct.values())
 
 
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,

@@ -227,3 +227,6 @@ def test_a_jobs_training_time_counts_every_phase_and_member(tmp_path):
     log(tmp_path / "gate" / "log.csv", 6)
     (tmp_path / "gate" / "notes.csv").write_text("iteration,seconds\n0,100\n")  # not a training log
     assert training_seconds(str(tmp_path)) == pytest.approx(21.0)
+    log(tmp_path / "strangers" / "log.csv", 4)  # the own member's phase 1, copied (copy_training): it ran once
+    log(tmp_path / "strangers" / "adapter_log.csv", 7)  # its own phase 2 ran
+    assert training_seconds(str(tmp_path)) == pytest.approx(28.0)
