@@ -103,6 +103,19 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
     return out
 
 
+def resumed_steps(run_dir: str) -> tuple[int, dict[str, int]]:
+    """The checkpoint step a job resumes from (0: fresh), and those of the runs a composite learner keeps
+    in its sub-folders (the gate's members: folder -> step, only those with a checkpoint)."""
+    latest = latest_pointer(os.path.join(run_dir, CHECKPOINT_DIR))
+    members = {}
+    if os.path.isdir(run_dir):
+        for name in sorted(os.listdir(run_dir)):
+            pointer = latest_pointer(os.path.join(run_dir, name, CHECKPOINT_DIR)) if os.path.isdir(os.path.join(run_dir, name)) else None
+            if pointer is not None:
+                members[name] = int(pointer["step"])
+    return (0 if latest is None else int(latest["step"])), members
+
+
 def training_seconds(run_dir: str) -> float:
     """A job's training time over every invocation: its training log's and its second phase's (RMA's
     ``adapter_log.csv``), and those of the runs a composite learner keeps in its sub-folders (the gate's
@@ -135,8 +148,7 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
 
     torch.set_num_threads(1)
     started = time.perf_counter()
-    latest = latest_pointer(os.path.join(run_dir, CHECKPOINT_DIR))  # what earlier invocations trained (none: fresh)
-    resumed_from = 0 if latest is None else int(latest["step"])
+    resumed_from, resumed_members = resumed_steps(run_dir)  # what earlier invocations trained (none: fresh)
     with PeakMemory() as peak:  # this job's peak resident memory, training and evaluation (what the scene budget bounds)
         population = Population.load(archive)
         partners = PopulationUnion([population, *map(Population.load, partner_archives)]) if partner_archives else population
@@ -159,6 +171,8 @@ def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], 
     # facts of the run, not results: this invocation's time (a resumed job counts from its resume) and the
     # checkpoint it resumed from, the training iterations' time over every invocation (from the log), the
     # evaluation's, and the machine (of this invocation: the steps before resumed_from_step may have run elsewhere)
+    if resumed_members:  # a composite learner's members (the gate's) keep their own checkpoints
+        out["resumed_members_from_step"] = resumed_members
     out.update({"job_seconds": round(time.perf_counter() - started, 1), "resumed_from_step": resumed_from,
                 "train_seconds": round(training_seconds(run_dir), 1),
                 "evaluation_seconds": round(time.perf_counter() - evaluated, 1), "machine": machine_record()})

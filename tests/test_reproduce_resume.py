@@ -230,3 +230,20 @@ def test_a_jobs_training_time_counts_every_phase_and_member(tmp_path):
     log(tmp_path / "strangers" / "log.csv", 4)  # the own member's phase 1, copied (copy_training): it ran once
     log(tmp_path / "strangers" / "adapter_log.csv", 7)  # its own phase 2 ran
     assert training_seconds(str(tmp_path)) == pytest.approx(28.0)
+
+
+def test_a_composite_jobs_resume_names_its_members_checkpoints(tmp_path):
+    import torch
+
+    from experiments.pipeline import resumed_steps
+    from learners.rl.checkpoint import save_checkpoint
+
+    assert resumed_steps(str(tmp_path / "fresh")) == (0, {})
+    module = torch.nn.Linear(1, 1)
+    save_checkpoint(str(tmp_path / "own" / "checkpoints"), 10, {"m": module}, {}, {})
+    save_checkpoint(str(tmp_path / "own" / "adapter"), 3, {"m": module}, {}, {})  # phase 2's: not a member's training
+    (tmp_path / "strangers").mkdir()  # a member not started yet
+    assert resumed_steps(str(tmp_path)) == (0, {"own": 10})
+    save_checkpoint(str(tmp_path / "checkpoints"), 4, {"m": module}, {}, {})
+    assert resumed_steps(str(tmp_path)) == (4, {"own": 10})
+
