@@ -18,8 +18,8 @@ contact manifold, and the impulses it warm-starts the solver with, across a rese
 bodies without ``resetSimulation``, so an episode after one that ended in contact can differ from its
 first step on (by about 1e-3 in an observation; both tested in ``tests/test_vector.py``). Seeded runs
 repeat either way (the same scenes play the same episodes in the same order); by default a resumed
-training run agrees with an uninterrupted one only statistically. Actions are checked once for the whole batch (shape [B, dim], finite),
-then clipped to [-1, 1].
+training run agrees with an uninterrupted one only statistically. Actions are checked once for the
+whole batch (shape [B, dim], finite), then clipped to [-1, 1].
 
 Auto-reset (``autoreset=True``, the default) is Gymnasium's *same-step* mode: when a scene's
 episode ends, ``step`` returns the first observation of its next episode, and the last

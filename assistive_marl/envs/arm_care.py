@@ -45,7 +45,7 @@ class ArmCareEnv(AssistiveEnv):
     _robot: ToolArm
     human_max_delta: float
     robot_max_delta: float
-    #: A reset first breaks every contact pair of the robot (off by default: v0's frozen behaviour)
+    #: A reset first breaks every contact pair of the robot and the arm (off by default: v0's frozen behaviour)
     reset_clears_contacts: bool
 
     def __init__(self, *, reset_clears_contacts: bool = False, **common: Any) -> None:
@@ -71,7 +71,7 @@ class ArmCareEnv(AssistiveEnv):
     def _reset_bodies(self, rng: np.random.Generator) -> None:
         cid = self._client
         if self.reset_clears_contacts:
-            self._break_robot_contacts()
+            self._break_contacts()
         noise_h = rng.uniform(-self.human_noise, self.human_noise, 4)
         q_human = clip(self.human_rest + noise_h, self._arm.limits[:, 0], self._arm.limits[:, 1])
         q_robot = self.robot_rest + rng.uniform(-self.robot_noise, self.robot_noise, 7)
@@ -82,17 +82,19 @@ class ArmCareEnv(AssistiveEnv):
         p.performCollisionDetection(physicsClientId=cid)
         self._read_state()
 
-    def _break_robot_contacts(self) -> None:
-        """Drop the contact manifolds of the robot's pairs: Bullet keeps a touching pair's manifold, and
-        the impulses it warm-starts the solver with, across a reset that only moves the bodies, so the
-        episode after one that ended in contact would start from them. The robot goes 50 m away for one
-        collision pass (its pairs stop overlapping and are removed) and comes back; a first episode plays
-        as without this (tested)."""
-        cid, body = self._client, self._robot.body
-        position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-        p.resetBasePositionAndOrientation(body, [position[0] + 50.0, position[1], position[2]], orientation, physicsClientId=cid)
+    def _break_contacts(self) -> None:
+        """Drop the contact manifolds of the moving bodies' pairs: Bullet keeps a touching pair's manifold,
+        and the impulses it warm-starts the solver with, across a reset that only moves the bodies, so the
+        episode after one that ended in contact would start from them. The robot and the arm go 50 m away
+        (on opposite sides) for one collision pass, so that none of their pairs overlaps and each is
+        removed, and come back; a first episode plays as without this (tested)."""
+        cid = self._client
+        poses = [(body, *p.getBasePositionAndOrientation(body, physicsClientId=cid)) for body in (self._robot.body, self._arm.body)]
+        for away, (body, position, orientation) in zip((50.0, -50.0), poses):
+            p.resetBasePositionAndOrientation(body, [position[0] + away, position[1], position[2]], orientation, physicsClientId=cid)
         p.performCollisionDetection(physicsClientId=cid)
-        p.resetBasePositionAndOrientation(body, position, orientation, physicsClientId=cid)
+        for body, position, orientation in poses:
+            p.resetBasePositionAndOrientation(body, position, orientation, physicsClientId=cid)
 
     def _hold(self, body: int, joints: list[int], target: np.ndarray, force: float) -> None:
         p.setJointMotorControlArray(

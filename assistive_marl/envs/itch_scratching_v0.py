@@ -82,8 +82,8 @@ Starts with the arm in a rest pose (upper arm forward and down, elbow bent, fore
 robot's tool about 20 cm from the arm, with up to 0.05 rad (human) and 0.02 rad (robot) of joint noise
 from the env's RNG; truncated after `max_steps` (100) steps; never terminates.
 
-With `reset_clears_contacts=True` (default False: v0 as released) a reset first breaks the robot's
-contact pairs, so that an episode does not start from the contact manifolds, and the solver impulses
+With `reset_clears_contacts=True` (default False: v0 as released) a reset first breaks the robot's and
+the arm's contact pairs, so that an episode does not start from the contact manifolds, and the solver impulses
 they warm-start, that the one before left: v0 keeps them, so there an episode after one that ended in
 contact can differ from its first step by about 1e-3 (docs/reliability.md). A first episode plays the
 same either way.
