@@ -84,6 +84,7 @@ nav:
           - "Candidates 6-7: the gates and RMA's readers": new-people-gates-and-rma.md
           - "Candidates 8-11: where RMA's readers lose": new-people-rma-readers.md
           - "Candidates 12 on: the gates' members": new-people-gate-windows.md
+          - "New people as new conventions": new-people-conventions.md
       - Records (dated tables):
           - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
           - "Protocol, reacher-far: 10 replicates": data/protocol-reacher-far.md
