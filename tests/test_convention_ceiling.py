@@ -35,3 +35,13 @@ def test_summary_reads_the_next_draws_people():
     assert out["best per person"]["mean"] == pytest.approx((0.5 + 1.0) / 2)
     assert out["own"]["low"] < out["own"]["mean"] < out["own"]["high"]
     assert np.isfinite(out["mean"]["high"])
+
+
+def test_robots_keep_is_the_best_per_person_over_the_robots_own_people_score():
+    tool = load_tool("convention_ceiling")
+    theirs = {**_people(), "self": [5.0, 5.0]}  # draw 1's people; draw 1's robot scores 0.5 with them
+    mine = {"zero": [0.0, 0.0], "own": [10.0, 10.0], "self": [8.0, 8.0],  # draw 0's robot scores 0.8 with its own
+            "choose": {"1": [1.0, 1.0]}, "score": {"1": [4.0, 4.0]}}
+    out = tool.summary({"1": {**theirs, "score": {"0": [4.0, 2.0], "2": [3.0, 6.0]}}, "0": mine}, draws=2)
+    assert out["own people"]["mean"] == pytest.approx((0.8 + 0.5) / 2)
+    assert out["keeps"]["mean"] == pytest.approx((0.5 / 0.8 + 0.4 / 0.5) / 2)  # pair 0: 0.5 of 0.8; pair 1: draw 1's 0.4 of 0.5

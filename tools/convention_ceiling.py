@@ -16,8 +16,19 @@ every draw but j), normalized by draw j's zero robot and own experts on the seed
   best of the conventions it met in training (a robot that reads the person must also infer both).
 
 Where ``best per person`` is below 0.8 of the own experts' score, no robot made of the training
-draws' conventions meets the target with those people. The figures go to OUT.json after each people
-draw (atomically), and a killed run resumes from the draws already there.
+draws' conventions meets the target with those people.
+
+``--robots TEMPLATE`` plays trained robots instead of the experts: draw k's robot is the run directory
+``TEMPLATE.format(draw=k)`` (a protocol job trained with draw k's people, e.g.
+``RUN/runs/itch-d2@{draw}/rma-param-a100-s{draw}``), which must read the task itself. Each robot also
+plays with its own draw's people (``self``), and the summary adds ``keeps``: per pair, ``best per
+person`` over robot draw i's score with its own people, the target's ratio for a robot that would act
+as draw i's robot with its own people and as the best known draw's with new people. ``--load-as
+LEARNER`` loads each run directory as that learner's (``rma-teacher``: an ``rma-param`` run's policy
+on the true task, a bound on its readers) instead of its own.
+
+The figures go to OUT.json after each people draw (atomically), and a killed run resumes from the
+draws already there.
 """
 
 from __future__ import annotations
@@ -54,11 +65,21 @@ def ceiling(people: dict[str, Any], robot_draw: int) -> dict[str, float]:
             "best per person": normalized(per_person)}
 
 
+def own_people_score(people: dict[str, Any]) -> float:
+    """A people draw's own robot with them (``self``), normalized as :func:`ceiling`'s readings."""
+    zero, own, alone = (np.asarray(people[key], float) for key in ("zero", "own", "self"))
+    return float((alone.mean() - zero.mean()) / (own.mean() - zero.mean()))
+
+
 def summary(figures: dict[str, Any], draws: int) -> dict[str, dict[str, float]]:
     """Per reading: the mean over the OOD-person pairs (i, i + 1 mod n) and its 95 % t interval."""
     from experiments.intervals import mean_interval
 
     pairs = [ceiling(figures[str((i + 1) % draws)], i) for i in range(draws)]
+    if all("self" in figures[str(i)] for i in range(draws)):
+        for i, pair in enumerate(pairs):
+            pair["own people"] = own_people_score(figures[str(i)])
+            pair["keeps"] = pair["best per person"] / pair["own people"]
     out = {}
     for reading in pairs[0]:
         estimate = mean_interval(np.array([pair[reading] for pair in pairs]))
@@ -66,25 +87,45 @@ def summary(figures: dict[str, Any], draws: int) -> dict[str, dict[str, float]]:
     return out
 
 
-def people_draw_returns(populations: dict[int, Any], people: int, episodes: int) -> dict[str, Any]:
-    """Draw ``people``'s zero robot, own experts and every other draw's experts with its train people."""
+def load_robot(run_dir: str, load_as: str | None = None) -> Any:
+    """A run directory's trained policy, as its own learner's or as ``load_as``'s."""
+    from learners.api import get_learner, load_policy
+
+    if load_as is None:
+        return load_policy(run_dir)
+    if get_learner(load_as) is None:
+        raise SystemExit(f"--load-as: no learner {load_as!r} is registered")
+    return get_learner(load_as).load(run_dir)
+
+
+def people_draw_returns(populations: dict[int, Any], people: int, episodes: int, robots: str | None = None,
+                        load_as: str | None = None) -> dict[str, Any]:
+    """Draw ``people``'s zero robot, own experts and every other draw's experts (or, with ``robots``, robots:
+    see the module's doc) with its train people."""
     from learners.evaluation import member_returns
     from learners.mixed_draws import BorrowedExperts
 
-    members = populations[people].members("train")
+    own_draw = populations[people]
+    members = own_draw.members("train")
     record: dict[str, Any] = {"members": [m.id for m in members], "choose": {}, "score": {}}
-    for name in ("zero", "expert"):
-        record["zero" if name == "zero" else "own"] = member_returns(populations[people], members, name, episodes, SCORE_SEED).tolist()
+    record["zero"] = member_returns(own_draw, members, "zero", episodes, SCORE_SEED).tolist()
+    record["own"] = member_returns(own_draw, members, "expert", episodes, SCORE_SEED).tolist()
+    if robots is not None:
+        record["self"] = member_returns(own_draw, members, load_robot(robots.format(draw=people), load_as), episodes, SCORE_SEED).tolist()
     for k in populations:
         if k == people:
             continue
-        borrowed = BorrowedExperts(populations[people], populations[k])
         for what, seed in (("choose", CHOOSE_SEED), ("score", SCORE_SEED)):
-            record[what][str(k)] = member_returns(borrowed, members, "expert", episodes, seed).tolist()
+            if robots is None:
+                returns = member_returns(BorrowedExperts(own_draw, populations[k]), members, "expert", episodes, seed)
+            else:
+                returns = member_returns(own_draw, members, load_robot(robots.format(draw=k), load_as), episodes, seed)
+            record[what][str(k)] = returns.tolist()
     return record
 
 
-def main(spec: str, draws: int, out: str, directory: str | None = None, episodes: int = 2) -> dict[str, Any]:
+def main(spec: str, draws: int, out: str, directory: str | None = None, episodes: int = 2,
+         robots: str | None = None, load_as: str | None = None) -> dict[str, Any]:
     import json
 
     from assistive_marl.files import write_json_atomic
@@ -96,19 +137,21 @@ def main(spec: str, draws: int, out: str, directory: str | None = None, episodes
             return zoo_path(spec)
         return os.path.join(directory, f"{spec}@{i}") if directory else zoo_path(f"{spec}@{i}")
 
-    record = {"spec": spec, "draws": draws, "episodes": episodes, "people": {}}
+    record = {"spec": spec, "draws": draws, "episodes": episodes, "robots": robots, "load_as": load_as, "people": {}}
     if os.path.exists(out):
         with open(out) as file:
             record = json.load(file)
-    if (record["spec"], record["draws"], record["episodes"]) != (spec, draws, episodes):
-        raise SystemExit(f"{out}: holds {record['spec']} over {record['draws']} draws with {record['episodes']} episodes; "
-                         f"expected {spec} over {draws} with {episodes} (another file, or remove it)")
+    held = (record["spec"], record["draws"], record["episodes"], record.get("robots"), record.get("load_as"))
+    if held != (spec, draws, episodes, robots, load_as):
+        raise SystemExit(f"{out}: holds (spec, draws, episodes, robots, load_as) {held}; expected "
+                         f"{(spec, draws, episodes, robots, load_as)} "
+                         "(another file, or remove it)")
     populations = {i: Population.load(path(i)) for i in range(draws)}
     for people in range(draws):
         if str(people) in record["people"]:
             continue
         started = time.perf_counter()
-        record["people"][str(people)] = people_draw_returns(populations, people, episodes)
+        record["people"][str(people)] = people_draw_returns(populations, people, episodes, robots, load_as)
         record["people"][str(people)]["seconds"] = round(time.perf_counter() - started, 1)
         write_json_atomic(out, record)  # a killed run keeps every finished people draw
         logger.info("draw %d's people: %.0f s", people, record["people"][str(people)]["seconds"])
@@ -125,6 +168,10 @@ if __name__ == "__main__":
     parser.add_argument("out", help="where the figures go (JSON; a run resumes from it)")
     parser.add_argument("--populations", default=None, metavar="DIR", help="read draws 1 .. DRAWS - 1 from DIR/SPEC@i, not the zoo")
     parser.add_argument("--episodes", type=int, default=2, help="episodes per person and robot on each seed")
+    parser.add_argument("--robots", default=None, metavar="TEMPLATE",
+                        help="trained robots instead of the experts: draw k's is the run directory TEMPLATE.format(draw=k)")
+    parser.add_argument("--load-as", default=None, metavar="LEARNER", help="with --robots: load each run as this learner's")
     args = parser.parse_args()
-    for reading, figure in main(args.spec, args.draws, args.out, args.populations, args.episodes)["summary"].items():
+    for reading, figure in main(args.spec, args.draws, args.out, args.populations, args.episodes, args.robots,
+                                args.load_as)["summary"].items():
         logger.info("%s: %.3f [%.3f, %.3f]", reading, figure["mean"], figure["low"], figure["high"])
