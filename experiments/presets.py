@@ -183,13 +183,19 @@ PRESETS = {
                   # candidate 14: the same, with the GRU of 32 steps trained with every draw's people as the strangers' member
                   "rma-gate-both-a100-gru32": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
                                                             "strangers_member": "gru", "strangers_window": 32}),
+                  # candidate 15: one RMA robot (its own people's reader, fitted 5x as long) per draw it trains with, and a
+                  # classifier by return picking one per scene; -c14, for a screen: the members copied from candidate 14's
+                  # jobs in the same OUT (its own/ members: rma-param-a100 of draw k, seed k; the replicates share them)
+                  "conv-gate-a100": ("conv-gate", {"adapter_iterations": 100}),
+                  "conv-gate-c14": ("conv-gate", {"adapter_iterations": 100,
+                                                  "member_runs": "../../{spec}@{draw}/rma-gate-both-a100-gru32-s{draw}/own"}),
                   # the reader of every draw's people, whose loss stops falling at about 0.1: fitted 15x as long, or 4x as wide
                   "rma-adapter-partners-a300": ("rma-param", {"adapter_iterations": 300, "adapter_people": "partners"}),
                   "rma-adapter-partners-h256-a100": ("rma-param", {"adapter_iterations": 100, "adapter_hidden": 256,
                                                                    "adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
                        "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
-                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
+                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32", "conv-gate-a100", "conv-gate-c14",
                        "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,

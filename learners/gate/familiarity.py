@@ -43,17 +43,19 @@ class FamiliarityNet:
     entry_dim: int  #: obs + act_H + act_R
     window: int  #: steps read
     hidden: int  #: GRU hidden size
+    outputs: int = 1  #: logits: 1 (own people, or the own member better), or one per member (``conv-gate``)
 
 
 class FamiliarityClassifier(nn.Module):
-    """window [B, w, entry] -> logit [B] (positive: the own draw's people), on normalized entries."""
+    """window [B, w, entry] -> logit [B] (positive: the own draw's people), on normalized entries; with
+    ``net.outputs`` K > 1, logits [B, K] (one per member)."""
 
     def __init__(self, net: FamiliarityNet) -> None:
         super().__init__()
         self.net = net
         self.window = net.window
         self.gru = nn.GRU(net.entry_dim, net.hidden, batch_first=True)
-        self.head = nn.Linear(net.hidden, 1)
+        self.head = nn.Linear(net.hidden, net.outputs)
         self.register_buffer("mean", torch.zeros(net.entry_dim))
         self.register_buffer("std", torch.ones(net.entry_dim))
 
@@ -67,7 +69,8 @@ class FamiliarityClassifier(nn.Module):
     def forward(self, window: torch.Tensor) -> torch.Tensor:
         real = (window.abs().sum(-1, keepdim=True) > 0).to(window.dtype)
         _, hidden = self.gru((window - self.mean) / self.std * real)
-        return self.head(hidden[-1]).squeeze(-1)
+        logits = self.head(hidden[-1])
+        return logits.squeeze(-1) if self.net.outputs == 1 else logits
 
 
 def history_window(policy: Any, num_envs: int, steps: int) -> HistoryWindow:
@@ -153,13 +156,13 @@ def collect_return_windows(config: Any, population: Any, own: Any, strangers: An
 
 
 def _play(population: Any, members: list[Any], driver: Any, assign: np.ndarray, window: int,
-          seed: int) -> tuple[list[tuple[np.ndarray, torch.Tensor]], np.ndarray]:
-    """``driver`` plays the scenes ``assign``: ([(scene rows, windows)] of every other step, [scenes] returns)."""
+          seed: int, keep_every: int = KEEP_EVERY) -> tuple[list[tuple[np.ndarray, torch.Tensor]], np.ndarray]:
+    """``driver`` plays the scenes ``assign``: ([(scene rows, windows)] of every ``keep_every``-th step, [scenes] returns)."""
     recorder, got, returns, rows = _Recorder(driver, window), [], np.zeros(len(assign)), np.arange(len(assign))
 
     def keep(step: Step, part: slice) -> None:
         returns[part] += step.reward
-        if step.t % KEEP_EVERY == KEEP_EVERY - 1:
+        if step.t % keep_every == keep_every - 1:
             got.append((rows[part], recorder.last))
 
     play_scenes(population, members, recorder, assign, seed=seed, on_step=keep)

@@ -1,0 +1,261 @@
+"""The ``conv-gate`` learner (docs/new-people-conventions.md's candidate 15): one RMA robot per draw it
+trains with, and a classifier of the robot's history that picks, per scene, the one that will score most.
+
+A new person acts by a convention of their own draw, which misleads a robot of another draw; but for
+nearly every new person one of the training draws' robots, given the task, does about as well as the
+person's own (docs/new-people-conventions.md). So the gate keeps one robot per draw and chooses:
+
+- ``members/0`` .. ``members/K-1``: ``rma-param`` (this config's RMA knobs, read by its own people's
+  adapter) trained with the people of the union's k-th draw alone (0: the own draw), at this config's
+  seed, so ``members/0`` is the network the ``rma-param`` learner trains on the own draw;
+- ``gate/``: a K-way classifier (:class:`~learners.gate.familiarity.FamiliarityClassifier` with K
+  logits) of the last ``gate_window`` steps, fitted on the scenes of the two-member gate's data (the
+  own draw's train people and the partner draws'), each scene played by every member from the same
+  start. A window's label is the member that scored most on its scene, and windows are drawn in
+  proportion to the return a blind pick would lose there (the best member's return minus the members'
+  mean), so the fit minimizes the return its choice loses. Windows come from every member's play (the
+  gate sees the history of whichever member acts), every ``KEEP_EVERY * K / 2``-th step, so the data
+  has the two-member gate's size.
+
+Deployed (:class:`ConventionGatedPolicy`), the logits are averaged over the episode's steps after the
+first and the member with the largest mean acts; at the first step, before any of the person's actions
+is in the window, the own member acts. Every member sees every step. The latent that ``play`` shows is
+the softmax of the mean logits: how much the gate favours each draw's robot.
+
+``member_runs`` copies the members from other runs instead of training them: ``member_runs.format(spec=S,
+draw=d)`` for the union's draw of index d among the draws of spec S (a run trained with that draw's people
+alone, e.g. a protocol job's ``rma-param-a100`` run; a relative path is taken from the gate's run directory,
+so a preset's job ``OUT/runs/S@i/LABEL-si`` reaches the other jobs of ``OUT`` by ``../../S@{draw}/...``). It is for screens that reuse a protocol's trained members: then
+the replicates share members, and their intervals are not those of independent replicates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import time
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from assistive_marl.files import STAGING_MARK, fsync_directory, sync_tree
+from assistive_marl.randomness import derive_seed
+from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
+from learners.gate import GATE, GateKnobs
+from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, FamiliarityNet, _play, _scenes, history_window,
+                                       load_familiarity)
+from learners.policy import TrainedPolicy
+from learners.rl.checkpoint import save_checkpoint
+from learners.rl.knobs import knob
+from learners.rl.logger import MetricLog
+from learners.rl.rows import by_blocks
+from learners.rma import RMAConfig, RMAParam
+
+__all__ = ["ConventionGateConfig", "ConventionGateLearner", "ConventionGatedPolicy", "best_member_labels",
+           "fit_conventions"]
+
+MEMBERS = "members"  #: the run directory's folder of the members, one sub-folder per draw: 0 (own), 1, ...
+DRAW_MARK = "@"  #: a draw's population is named SPEC@i (draw 0: the spec's own name)
+
+
+@dataclasses.dataclass
+class ConventionGateConfig(GateKnobs, RMAConfig):
+    """RMA's knobs (every member uses them) and the classifier's (it is fitted by return)."""
+
+    gate_labels: str = knob("return", choices=("return",))  #: by return only: the member that scored most
+    #: copy the members from these runs instead of training them (a template with {draw}); empty: train them
+    member_runs: str = ""
+
+    def rma_config(self) -> RMAConfig:
+        """This config's RMA knobs and trainer settings, as the ``rma-param`` learner's config."""
+        return RMAConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(RMAConfig)})
+
+
+def draw_of(population: Any) -> tuple[str, int]:
+    """(spec, index) of a population among its spec's draws (``SPEC@i``; the spec's own archive: index 0)."""
+    name = population.spec.name
+    spec, _, index = name.partition(DRAW_MARK)
+    return spec, int(index) if index else 0
+
+
+def best_member_labels(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(label, weight) per scene from ``returns`` [members, scenes]: the member that scored most (the
+    first of a tie), and what a blind pick loses there (the best return minus the members' mean)."""
+    returns = np.asarray(returns, dtype=np.float64)
+    return returns.argmax(0), returns.max(0) - returns.mean(0)
+
+
+def collect_convention_windows(config: Any, population: Any, members: Sequence[Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(windows [N, w, entry], labels [N], weights [N], people [N]): every scene of the gate's data played by
+    every member from the same start (one seed); see the module's doc. ``people``: 1 for the own draw's."""
+    all_members, assign, people = _scenes(config, population)
+    seed = derive_seed(config.seed, "gate-rollout", 0)
+    keep_every = max(KEEP_EVERY, KEEP_EVERY * len(members) // 2)
+    played = [_play(population, all_members, member, assign, config.gate_window, seed, keep_every) for member in members]
+    labels, weights = best_member_labels(np.stack([returns for _, returns in played]))
+    windows, out_labels, out_weights, owners = [], [], [], []
+    for got, _ in played:
+        for rows, window in got:
+            windows.append(window)
+            out_labels.append(torch.as_tensor(labels[rows]))
+            out_weights.append(torch.as_tensor(weights[rows], dtype=torch.float32))
+            owners.append(torch.as_tensor(people[rows]))
+    return torch.cat(windows), torch.cat(out_labels), torch.cat(out_weights), torch.cat(owners)
+
+
+def fit_conventions(config: Any, population: Any, members: Sequence[Any], directory: str) -> FamiliarityClassifier:
+    """Collect the data with the trained ``members``, fit the K-way classifier by weighted cross-entropy
+    with Adam, save it in ``directory`` (its fit's figures in the checkpoint's ``extra``)."""
+    started = time.perf_counter()
+    windows, labels, weights, people = collect_convention_windows(config, population, members)
+    if not weights.sum() > 0:
+        raise ValueError("conv-gate: every member scored the same on every scene of the classifier's data; "
+                         "expected a return gap to learn from")
+    collected = time.perf_counter()
+    with torch.random.fork_rng():  # the classifier's initial weights, from its own stream
+        torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
+        classifier = FamiliarityClassifier(FamiliarityNet(windows.shape[-1], config.gate_window, config.gate_hidden, len(members)))
+    classifier.set_normalization(windows)
+    optimizer = torch.optim.Adam(classifier.parameters(), lr=config.gate_lr)
+    batches = torch.Generator().manual_seed(derive_seed(config.seed, "gate-batches", 1))
+    losses = []
+    for _ in range(config.gate_iterations):
+        rows = torch.multinomial(weights, config.gate_batch, replacement=True, generator=batches)
+        loss = nn.functional.cross_entropy(classifier(windows[rows]), labels[rows])
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+    classifier.eval()
+    with torch.no_grad():
+        chosen = torch.cat([classifier(windows[i : i + 4096]).argmax(-1) for i in range(0, len(windows), 4096)])
+    own = people > 0.5
+    figures = {"windows": int(len(windows)), "members": len(members), "final_loss": float(np.mean(losses[-50:])),
+               "train_best_chosen": float((chosen == labels).float().mean()),
+               # the share of the return at stake that the classifier's choice keeps, on its data (weighted)
+               "train_gap_chosen": float((weights * (chosen == labels).float()).sum() / weights.sum()),
+               "own_people_own_member_best": float((labels[own] == 0).float().mean()),
+               "own_people_own_member_chosen": float((chosen[own] == 0).float().mean()),
+               "labels": "return", "collect_seconds": round(collected - started, 1),
+               "fit_seconds": round(time.perf_counter() - collected, 1)}
+    save_checkpoint(directory, config.gate_iterations, {"classifier": classifier}, {},
+                    {"net": dataclasses.asdict(classifier.net), "figures": figures})
+    log = MetricLog(os.path.join(directory, "log.csv"))
+    log.log(config.gate_iterations, {"loss": figures["final_loss"], "seconds": time.perf_counter() - started})
+    log.close()
+    return classifier
+
+
+class ConventionGatedPolicy:
+    """The member with the largest mean logit so far acts (the own member, ``members[0]``, at the first step)."""
+
+    latent_name = "chosen draw"
+
+    def __init__(self, members: Sequence[TrainedPolicy], classifier: FamiliarityClassifier) -> None:
+        if len(members) < 2 or getattr(classifier, "net", None) is not None and classifier.net.outputs != len(members):
+            raise ValueError(f"conv-gate: expected a classifier with one logit per member ({len(members)}, at least 2)")
+        self.members, self.classifier = list(members), classifier
+        self.num_envs = 0
+        self.window = None
+        self.logit_sum = torch.zeros(0)
+        self.steps = self.pushed = 0  #: logits counted, steps acted since the reset
+
+    def attach(self, env) -> None:
+        for member in self.members:
+            member.attach(env)
+
+    def reset(self, num_envs: int) -> None:
+        self.num_envs = num_envs
+        self.window = history_window(self.members[0], num_envs, self.classifier.window)
+        self.logit_sum, self.steps, self.pushed = torch.zeros(num_envs, len(self.members)), 0, 0
+        for member in self.members:
+            member.reset(num_envs)
+
+    def chosen(self) -> np.ndarray:
+        """[B]: the member acting in each scene (0, the own member, before any logit is counted)."""
+        return (self.logit_sum / max(self.steps, 1)).argmax(-1).numpy() if self.steps else np.zeros(self.num_envs, dtype=np.int64)
+
+    @torch.no_grad()
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        if self.window is None or observation.shape[0] != self.num_envs:
+            self.reset(observation.shape[0])
+        window = self.window.push(torch.as_tensor(observation, dtype=torch.float32))
+        if self.pushed:  # from the second step on, the window holds the person's actions
+            self.logit_sum += by_blocks(self.classifier, (window,), self.members[0].keys(observation.shape[0]))
+            self.steps += 1
+        self.pushed += 1
+        actions = np.stack([member.act(observation) for member in self.members])  # [K, B, act]
+        return actions[self.chosen(), np.arange(observation.shape[0])]
+
+    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        self.window.record(torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32))
+        for member in self.members:
+            member.observe(human_action, robot_action)
+
+    def latent(self) -> np.ndarray | None:
+        """[B, K]: the softmax of the mean logits so far (uniform before any; None before the first step)."""
+        if not self.pushed:
+            return None
+        return torch.softmax(self.logit_sum / max(self.steps, 1), dim=-1).numpy()
+
+
+def _member_dirs(run_dir: str) -> list[str]:
+    folder = os.path.join(run_dir, MEMBERS)
+    names = sorted((name for name in os.listdir(folder) if name.isdigit()), key=int) if os.path.isdir(folder) else []
+    return [os.path.join(folder, name) for name in names]
+
+
+@register_learner
+class ConventionGateLearner(Learner):
+    name = "conv-gate"
+    config_class = ConventionGateConfig
+    needs_partners = True
+
+    def train(self, population: HumanPopulation, run_dir: str) -> ConventionGatedPolicy:
+        populations, is_partner = getattr(population, "populations", None), getattr(population, "is_partner", None)
+        if populations is None or is_partner is None or len(populations) < 2:
+            raise ValueError(f"learner {self.name!r}: expected the humans of several population draws (a PopulationUnion: the own "
+                             f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
+        if self.config.member_runs and "{draw}" not in self.config.member_runs:
+            raise ValueError(f"conv-gate: member_runs {self.config.member_runs!r} has no {{draw}}; expected a template of run "
+                             "directories, one per draw (e.g. 'RUN/runs/itch-d2@{draw}/rma-param-a100-s{draw}')")
+        write_run_info(run_dir, self)
+        for k, people in enumerate(populations):
+            member_dir = os.path.join(run_dir, MEMBERS, str(k))
+            if self.config.member_runs:
+                spec, draw = draw_of(people)
+                source = os.path.join(run_dir, self.config.member_runs.format(spec=spec, draw=draw))  # an absolute one stays
+                self._copy_member(os.path.normpath(source), member_dir)
+            else:  # a killed run resumes the member it was training; a finished one is loaded as it is
+                RMAParam(self.config.rma_config()).train(people, member_dir)
+        members = [load_policy(os.path.join(run_dir, MEMBERS, str(k))) for k in range(len(populations))]
+        classifier = load_familiarity(os.path.join(run_dir, GATE))
+        if classifier is None:  # a killed fit starts again: its data and steps are seeded
+            classifier = fit_conventions(self.config, population, members, os.path.join(run_dir, GATE))
+        return ConventionGatedPolicy(members, classifier)
+
+    @staticmethod
+    def _copy_member(source: str, member_dir: str) -> None:
+        """A finished run copied whole, arriving in one rename (a half-copied member is never taken for one)."""
+        if os.path.isdir(member_dir):
+            return
+        learner, _ = read_run_info(source)  # refuses a folder that is not a run
+        if not isinstance(learner, RMAParam):
+            raise ValueError(f"conv-gate: member_runs {source!r} holds a {learner.name!r} run; expected rma-param")
+        staging = member_dir + STAGING_MARK + "copy"  # a killed copy leaves it; the next copy (or remove_orphans) clears it
+        shutil.rmtree(staging, ignore_errors=True)
+        shutil.copytree(source, staging)
+        sync_tree(staging)
+        os.rename(staging, member_dir)
+        fsync_directory(os.path.dirname(member_dir))
+
+    @classmethod
+    def load(cls, run_dir: str) -> ConventionGatedPolicy:
+        members = [load_policy(path) for path in _member_dirs(run_dir)]
+        classifier = load_familiarity(os.path.join(run_dir, GATE))
+        if classifier is None or len(members) < 2:
+            raise ValueError(f"{run_dir}: the conv-gate's members or classifier have not been saved yet; train the run to the end")
+        return ConventionGatedPolicy(members, classifier)
