@@ -1,4 +1,4 @@
-"""The ``conv-gate`` learner (learners.gate.conventions): labels by the best member, worked out by hand;
+"""The ``conv-gate`` learner (learners.conv_gate): labels by the best member, worked out by hand;
 the choice by the mean logits so far; that its members are ``rma-param`` runs, one per draw, that copied
 members give the same gate, and that it is refused without partner draws."""
 
@@ -12,7 +12,7 @@ pytest.importorskip("torchrl")
 
 import torch  # noqa: E402
 
-from learners.gate.conventions import ConventionGatedPolicy, best_member_labels, draw_of  # noqa: E402
+from learners.conv_gate import ConventionGatedPolicy, best_member_labels, draw_of  # noqa: E402
 from learners.mixed_draws import PopulationUnion  # noqa: E402
 from partner_draws import RenamedDraw, log_rows, other_people  # noqa: E402
 from test_gate import TINY, _Constant  # noqa: E402

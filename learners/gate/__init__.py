@@ -265,6 +265,3 @@ class RMAGateLearner(GateLearner):
         if self.config.strangers_member == "gru":
             return own, (RNNLearner(self.config.gru_config()), population)
         return own, (RMAParam(self.config.rma_config("partners")), population)
-
-
-from learners.gate.conventions import ConventionGateLearner  # noqa: E402,F401  (registers conv-gate; it builds on the above)

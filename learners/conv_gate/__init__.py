@@ -32,6 +32,7 @@ the replicates share members, and their intervals are not those of independent r
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import shutil
 import time
@@ -53,6 +54,8 @@ from learners.rl.knobs import knob
 from learners.rl.logger import MetricLog
 from learners.rl.rows import by_blocks
 from learners.rma import RMAConfig, RMAParam
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["ConventionGateConfig", "ConventionGateLearner", "ConventionGatedPolicy", "best_member_labels",
            "fit_conventions"]
@@ -111,9 +114,10 @@ def fit_conventions(config: Any, population: Any, members: Sequence[Any], direct
     with Adam, save it in ``directory`` (its fit's figures in the checkpoint's ``extra``)."""
     started = time.perf_counter()
     windows, labels, weights, people = collect_convention_windows(config, population, members)
-    if not weights.sum() > 0:
-        raise ValueError("conv-gate: every member scored the same on every scene of the classifier's data; "
-                         "expected a return gap to learn from")
+    if not weights.sum() > 0:  # no return at stake anywhere (members alike): every pick is as good; ties go to the own member
+        logger.warning("conv-gate: every member scored the same on every scene of its classifier's data; fitting it to "
+                       "the ties' label (the own member) on every window")
+        weights = torch.ones_like(weights)
     collected = time.perf_counter()
     with torch.random.fork_rng():  # the classifier's initial weights, from its own stream
         torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
