@@ -58,7 +58,7 @@ from learners.mixed_draws import PopulationUnion
 from learners.references import EXPERT, REFERENCES, SCRIPTED, ZERO
 from learners.rl.checkpoint import CHECKPOINT_DIR, latest_pointer
 from learners.rl.jobs import Job, JobKey, run_jobs
-from learners.rl.logger import logged_seconds
+from learners.rl.logger import read_log, rows_seconds
 from learners.rl.resources import PeakMemory, check_workers_fit, machine_record
 
 __all__ = ["run_preset"]
@@ -105,30 +105,29 @@ def _reference_job(archive: str, path: str, reference: str, episodes: int) -> di
 
 def resumed_steps(run_dir: str) -> tuple[int, dict[str, int]]:
     """The checkpoint step a job resumes from (0: fresh), and those of the runs a composite learner keeps
-    in its sub-folders (the gate's members: folder -> step, only those with a checkpoint)."""
+    in its sub-folders at any depth (the gate's members, ``conv-gate``'s ``members/k``: folder relative to
+    ``run_dir`` -> step, only those with a checkpoint)."""
     latest = latest_pointer(os.path.join(run_dir, CHECKPOINT_DIR))
     members = {}
-    if os.path.isdir(run_dir):
-        for name in sorted(os.listdir(run_dir)):
-            pointer = latest_pointer(os.path.join(run_dir, name, CHECKPOINT_DIR)) if os.path.isdir(os.path.join(run_dir, name)) else None
+    for here, folders, _ in sorted(os.walk(run_dir)):
+        if here != run_dir and CHECKPOINT_DIR in folders:
+            pointer = latest_pointer(os.path.join(here, CHECKPOINT_DIR))
             if pointer is not None:
-                members[name] = int(pointer["step"])
+                members[os.path.relpath(here, run_dir)] = int(pointer["step"])
     return (0 if latest is None else int(latest["step"])), members
 
 
 def training_seconds(run_dir: str) -> float:
     """A job's training time over every invocation: its training log's and its second phase's (RMA's
-    ``adapter_log.csv``), and those of the runs a composite learner keeps in its sub-folders (the gate's
-    two members and its classifier). A log copied with a finished training
-    (:func:`~learners.trainer.copy_training`: the members that share phase 1) is the same bytes as its
-    source and counts once: its steps ran once."""
-    logs = [path for folder in (run_dir, os.path.join(run_dir, "*")) for name in ("log.csv", "adapter_log.csv")
-            for path in sorted(glob.glob(os.path.join(folder, name)))]
-    distinct: dict[bytes, str] = {}
-    for path in logs:
-        with open(path, "rb") as handle:
-            distinct.setdefault(handle.read(), path)
-    return sum(logged_seconds(path) for path in distinct.values())
+    ``adapter_log.csv``), and those of the runs a composite learner keeps in its sub-folders at any depth
+    (the gate's two members and its classifier; ``conv-gate``'s members, a member copied from another job's
+    run with that run's time: the robot's cost). A log copied with a finished training
+    (:func:`~learners.trainer.copy_training`: the members that share phase 1) has the same rows as its
+    source and counts once: its steps ran once. Each log is read once."""
+    logs = sorted(glob.glob(os.path.join(glob.escape(run_dir), "**", "log.csv"), recursive=True)
+                  + glob.glob(os.path.join(glob.escape(run_dir), "**", "adapter_log.csv"), recursive=True))
+    distinct = {repr(rows): rows for rows in map(read_log, logs)}
+    return sum(rows_seconds(rows) for rows in distinct.values())
 
 
 def _learner_job(archive: str, run_dir: str, name: str, config: dict[str, Any], episodes: int,

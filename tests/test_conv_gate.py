@@ -90,6 +90,16 @@ def test_the_conv_gate_keeps_an_rma_param_run_per_draw_and_copied_members_give_t
     loaded = load_policy(str(tmp_path / "gate"))
     assert isinstance(loaded, ConventionGatedPolicy) and loaded.classifier.net.outputs == 3
 
+    # a job's timings reach its members two folders down: their resume points, and their training in its seconds
+    from experiments.pipeline import resumed_steps, training_seconds
+    from learners.rl.logger import logged_seconds
+
+    assert {"members/0", "members/1", "members/2"} <= set(resumed_steps(str(tmp_path / "gate"))[1])
+    members_seconds = sum(logged_seconds(str(tmp_path / "gate" / "members" / str(k) / log))
+                          for k in range(3) for log in ("log.csv", "adapter_log.csv"))
+    assert training_seconds(str(tmp_path / "gate")) == pytest.approx(
+        members_seconds + logged_seconds(str(tmp_path / "gate" / "gate" / "log.csv")))
+
     # members copied from those runs (draw d's from members/d, a path from the run directory) instead of trained: the
     # same classifier, to the bit
     copied = get_learner("conv-gate")(make_config("conv-gate", {**knobs, "member_runs": "../gate/members/{draw}"}))

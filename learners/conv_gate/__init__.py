@@ -46,12 +46,10 @@ from assistive_marl.files import STAGING_MARK, fsync_directory, sync_tree
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
 from learners.gate import GATE, GateKnobs
-from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, FamiliarityNet, _play, _scenes, history_window,
-                                       load_familiarity)
+from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, _play, _scenes, adam_fit, history_window,
+                                       load_familiarity, new_classifier, save_classifier)
 from learners.policy import TrainedPolicy
-from learners.rl.checkpoint import save_checkpoint
 from learners.rl.knobs import knob
-from learners.rl.logger import MetricLog
 from learners.rl.rows import by_blocks
 from learners.rma import RMAConfig, RMAParam
 
@@ -119,21 +117,11 @@ def fit_conventions(config: Any, population: Any, members: Sequence[Any], direct
                        "the ties' label (the own member) on every window")
         weights = torch.ones_like(weights)
     collected = time.perf_counter()
-    with torch.random.fork_rng():  # the classifier's initial weights, from its own stream
-        torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
-        classifier = FamiliarityClassifier(FamiliarityNet(windows.shape[-1], config.gate_window, config.gate_hidden, len(members)))
-    classifier.set_normalization(windows)
-    optimizer = torch.optim.Adam(classifier.parameters(), lr=config.gate_lr)
+    classifier = new_classifier(config, windows, outputs=len(members))
     batches = torch.Generator().manual_seed(derive_seed(config.seed, "gate-batches", 1))
-    losses = []
-    for _ in range(config.gate_iterations):
-        rows = torch.multinomial(weights, config.gate_batch, replacement=True, generator=batches)
-        loss = nn.functional.cross_entropy(classifier(windows[rows]), labels[rows])
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(float(loss.detach()))
-    classifier.eval()
+    losses = adam_fit(config, classifier, windows, labels,
+                      lambda: torch.multinomial(weights, config.gate_batch, replacement=True, generator=batches),
+                      nn.functional.cross_entropy)
     with torch.no_grad():
         chosen = torch.cat([classifier(windows[i : i + 4096]).argmax(-1) for i in range(0, len(windows), 4096)])
     own = people > 0.5
@@ -145,11 +133,7 @@ def fit_conventions(config: Any, population: Any, members: Sequence[Any], direct
                "own_people_own_member_chosen": float((chosen[own] == 0).float().mean()),
                "labels": "return", "collect_seconds": round(collected - started, 1),
                "fit_seconds": round(time.perf_counter() - collected, 1)}
-    save_checkpoint(directory, config.gate_iterations, {"classifier": classifier}, {},
-                    {"net": dataclasses.asdict(classifier.net), "figures": figures})
-    log = MetricLog(os.path.join(directory, "log.csv"))
-    log.log(config.gate_iterations, {"loss": figures["final_loss"], "seconds": time.perf_counter() - started})
-    log.close()
+    save_classifier(config, classifier, figures, directory, started)
     return classifier
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
@@ -183,27 +183,18 @@ def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], direct
         raise ValueError("gate: the two GRUs scored the same on every scene of the classifier's data; "
                          "expected a return gap to learn from (gate_labels='return')")
     collected = time.perf_counter()
-    with torch.random.fork_rng():  # the classifier's initial weights, from its own stream; the global RNG is left as it was
-        torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
-        classifier = FamiliarityClassifier(FamiliarityNet(windows.shape[-1], config.gate_window, config.gate_hidden))
-    classifier.set_normalization(windows)
-    optimizer = torch.optim.Adam(classifier.parameters(), lr=config.gate_lr)
+    classifier = new_classifier(config, windows)
     batches = torch.Generator().manual_seed(derive_seed(config.seed, "gate-batches", 1))
     own, strangers = torch.nonzero(people > 0.5).squeeze(-1), torch.nonzero(people < 0.5).squeeze(-1)
     half = config.gate_batch // 2
-    losses = []
-    for _ in range(config.gate_iterations):
+
+    def draw_rows() -> torch.Tensor:
         if weights is None:  # half own people, half strangers
-            rows = torch.cat([own[torch.randint(len(own), (half,), generator=batches)],
+            return torch.cat([own[torch.randint(len(own), (half,), generator=batches)],
                               strangers[torch.randint(len(strangers), (half,), generator=batches)]])
-        else:  # windows in proportion to the return their scene's choice decides
-            rows = torch.multinomial(weights, config.gate_batch, replacement=True, generator=batches)
-        loss = nn.functional.binary_cross_entropy_with_logits(classifier(windows[rows]), labels[rows])
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(float(loss.detach()))
-    classifier.eval()
+        return torch.multinomial(weights, config.gate_batch, replacement=True, generator=batches)  # by the return at stake
+
+    losses = adam_fit(config, classifier, windows, labels, draw_rows, nn.functional.binary_cross_entropy_with_logits)
     with torch.no_grad():
         called_own = torch.cat([classifier(windows[i : i + 4096]) for i in range(0, len(windows), 4096)]) >= 0
     figures = {"windows_own": int(len(own)), "windows_strangers": int(len(strangers)),
@@ -216,12 +207,46 @@ def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], direct
         figures["train_gap_chosen"] = float((weights * (called_own.float() == labels).float()).sum() / weights.sum())
         figures["own_gru_better_own_people"] = float((labels[own] > 0.5).float().mean())
         figures["own_gru_better_strangers"] = float((labels[strangers] > 0.5).float().mean())
+    save_classifier(config, classifier, figures, directory, started)
+    return classifier
+
+
+def new_classifier(config: Any, windows: torch.Tensor, outputs: int = 1) -> FamiliarityClassifier:
+    """A classifier of ``config``'s window and width over ``windows``' entries, its initial weights from its own
+    seeded stream (the global RNG is left as it was), normalized on ``windows``."""
+    with torch.random.fork_rng():
+        torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
+        classifier = FamiliarityClassifier(FamiliarityNet(windows.shape[-1], config.gate_window, config.gate_hidden, outputs))
+    classifier.set_normalization(windows)
+    return classifier
+
+
+def adam_fit(config: Any, classifier: FamiliarityClassifier, windows: torch.Tensor, targets: torch.Tensor,
+             draw_rows: Callable[[], torch.Tensor], loss: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> list[float]:
+    """``config.gate_iterations`` Adam steps of ``loss(classifier(windows[rows]), targets[rows])``, ``rows`` drawn
+    anew each step; the steps' losses."""
+    optimizer = torch.optim.Adam(classifier.parameters(), lr=config.gate_lr)
+    losses = []
+    for _ in range(config.gate_iterations):
+        rows = draw_rows()
+        value = loss(classifier(windows[rows]), targets[rows])
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+        losses.append(float(value.detach()))
+    classifier.eval()
+    return losses
+
+
+def save_classifier(config: Any, classifier: FamiliarityClassifier, figures: dict[str, Any], directory: str,
+                    started: float) -> None:
+    """The fitted classifier in ``directory`` (its net and ``figures`` in the checkpoint's extra) and a one-row
+    ``log.csv`` beside it: the fit's loss and its seconds since ``started``."""
     save_checkpoint(directory, config.gate_iterations, {"classifier": classifier}, {},
                     {"net": dataclasses.asdict(classifier.net), "figures": figures})
     log = MetricLog(os.path.join(directory, "log.csv"))
     log.log(config.gate_iterations, {"loss": figures["final_loss"], "seconds": time.perf_counter() - started})
     log.close()
-    return classifier
 
 
 def load_familiarity(directory: str) -> FamiliarityClassifier | None:

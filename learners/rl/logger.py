@@ -18,7 +18,7 @@ from typing import Mapping
 
 from assistive_marl.files import atomic_path
 
-__all__ = ["MetricLog", "logged_seconds", "read_log"]
+__all__ = ["MetricLog", "logged_seconds", "read_log", "rows_seconds"]
 
 logger = logging.getLogger(__name__)
 
@@ -35,7 +35,12 @@ def logged_seconds(path: str, column: str = "seconds") -> float:
     """The sum of ``column`` over a :class:`MetricLog` CSV's rows (0 without a file or the column): a
     resumed run's time over every invocation, each step counted once (the rows a killed process wrote
     past its checkpoint are dropped on resume, so the work it lost is not counted)."""
-    return sum(float(row[column]) for row in read_log(path) if row.get(column))
+    return rows_seconds(read_log(path), column)
+
+
+def rows_seconds(rows: list[dict[str, str]], column: str = "seconds") -> float:
+    """The sum of ``column`` over a log's rows (:func:`read_log`'s), rows without it counting 0."""
+    return sum(float(row[column]) for row in rows if row.get(column))
 
 
 class MetricLog:
