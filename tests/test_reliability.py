@@ -213,7 +213,7 @@ def test_a_corrupt_pointer_or_checkpoint_falls_back_to_the_one_before(tmp_path, 
     caplog.clear()
     with caplog.at_level(logging.WARNING):
         step, extra = load_checkpoint(str(tmp_path), {"m": module}, {})
-    assert (step, extra) == (2, {"step": 2}) and float(module.weight[0, 0]) == 2.0
+    assert (step, extra) == (2, {"step": 2}) and float(module.weight[0, 0].detach()) == 2.0
     assert "ckpt-00000003: checkpoint unreadable" in caplog.text
     (tmp_path / "ckpt-00000002.json").write_text("{")
     with pytest.raises(ValueError, match="no readable checkpoint"):
