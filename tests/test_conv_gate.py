@@ -1,5 +1,5 @@
-"""The ``conv-gate`` learner (learners.conv_gate): labels by the best member, worked out by hand;
-the choice by the mean logits so far; that its members are ``rma-param`` runs, one per draw, that copied
+"""The ``conv-gate`` learner (learners.conv_gate): labels by the best member (per scene, per person), worked
+out by hand; the choice by the mean logits so far, or once at a commit step; that its members are ``rma-param`` runs, one per draw, that copied
 members give the same gate, and that it is refused without partner draws."""
 
 import dataclasses
@@ -12,7 +12,7 @@ pytest.importorskip("torchrl")
 
 import torch  # noqa: E402
 
-from learners.conv_gate import ConventionGatedPolicy, best_member_labels, draw_of  # noqa: E402
+from learners.conv_gate import COMMIT_ROLLOUTS, ConventionGatedPolicy, best_member_labels, draw_of, person_labels  # noqa: E402
 from learners.mixed_draws import PopulationUnion  # noqa: E402
 from partner_draws import RenamedDraw, log_rows, other_people  # noqa: E402
 from test_gate import TINY, _Constant  # noqa: E402
@@ -23,6 +23,14 @@ def test_labels_are_the_best_member_weighted_by_what_a_blind_pick_loses():
     labels, weights = best_member_labels(returns)
     assert labels.tolist() == [1, 0, 0]  # scene 1: members 0 and 1 tie, the first wins; scene 2: all tie
     np.testing.assert_allclose(weights, [3.0 - 2.0, 5.0 - 4.0, 0.0])
+
+
+def test_person_labels_are_the_best_member_of_the_persons_mean_return_on_each_of_their_scenes():
+    returns = np.array([[1.0, 3.0, 4.0, 4.0], [2.0, 4.0, 1.0, 1.0]])  # [members, scenes]; scenes 0-1 person 7, 2-3 person 2
+    labels, weights = person_labels(returns, np.array([7, 7, 2, 2]))
+    # person 7: means (2, 3): member 1, a blind pick loses 3 - 2.5; person 2: (4, 1): member 0, 4 - 2.5
+    assert labels.tolist() == [1, 1, 0, 0]
+    np.testing.assert_allclose(weights, [0.5, 0.5, 1.5, 1.5])
 
 
 class _Logits(torch.nn.Module):
@@ -52,6 +60,23 @@ def test_the_member_with_the_largest_mean_logit_acts_the_own_one_first():
     assert all(len(member.observed) == 3 for member in members)  # every member saw every step
     with pytest.raises(ValueError, match="one logit per member"):
         ConventionGatedPolicy(members[:2], _Logits())
+
+
+def test_with_a_commit_step_the_own_member_acts_until_it_then_the_pick_on_its_window_to_the_end():
+    members = [_Constant(float(k)) for k in range(3)]
+    policy = ConventionGatedPolicy(members, _Logits(), commit_step=2)
+    policy.reset(2)
+    chosen = []
+    for observation in ([[5.0], [5.0]], [[-3.0], [2.0]], [[-4.0], [1.0]], [[9.0], [-9.0]]):
+        action = policy.act(np.array(observation))
+        chosen.append(action[:, 0].tolist())
+        policy.observe(np.zeros((2, 1)), action)
+    # steps 0-1: the own member; step 2's logits: scene 0 (-4, 4, 0): member 1, scene 1 (1, -1, 0): member 0; step 3's
+    # logits would pick 0 and 1, but the pick stands
+    assert chosen == [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 0.0]]
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="commit_step"):
+            ConventionGatedPolicy(members, _Logits(), commit_step=bad)
 
 
 def _draws(population, count):
@@ -106,6 +131,17 @@ def test_the_conv_gate_keeps_an_rma_param_run_per_draw_and_copied_members_give_t
     again = copied.train(union, str(tmp_path / "copied"))
     for key, value in again.classifier.state_dict().items():
         assert torch.equal(value, loaded.classifier.state_dict()[key]), key
+    # with a commit step: one window per scene and rollout of the own member, the step deployed from the run's config
+    committed = get_learner("conv-gate")(make_config("conv-gate", {**knobs, "member_runs": "../gate/members/{draw}",
+                                                                   "gate_commit_step": 3}))
+    committed.train(union, str(tmp_path / "committed"))
+    figures = checkpoint_extra(str(tmp_path / "committed" / "gate"))["figures"]
+    assert figures["commit_step"] == 3 and figures["windows"] == COMMIT_ROLLOUTS * 8  # 4 own + 4 strangers' scenes
+    assert load_policy(str(tmp_path / "committed")).commit_step == 3
+    late = get_learner("conv-gate")(make_config("conv-gate", {**knobs, "member_runs": "../gate/members/{draw}",
+                                                              "gate_commit_step": 10_000}))
+    with pytest.raises(ValueError, match="past the episode"):
+        late.train(union, str(tmp_path / "late"))
     with pytest.raises(ValueError, match="has no \\{draw\\}"):
         get_learner("conv-gate")(make_config("conv-gate", {**knobs, "member_runs": "somewhere"})).train(union, str(tmp_path / "x"))
     with pytest.raises(ValueError, match="several population draws"):

@@ -22,6 +22,13 @@ first and the member with the largest mean acts; at the first step, before any o
 is in the window, the own member acts. Every member sees every step. The latent that ``play`` shows is
 the softmax of the mean logits: how much the gate favours each draw's robot.
 
+With ``gate_commit_step`` k > 0 (candidate 15b) the gate chooses once: the own member acts for the first
+k steps, the classifier reads the window of step k and the member it picks acts to the episode's end.
+Its data are then the windows of step k in the own member's play (the window a deployed gate reads, on
+``COMMIT_ROLLOUTS`` rollouts of the data's scenes), each labelled by the member that scored most with
+that person on average over the person's scenes (weighted by what a blind pick loses there), since which
+robot suits a person is the person's, not the start's.
+
 ``member_runs`` copies the members from other runs instead of training them: ``member_runs.format(spec=S,
 draw=d)`` for the union's draw of index d among the draws of spec S (a run trained with that draw's people
 alone, e.g. a protocol job's ``rma-param-a100`` run; a relative path is taken from the gate's run directory,
@@ -56,8 +63,9 @@ from learners.rma import RMAConfig, RMAParam
 logger = logging.getLogger(__name__)
 
 __all__ = ["ConventionGateConfig", "ConventionGateLearner", "ConventionGatedPolicy", "best_member_labels",
-           "fit_conventions"]
+           "fit_conventions", "person_labels"]
 
+COMMIT_ROLLOUTS = 4  #: with a commit step: the own member's rollouts of the data's scenes whose step-k windows it is fitted on
 MEMBERS = "members"  #: the run directory's folder of the members, one sub-folder per draw: 0 (own), 1, ...
 DRAW_MARK = "@"  #: a draw's population is named SPEC@i (draw 0: the spec's own name)
 
@@ -69,6 +77,8 @@ class ConventionGateConfig(GateKnobs, RMAConfig):
     gate_labels: str = knob("return", choices=("return",))  #: by return only: the member that scored most
     #: copy the members from these runs instead of training them (a template with {draw}); empty: train them
     member_runs: str = ""
+    #: 0: the member with the largest mean logit so far acts; k: the own member acts k steps, then the pick on step k's window
+    gate_commit_step: int = knob(0, low=0)
 
     def rma_config(self) -> RMAConfig:
         """This config's RMA knobs and trainer settings, as the ``rma-param`` learner's config."""
@@ -87,6 +97,34 @@ def best_member_labels(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     first of a tie), and what a blind pick loses there (the best return minus the members' mean)."""
     returns = np.asarray(returns, dtype=np.float64)
     return returns.argmax(0), returns.max(0) - returns.mean(0)
+
+
+def person_labels(returns: np.ndarray, person: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(label, weight) per scene from ``returns`` [members, scenes] and each scene's ``person``: the
+    :func:`best_member_labels` of the person's mean returns over their scenes, given to each of them."""
+    returns = np.asarray(returns, dtype=np.float64)
+    people, index = np.unique(person, return_inverse=True)
+    means = np.stack([returns[:, index == i].mean(1) for i in range(len(people))], axis=1)  # [members, people]
+    labels, weights = best_member_labels(means)
+    return labels[index], weights[index]
+
+
+def collect_commit_windows(config: Any, population: Any, members: Sequence[Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """As :func:`collect_convention_windows` for a commit step k: the windows of step k in the own member's
+    play (``COMMIT_ROLLOUTS`` rollouts), labelled by :func:`person_labels` of every member's returns."""
+    all_members, assign, people = _scenes(config, population)
+    seed, step = derive_seed(config.seed, "gate-rollout", 0), config.gate_commit_step
+    played = [_play(population, all_members, member, assign, config.gate_window, seed, at_step=step if k == 0 else -1)
+              for k, member in enumerate(members)]  # the others' returns only (step -1: no window kept)
+    labels, weights = person_labels(np.stack([returns for _, returns in played]), assign)
+    got = played[0][0] + [window for r in range(1, COMMIT_ROLLOUTS) for window in _play(
+        population, all_members, members[0], assign, config.gate_window, derive_seed(config.seed, "gate-rollout", r),
+        at_step=step)[0]]
+    if not got:
+        raise ValueError(f"conv-gate: gate_commit_step {step} is past the episode's last step; expected a step the episodes reach")
+    rows = np.concatenate([rows for rows, _ in got])
+    return (torch.cat([window for _, window in got]), torch.as_tensor(labels[rows]),
+            torch.as_tensor(weights[rows], dtype=torch.float32), torch.as_tensor(people[rows]))
 
 
 def collect_convention_windows(config: Any, population: Any, members: Sequence[Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -111,7 +149,8 @@ def fit_conventions(config: Any, population: Any, members: Sequence[Any], direct
     """Collect the data with the trained ``members``, fit the K-way classifier by weighted cross-entropy
     with Adam, save it in ``directory`` (its fit's figures in the checkpoint's ``extra``)."""
     started = time.perf_counter()
-    windows, labels, weights, people = collect_convention_windows(config, population, members)
+    collect = collect_commit_windows if config.gate_commit_step else collect_convention_windows
+    windows, labels, weights, people = collect(config, population, members)
     if not weights.sum() > 0:  # no return at stake anywhere (members alike): every pick is as good; ties go to the own member
         logger.warning("conv-gate: every member scored the same on every scene of its classifier's data; fitting it to "
                        "the ties' label (the own member) on every window")
@@ -131,21 +170,24 @@ def fit_conventions(config: Any, population: Any, members: Sequence[Any], direct
                "train_gap_chosen": float((weights * (chosen == labels).float()).sum() / weights.sum()),
                "own_people_own_member_best": float((labels[own] == 0).float().mean()),
                "own_people_own_member_chosen": float((chosen[own] == 0).float().mean()),
-               "labels": "return", "collect_seconds": round(collected - started, 1),
+               "labels": "return", "commit_step": int(config.gate_commit_step), "collect_seconds": round(collected - started, 1),
                "fit_seconds": round(time.perf_counter() - collected, 1)}
     save_classifier(config, classifier, figures, directory, started)
     return classifier
 
 
 class ConventionGatedPolicy:
-    """The member with the largest mean logit so far acts (the own member, ``members[0]``, at the first step)."""
+    """The member with the largest mean logit so far acts (the own member, ``members[0]``, at the first step);
+    with ``commit_step`` k > 0, the own member for k steps, then the one picked on step k's window, to the end."""
 
     latent_name = "chosen draw"
 
-    def __init__(self, members: Sequence[TrainedPolicy], classifier: FamiliarityClassifier) -> None:
+    def __init__(self, members: Sequence[TrainedPolicy], classifier: FamiliarityClassifier, commit_step: int = 0) -> None:
         if len(members) < 2 or getattr(classifier, "net", None) is not None and classifier.net.outputs != len(members):
             raise ValueError(f"conv-gate: expected a classifier with one logit per member ({len(members)}, at least 2)")
-        self.members, self.classifier = list(members), classifier
+        if isinstance(commit_step, bool) or not isinstance(commit_step, int) or commit_step < 0:
+            raise ValueError(f"conv-gate: commit_step: expected an int >= 0, got {commit_step!r}")
+        self.members, self.classifier, self.commit_step = list(members), classifier, commit_step
         self.num_envs = 0
         self.window = None
         self.logit_sum = torch.zeros(0)
@@ -171,7 +213,8 @@ class ConventionGatedPolicy:
         if self.window is None or observation.shape[0] != self.num_envs:
             self.reset(observation.shape[0])
         window = self.window.push(torch.as_tensor(observation, dtype=torch.float32))
-        if self.pushed:  # from the second step on, the window holds the person's actions
+        counts = self.pushed == self.commit_step if self.commit_step else self.pushed > 0  # the window holds the person's actions
+        if counts:
             self.logit_sum += by_blocks(self.classifier, (window,), self.members[0].keys(observation.shape[0]))
             self.steps += 1
         self.pushed += 1
@@ -223,7 +266,7 @@ class ConventionGateLearner(Learner):
         classifier = load_familiarity(os.path.join(run_dir, GATE))
         if classifier is None:  # a killed fit starts again: its data and steps are seeded
             classifier = fit_conventions(self.config, population, members, os.path.join(run_dir, GATE))
-        return ConventionGatedPolicy(members, classifier)
+        return ConventionGatedPolicy(members, classifier, self.config.gate_commit_step)
 
     @staticmethod
     def _copy_member(source: str, member_dir: str) -> None:
@@ -246,4 +289,5 @@ class ConventionGateLearner(Learner):
         classifier = load_familiarity(os.path.join(run_dir, GATE))
         if classifier is None or len(members) < 2:
             raise ValueError(f"{run_dir}: the conv-gate's members or classifier have not been saved yet; train the run to the end")
-        return ConventionGatedPolicy(members, classifier)
+        learner, _ = read_run_info(run_dir)
+        return ConventionGatedPolicy(members, classifier, learner.config.gate_commit_step)

@@ -156,13 +156,14 @@ def collect_return_windows(config: Any, population: Any, own: Any, strangers: An
 
 
 def _play(population: Any, members: list[Any], driver: Any, assign: np.ndarray, window: int,
-          seed: int, keep_every: int = KEEP_EVERY) -> tuple[list[tuple[np.ndarray, torch.Tensor]], np.ndarray]:
-    """``driver`` plays the scenes ``assign``: ([(scene rows, windows)] of every ``keep_every``-th step, [scenes] returns)."""
+          seed: int, keep_every: int = KEEP_EVERY, at_step: int | None = None) -> tuple[list[tuple[np.ndarray, torch.Tensor]], np.ndarray]:
+    """``driver`` plays the scenes ``assign``: ([(scene rows, windows)] of every ``keep_every``-th step, or of step
+    ``at_step`` only (one past the episode: none), [scenes] returns)."""
     recorder, got, returns, rows = _Recorder(driver, window), [], np.zeros(len(assign)), np.arange(len(assign))
 
     def keep(step: Step, part: slice) -> None:
         returns[part] += step.reward
-        if step.t % keep_every == keep_every - 1:
+        if (step.t == at_step) if at_step is not None else (step.t % keep_every == keep_every - 1):
             got.append((rows[part], recorder.last))
 
     play_scenes(population, members, recorder, assign, seed=seed, on_step=keep)
