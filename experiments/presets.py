@@ -192,6 +192,10 @@ PRESETS = {
                   # candidate 15b: the same members, the own one acting 16 steps, then the classifier's one pick on that window
                   "conv-gate-c14-k16": ("conv-gate", {"adapter_iterations": 100, "gate_commit_step": 16,
                                                       "member_runs": "../../{spec}@{draw}/rma-gate-both-a100-gru32-s{draw}/own"}),
+                  # candidate 15c: the same, a partner draw's person labelled by the best member but their own draw's
+                  "conv-gate-c14-k16-others": ("conv-gate", {"adapter_iterations": 100, "gate_commit_step": 16,
+                                                             "gate_partner_labels": "others",
+                                                             "member_runs": "../../{spec}@{draw}/rma-gate-both-a100-gru32-s{draw}/own"}),
                   # the reader of every draw's people, whose loss stops falling at about 0.1: fitted 15x as long, or 4x as wide
                   "rma-adapter-partners-a300": ("rma-param", {"adapter_iterations": 300, "adapter_people": "partners"}),
                   "rma-adapter-partners-h256-a100": ("rma-param", {"adapter_iterations": 100, "adapter_hidden": 256,
@@ -199,7 +203,7 @@ PRESETS = {
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
                        "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32", "conv-gate-a100", "conv-gate-c14",
-                       "conv-gate-c14-k16", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
+                       "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built

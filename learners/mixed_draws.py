@@ -113,6 +113,10 @@ class PopulationUnion:
         """Whether ``member`` is a partner draw's (any population but the first, the learner's own)."""
         return self._owner[member.id] is not self.populations[0]
 
+    def draw_index(self, member: Any) -> int:
+        """The index in :attr:`populations` of ``member``'s population (0: the learner's own)."""
+        return next(i for i, population in enumerate(self.populations) if population is self._owner[member.id])
+
 
 def _env_kwargs(population: HumanPopulation) -> dict[str, Any]:
     return dict(getattr(population.spec, "env_kwargs", None) or {})

@@ -12,7 +12,8 @@ pytest.importorskip("torchrl")
 
 import torch  # noqa: E402
 
-from learners.conv_gate import COMMIT_ROLLOUTS, ConventionGatedPolicy, best_member_labels, draw_of, person_labels  # noqa: E402
+from learners.conv_gate import (COMMIT_ROLLOUTS, ConventionGatedPolicy, best_member_labels, draw_of, person_labels,  # noqa: E402
+                                without_own_draws)
 from learners.mixed_draws import PopulationUnion  # noqa: E402
 from partner_draws import RenamedDraw, log_rows, other_people  # noqa: E402
 from test_gate import TINY, _Constant  # noqa: E402
@@ -31,6 +32,20 @@ def test_person_labels_are_the_best_member_of_the_persons_mean_return_on_each_of
     # person 7: means (2, 3): member 1, a blind pick loses 3 - 2.5; person 2: (4, 1): member 0, 4 - 2.5
     assert labels.tolist() == [1, 1, 0, 0]
     np.testing.assert_allclose(weights, [0.5, 0.5, 1.5, 1.5])
+
+
+def test_a_partner_draws_person_is_labelled_by_the_best_member_but_their_own_draws():
+    returns = np.array([[1.0, 2.0, 0.0], [4.0, 5.0, 3.0], [3.0, 1.0, 9.0]])  # [members, scenes]; member k is draw k's
+    left_out = without_own_draws(returns, np.array([0, 1, 2]))  # scene 0: an own person; 1: draw 1's; 2: draw 2's
+    assert np.isnan(left_out[1, 1]) and np.isnan(left_out[2, 2]) and np.isnan(left_out).sum() == 2
+    labels, weights = best_member_labels(left_out)
+    # scene 0 as played: member 1, 4 - 8/3; scene 1 without member 1: member 0 (2 over 1), 2 - 1.5; scene 2 without 2: member 1
+    assert labels.tolist() == [1, 0, 1]
+    np.testing.assert_allclose(weights, [4.0 - 8.0 / 3.0, 0.5, 1.5])
+    # scenes 1-2 one person of draw 2 (member 2 left out): means (1, 4): member 1, 4 - 2.5; scene 0 as above
+    labels, weights = person_labels(without_own_draws(returns, np.array([0, 2, 2])), np.array([5, 6, 6]))
+    assert labels.tolist() == [1, 1, 1]
+    np.testing.assert_allclose(weights, [4.0 - 8.0 / 3.0, 1.5, 1.5])
 
 
 class _Logits(torch.nn.Module):
@@ -138,6 +153,11 @@ def test_the_conv_gate_keeps_an_rma_param_run_per_draw_and_copied_members_give_t
     figures = checkpoint_extra(str(tmp_path / "committed" / "gate"))["figures"]
     assert figures["commit_step"] == 3 and figures["windows"] == COMMIT_ROLLOUTS * 8  # 4 own + 4 strangers' scenes
     assert load_policy(str(tmp_path / "committed")).commit_step == 3
+    others = get_learner("conv-gate")(make_config("conv-gate", {**knobs, "member_runs": "../gate/members/{draw}",
+                                                                "gate_commit_step": 3, "gate_partner_labels": "others"}))
+    others.train(union, str(tmp_path / "others"))  # the own draw's people still get the own member
+    assert checkpoint_extra(str(tmp_path / "others" / "gate"))["figures"]["own_people_own_member_best"] == \
+        figures["own_people_own_member_best"]
     late = get_learner("conv-gate")(make_config("conv-gate", {**knobs, "member_runs": "../gate/members/{draw}",
                                                               "gate_commit_step": 10_000}))
     with pytest.raises(ValueError, match="past the episode"):

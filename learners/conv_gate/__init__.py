@@ -29,6 +29,10 @@ Its data are then the windows of step k in the own member's play (the window a d
 that person on average over the person's scenes (weighted by what a blind pick loses there), since which
 robot suits a person is the person's, not the start's.
 
+With ``gate_partner_labels="others"`` (candidate 15c) a partner draw's person is labelled by the best
+member but their own draw's, the choice a new person poses (their draw has no member), so the classifier
+learns to pick for people whose own convention it does not hold; the own draw's people keep the own member.
+
 ``member_runs`` copies the members from other runs instead of training them: ``member_runs.format(spec=S,
 draw=d)`` for the union's draw of index d among the draws of spec S (a run trained with that draw's people
 alone, e.g. a protocol job's ``rma-param-a100`` run; a relative path is taken from the gate's run directory,
@@ -63,7 +67,7 @@ from learners.rma import RMAConfig, RMAParam
 logger = logging.getLogger(__name__)
 
 __all__ = ["ConventionGateConfig", "ConventionGateLearner", "ConventionGatedPolicy", "best_member_labels",
-           "fit_conventions", "person_labels"]
+           "fit_conventions", "person_labels", "without_own_draws"]
 
 COMMIT_ROLLOUTS = 4  #: with a commit step: the own member's rollouts of the data's scenes whose step-k windows it is fitted on
 MEMBERS = "members"  #: the run directory's folder of the members, one sub-folder per draw: 0 (own), 1, ...
@@ -79,6 +83,8 @@ class ConventionGateConfig(GateKnobs, RMAConfig):
     member_runs: str = ""
     #: 0: the member with the largest mean logit so far acts; k: the own member acts k steps, then the pick on step k's window
     gate_commit_step: int = knob(0, low=0)
+    #: a partner draw's person labelled by the best of all members ("any") or of all but their own draw's ("others": as a new person's)
+    gate_partner_labels: str = knob("any", choices=("any", "others"))
 
     def rma_config(self) -> RMAConfig:
         """This config's RMA knobs and trainer settings, as the ``rma-param`` learner's config."""
@@ -94,9 +100,26 @@ def draw_of(population: Any) -> tuple[str, int]:
 
 def best_member_labels(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(label, weight) per scene from ``returns`` [members, scenes]: the member that scored most (the
-    first of a tie), and what a blind pick loses there (the best return minus the members' mean)."""
+    first of a tie), and what a blind pick loses there (the best return minus the members' mean); a NaN
+    return is a member left out of that scene's choice."""
     returns = np.asarray(returns, dtype=np.float64)
-    return returns.argmax(0), returns.max(0) - returns.mean(0)
+    return np.nanargmax(returns, 0), np.nanmax(returns, 0) - np.nanmean(returns, 0)
+
+
+def without_own_draws(returns: np.ndarray, draws: np.ndarray) -> np.ndarray:
+    """``returns`` [members, scenes] with each partner draw's person's own draw's member left out (NaN): scene
+    s of draw ``draws[s]`` > 0 (member k is draw k's), so their label is what a person of a draw without a member gets."""
+    out = np.array(returns, dtype=np.float64)
+    partner = np.flatnonzero(np.asarray(draws) > 0)
+    out[np.asarray(draws)[partner], partner] = np.nan
+    return out
+
+
+def _member_returns(config: Any, population: Any, returns: np.ndarray, all_members: Sequence[Any], assign: np.ndarray) -> np.ndarray:
+    """The returns the labels read: as played, or (``gate_partner_labels="others"``) :func:`without_own_draws`."""
+    if config.gate_partner_labels == "any":
+        return returns
+    return without_own_draws(returns, np.array([population.draw_index(all_members[i]) for i in assign]))
 
 
 def person_labels(returns: np.ndarray, person: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -104,7 +127,7 @@ def person_labels(returns: np.ndarray, person: np.ndarray) -> tuple[np.ndarray, 
     :func:`best_member_labels` of the person's mean returns over their scenes, given to each of them."""
     returns = np.asarray(returns, dtype=np.float64)
     people, index = np.unique(person, return_inverse=True)
-    means = np.stack([returns[:, index == i].mean(1) for i in range(len(people))], axis=1)  # [members, people]
+    means = np.stack([returns[:, index == i].mean(1) for i in range(len(people))], axis=1)  # [members, people] (NaN stays)
     labels, weights = best_member_labels(means)
     return labels[index], weights[index]
 
@@ -116,7 +139,7 @@ def collect_commit_windows(config: Any, population: Any, members: Sequence[Any])
     seed, step = derive_seed(config.seed, "gate-rollout", 0), config.gate_commit_step
     played = [_play(population, all_members, member, assign, config.gate_window, seed, at_step=step if k == 0 else -1)
               for k, member in enumerate(members)]  # the others' returns only (step -1: no window kept)
-    labels, weights = person_labels(np.stack([returns for _, returns in played]), assign)
+    labels, weights = person_labels(_member_returns(config, population, np.stack([returns for _, returns in played]), all_members, assign), assign)
     got = played[0][0] + [window for r in range(1, COMMIT_ROLLOUTS) for window in _play(
         population, all_members, members[0], assign, config.gate_window, derive_seed(config.seed, "gate-rollout", r),
         at_step=step)[0]]
@@ -134,7 +157,7 @@ def collect_convention_windows(config: Any, population: Any, members: Sequence[A
     seed = derive_seed(config.seed, "gate-rollout", 0)
     keep_every = max(KEEP_EVERY, KEEP_EVERY * len(members) // 2)
     played = [_play(population, all_members, member, assign, config.gate_window, seed, keep_every) for member in members]
-    labels, weights = best_member_labels(np.stack([returns for _, returns in played]))
+    labels, weights = best_member_labels(_member_returns(config, population, np.stack([returns for _, returns in played]), all_members, assign))
     windows, out_labels, out_weights, owners = [], [], [], []
     for got, _ in played:
         for rows, window in got:
