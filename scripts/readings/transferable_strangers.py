@@ -1,0 +1,104 @@
+"""The most transferable known robot for strangers (docs/new-people-conventions.md): reading 1 from a
+convention-ceiling record, reading 2 by evaluating candidate 14's jobs with that robot as their
+strangers' member.
+
+    python scripts/readings/transferable_strangers.py RESULTS --spec bathing --record records/protocol/convention_ceiling-bathing-rma.json --out F.json
+
+Reading 1: for each OOD-person pair (robot draw i, people draw p = i + 1 mod n) the record's robot k != p
+with the best mean normalized score with the people of the known draws j != k, p on the choosing
+episodes, scored with draw p's people on the scoring episodes. Reading 2 (``--evaluate``): job i of row
+``--row`` in RESULTS (a gate whose runs keep their weights) loaded, its strangers' member replaced by the
+pick's RMA robot (``--robot`` formatted with the pick's draw), evaluated on the job's IND, OOD and
+OOD-person splits with the protocol's episodes and the job's seed; normalized mean return against the
+folder's zero robot and expert references.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
+
+from experiments.pipeline import EVALUATION, reference_returns, run_path  # noqa: E402
+from learners.api import load_policy  # noqa: E402
+from learners.evaluation import member_evaluation, normalized_mean_return  # noqa: E402
+from populations.archive import Population  # noqa: E402
+
+EPISODES = 2  #: the protocol's evaluation episodes per person
+
+
+def normalized(people: dict, returns: list[float]) -> float:
+    """A ceiling record's normalization: against the people draw's zero robot and own experts."""
+    zero, own = np.mean(people["zero"]), np.mean(people["own"])
+    return float((np.mean(returns) - zero) / (own - zero))
+
+
+def transferable_picks(record: dict) -> list[dict]:
+    """Reading 1, per pair i: the pick, its transfer score on the known draws, and its score with draw p's people."""
+    people = record["people"]
+    n = len(people)
+    pairs = []
+    for i in range(n):
+        p = (i + 1) % n
+        known = [k for k in range(n) if k != p]
+        transfer = {k: float(np.mean([normalized(people[str(j)], people[str(j)]["choose"][str(k)]) for j in known if j != k]))
+                    for k in known}
+        pick = max(transfer, key=transfer.get)
+        pairs.append({"pair": i, "people": p, "pick": pick, "transfer": transfer[pick],
+                      "with new people": normalized(people[str(p)], people[str(p)]["score"][str(pick)]),
+                      "own robot with new people": normalized(people[str(p)], people[str(p)]["score"][str(i)])})
+    return pairs
+
+
+def evaluate_swapped(results: str, spec: str, row: str, draw: int, robot_dir: str) -> dict[str, float]:
+    """Reading 2 for job ``draw``: its gate with the strangers' member from ``robot_dir``, on the job's splits."""
+    run = run_path(results, f"{spec}@{draw}", row, draw)
+    with open(os.path.join(run, EVALUATION), encoding="utf-8") as handle:
+        person_draw = json.load(handle)["person_draw"]
+    policy = load_policy(run)
+    policy.strangers = load_policy(robot_dir)
+    out = {}
+    for split, draw_name, members in (("IND", f"{spec}@{draw}", "train"), ("OOD", f"{spec}@{draw}", "test"),
+                                      ("OOD-person", person_draw, "train")):
+        people = Population.load(f"zoo:{spec}" if draw_name == f"{spec}@0" else os.path.join(results, "populations", draw_name))
+        references = reference_returns(results, draw_name, members)
+        returns = member_evaluation(people, people.members(members), policy, EPISODES, seed=draw).returns
+        out[split] = float(normalized_mean_return(returns, references["zero"], references["expert"]))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results")
+    parser.add_argument("--spec", required=True)
+    parser.add_argument("--record", required=True, help="a tools/convention_ceiling.py record of the known draws' robots")
+    parser.add_argument("--row", default="rma-gate-both-a100-gru32")
+    parser.add_argument("--robot", default="runs/{spec}@{draw}/rma-gate-both-a100-gru32-s{draw}/own",
+                        help="the pick's robot, a run directory under RESULTS (formatted with spec and draw)")
+    parser.add_argument("--evaluate", default="", help="reading 2 on these jobs (comma-separated draws); empty: reading 1 only")
+    parser.add_argument("--out", required=True, help="the figures (JSON)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    with open(args.record, encoding="utf-8") as handle:
+        pairs = transferable_picks(json.load(handle))
+    for pair in pairs:
+        print(json.dumps(pair), flush=True)  # noqa: T201 (a script's output)
+    figures: dict = {"record": args.record, "pairs": pairs, "evaluated": {}}
+    for draw in (int(d) for d in args.evaluate.split(",") if d):
+        robot = os.path.join(args.results, args.robot.format(spec=args.spec, draw=pairs[draw]["pick"]))
+        figures["evaluated"][str(draw)] = {"robot": robot, **evaluate_swapped(args.results, args.spec, args.row, draw, robot)}
+        print(draw, json.dumps(figures["evaluated"][str(draw)]), flush=True)  # noqa: T201
+        with open(args.out, "w", encoding="utf-8") as handle:
+            json.dump(figures, handle, indent=1)
+    with open(args.out, "w", encoding="utf-8") as handle:
+        json.dump(figures, handle, indent=1)
+
+
+if __name__ == "__main__":
+    main()
