@@ -16,17 +16,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
 import numpy as np
 import torch
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
-
-from experiments.pipeline import EVALUATION, reference_returns, run_path  # noqa: E402
-from learners.conv_gate import ConventionGatedPolicy, ConventionGateLearner  # noqa: E402
-from learners.evaluation import member_evaluation, normalized_mean_return  # noqa: E402
-from populations.archive import Population  # noqa: E402
+from experiments.pipeline import EVALUATION, reference_returns, run_path
+from learners.conv_gate import ConventionGatedPolicy, ConventionGateLearner
+from learners.evaluation import member_evaluation, normalized_mean_return
+from readings_common import protocol_draw
 
 EPISODES = 2  #: the protocol's evaluation episodes per person
 
@@ -46,11 +43,6 @@ class CountingFrom(ConventionGatedPolicy):
         return super().act(observation)
 
 
-def population_of(results: str, draw_name: str, spec: str) -> Population:
-    """A draw's archive in the folder (draw 0: the zoo's, as the protocol's archives name it)."""
-    return Population.load(f"zoo:{spec}" if draw_name == f"{spec}@0" else os.path.join(results, "populations", draw_name))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results")
@@ -68,7 +60,7 @@ def main() -> None:
     gate = ConventionGateLearner.load(run)
     figures: dict = {"run": run, "episodes": EPISODES, "seed": args.draw}
     for split, draw_name in (("IND", f"{args.spec}@{args.draw}"), ("OOD-person", recorded["person_draw"])):
-        people = population_of(args.results, draw_name, args.spec)
+        people = protocol_draw(args.results, args.spec, draw_name)
         references = reference_returns(args.results, draw_name, "train")
         score = lambda returns: float(normalized_mean_return(np.asarray(returns), references["zero"], references["expert"]))  # noqa: E731
         members = people.members("train")

@@ -45,6 +45,14 @@ def protocol_people(results: str, spec: str, draw: int) -> tuple[Any, Any]:
     return tuple(Population.load(archives[f"{spec}@{(draw + offset) % len(protocol.seeds)}"]) for offset in (0, 1))
 
 
+def protocol_draw(results: str, spec: str, draw_name: str) -> Any:
+    """The population of the draw ``draw_name`` (``SPEC@i``) of a ``reproduce --preset protocol`` folder."""
+    from experiments.presets import PRESETS, preset_populations
+    from populations.archive import Population
+
+    return Population.load(preset_populations(PRESETS["protocol"], (spec,), results)[draw_name])
+
+
 def over_chunks(population: Any, split: str, scenes: int, play: Callable[[Any], T]) -> list[T]:
     """``play(env)`` on each chunk of a pool of ``scenes`` scenes with ``split``'s people (the pool closed after)."""
     from learners.rollout import ScenePool

@@ -10,25 +10,28 @@ episodes, scored with draw p's people on the scoring episodes. Reading 2 (``--ev
 ``--row`` in RESULTS (a gate whose runs keep their weights) loaded, its strangers' member replaced by the
 pick's RMA robot (``--robot`` formatted with the pick's draw), evaluated on the job's IND, OOD and
 OOD-person splits with the protocol's episodes and the job's seed; normalized mean return against the
-folder's zero robot and expert references.
+folder's zero robot and expert references. Reading 3 (``--fit-readers DIR``): as reading 2, with the
+pick's phase-1 policy copied to ``DIR`` and read by a new adapter fitted there as ``rma-param`` with
+``adapter_people="partners"`` on the people of job i's training draws (all but draw p; the pick's first).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
-import sys
 
 import numpy as np
 import torch
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
-
-from experiments.pipeline import EVALUATION, reference_returns, run_path  # noqa: E402
-from learners.api import load_policy  # noqa: E402
-from learners.evaluation import member_evaluation, normalized_mean_return  # noqa: E402
-from populations.archive import Population  # noqa: E402
+from experiments.pipeline import EVALUATION, reference_returns, run_path
+from learners.api import load_policy, read_run_info
+from learners.evaluation import member_evaluation, normalized_mean_return
+from learners.mixed_draws import PopulationUnion
+from learners.rma import RMAParam
+from learners.trainer import copy_training
+from readings_common import protocol_draw
 
 EPISODES = 2  #: the protocol's evaluation episodes per person
 
@@ -56,6 +59,16 @@ def transferable_picks(record: dict) -> list[dict]:
     return pairs
 
 
+def fit_every_draw_reader(results: str, spec: str, pick_dir: str, pick: int, new_people: int, draws: int, target: str) -> str:
+    """Reading 3's robot in ``target``: the pick's phase-1 policy, read by an adapter fitted with every training draw's people."""
+    learner, _ = read_run_info(pick_dir)
+    copy_training(pick_dir, target)  # phase 1 as it ran (a finished copy is kept)
+    people = [pick] + [j for j in range(draws) if j not in (pick, new_people)]
+    union = PopulationUnion([protocol_draw(results, spec, f"{spec}@{j}") for j in people])
+    RMAParam(dataclasses.replace(learner.config, adapter_people="partners")).train(union, target)
+    return target
+
+
 def evaluate_swapped(results: str, spec: str, row: str, draw: int, robot_dir: str) -> dict[str, float]:
     """Reading 2 for job ``draw``: its gate with the strangers' member from ``robot_dir``, on the job's splits."""
     run = run_path(results, f"{spec}@{draw}", row, draw)
@@ -66,7 +79,7 @@ def evaluate_swapped(results: str, spec: str, row: str, draw: int, robot_dir: st
     out = {}
     for split, draw_name, members in (("IND", f"{spec}@{draw}", "train"), ("OOD", f"{spec}@{draw}", "test"),
                                       ("OOD-person", person_draw, "train")):
-        people = Population.load(f"zoo:{spec}" if draw_name == f"{spec}@0" else os.path.join(results, "populations", draw_name))
+        people = protocol_draw(results, spec, draw_name)
         references = reference_returns(results, draw_name, members)
         returns = member_evaluation(people, people.members(members), policy, EPISODES, seed=draw).returns
         out[split] = float(normalized_mean_return(returns, references["zero"], references["expert"]))
@@ -81,6 +94,7 @@ def main() -> None:
     parser.add_argument("--row", default="rma-gate-both-a100-gru32")
     parser.add_argument("--robot", default="runs/{spec}@{draw}/rma-gate-both-a100-gru32-s{draw}/own",
                         help="the pick's robot, a run directory under RESULTS (formatted with spec and draw)")
+    parser.add_argument("--fit-readers", default="", help="reading 3: fit the every-draw readers of the picks in this folder")
     parser.add_argument("--evaluate", default="", help="reading 2 on these jobs (comma-separated draws); empty: reading 1 only")
     parser.add_argument("--out", required=True, help="the figures (JSON)")
     args = parser.parse_args()
@@ -92,6 +106,9 @@ def main() -> None:
     figures: dict = {"record": args.record, "pairs": pairs, "evaluated": {}}
     for draw in (int(d) for d in args.evaluate.split(",") if d):
         robot = os.path.join(args.results, args.robot.format(spec=args.spec, draw=pairs[draw]["pick"]))
+        if args.fit_readers:
+            target = os.path.join(args.fit_readers, f"{args.spec}@{draw}-pick{pairs[draw]['pick']}")
+            robot = fit_every_draw_reader(args.results, args.spec, robot, pairs[draw]["pick"], pairs[draw]["people"], len(pairs), target)
         figures["evaluated"][str(draw)] = {"robot": robot, **evaluate_swapped(args.results, args.spec, args.row, draw, robot)}
         print(draw, json.dumps(figures["evaluated"][str(draw)]), flush=True)  # noqa: T201
         with open(args.out, "w", encoding="utf-8") as handle:
