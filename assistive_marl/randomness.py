@@ -55,7 +55,7 @@ __all__ = ["PURPOSES", "check_seed", "derive_seed", "generator", "seed_sequence"
 PURPOSES = (
     "train-rollout", "evaluation", "adaptation-data", "adaptation-check", "adaptation-steps", "selection-train",
     "selection-eval", "selection-steps", "adapter-rollout", "adapter-batches", "pair-evaluation", "scene",
-    "policy-noise", "latent-offset", "online-bias", "gate-data", "gate-rollout", "gate-batches",
+    "policy-noise", "latent-offset", "online-bias", "gate-data", "gate-rollout", "gate-batches", "transfer-scores",
 )
 
 #: a purpose's code in the spawn key: a hash of its name, so that adding a purpose moves no other stream

@@ -183,6 +183,10 @@ PRESETS = {
                   # candidate 14: the same, with the GRU of 32 steps trained with every draw's people as the strangers' member
                   "rma-gate-both-a100-gru32": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
                                                             "strangers_member": "gru", "strangers_window": 32}),
+                  # candidate 16: the same gate, its strangers' member the training draw's phase-1 policy that does best with the
+                  # other draws' people on the true task, read by an adapter fitted with every draw's people
+                  "rma-gate-both-a100-transfer": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
+                                                               "strangers_member": "transferable"}),
                   # candidate 15: one RMA robot (its own people's reader, fitted 5x as long) per draw it trains with, and a
                   # classifier by return picking one per scene; -c14, for a screen: the members copied from candidate 14's
                   # jobs in the same OUT (its own/ members: rma-param-a100 of draw k, seed k; the replicates share them)
@@ -202,7 +206,8 @@ PRESETS = {
                                                                    "adapter_people": "partners"})},
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
                        "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
-                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32", "conv-gate-a100", "conv-gate-c14",
+                       "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
+                       "rma-gate-both-a100-transfer", "conv-gate-a100", "conv-gate-c14",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,

@@ -40,7 +40,10 @@ and differ in phase 2: ``own/`` reads the task with an adapter fitted with the o
 labels default to ``"return"``. With ``strangers_member="gru"`` its strangers' member is instead the
 GRU of ``strangers_window`` steps trained with every draw's people (the ``rnn`` learner on the union:
 ``gate-return-w32``'s strangers' member), and only ``own/`` runs RMA (docs/new-people-gate-windows.md's
-candidate 14).
+candidate 14). With ``strangers_member="transferable"`` (docs/new-people-conventions.md's candidate 16)
+the strangers' member's phase 1 is not the own draw's policy but the training draw's that does best with
+the other draws' people on the true task (:mod:`learners.gate.transfer`), read by an adapter fitted with
+every draw's people.
 """
 
 from __future__ import annotations
@@ -54,7 +57,9 @@ import torch
 
 from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
 from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, history_window, load_familiarity
+from learners.gate.transfer import TEACHERS, pick_first, transferable_teacher
 from learners.history import HistoryWindow
+from learners.mixed_draws import PopulationUnion
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
 from learners.rl.rows import by_blocks
@@ -124,7 +129,8 @@ class RMAGateConfig(GateKnobs, RMAConfig):
     gate_labels: str = knob("return", choices=tuple(CLASSIFIER_LABELS))  #: as GateKnobs', by return by default
     #: the strangers' member: RMA's policy read by an adapter fitted with every draw's people ("rma"), or a GRU
     #: trained with every draw's people ("gru", its other knobs the ``rnn`` learner's defaults)
-    strangers_member: str = knob("rma", choices=("rma", "gru"))
+    #: or that adapter on the training draw's phase-1 policy that transfers best on the true task ("transferable")
+    strangers_member: str = knob("rma", choices=("rma", "gru", "transferable"))
     strangers_window: int = knob(32, low=1)  #: with strangers_member="gru": the steps of history that GRU reads
 
     def rma_config(self, adapter_people: str) -> RMAConfig:
@@ -218,6 +224,13 @@ class GateLearner(Learner):
         from a copy of the own member's: :func:`~learners.trainer.copy_training`)."""
         return False
 
+    def start_strangers(self, people: HumanPopulation, run_dir: str) -> HumanPopulation:
+        """Before the strangers' member trains (own/ has): where the members share training, its copy of own/'s;
+        returns the people it trains with."""
+        if self.shares_training():  # trained once, in own/
+            copy_training(os.path.join(run_dir, OWN), os.path.join(run_dir, STRANGERS))
+        return people
+
     def members(self, population: HumanPopulation) -> tuple[tuple[Learner, HumanPopulation], tuple[Learner, HumanPopulation]]:
         """(learner, people) of the own member and of the strangers' member: the GRU on the own draw and on the union."""
         gru = RNNLearner(self.config.gru_config())
@@ -230,8 +243,8 @@ class GateLearner(Learner):
                              f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
         write_run_info(run_dir, self)
         for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
-            if part == STRANGERS and self.shares_training():  # trained once, in own/
-                copy_training(os.path.join(run_dir, OWN), os.path.join(run_dir, part))
+            if part == STRANGERS:
+                people = self.start_strangers(people, run_dir)
             learner.train(people, os.path.join(run_dir, part))
         own, strangers = (load_policy(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         def fit(labels: str, directory: str) -> FamiliarityClassifier:  # a killed fit starts again: its data and steps are seeded
@@ -265,3 +278,11 @@ class RMAGateLearner(GateLearner):
         if self.config.strangers_member == "gru":
             return own, (RNNLearner(self.config.gru_config()), population)
         return own, (RMAParam(self.config.rma_config("partners")), population)
+
+    def start_strangers(self, people: HumanPopulation, run_dir: str) -> HumanPopulation:
+        """With ``strangers_member="transferable"``: the pick's phase 1 copied, and the union with its draw first."""
+        if self.config.strangers_member != "transferable":
+            return super().start_strangers(people, run_dir)
+        pick = transferable_teacher(self.config.rma_config("own"), people.populations, run_dir, os.path.join(run_dir, OWN))
+        copy_training(os.path.join(run_dir, TEACHERS, str(pick)), os.path.join(run_dir, STRANGERS))
+        return PopulationUnion(pick_first(people.populations, pick))
