@@ -24,7 +24,7 @@ import numpy as np
 from learners.api import HumanPopulation
 from learners.evaluation import member_returns, normalized_mean_return
 
-__all__ = ["BorrowedExperts", "PopulationUnion", "borrowed_expert_scores"]
+__all__ = ["BorrowedExperts", "PopulationUnion", "borrowed_expert_scores", "union_draws"]
 
 
 def _condition_key(condition: dict[str, Any]) -> str:
@@ -116,6 +116,15 @@ class PopulationUnion:
     def draw_index(self, member: Any) -> int:
         """The index in :attr:`populations` of ``member``'s population (0: the learner's own)."""
         return next(i for i, population in enumerate(self.populations) if population is self._owner[member.id])
+
+
+def union_draws(learner: str, population: Any) -> tuple[HumanPopulation, ...]:
+    """The draws of ``population`` for a learner that needs partner draws, or a clear error that names ``learner``."""
+    populations = getattr(population, "populations", None)
+    if populations is None or getattr(population, "is_partner", None) is None or len(populations) < 2:
+        raise ValueError(f"learner {learner!r}: expected the humans of several population draws (a PopulationUnion: the own "
+                         f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
+    return tuple(populations)
 
 
 def _env_kwargs(population: HumanPopulation) -> dict[str, Any]:

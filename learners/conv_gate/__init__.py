@@ -59,6 +59,7 @@ from learners.api import HumanPopulation, Learner, load_policy, read_run_info, r
 from learners.gate import GATE, GateKnobs
 from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, _play, _scenes, adam_fit, history_window,
                                        load_familiarity, new_classifier, save_classifier)
+from learners.mixed_draws import union_draws
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
 from learners.rl.rows import by_blocks
@@ -269,10 +270,7 @@ class ConventionGateLearner(Learner):
     needs_partners = True
 
     def train(self, population: HumanPopulation, run_dir: str) -> ConventionGatedPolicy:
-        populations, is_partner = getattr(population, "populations", None), getattr(population, "is_partner", None)
-        if populations is None or is_partner is None or len(populations) < 2:
-            raise ValueError(f"learner {self.name!r}: expected the humans of several population draws (a PopulationUnion: the own "
-                             f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
+        populations = union_draws(self.name, population)
         if self.config.member_runs and "{draw}" not in self.config.member_runs:
             raise ValueError(f"conv-gate: member_runs {self.config.member_runs!r} has no {{draw}}; expected a template of run "
                              "directories, one per draw (e.g. 'RUN/runs/itch-d2@{draw}/rma-param-a100-s{draw}')")

@@ -59,7 +59,7 @@ from learners.api import HumanPopulation, Learner, load_policy, read_run_info, r
 from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, history_window, load_familiarity
 from learners.gate.transfer import TEACHERS, pick_first, transferable_teacher
 from learners.history import HistoryWindow
-from learners.mixed_draws import PopulationUnion
+from learners.mixed_draws import PopulationUnion, union_draws
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
 from learners.rl.rows import by_blocks
@@ -237,10 +237,7 @@ class GateLearner(Learner):
         return (gru, population.populations[0]), (gru, population)
 
     def train(self, population: HumanPopulation, run_dir: str) -> GatedPolicy:
-        populations, is_partner = getattr(population, "populations", None), getattr(population, "is_partner", None)
-        if populations is None or is_partner is None or len(populations) < 2:
-            raise ValueError(f"learner {self.name!r}: expected the humans of several population draws (a PopulationUnion: the own "
-                             f"draw first, then partner draws; a preset's partner_draws row), got {type(population).__name__}")
+        union_draws(self.name, population)
         write_run_info(run_dir, self)
         for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
             if part == STRANGERS:
