@@ -45,17 +45,23 @@ CHOOSE_SEED, SCORE_SEED = 0, 1
 logger = logging.getLogger("convention_ceiling")
 
 
+def people_normalized(people: dict[str, Any], returns: Any) -> float:
+    """Per-member returns with a people draw, normalized by that draw's zero robot (0) and own experts (1)."""
+    from learners.evaluation import normalized_mean_return
+
+    return normalized_mean_return(*(np.asarray(r, float) for r in (returns, people["zero"], people["own"])))
+
+
 def ceiling(people: dict[str, Any], robot_draw: int) -> dict[str, float]:
     """The four readings of one OOD-person pair from one people draw's returns: ``people`` holds
     ``zero`` and ``own`` (that draw's zero robot and own experts, per member, scoring episodes) and
     ``choose`` / ``score``: {str(k): per-member returns of draw k's experts} on the two episode seeds."""
-    zero, own = np.asarray(people["zero"], float), np.asarray(people["own"], float)
     known = sorted(people["score"], key=int)
     choose = np.array([people["choose"][k] for k in known], float)  # [draws, members]
     score = np.array([people["score"][k] for k in known], float)
 
     def normalized(returns: np.ndarray) -> float:
-        return float((returns.mean() - zero.mean()) / (own.mean() - zero.mean()))
+        return people_normalized(people, returns)
 
     best_draw = int(np.argmax([normalized(row) for row in choose]))
     per_person = score[np.argmax(choose, axis=0), np.arange(score.shape[1])]
@@ -67,8 +73,7 @@ def ceiling(people: dict[str, Any], robot_draw: int) -> dict[str, float]:
 
 def own_people_score(people: dict[str, Any]) -> float:
     """A people draw's own robot with them (``self``), normalized as :func:`ceiling`'s readings."""
-    zero, own, alone = (np.asarray(people[key], float) for key in ("zero", "own", "self"))
-    return float((alone.mean() - zero.mean()) / (own.mean() - zero.mean()))
+    return people_normalized(people, people["self"])
 
 
 def summary(figures: dict[str, Any], draws: int) -> dict[str, dict[str, float]]:

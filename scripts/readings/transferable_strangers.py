@@ -36,10 +36,9 @@ from readings_common import protocol_draw
 EPISODES = 2  #: the protocol's evaluation episodes per person
 
 
-def normalized(people: dict, returns: list[float]) -> float:
-    """A ceiling record's normalization: against the people draw's zero robot and own experts."""
-    zero, own = np.mean(people["zero"]), np.mean(people["own"])
-    return float((np.mean(returns) - zero) / (own - zero))
+def people_normalized(people: dict, returns: list[float]) -> float:
+    """A ceiling record's normalization: per-member returns against the people draw's zero robot and own experts."""
+    return normalized_mean_return(*(np.asarray(r, float) for r in (returns, people["zero"], people["own"])))
 
 
 def transferable_picks(record: dict) -> list[dict]:
@@ -50,12 +49,12 @@ def transferable_picks(record: dict) -> list[dict]:
     for i in range(n):
         p = (i + 1) % n
         known = [k for k in range(n) if k != p]
-        transfer = {k: float(np.mean([normalized(people[str(j)], people[str(j)]["choose"][str(k)]) for j in known if j != k]))
+        transfer = {k: float(np.mean([people_normalized(people[str(j)], people[str(j)]["choose"][str(k)]) for j in known if j != k]))
                     for k in known}
         pick = max(transfer, key=transfer.get)
         pairs.append({"pair": i, "people": p, "pick": pick, "transfer": transfer[pick],
-                      "with new people": normalized(people[str(p)], people[str(p)]["score"][str(pick)]),
-                      "own robot with new people": normalized(people[str(p)], people[str(p)]["score"][str(i)])})
+                      "with new people": people_normalized(people[str(p)], people[str(p)]["score"][str(pick)]),
+                      "own robot with new people": people_normalized(people[str(p)], people[str(p)]["score"][str(i)])})
     return pairs
 
 
