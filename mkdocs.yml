@@ -85,6 +85,7 @@ nav:
           - "Candidates 8-11: where RMA's readers lose": new-people-rma-readers.md
           - "Candidates 12 on: the gates' members": new-people-gate-windows.md
           - "New people as new conventions": new-people-conventions.md
+          - "Candidate 16: the policy that transfers": new-people-transfer.md
       - Records (dated tables):
           - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
           - "Protocol, reacher-far: 10 replicates": data/protocol-reacher-far.md
