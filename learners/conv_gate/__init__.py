@@ -57,8 +57,9 @@ from assistive_marl.files import STAGING_MARK, fsync_directory, sync_tree
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
 from learners.gate import GATE, GateKnobs
-from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, _play, _scenes, adam_fit, history_window,
-                                       load_familiarity, new_classifier, save_classifier)
+from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, _play, _scenes, adam_fit, load_familiarity,
+                                       new_classifier, save_classifier)
+from learners.gate.members import MemberGate
 from learners.mixed_draws import union_draws
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
@@ -200,7 +201,7 @@ def fit_conventions(config: Any, population: Any, members: Sequence[Any], direct
     return classifier
 
 
-class ConventionGatedPolicy:
+class ConventionGatedPolicy(MemberGate):
     """The member with the largest mean logit so far acts (the own member, ``members[0]``, at the first step);
     with ``commit_step`` k > 0, the own member for k steps, then the one picked on step k's window, to the end."""
 
@@ -211,22 +212,11 @@ class ConventionGatedPolicy:
             raise ValueError(f"conv-gate: expected a classifier with one logit per member ({len(members)}, at least 2)")
         if isinstance(commit_step, bool) or not isinstance(commit_step, int) or commit_step < 0:
             raise ValueError(f"conv-gate: commit_step: expected an int >= 0, got {commit_step!r}")
-        self.members, self.classifier, self.commit_step = list(members), classifier, commit_step
-        self.num_envs = 0
-        self.window = None
-        self.logit_sum = torch.zeros(0)
-        self.steps = self.pushed = 0  #: logits counted, steps acted since the reset
+        super().__init__(members, classifier.window)
+        self.classifier, self.commit_step = classifier, commit_step
 
-    def attach(self, env) -> None:
-        for member in self.members:
-            member.attach(env)
-
-    def reset(self, num_envs: int) -> None:
-        self.num_envs = num_envs
-        self.window = history_window(self.members[0], num_envs, self.classifier.window)
-        self.logit_sum, self.steps, self.pushed = torch.zeros(num_envs, len(self.members)), 0, 0
-        for member in self.members:
-            member.reset(num_envs)
+    def empty_logits(self, num_envs: int) -> torch.Tensor:
+        return torch.zeros(num_envs, len(self.members))
 
     def chosen(self) -> np.ndarray:
         """[B]: the member acting in each scene (0, the own member, before any logit is counted)."""
@@ -234,21 +224,14 @@ class ConventionGatedPolicy:
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> np.ndarray:
-        if self.window is None or observation.shape[0] != self.num_envs:
-            self.reset(observation.shape[0])
-        window = self.window.push(torch.as_tensor(observation, dtype=torch.float32))
+        window = self.push(observation)
         counts = self.pushed == self.commit_step if self.commit_step else self.pushed > 0  # the window holds the person's actions
         if counts:
-            self.logit_sum += by_blocks(self.classifier, (window,), self.members[0].keys(observation.shape[0]))
+            self.logit_sum += by_blocks(self.classifier, (window,), self.keys(observation.shape[0]))
             self.steps += 1
         self.pushed += 1
         actions = np.stack([member.act(observation) for member in self.members])  # [K, B, act]
         return actions[self.chosen(), np.arange(observation.shape[0])]
-
-    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        self.window.record(torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32))
-        for member in self.members:
-            member.observe(human_action, robot_action)
 
     def latent(self) -> np.ndarray | None:
         """[B, K]: the softmax of the mean logits so far (uniform before any; None before the first step)."""

@@ -56,9 +56,9 @@ import numpy as np
 import torch
 
 from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
-from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, history_window, load_familiarity
+from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, load_familiarity
+from learners.gate.members import MemberGate
 from learners.gate.transfer import TEACHERS, pick_first, transferable_teacher
-from learners.history import HistoryWindow
 from learners.mixed_draws import PopulationUnion, union_draws
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
@@ -144,7 +144,7 @@ class RMAGateConfig(GateKnobs, RMAConfig):
         return RNNConfig(**{**trainer, "window": self.strangers_window})
 
 
-class GatedPolicy:
+class GatedPolicy(MemberGate):
     """The own member (the own GRU, or RMA's own reader) with the people the classifier calls familiar,
     the strangers' member with the rest (per scene, from the classifier's mean logit over the episode's
     steps after the first)."""
@@ -161,43 +161,37 @@ class GatedPolicy:
         windows = {c.window for c in self.classifiers}
         if len(windows) != 1:
             raise ValueError(f"gate: expected classifiers reading the same window, got windows {sorted(windows)}")
-        self.own, self.strangers, self.threshold = own, strangers, float(threshold)
+        super().__init__([own, strangers], self.classifiers[0].window)
+        self.threshold = float(threshold)
         self.classifier = self.classifiers[0]
         self.latent_name = self.LATENT_NAMES[labels].format(member=member)
-        self.num_envs = 0
-        self.window: HistoryWindow | None = None
-        self.logit_sum = torch.zeros(0)
-        self.steps = self.pushed = 0  #: logits counted, steps acted since the reset
 
-    def attach(self, env) -> None:
-        self.own.attach(env)
-        self.strangers.attach(env)
+    @property
+    def own(self) -> TrainedPolicy:
+        return self.members[0]
 
-    def reset(self, num_envs: int) -> None:
-        self.num_envs = num_envs
-        self.window = history_window(self.own, num_envs, self.classifier.window)
-        self.logit_sum, self.steps, self.pushed = torch.zeros(len(self.classifiers), num_envs), 0, 0
-        self.own.reset(num_envs)
-        self.strangers.reset(num_envs)
+    @property
+    def strangers(self) -> TrainedPolicy:
+        return self.members[1]
+
+    @strangers.setter
+    def strangers(self, policy: TrainedPolicy) -> None:
+        self.members[1] = policy
+
+    def empty_logits(self, num_envs: int) -> torch.Tensor:
+        return torch.zeros(len(self.classifiers), num_envs)
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> np.ndarray:
-        if self.window is None or observation.shape[0] != self.num_envs:
-            self.reset(observation.shape[0])
-        window = self.window.push(torch.as_tensor(observation, dtype=torch.float32))
+        window = self.push(observation)
         if self.pushed:  # from the second step on, the window holds the person's actions
-            keys = self.own.keys(observation.shape[0])  # the scenes' keys
+            keys = self.keys(observation.shape[0])
             self.logit_sum += torch.stack([by_blocks(classifier, (window,), keys) for classifier in self.classifiers])
             self.steps += 1
         self.pushed += 1
         familiar = (self._mean_logit() >= self.threshold).numpy()
         own, strangers = self.own.act(observation), self.strangers.act(observation)
         return np.where(familiar[:, None], own, strangers)
-
-    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        self.window.record(torch.as_tensor(human_action, dtype=torch.float32), torch.as_tensor(robot_action, dtype=torch.float32))
-        self.own.observe(human_action, robot_action)
-        self.strangers.observe(human_action, robot_action)
 
     def _mean_logit(self) -> torch.Tensor:
         """[B]: the mean logit so far (of the classifier calling most for the own GRU)."""
