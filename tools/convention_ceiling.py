@@ -60,15 +60,12 @@ def ceiling(people: dict[str, Any], robot_draw: int) -> dict[str, float]:
     choose = np.array([people["choose"][k] for k in known], float)  # [draws, members]
     score = np.array([people["score"][k] for k in known], float)
 
-    def normalized(returns: np.ndarray) -> float:
-        return people_normalized(people, returns)
-
-    best_draw = int(np.argmax([normalized(row) for row in choose]))
+    best_draw = int(np.argmax([people_normalized(people, row) for row in choose]))
     per_person = score[np.argmax(choose, axis=0), np.arange(score.shape[1])]
-    return {"own": normalized(score[known.index(str(robot_draw))]),
-            "mean": float(np.mean([normalized(row) for row in score])),
-            "best draw": normalized(score[best_draw]),
-            "best per person": normalized(per_person)}
+    return {"own": people_normalized(people, score[known.index(str(robot_draw))]),
+            "mean": float(np.mean([people_normalized(people, row) for row in score])),
+            "best draw": people_normalized(people, score[best_draw]),
+            "best per person": people_normalized(people, per_person)}
 
 
 def own_people_score(people: dict[str, Any]) -> float:
