@@ -10,6 +10,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -362,3 +363,38 @@ def _commands(pids: set[int]) -> list[str]:
         except OSError:
             pass
     return names
+
+
+class _Custom(Exception):
+    pass
+
+
+def _raise_custom(signum, frame):
+    raise _Custom(signum)
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signal handlers: main thread only")
+@pytest.mark.parametrize("sig, handler, raised", [(signal.SIGINT, signal.default_int_handler, KeyboardInterrupt),
+                                                  (signal.SIGTERM, _raise_custom, _Custom),
+                                                  (signal.SIGTERM, lambda signum, frame: None, KeyboardInterrupt)])
+def test_a_stop_signal_while_the_pool_runs_is_raised_once_its_block_ends(sig, handler, raised):
+    """Inside the block the signal is only noted (the loop stops the workers from its own point); on
+    leaving, it is raised again with the handler as it was, and a handler that returns still stops."""
+    from learners.rl.jobs import _signals_deferred
+
+    before = signal.signal(sig, handler)
+    reached_the_end = False
+    try:
+        with pytest.raises(raised):
+            with _signals_deferred() as received:
+                os.kill(os.getpid(), sig)
+                for _ in range(100):  # the handler runs in this thread at a bytecode boundary
+                    if received:
+                        break
+                    time.sleep(0.01)
+                assert received == [sig]
+                reached_the_end = True
+        assert reached_the_end
+        assert signal.getsignal(sig) is handler
+    finally:
+        signal.signal(sig, before)

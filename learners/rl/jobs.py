@@ -20,7 +20,8 @@ with an ETA that counts only the jobs that ran.
 
 Stopping: an exception in the main process (SIGINT, or SIGTERM, which the command line turns into
 one) terminates the pool's workers and cancels the Ray tasks before it goes on up, so nothing is left
-running; every file a worker wrote is whole (written atomically) and the rerun resumes from the last
+running (while a pool runs the two signals are noted, the workers stopped, then the signal raised
+again); every file a worker wrote is whole (written atomically) and the rerun resumes from the last
 checkpoints. A pool worker ignores SIGINT (the main process stops it) and dies with its parent (Linux:
 a parent-death signal; elsewhere a check of its parent every second), so a main process killed by
 SIGKILL leaves no orphan writing into the directory.
@@ -29,6 +30,7 @@ SIGKILL leaves no orphan writing into the directory.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import json
 import logging
 import multiprocessing
@@ -39,7 +41,7 @@ import tempfile
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, Iterator, NamedTuple, Sequence
 
 from assistive_marl.files import PARTIAL_SUFFIX, write_atomic
 from learners.rl.job_progress import JobProgress
@@ -163,6 +165,34 @@ def _stop_workers(pool: concurrent.futures.ProcessPoolExecutor) -> None:
             child.join()
 
 
+SIGNAL_POLL_SECONDS = 0.2  #: how often the main process looks for a stop signal while the pool runs
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[list[int]]:
+    """While the pool runs, SIGINT and SIGTERM are only noted; on leaving, the first one noted is raised
+    again with the handlers as they were (Ctrl-C's KeyboardInterrupt, the command line's StopRequested).
+    An exception raised by a handler at an arbitrary point can leave a lock of the pool's machinery held
+    (and the pool's shutdown waiting on it); here the workers are stopped first, from the loop's own
+    point. Outside the main thread, where handlers cannot be set, nothing is deferred."""
+    received: list[int] = []  # the stop signals noted (true once one came)
+    if threading.current_thread() is not threading.main_thread():
+        yield received
+        return
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: handler for sig, handler in previous.items() if handler not in (None, signal.SIG_IGN)}
+    for sig in previous:
+        signal.signal(sig, lambda signum, frame: received.append(signum))
+    try:
+        yield received
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if received:
+            signal.raise_signal(received[0])  # its handler raises (or, the default's, ends the process)
+            raise KeyboardInterrupt(f"stopped by {signal.Signals(received[0]).name}")  # a handler that returned
+
+
 def _call(job: Job) -> Any:
     return job.function(*job.inputs, job.output, *job.args)
 
@@ -217,13 +247,20 @@ def run_jobs(jobs: Sequence[Job], workers: int, desc: str, *, backend: str = "lo
     elif left and workers > 1:
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                                     initializer=_init_worker, initargs=(os.getpid(),)) as pool:
-            try:
-                futures = {pool.submit(_call, job): job.key for job in left}
-                for future in concurrent.futures.as_completed(futures):
-                    record(futures[future], future.result())
-            except BaseException:
-                _stop_workers(pool)
-                raise
+            with _signals_deferred() as stop:
+                try:
+                    futures = {pool.submit(_call, job): job.key for job in left}
+                    pending = set(futures)
+                    while pending and not stop:
+                        ready, pending = concurrent.futures.wait(pending, SIGNAL_POLL_SECONDS,
+                                                                 concurrent.futures.FIRST_COMPLETED)
+                        for future in ready:
+                            record(futures[future], future.result())
+                except BaseException:
+                    _stop_workers(pool)
+                    raise
+                if stop:
+                    _stop_workers(pool)
     else:
         for job in left:
             record(job.key, _call(job))
