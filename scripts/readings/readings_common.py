@@ -123,3 +123,24 @@ def paired_over_runs(runs: list[dict[str, Any]], score_a: Callable[[dict[str, An
 
     test = difference([score_a(run) for run in runs], [score_b(run) for run in runs], paired=True)
     return test.estimate, test.low, test.high
+
+
+PROTOCOL_EPISODES = 2  #: the protocol's evaluation episodes per person
+
+
+def protocol_job_scores(results: str, spec: str, row: str, draw: int, policy: Any) -> dict[str, float]:
+    """``policy`` evaluated as job ``draw`` of ``row`` was (its IND, OOD and OOD-person people, the
+    protocol's episodes, the job's seed): normalized mean return against the folder's references."""
+    from experiments.pipeline import EVALUATION, reference_returns, run_path
+    from learners.evaluation import member_evaluation, normalized_mean_return
+
+    with open(os.path.join(run_path(results, f"{spec}@{draw}", row, draw), EVALUATION), encoding="utf-8") as handle:
+        person_draw = json.load(handle)["person_draw"]
+    out = {}
+    for split, draw_name, members in (("IND", f"{spec}@{draw}", "train"), ("OOD", f"{spec}@{draw}", "test"),
+                                      ("OOD-person", person_draw, "train")):
+        people = protocol_draw(results, spec, draw_name)
+        references = reference_returns(results, draw_name, members)
+        returns = member_evaluation(people, people.members(members), policy, PROTOCOL_EPISODES, seed=draw).returns
+        out[split] = float(normalized_mean_return(returns, references["zero"], references["expert"]))
+    return out

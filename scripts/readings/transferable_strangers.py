@@ -25,16 +25,13 @@ import os
 import numpy as np
 import torch
 
-from experiments.pipeline import EVALUATION, reference_returns, run_path
+from experiments.pipeline import run_path
 from learners.api import load_policy, read_run_info
-from learners.evaluation import member_evaluation, normalized_mean_return
+from learners.evaluation import normalized_mean_return
 from learners.mixed_draws import PopulationUnion
 from learners.rma import RMAParam
 from learners.trainer import copy_training
-from readings_common import protocol_draw
-
-EPISODES = 2  #: the protocol's evaluation episodes per person
-
+from readings_common import protocol_draw, protocol_job_scores
 
 def people_normalized(people: dict, returns: list[float]) -> float:
     """A ceiling record's normalization: per-member returns against the people draw's zero robot and own experts."""
@@ -70,19 +67,9 @@ def fit_every_draw_reader(results: str, spec: str, pick_dir: str, pick: int, new
 
 def evaluate_swapped(results: str, spec: str, row: str, draw: int, robot_dir: str) -> dict[str, float]:
     """Reading 2 for job ``draw``: its gate with the strangers' member from ``robot_dir``, on the job's splits."""
-    run = run_path(results, f"{spec}@{draw}", row, draw)
-    with open(os.path.join(run, EVALUATION), encoding="utf-8") as handle:
-        person_draw = json.load(handle)["person_draw"]
-    policy = load_policy(run)
+    policy = load_policy(run_path(results, f"{spec}@{draw}", row, draw))
     policy.strangers = load_policy(robot_dir)
-    out = {}
-    for split, draw_name, members in (("IND", f"{spec}@{draw}", "train"), ("OOD", f"{spec}@{draw}", "test"),
-                                      ("OOD-person", person_draw, "train")):
-        people = protocol_draw(results, spec, draw_name)
-        references = reference_returns(results, draw_name, members)
-        returns = member_evaluation(people, people.members(members), policy, EPISODES, seed=draw).returns
-        out[split] = float(normalized_mean_return(returns, references["zero"], references["expert"]))
-    return out
+    return protocol_job_scores(results, spec, row, draw, policy)
 
 
 def main() -> None:
