@@ -74,3 +74,18 @@ def test_protocol_pairs_pairs_by_draw_and_takes_the_better_gru(tmp_path):
     assert "IND        cand 0.900" in text and "- rnn: +0.200" in text  # the better GRU by mean (0.7 against 0.6), paired
     # keeps 0.7 / 0.9; OOD-person - 0.8 IND per draw: 0.6 - 0.64 and 0.8 - 0.8
     assert "keeps 0.78 of its IND score" in text and "OOD-person - 0.8 IND -0.020" in text
+
+
+def test_the_threshold_reading_parses_its_thresholds_and_names_bad_ones():
+    import argparse
+
+    sys.path.insert(0, READINGS)
+    try:
+        from gate_thresholds import thresholds_list
+    finally:
+        sys.path.remove(READINGS)
+    assert thresholds_list("0,-0.5, -1") == (0.0, -0.5, -1.0)
+    with pytest.raises(argparse.ArgumentTypeError, match="comma-separated numbers"):
+        thresholds_list("0,low")
+    with pytest.raises(argparse.ArgumentTypeError, match="at least one"):
+        thresholds_list(",")
