@@ -18,7 +18,7 @@ import logging
 import os
 
 from experiments.cli import draw_list
-from readings_common import measured, protocol_job_scores, start
+from readings_common import measured, protocol_job_people, protocol_job_scores, start
 
 
 def thresholds_list(text: str) -> tuple[float, ...]:
@@ -53,10 +53,11 @@ def main() -> None:
         policy = load_policy(run_path(args.results, f"{args.spec}@{draw}", args.row, draw))
         if not hasattr(policy, "threshold"):
             raise SystemExit(f"{args.row}: not a gate (its policy has no threshold)")
+        splits = protocol_job_people(args.results, args.spec, args.row, draw)  # loaded once for every threshold
         scores = {}
         for threshold in args.thresholds:
             policy.threshold = threshold
-            scores[str(threshold)] = protocol_job_scores(args.results, args.spec, args.row, draw, policy)
+            scores[str(threshold)] = protocol_job_scores(splits, draw, policy)
         found[str(draw)] = scores
         write_json_atomic(args.out, found, indent=1)
         logging.info("%s@%d: %s", args.spec, draw, scores)

@@ -128,19 +128,28 @@ def paired_over_runs(runs: list[dict[str, Any]], score_a: Callable[[dict[str, An
 PROTOCOL_EPISODES = 2  #: the protocol's evaluation episodes per person
 
 
-def protocol_job_scores(results: str, spec: str, row: str, draw: int, policy: Any) -> dict[str, float]:
-    """``policy`` evaluated as job ``draw`` of ``row`` was (its IND, OOD and OOD-person people, the
-    protocol's episodes, the job's seed): normalized mean return against the folder's references."""
+def protocol_job_people(results: str, spec: str, row: str, draw: int) -> list[tuple[str, Any, list, dict]]:
+    """(split, population, members, references) of the splits job ``draw`` of ``row`` was evaluated on:
+    IND and OOD with its own draw's train and test people, OOD-person with its new people's train people."""
     from experiments.pipeline import EVALUATION, reference_returns, run_path
-    from learners.evaluation import member_evaluation, normalized_mean_return
 
     with open(os.path.join(run_path(results, f"{spec}@{draw}", row, draw), EVALUATION), encoding="utf-8") as handle:
         person_draw = json.load(handle)["person_draw"]
-    out = {}
+    splits = []
     for split, draw_name, members in (("IND", f"{spec}@{draw}", "train"), ("OOD", f"{spec}@{draw}", "test"),
                                       ("OOD-person", person_draw, "train")):
         people = protocol_draw(results, spec, draw_name)
-        references = reference_returns(results, draw_name, members)
-        returns = member_evaluation(people, people.members(members), policy, PROTOCOL_EPISODES, seed=draw).returns
+        splits.append((split, people, people.members(members), reference_returns(results, draw_name, members)))
+    return splits
+
+
+def protocol_job_scores(splits: list[tuple[str, Any, list, dict]], draw: int, policy: Any) -> dict[str, float]:
+    """``policy`` evaluated as job ``draw`` was on its ``splits`` (:func:`protocol_job_people`; the
+    protocol's episodes, the job's seed): normalized mean return against the folder's references."""
+    from learners.evaluation import member_evaluation, normalized_mean_return
+
+    out = {}
+    for split, people, members, references in splits:
+        returns = member_evaluation(people, members, policy, PROTOCOL_EPISODES, seed=draw).returns
         out[split] = float(normalized_mean_return(returns, references["zero"], references["expert"]))
     return out

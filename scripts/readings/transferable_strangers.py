@@ -31,7 +31,8 @@ from learners.evaluation import normalized_mean_return
 from learners.mixed_draws import PopulationUnion
 from learners.rma import RMAParam
 from learners.trainer import copy_training
-from readings_common import protocol_draw, protocol_job_scores
+from readings_common import protocol_draw, protocol_job_people, protocol_job_scores
+
 
 def people_normalized(people: dict, returns: list[float]) -> float:
     """A ceiling record's normalization: per-member returns against the people draw's zero robot and own experts."""
@@ -69,7 +70,7 @@ def evaluate_swapped(results: str, spec: str, row: str, draw: int, robot_dir: st
     """Reading 2 for job ``draw``: its gate with the strangers' member from ``robot_dir``, on the job's splits."""
     policy = load_policy(run_path(results, f"{spec}@{draw}", row, draw))
     policy.strangers = load_policy(robot_dir)
-    return protocol_job_scores(results, spec, row, draw, policy)
+    return protocol_job_scores(protocol_job_people(results, spec, row, draw), draw, policy)
 
 
 def main() -> None:
