@@ -86,6 +86,7 @@ nav:
           - "Candidates 12 on: the gates' members": new-people-gate-windows.md
           - "New people as new conventions": new-people-conventions.md
           - "Candidate 16: the policy that transfers": new-people-transfer.md
+          - "Candidate 17: the threshold from training data": new-people-threshold.md
       - Records (dated tables):
           - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
           - "Protocol, reacher-far: 10 replicates": data/protocol-reacher-far.md
