@@ -187,6 +187,15 @@ PRESETS = {
                   # other draws' people on the true task, read by an adapter fitted with every draw's people
                   "rma-gate-both-a100-transfer": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
                                                                "strangers_member": "transferable"}),
+                  # candidate 17: candidate 16 with its threshold picked in the job on a fold of training tasks and a held-out
+                  # draw; -c16: its members and classifiers copied from candidate 16's job of the same draw in the same OUT
+                  "rma-gate-both-a100-transfer-fold": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
+                                                                    "strangers_member": "transferable",
+                                                                    "gate_threshold_from": "task-fold"}),
+                  "rma-gate-both-a100-transfer-fold-c16": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
+                                                                        "strangers_member": "transferable",
+                                                                        "gate_threshold_from": "task-fold",
+                                                                        "start_from": "../rma-gate-both-a100-transfer-s{seed}"}),
                   # candidate 15: one RMA robot (its own people's reader, fitted 5x as long) per draw it trains with, and a
                   # classifier by return picking one per scene; -c14, for a screen: the members copied from candidate 14's
                   # jobs in the same OUT (its own/ members: rma-param-a100 of draw k, seed k; the replicates share them)
@@ -207,7 +216,8 @@ PRESETS = {
         partner_draws=("rnn-partners", "mlp-partners", "bayes-partners", "bayes-runs-partners", "rnn-partners-rl", "gate",
                        "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
-                       "rma-gate-both-a100-transfer", "conv-gate-a100", "conv-gate-c14",
+                       "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
+                       "conv-gate-a100", "conv-gate-c14",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,

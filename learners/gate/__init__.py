@@ -44,6 +44,10 @@ candidate 14). With ``strangers_member="transferable"`` (docs/new-people-convent
 the strangers' member's phase 1 is not the own draw's policy but the training draw's that does best with
 the other draws' people on the true task (:mod:`learners.gate.transfer`), read by an adapter fitted with
 every draw's people.
+
+With ``gate_threshold_from="task-fold"`` (docs/new-people-threshold.md's candidate 17) the threshold is not a
+knob but picked in the job from training data (:mod:`learners.gate.calibration`): on the own draw's training
+tasks farthest from their mean and the union's last draw, both held out of a second fit of the classifiers.
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ import numpy as np
 import torch
 
 from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
+from learners.gate.calibration import THRESHOLD_FILE, calibrate_threshold, read_threshold, start_from_run
 from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, load_familiarity
 from learners.gate.members import MemberGate
 from learners.gate.transfer import TEACHERS, pick_first, transferable_teacher
@@ -111,6 +116,13 @@ class GateKnobs:
     #: the classifier's labels: whose person, which GRU scored more, or both (two classifiers; the strangers' GRU where both call for it)
     gate_labels: str = knob("people", choices=tuple(CLASSIFIER_LABELS))
     gate_threshold: float = knob(0.0)  #: mean logit over the episode so far at or above which the own GRU acts
+    #: the threshold: ``gate_threshold`` ("fixed"), or picked in the job on a fold of training tasks and a held-out draw
+    #: ("task-fold": :mod:`learners.gate.calibration`; ``gate_threshold`` is then not read)
+    gate_threshold_from: str = knob("fixed", choices=("fixed", "task-fold"))
+    gate_edge_share: float = knob(0.25, low=0, high=1, low_open=True, high_open=True)  #: with "task-fold": the own training tasks held out
+    #: a finished run of this learner with these knobs but the threshold's (``{seed}``: this config's), relative to the
+    #: run directory: its members and classifiers copied, not trained (the same networks); empty: train them
+    start_from: str = ""
 
 
 @dataclasses.dataclass
@@ -232,6 +244,9 @@ class GateLearner(Learner):
 
     def train(self, population: HumanPopulation, run_dir: str) -> GatedPolicy:
         union_draws(self.name, population)
+        if self.config.start_from:
+            source = os.path.join(run_dir, self.config.start_from.format(seed=self.config.seed))  # an absolute one stays
+            start_from_run(self, os.path.normpath(source), run_dir)
         write_run_info(run_dir, self)
         for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
             if part == STRANGERS:
@@ -242,14 +257,27 @@ class GateLearner(Learner):
             return fit_familiarity(dataclasses.replace(self.config, gate_labels=labels), population, [own, strangers], directory)
 
         classifiers = saved_classifiers(run_dir, self.config.gate_labels, fit)
-        return GatedPolicy(own, strangers, classifiers, self.config.gate_threshold, self.config.gate_labels, self.member_name)
+        threshold = self.config.gate_threshold
+        if self.config.gate_threshold_from == "task-fold":
+            def fit_with(people: HumanPopulation, labels: str, directory: str) -> FamiliarityClassifier:
+                return fit_familiarity(dataclasses.replace(self.config, gate_labels=labels), people, [own, strangers], directory)
+
+            threshold = calibrate_threshold(
+                self.config, population, fit_with, lambda folder, fit: saved_classifiers(folder, self.config.gate_labels, fit),
+                lambda fold, t: GatedPolicy(own, strangers, fold, t, self.config.gate_labels, self.member_name), run_dir)
+        return GatedPolicy(own, strangers, classifiers, threshold, self.config.gate_labels, self.member_name)
 
     @classmethod
     def load(cls, run_dir: str) -> GatedPolicy:
         own, strangers = (load_policy(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         learner, _ = read_run_info(run_dir)
         classifiers = saved_classifiers(run_dir, learner.config.gate_labels)
-        return GatedPolicy(own, strangers, classifiers, learner.config.gate_threshold, learner.config.gate_labels, cls.member_name)
+        threshold = learner.config.gate_threshold
+        if learner.config.gate_threshold_from == "task-fold":
+            threshold = read_threshold(run_dir)
+            if threshold is None:
+                raise ValueError(f"{run_dir}: the gate's threshold ({THRESHOLD_FILE}) has not been picked yet; train the run to the end")
+        return GatedPolicy(own, strangers, classifiers, threshold, learner.config.gate_labels, cls.member_name)
 
 
 @register_learner

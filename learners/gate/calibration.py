@@ -1,0 +1,186 @@
+"""The gate's threshold set from training data (``gate_threshold_from="task-fold"``, docs/new-people-threshold.md's
+candidate 17).
+
+A gate's classifiers are fitted on the training tasks; at a held-out task they may take the robot's own
+people for strangers. This module measures that on the training data alone, with stand-ins for the two
+things a deployed gate meets that its fit never saw:
+
+- **the fold**: the own draw's training tasks farthest from their mean (:func:`fold_tasks`), a stand-in
+  for a held-out task range;
+- **the held-out draw**: the union's last partner draw, a stand-in for a new person's draw.
+
+Both classifiers are fitted again, as the job's own are, on the union without the fold's tasks and without
+the held-out draw (``calibration/``); at each threshold of :data:`THRESHOLDS` the gate with them plays the
+own draw's people at the fold's tasks and the held-out draw's people at the other training tasks; each
+set's normalized mean return (its zero robot and experts) and their mean is the threshold's score, and the
+best is picked (:func:`pick_threshold`). The deployed gate keeps its own classifiers at the picked threshold.
+``gate_threshold.json`` holds the scores and the pick, written last: a killed calibration runs again,
+seeded, and a finished one is read back.
+
+``start_from_run`` gives a gate's run the finished parts of another run of the same learner that differs
+only in what this module sets (the same networks at the same seed), so that only the calibration runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from assistive_marl.files import STAGING_MARK, fsync_directory, sync_tree, write_json_atomic
+from assistive_marl.randomness import derive_seed
+from learners.api import HumanPopulation, Learner, RUN_INFO, RobotPolicy, read_run_info
+from learners.evaluation import member_evaluation, member_returns, normalized_mean_return
+from learners.gate.familiarity import FamiliarityClassifier
+from learners.rl.checkpoint import latest_pointer
+
+__all__ = ["CALIBRATION", "CALIBRATION_EPISODES", "THRESHOLD_FILE", "THRESHOLDS", "TrainMembersView", "calibrate_threshold",
+           "fold_tasks", "pick_threshold", "read_threshold", "start_from_run"]
+
+THRESHOLDS = (0.0, -0.5, -1.0, -1.5, -2.0)  #: the thresholds scored, from the default down (a tie goes to the first)
+CALIBRATION = "calibration"  #: the run directory's folder of the fold's classifiers
+THRESHOLD_FILE = "gate_threshold.json"  #: the thresholds' scores and the pick
+CALIBRATION_EPISODES = 2  #: episodes per person at each threshold (the protocol's)
+#: knobs a ``start_from`` source may differ in: they decide no network of the members nor of the job's classifiers
+START_EXEMPT = frozenset({"gate_threshold", "gate_threshold_from", "gate_edge_share", "start_from"})
+#: the source's files a ``start_from`` copy leaves out: its config, its evaluation, and what this module writes
+_NOT_COPIED = frozenset({RUN_INFO, "evaluation.json", THRESHOLD_FILE, CALIBRATION})
+
+
+def fold_tasks(tasks: np.ndarray, share: float) -> np.ndarray:
+    """[N] bool over the distinct tasks ``tasks`` [N, T]: the ``round(share * N)`` farthest from their mean
+    (Euclidean; at least 1 and at most N - 1; equal distances by order)."""
+    tasks = np.asarray(tasks, dtype=np.float64)
+    if tasks.ndim != 2 or len(tasks) < 2:
+        raise ValueError(f"gate calibration: expected at least 2 distinct training tasks [N, T], got shape {tasks.shape}")
+    count = min(max(1, int(round(share * len(tasks)))), len(tasks) - 1)
+    distance = np.linalg.norm(tasks - tasks.mean(axis=0), axis=1)
+    fold = np.zeros(len(tasks), dtype=bool)
+    fold[np.argsort(-distance, kind="stable")[:count]] = True
+    return fold
+
+
+def pick_threshold(scores: Sequence[float], thresholds: Sequence[float] = THRESHOLDS) -> float:
+    """The threshold of the best score (a tie: the first listed, the nearest the default)."""
+    if len(scores) != len(thresholds) or not np.all(np.isfinite(scores)):
+        raise ValueError(f"gate calibration: expected a finite score per threshold {list(thresholds)}, got {list(scores)}")
+    return float(thresholds[int(np.argmax(scores))])
+
+
+class TrainMembersView:
+    """A population's members but those ``excluded`` refuses, with the population's humans and experts."""
+
+    def __init__(self, population: Any, excluded: Callable[[Any], bool]) -> None:
+        self.population, self.excluded = population, excluded
+        self.env_id, self.spec = population.env_id, population.spec
+
+    def members(self, split: str | None = None) -> list[Any]:
+        return [m for m in self.population.members(split) if not self.excluded(m)]
+
+    def human(self, member: Any) -> Callable[[np.ndarray], np.ndarray]:
+        return self.population.human(member)
+
+    def expert(self, member: Any) -> Callable[[np.ndarray], np.ndarray]:
+        return self.population.expert(member)
+
+    def is_partner(self, member: Any) -> bool:
+        return self.population.is_partner(member)
+
+
+def _condition_key(member: Any) -> str:
+    return json.dumps(member.condition, sort_keys=True)
+
+
+def read_threshold(run_dir: str) -> float | None:
+    """The picked threshold of ``run_dir``'s calibration, or None where it has not finished."""
+    path = os.path.join(run_dir, THRESHOLD_FILE)
+    if not os.path.isfile(path):
+        return None
+    with open(path, encoding="utf-8") as handle:
+        return float(json.load(handle)["pick"])
+
+
+def _set_score(people: HumanPopulation, members: list[Any], policy: RobotPolicy, zero: np.ndarray, expert: np.ndarray,
+               seed: int) -> float:
+    return normalized_mean_return(member_returns(people, members, policy, CALIBRATION_EPISODES, seed), zero, expert)
+
+
+def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], FamiliarityClassifier],
+                        fitted: Callable[[str, Callable[[str, str], FamiliarityClassifier]], list[FamiliarityClassifier]],
+                        gated: Callable[[list[FamiliarityClassifier], float], RobotPolicy], run_dir: str) -> float:
+    """The threshold picked on the fold (module doc); ``fit(people, labels, folder)`` fits one classifier as the
+    job's are, with ``people``; ``fitted(folder, fit)`` the classifiers a gate keeps in ``folder`` (fitting the
+    missing ones); ``gated(classifiers, threshold)`` the gate with its members. Written to ``gate_threshold.json``."""
+    picked = read_threshold(run_dir)
+    if picked is not None:
+        return picked
+    started = time.perf_counter()
+    own, held_out = union.populations[0], union.populations[-1]
+    seed = derive_seed(config.seed, "gate-calibration", 0)
+    members = own.members("train")
+    zero = member_evaluation(own, members, "zero", CALIBRATION_EPISODES, seed, trace=True)
+    scene_tasks = np.asarray(zero.tasks, dtype=np.float64).reshape(len(members), CALIBRATION_EPISODES, -1)[:, 0]
+    tasks, task_of = np.unique(scene_tasks.round(6), axis=0, return_inverse=True)
+    fold = fold_tasks(tasks, config.gate_edge_share)
+    in_fold = fold[np.asarray(task_of).reshape(-1)]
+    fold_keys = {_condition_key(m) for m, f in zip(members, in_fold) if f}
+    held_out_ids = {m.id for m in held_out.members()}
+
+    fit_people = TrainMembersView(union, lambda m: _condition_key(m) in fold_keys or m.id in held_out_ids)
+    classifiers = fitted(os.path.join(run_dir, CALIBRATION), lambda labels, folder: fit(fit_people, labels, folder))
+    sets = {"own_fold": (own, [m for m, f in zip(members, in_fold) if f], zero.returns[in_fold]),
+            "held_out_draw": (held_out, [m for m in held_out.members("train") if _condition_key(m) not in fold_keys], None)}
+    references = {}
+    for name, (people, chosen, zero_returns) in sets.items():
+        if not chosen:
+            raise ValueError(f"gate calibration: the {name.replace('_', ' ')} set has no training members; expected the "
+                             "same training conditions in every draw")
+        if zero_returns is None:
+            zero_returns = member_returns(people, chosen, "zero", CALIBRATION_EPISODES, seed)
+        references[name] = (zero_returns, member_returns(people, chosen, "expert", CALIBRATION_EPISODES, seed))
+    scores: dict[str, list[float]] = {name: [] for name in sets}
+    for threshold in THRESHOLDS:
+        for name, (people, chosen, _) in sets.items():
+            scores[name].append(_set_score(people, chosen, gated(classifiers, threshold), *references[name], seed))
+    mean = [float(np.mean(pair)) for pair in zip(*scores.values())]
+    pick = pick_threshold(mean)
+    write_json_atomic(os.path.join(run_dir, THRESHOLD_FILE), {
+        "thresholds": list(THRESHOLDS), "score": mean, **scores, "pick": pick,
+        "fold_tasks": tasks[fold].tolist(), "fold_members": int(in_fold.sum()), "training_tasks": len(tasks),
+        "held_out_draw_name": str(held_out.spec.name), "held_out_members": len(sets["held_out_draw"][1]),
+        "seconds": round(time.perf_counter() - started, 1)}, fsync=True)
+    return pick
+
+
+def start_from_run(learner: Learner, source: str, run_dir: str) -> None:
+    """``run_dir`` given the finished parts of the run in ``source`` (``learner``'s name, the same knobs but
+    :data:`START_EXEMPT`; refused otherwise): each top-level file and folder not yet in ``run_dir`` but its config,
+    evaluation and calibration, each arriving in one rename."""
+    other, _ = read_run_info(source)  # refuses a folder that is not a run
+    ours, theirs = dataclasses.asdict(learner.config), dataclasses.asdict(other.config)
+    differ = sorted(k for k in ours.keys() | theirs.keys() if k not in START_EXEMPT and ours.get(k) != theirs.get(k))
+    if other.name != learner.name or differ:
+        raise ValueError(f"{learner.name}: start_from {source!r} holds a {other.name!r} run with other knobs "
+                         f"({', '.join(f'{k}={theirs.get(k)!r}, here {ours.get(k)!r}' for k in differ) or 'another learner'}); "
+                         f"expected a finished run of {learner.name!r} that differs only in {sorted(START_EXEMPT)}")
+    if latest_pointer(os.path.join(source, "gate")) is None:
+        raise ValueError(f"{learner.name}: start_from {source!r} has not finished (no gate/ classifier); expected a finished run")
+    os.makedirs(run_dir, exist_ok=True)
+    for name in sorted(os.listdir(source)):
+        target = os.path.join(run_dir, name)
+        if name in _NOT_COPIED or STAGING_MARK in name or os.path.exists(target):
+            continue
+        staging = target + STAGING_MARK + "copy"  # a killed copy leaves it; the next copy replaces it
+        shutil.rmtree(staging, ignore_errors=True)
+        if os.path.isdir(os.path.join(source, name)):
+            shutil.copytree(os.path.join(source, name), staging)
+            sync_tree(staging)
+        else:
+            shutil.copyfile(os.path.join(source, name), staging)
+        os.rename(staging, target)
+    fsync_directory(run_dir)

@@ -1,0 +1,97 @@
+"""The gate's threshold from training data (learners.gate.calibration): the fold and the pick worked out by hand,
+the fold fit's people, a trained run's pick and its deployed threshold, and ``start_from``."""
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torchrl")
+
+from learners.gate import GatedPolicy  # noqa: E402
+from learners.gate.calibration import (CALIBRATION, THRESHOLD_FILE, THRESHOLDS, TrainMembersView, fold_tasks,  # noqa: E402
+                                       pick_threshold)
+from learners.mixed_draws import PopulationUnion  # noqa: E402
+from test_conv_gate import _draws  # noqa: E402
+from test_gate import TINY  # noqa: E402
+
+
+def test_the_fold_is_the_share_of_tasks_farthest_from_their_mean():
+    line = np.arange(8.0)[:, None]  # mean 3.5: 0 and 7 are farthest, then 1 and 6
+    assert np.flatnonzero(fold_tasks(line, 0.25)).tolist() == [0, 7]
+    assert np.flatnonzero(fold_tasks(line, 0.5)).tolist() == [0, 1, 6, 7]
+    assert fold_tasks(line, 0.01).sum() == 1 and fold_tasks(line, 0.99).sum() == 7  # at least 1, at most N - 1
+    # three quarters of a circle (reacher-far's training goals): the fold is the goals on either side of the gap
+    angles = np.array([a for a in np.arange(16) * 2 * math.pi / 16 if not math.pi / 4 <= a < 3 * math.pi / 4])
+    fold = fold_tasks(np.stack([np.cos(angles), np.sin(angles)], axis=1), 4 / 12)
+    assert sorted(np.round(angles[fold] / (2 * math.pi / 16)).astype(int).tolist()) == [0, 1, 6, 7]
+    with pytest.raises(ValueError, match="at least 2 distinct training tasks"):
+        fold_tasks(np.zeros((1, 2)), 0.25)
+
+
+def test_the_pick_is_the_best_score_and_a_tie_goes_to_the_threshold_nearest_the_default():
+    assert pick_threshold([0.5, 0.6, 0.6, 0.4, 0.1]) == -0.5
+    assert pick_threshold([0.7, 0.6, 0.6, 0.4, 0.1]) == 0.0
+    assert pick_threshold([0.1, 0.2, 0.3, 0.4, 0.5]) == THRESHOLDS[-1]
+    with pytest.raises(ValueError, match="finite score per threshold"):
+        pick_threshold([0.1, float("nan"), 0.3, 0.4, 0.5])
+
+
+def test_the_fold_fit_leaves_out_the_folds_conditions_and_the_held_out_draw(mini_archive):
+    from populations.archive import Population
+
+    union = PopulationUnion(_draws(Population.load(mini_archive), 3))
+    held_out = {m.id for m in union.populations[-1].members()}
+    fold = json.dumps(union.populations[0].members("train")[0].condition, sort_keys=True)
+    view = TrainMembersView(union, lambda m: json.dumps(m.condition, sort_keys=True) == fold or m.id in held_out)
+    kept = view.members("train")
+    assert kept and all(m.id not in held_out and json.dumps(m.condition, sort_keys=True) != fold for m in kept)
+    per_draw = len(union.populations[0].members("train"))
+    assert len(kept) == 2 * (per_draw - 1)  # two draws, each without the fold's condition
+    assert [view.is_partner(m) for m in kept] == [union.is_partner(m) for m in kept]
+
+
+def test_a_task_fold_gate_picks_its_threshold_from_training_data_and_start_from_reuses_a_run(mini_archive, tmp_path):
+    from learners.api import get_learner, load_policy, make_config
+
+    from populations.archive import Population
+
+    union = PopulationUnion(_draws(Population.load(mini_archive), 3))
+    knobs = {**TINY, "adapter_iterations": 2, "gate_own_scenes": 4, "gate_stranger_scenes": 4, "gate_iterations": 3,
+             "gate_batch": 16, "gate_labels": "return", "gate_threshold_from": "task-fold", "gate_edge_share": 0.3}
+    run = tmp_path / "gate"
+    policy = get_learner("rma-gate")(make_config("rma-gate", knobs)).train(union, str(run))
+    record = json.loads((run / THRESHOLD_FILE).read_text())
+    assert record["thresholds"] == list(THRESHOLDS) and len(record["score"]) == len(THRESHOLDS)
+    assert record["score"] == pytest.approx([(a + b) / 2 for a, b in zip(record["own_fold"], record["held_out_draw"])])
+    assert record["pick"] == pick_threshold(record["score"]) and policy.threshold == record["pick"]
+    assert record["training_tasks"] == 3 and len(record["fold_tasks"]) == 1  # round(0.3 * 3) of the mini archive's 3
+    assert record["held_out_draw_name"] == union.populations[-1].spec.name
+    for part in ("gate",):  # the fold's own classifier, beside the job's
+        assert (run / CALIBRATION / part / "latest.json").exists() and (run / part / "latest.json").exists()
+    loaded = load_policy(str(run))
+    assert isinstance(loaded, GatedPolicy) and loaded.threshold == record["pick"]
+
+    # trained again, a finished run keeps its pick (read back)
+    before = (run / THRESHOLD_FILE).read_bytes()
+    get_learner("rma-gate")(make_config("rma-gate", knobs)).train(union, str(run))
+    assert (run / THRESHOLD_FILE).read_bytes() == before
+
+    # start_from: the run's members and classifiers copied (not its calibration), the calibration run again gives
+    # the same scores
+    started = tmp_path / "started"
+    get_learner("rma-gate")(make_config("rma-gate", {**knobs, "start_from": "../gate"})).train(union, str(started))
+    assert json.loads((started / THRESHOLD_FILE).read_text())["score"] == record["score"]
+    for path in (run / "own" / "checkpoints").glob("*.safetensors"):
+        assert path.read_bytes() == (started / "own" / "checkpoints" / path.name).read_bytes()
+    assert json.loads((started / "learner.json").read_text())["config"]["start_from"] == "../gate"
+
+    # a source with other knobs would not give the same networks: refused, naming the knob
+    other = tmp_path / "other"
+    shutil.copytree(run, other)
+    info = json.loads((other / "learner.json").read_text())
+    (other / "learner.json").write_text(json.dumps({**info, "config": {**info["config"], "gate_iterations": 4}}))
+    with pytest.raises(ValueError, match="gate_iterations=4, here 3"):
+        get_learner("rma-gate")(make_config("rma-gate", {**knobs, "start_from": "../other"})).train(union, str(tmp_path / "x"))
