@@ -79,13 +79,14 @@ def test_a_task_fold_gate_picks_its_threshold_from_training_data_and_start_from_
     get_learner("rma-gate")(make_config("rma-gate", knobs)).train(union, str(run))
     assert (run / THRESHOLD_FILE).read_bytes() == before
 
-    # start_from: the run's members and classifiers copied (not its calibration), the calibration run again gives
-    # the same scores
+    # start_from: the run's members and classifiers copied to the byte (not its calibration, which decides no network),
+    # here for a fixed threshold
     started = tmp_path / "started"
-    get_learner("rma-gate")(make_config("rma-gate", {**knobs, "start_from": "../gate"})).train(union, str(started))
-    assert json.loads((started / THRESHOLD_FILE).read_text())["score"] == record["score"]
-    for path in (run / "own" / "checkpoints").glob("*.safetensors"):
-        assert path.read_bytes() == (started / "own" / "checkpoints" / path.name).read_bytes()
+    fixed = {**knobs, "gate_threshold_from": "fixed", "gate_threshold": -1.0, "start_from": "../gate"}
+    assert get_learner("rma-gate")(make_config("rma-gate", fixed)).train(union, str(started)).threshold == -1.0
+    copied = [p for part in ("own", "strangers", "gate") for p in (run / part).rglob("*.safetensors")]
+    assert copied and all(p.read_bytes() == (started / p.relative_to(run)).read_bytes() for p in copied)
+    assert not (started / THRESHOLD_FILE).exists() and not (started / CALIBRATION).exists()
     assert json.loads((started / "learner.json").read_text())["config"]["start_from"] == "../gate"
 
     # a source with other knobs would not give the same networks: refused, naming the knob
