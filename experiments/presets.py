@@ -192,7 +192,10 @@ PRESETS = {
                   "rma-gate-both-a100-transfer-fold": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
                                                                     "strangers_member": "transferable",
                                                                     "gate_threshold_from": "task-fold"}),
-                  # candidate 14's gate with its threshold picked so, its members and classifiers copied from its jobs (itch D2)
+                  # candidate 14's gate with its threshold picked so; -c14: its members and classifiers copied from its jobs
+                  "rma-gate-both-a100-gru32-fold": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
+                                                                 "strangers_member": "gru", "strangers_window": 32,
+                                                                 "gate_threshold_from": "task-fold"}),
                   "rma-gate-both-a100-gru32-fold-c14": ("rma-gate", {"adapter_iterations": 100, "gate_labels": "both",
                                                                      "strangers_member": "gru", "strangers_window": 32,
                                                                      "gate_threshold_from": "task-fold",
@@ -222,7 +225,7 @@ PRESETS = {
                        "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
                        "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
-                       "rma-gate-both-a100-gru32-fold-c14",
+                       "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14",
                        "conv-gate-a100", "conv-gate-c14",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
