@@ -72,6 +72,9 @@ def test_the_gate_acts_by_the_mean_logit_so_far():
     assert policy.act(np.array([[-5.0], [-5.0]], dtype=np.float32))[:, 0].tolist() == [1.0, 1.0]
     assert policy.latent()[:, 0].tolist() == [0.5, 0.5]
     assert policy.act(np.array([[-1.0], [1.0]], dtype=np.float32))[:, 0].tolist() == [-1.0, 1.0]
+    # the latent is shifted by the threshold: it crosses 0.5 where the members switch (means -1 and 1 here)
+    policy.threshold = -1.5
+    np.testing.assert_allclose(policy.latent()[:, 0], 1 / (1 + np.exp([-0.5, -2.5])), rtol=1e-6)
     # what play calls its latent follows the classifier's labels
     assert policy.latent_name == "familiar"
     assert GatedPolicy(own, strangers, _LastObservation(), 0.0, labels="return").latent_name == "own GRU better"

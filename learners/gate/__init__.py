@@ -24,9 +24,9 @@ where either mean logit is at or above it). At an episode's first step, before
 any of the person's actions is in the window, the logit is not counted (the classifier's data has no
 such window) and the mean is taken as 0: no evidence either way, so the own GRU acts at the default
 threshold. Both GRUs see every step, so each
-has its window whichever acted. The policy's latent is sigmoid of the mean logit: the probability
-that the person is one of its own (or, labelled by return, that the own GRU scores more with them;
-with two classifiers, of the larger mean logit).
+has its window whichever acted. The policy's latent is sigmoid of the mean logit less the threshold (so
+it crosses 0.5 where the members switch): at threshold 0 the probability that the person is one of its own
+(or, labelled by return, that the own GRU scores more with them; with two classifiers, of the larger mean logit).
 
 With the same seed and GRU knobs, ``own/`` and ``strangers/`` are the networks the ``rnn`` learner
 trains on the own draw and on the union (the protocol's ``rnn`` and ``rnn-partners`` rows). It needs
@@ -210,11 +210,12 @@ class GatedPolicy(MemberGate):
         return (self.logit_sum / max(self.steps, 1)).max(dim=0).values
 
     def latent(self) -> np.ndarray | None:
-        """[B, 1]: the probability that the person is one of the own draw's (0.5 before any evidence;
-        None before the first step)."""
+        """[B, 1]: sigmoid of the mean logit less the threshold, which crosses 0.5 where the members switch: at
+        threshold 0 the probability that the person is one of the own draw's (0.5 before any evidence; None
+        before the first step)."""
         if not self.pushed:
             return None
-        return torch.sigmoid(self._mean_logit()).unsqueeze(-1).numpy()
+        return torch.sigmoid(self._mean_logit() - self.threshold).unsqueeze(-1).numpy()
 
 
 @register_learner
