@@ -104,6 +104,7 @@ def _draws(population, count):
     return draws
 
 
+@pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_the_conv_gate_keeps_an_rma_param_run_per_draw_and_copied_members_give_the_same_gate(mini_archive, tmp_path):
     from learners.api import get_learner, load_policy, make_config, read_run_info
     from learners.rl.checkpoint import checkpoint_extra

@@ -25,6 +25,7 @@ def test_the_pick_is_the_teacher_with_the_best_mean_over_the_other_draws():
     assert pick_first(["a", "b", "c"], 2) == ["c", "a", "b"] and pick_first(["a", "b"], 0) == ["a", "b"]
 
 
+@pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_the_strangers_member_is_the_transferable_teacher_read_with_every_draws_people(mini_archive, tmp_path):
     from learners.api import get_learner, load_policy, make_config, read_run_info
     from populations.archive import Population

@@ -167,7 +167,8 @@ TRAIN = ("import sys\n"
          "get_learner('mlp')(cfg).train(Population.load(sys.argv[1]), sys.argv[2])\n")
 
 
-@pytest.mark.parametrize("point", ["3:ckpt-", "3:latest.json"])  # checkpoint 2: its tensors, its pointer
+@pytest.mark.parametrize("point", ["3:ckpt-", pytest.param("3:latest.json", marks=pytest.mark.slow)])  # checkpoint 2: its
+# tensors, its pointer (the pointer with the slow ones, which CI runs: the default suite's 6-minute budget)
 def test_a_run_killed_at_a_write_resumes_without_losing_or_repeating_a_step(point, tmp_path, mini_archive):
     """SIGKILL at the chosen write (its temporary file written, not yet renamed): the rerun removes the
     orphan, resumes from the last whole checkpoint, keeps the rows before it as they were timed (a

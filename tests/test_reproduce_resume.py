@@ -28,6 +28,7 @@ def _finished(out):
     return sorted(p.parent.name for p in runs.glob("*/evaluation.json")) if runs.exists() else []
 
 
+@pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_killed_parallel_reproduce_resumes_at_job_granularity(mini_archive, smoke_run, tmp_path, monkeypatch):
     import learners.rl.jobs
     from experiments.pipeline import run_preset
