@@ -124,7 +124,10 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
     seed = derive_seed(config.seed, "gate-calibration", 0)
     members = own.members("train")
     zero = member_evaluation(own, members, "zero", CALIBRATION_EPISODES, seed, trace=True)
-    scene_tasks = np.asarray(zero.tasks, dtype=np.float64).reshape(len(members), CALIBRATION_EPISODES, -1)[:, 0]
+    scene_tasks = np.asarray(zero.tasks, dtype=np.float64).reshape(len(members), CALIBRATION_EPISODES, -1)
+    if not np.allclose(scene_tasks, scene_tasks[:, :1]):  # each member's scenes are consecutive and share its task
+        raise RuntimeError("gate calibration: a member's scenes report different tasks; expected the rollout's scenes in member order")
+    scene_tasks = scene_tasks[:, 0]
     tasks, task_of = np.unique(scene_tasks.round(6), axis=0, return_inverse=True)
     fold = fold_tasks(tasks, config.gate_edge_share)
     in_fold = fold[np.asarray(task_of).reshape(-1)]
@@ -151,7 +154,8 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
     pick = pick_threshold(mean)
     write_json_atomic(os.path.join(run_dir, THRESHOLD_FILE), {
         "thresholds": list(THRESHOLDS), "score": mean, **scores, "pick": pick,
-        "fold_tasks": tasks[fold].tolist(), "fold_members": int(in_fold.sum()), "training_tasks": len(tasks),
+        "fold_tasks": tasks[fold].tolist(), "fold_members": int(in_fold.sum()),
+        "fold_member_ids": [m.id for m, f in zip(members, in_fold) if f], "training_tasks": len(tasks),
         "held_out_draw_name": str(held_out.spec.name), "held_out_members": len(sets["held_out_draw"][1]),
         "seconds": round(time.perf_counter() - started, 1)}, fsync=True)
     return pick
