@@ -254,6 +254,9 @@ class ConventionGateLearner(Learner):
 
     def train(self, population: HumanPopulation, run_dir: str) -> ConventionGatedPolicy:
         populations = union_draws(self.name, population)
+        if self.config.gate_threshold_from != "fixed" or self.config.start_from:
+            raise ValueError(f"learner {self.name!r}: gate_threshold_from and start_from are the gate's and rma-gate's knobs; "
+                             f"expected 'fixed' and '', got {self.config.gate_threshold_from!r} and {self.config.start_from!r}")
         if self.config.member_runs and "{draw}" not in self.config.member_runs:
             raise ValueError(f"conv-gate: member_runs {self.config.member_runs!r} has no {{draw}}; expected a template of run "
                              "directories, one per draw (e.g. 'RUN/runs/itch-d2@{draw}/rma-param-a100-s{draw}')")

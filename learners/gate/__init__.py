@@ -244,10 +244,18 @@ class GateLearner(Learner):
         return (gru, population.populations[0]), (gru, population)
 
     def train(self, population: HumanPopulation, run_dir: str) -> GatedPolicy:
-        union_draws(self.name, population)
+        draws = union_draws(self.name, population)
+        if self.config.gate_threshold_from == "task-fold" and len(draws) < 3:
+            raise ValueError(f"learner {self.name!r}: gate_threshold_from='task-fold' holds one partner draw out of the "
+                             f"classifiers' second fit; expected the own draw and at least 2 partner draws, got {len(draws)} draws")
         if self.config.start_from:
-            source = os.path.join(run_dir, self.config.start_from.format(seed=self.config.seed))  # an absolute one stays
-            start_from_run(self, os.path.normpath(source), run_dir)
+            try:
+                source = os.path.join(run_dir, self.config.start_from.format(seed=self.config.seed))  # an absolute one stays
+            except (KeyError, IndexError, ValueError) as error:
+                raise ValueError(f"learner {self.name!r}: start_from {self.config.start_from!r}: expected a path whose only "
+                                 f"field is {{seed}} ({error!r})") from None
+            start_from_run(self, os.path.normpath(source), run_dir,
+                           lambda folder: saved_classifiers(folder, self.config.gate_labels))
         write_run_info(run_dir, self)
         for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
             if part == STRANGERS:

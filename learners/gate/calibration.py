@@ -17,6 +17,11 @@ best is picked (:func:`pick_threshold`). The deployed gate keeps its own classif
 ``gate_threshold.json`` holds the scores and the pick, written last: a killed calibration runs again,
 seeded, and a finished one is read back.
 
+The held-out draw is held out of the classifiers' second fit only: the members (the strangers' reader, fitted
+with every draw's people, and with ``strangers_member="transferable"`` the teacher's pick) did see it, so its
+score is the classifiers' stand-in for a new draw, not the members'. The own fold's zero-robot returns come from
+the rollout over all the own train people (the tasks are read there), not from the fold's own scene starts.
+
 ``start_from_run`` gives a gate's run the finished parts of another run of the same learner that differs
 only in what this module sets (the same networks at the same seed), so that only the calibration runs.
 """
@@ -32,12 +37,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from assistive_marl.files import STAGING_MARK, fsync_directory, sync_tree, write_json_atomic
+from assistive_marl.files import PARTIAL_SUFFIX, STAGING_MARK, atomic_path, fsync_directory, sync_tree, write_json_atomic
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, RUN_INFO, RobotPolicy, read_run_info
 from learners.evaluation import member_evaluation, member_returns, normalized_mean_return
 from learners.gate.familiarity import FamiliarityClassifier
-from learners.rl.checkpoint import latest_pointer
 
 __all__ = ["CALIBRATION", "CALIBRATION_EPISODES", "THRESHOLD_FILE", "THRESHOLDS", "TrainMembersView", "calibrate_threshold",
            "fold_tasks", "pick_threshold", "read_threshold", "start_from_run"]
@@ -48,8 +52,9 @@ THRESHOLD_FILE = "gate_threshold.json"  #: the thresholds' scores and the pick
 CALIBRATION_EPISODES = 2  #: episodes per person at each threshold (the protocol's)
 #: knobs a ``start_from`` source may differ in: they decide no network of the members nor of the job's classifiers
 START_EXEMPT = frozenset({"gate_threshold", "gate_threshold_from", "gate_edge_share", "start_from"})
+STARTED_FROM = "started_from.json"  #: written once a ``start_from`` copy is whole: the source it came from
 #: the source's files a ``start_from`` copy leaves out: its config, its evaluation, and what this module writes
-_NOT_COPIED = frozenset({RUN_INFO, "evaluation.json", THRESHOLD_FILE, CALIBRATION})
+_NOT_COPIED = frozenset({RUN_INFO, "evaluation.json", THRESHOLD_FILE, CALIBRATION, STARTED_FROM})
 
 
 def fold_tasks(tasks: np.ndarray, share: float) -> np.ndarray:
@@ -118,6 +123,11 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
     missing ones); ``gated(classifiers, threshold)`` the gate with its members. Written to ``gate_threshold.json``."""
     picked = read_threshold(run_dir)
     if picked is not None:
+        with open(os.path.join(run_dir, THRESHOLD_FILE), encoding="utf-8") as handle:
+            share = json.load(handle).get("gate_edge_share", config.gate_edge_share)  # unrecorded: 2026-12-24's first runs, at 0.25
+        if share != config.gate_edge_share:
+            raise ValueError(f"{run_dir}: its threshold was picked with gate_edge_share={share}, this config has "
+                             f"{config.gate_edge_share}; expected the same (remove {THRESHOLD_FILE} and {CALIBRATION}/ to pick again)")
         return picked
     started = time.perf_counter()
     own, held_out = union.populations[0], union.populations[-1]
@@ -153,7 +163,7 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
     mean = [float(np.mean(pair)) for pair in zip(*scores.values())]
     pick = pick_threshold(mean)
     write_json_atomic(os.path.join(run_dir, THRESHOLD_FILE), {
-        "thresholds": list(THRESHOLDS), "score": mean, **scores, "pick": pick,
+        "thresholds": list(THRESHOLDS), "gate_edge_share": config.gate_edge_share, "score": mean, **scores, "pick": pick,
         "fold_tasks": tasks[fold].tolist(), "fold_members": int(in_fold.sum()),
         "fold_member_ids": [m.id for m, f in zip(members, in_fold) if f], "training_tasks": len(tasks),
         "held_out_draw_name": str(held_out.spec.name), "held_out_members": len(sets["held_out_draw"][1]),
@@ -161,10 +171,13 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
     return pick
 
 
-def start_from_run(learner: Learner, source: str, run_dir: str) -> None:
+def start_from_run(learner: Learner, source: str, run_dir: str, finished: Callable[[str], Any]) -> None:
     """``run_dir`` given the finished parts of the run in ``source`` (``learner``'s name, the same knobs but
-    :data:`START_EXEMPT`; refused otherwise): each top-level file and folder not yet in ``run_dir`` but its config,
-    evaluation and calibration, each arriving in one rename."""
+    :data:`START_EXEMPT`, and ``finished(source)`` not raising; refused otherwise): each top-level file and folder
+    not yet in ``run_dir`` but its config, evaluation and calibration, each arriving in one rename (files being
+    written there left out), then ``started_from.json``; once that is written, nothing is read from ``source``."""
+    if os.path.isfile(os.path.join(run_dir, STARTED_FROM)):
+        return
     other, _ = read_run_info(source)  # refuses a folder that is not a run
     ours, theirs = dataclasses.asdict(learner.config), dataclasses.asdict(other.config)
     differ = sorted(k for k in ours.keys() | theirs.keys() if k not in START_EXEMPT and ours.get(k) != theirs.get(k))
@@ -172,19 +185,21 @@ def start_from_run(learner: Learner, source: str, run_dir: str) -> None:
         raise ValueError(f"{learner.name}: start_from {source!r} holds a {other.name!r} run with other knobs "
                          f"({', '.join(f'{k}={theirs.get(k)!r}, here {ours.get(k)!r}' for k in differ) or 'another learner'}); "
                          f"expected a finished run of {learner.name!r} that differs only in {sorted(START_EXEMPT)}")
-    if latest_pointer(os.path.join(source, "gate")) is None:
-        raise ValueError(f"{learner.name}: start_from {source!r} has not finished (no gate/ classifier); expected a finished run")
+    finished(source)
     os.makedirs(run_dir, exist_ok=True)
+    unfinished = shutil.ignore_patterns(f"*{PARTIAL_SUFFIX}", f"*{STAGING_MARK}*")
     for name in sorted(os.listdir(source)):
         target = os.path.join(run_dir, name)
-        if name in _NOT_COPIED or STAGING_MARK in name or os.path.exists(target):
+        if name in _NOT_COPIED or name.endswith(PARTIAL_SUFFIX) or STAGING_MARK in name or os.path.exists(target):
             continue
-        staging = target + STAGING_MARK + "copy"  # a killed copy leaves it; the next copy replaces it
-        shutil.rmtree(staging, ignore_errors=True)
         if os.path.isdir(os.path.join(source, name)):
-            shutil.copytree(os.path.join(source, name), staging)
+            staging = target + STAGING_MARK + "copy"  # a killed copy leaves it; the next copy (or remove_orphans) clears it
+            shutil.rmtree(staging, ignore_errors=True)
+            shutil.copytree(os.path.join(source, name), staging, ignore=unfinished)
             sync_tree(staging)
+            os.rename(staging, target)
         else:
-            shutil.copyfile(os.path.join(source, name), staging)
-        os.rename(staging, target)
+            with atomic_path(target, fsync=True) as partial:
+                shutil.copyfile(os.path.join(source, name), partial)
     fsync_directory(run_dir)
+    write_json_atomic(os.path.join(run_dir, STARTED_FROM), {"source": os.path.abspath(source)}, fsync=True)
