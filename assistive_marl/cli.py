@@ -9,6 +9,7 @@ entry-point group ``assistive_marl.commands``, so this module never imports them
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import logging
 import math
@@ -204,6 +205,8 @@ def _raise_stop(signum: int, frame: object) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     pin_cpu_paths()  # before the commands' modules load torch: the same bits on any x86-64 machine
+    if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints every thread's stack to stderr: what a stuck run is doing
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     parser = build_parser()
     args = parser.parse_args(argv)
     global _sigterm_received

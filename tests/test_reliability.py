@@ -124,13 +124,23 @@ def _workers_running(group: int):
 def test_a_stopped_reproduce_leaves_nothing_alive(sig, tmp_path, mini_archive):
     out = _smoke_results(tmp_path, f"stopped-{sig.name}", mini_archive)
     command = [sys.executable, "-m", "assistive_marl.cli", "reproduce", "--preset", "smoke", "--out", str(out), "--workers", "2"]
-    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # the signal's default disposition in the run: a suite started in the background of a script inherits SIGINT
+    # ignored (as every such command does, which then rightly ignores it)
+    proc = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(sig, signal.SIG_DFL))
     try:
         _wait_for(lambda: _workers_running(proc.pid), 120, "the pool's workers")
         _wait_for(lambda: list(out.glob("runs/*/*/checkpoints/latest.json")), 120, "a first checkpoint")
         proc.send_signal(sig)  # to the main process only, as kill or a scheduler sends it
         started = time.time()
-        assert proc.wait(timeout=30) == 128 + sig
+        try:
+            code = proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # stuck: its threads' stacks (the command line's SIGUSR1) in the failure
+            proc.send_signal(signal.SIGUSR1)
+            time.sleep(2)
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail(f"{sig.name} did not stop the run in 30 s; its stacks:\n{proc.stderr.read()[-12000:]}")
+        assert code == 128 + sig
         _wait_for(lambda: not _alive_in_group(proc.pid), 10, "every process of the run to exit")
         assert time.time() - started < 15
         assert f"stopped by {sig.name}" in proc.stderr.read()
