@@ -203,10 +203,17 @@ def _raise_stop(signum: int, frame: object) -> None:
     raise StopRequested(signum)
 
 
+def _stacks_on_sigusr1() -> None:
+    """``kill -USR1 PID`` prints every thread's stack to stderr: what a stuck run is doing."""
+    try:
+        faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
+    except (AttributeError, ValueError, OSError):  # no SIGUSR1 (Windows), or a stderr without a file (captured, a notebook)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     pin_cpu_paths()  # before the commands' modules load torch: the same bits on any x86-64 machine
-    if hasattr(signal, "SIGUSR1"):  # `kill -USR1 PID` prints every thread's stack to stderr: what a stuck run is doing
-        faulthandler.register(signal.SIGUSR1, all_threads=True)
+    _stacks_on_sigusr1()
     parser = build_parser()
     args = parser.parse_args(argv)
     global _sigterm_received
