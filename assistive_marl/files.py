@@ -24,7 +24,7 @@ import tempfile
 from contextlib import contextmanager
 from typing import Any, Iterator
 
-__all__ = ["KILL_AT_WRITE_VARIABLE", "PARTIAL_SUFFIX", "STAGING_MARK", "atomic_path", "fsync_directory",
+__all__ = ["KILL_AT_WRITE_VARIABLE", "PARTIAL_SUFFIX", "STAGING_MARK", "atomic_path", "copy_folder", "fsync_directory",
            "remove_orphans", "sync_tree", "write_atomic", "write_json_atomic"]
 
 #: the suffix of a file being written (never a finished one)
@@ -105,6 +105,19 @@ def sync_tree(root: str) -> None:
             with open(os.path.join(here, name), "rb") as handle:
                 os.fsync(handle.fileno())
         fsync_directory(here)
+
+
+def copy_folder(source: str, target: str, *, skip_unfinished: bool = False) -> None:
+    """``source`` copied to ``target`` (which must not exist), arriving in one rename from a staging folder
+    beside it, flushed to the disk: a killed copy leaves only the staging folder, which the next copy (or
+    :func:`remove_orphans`) clears. ``skip_unfinished``: files and folders being written in ``source`` left out."""
+    staging = target + STAGING_MARK + "copy"
+    shutil.rmtree(staging, ignore_errors=True)
+    ignore = shutil.ignore_patterns(f"*{PARTIAL_SUFFIX}", f"*{STAGING_MARK}*") if skip_unfinished else None
+    shutil.copytree(source, staging, ignore=ignore)
+    sync_tree(staging)
+    os.rename(staging, target)
+    fsync_directory(os.path.dirname(os.path.abspath(target)))
 
 
 def remove_orphans(root: str) -> list[str]:

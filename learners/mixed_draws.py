@@ -24,10 +24,11 @@ import numpy as np
 from learners.api import HumanPopulation
 from learners.evaluation import member_returns, normalized_mean_return
 
-__all__ = ["BorrowedExperts", "PopulationUnion", "borrowed_expert_scores", "union_draws"]
+__all__ = ["BorrowedExperts", "PopulationUnion", "borrowed_expert_scores", "condition_key", "union_draws"]
 
 
-def _condition_key(condition: dict[str, Any]) -> str:
+def condition_key(condition: dict[str, Any]) -> str:
+    """A condition as one string (equal conditions, equal strings): the same condition in two draws of a spec."""
     return json.dumps(condition, sort_keys=True)
 
 
@@ -41,16 +42,16 @@ class BorrowedExperts:
         self.env_id, self.spec = people.env_id, people.spec
         by_condition: dict[str, Any] = {}
         for member in experts.members():
-            key = _condition_key(member.condition)
+            key = condition_key(member.condition)
             if key in by_condition:  # two runs of one draw at the same condition (a spec with several seeds): no one match
                 raise ValueError(f"borrowed experts: members {by_condition[key].id!r} and {member.id!r} of the experts' population "
                                  "share a condition; expected one member per condition (a draw of one co-optimization seed)")
             by_condition[key] = member
-        missing = [m.id for m in people.members() if _condition_key(m.condition) not in by_condition]
+        missing = [m.id for m in people.members() if condition_key(m.condition) not in by_condition]
         if missing:
             raise ValueError(f"borrowed experts: {len(missing)} of the people's members (first {missing[0]!r}) have a condition that no "
                              "member of the experts' population has; expected two draws of one spec")
-        self._match = {m.id: by_condition[_condition_key(m.condition)] for m in people.members()}
+        self._match = {m.id: by_condition[condition_key(m.condition)] for m in people.members()}
 
     def members(self, split: str | None = None) -> list[Any]:
         return self.people.members(split)

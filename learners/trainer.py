@@ -45,7 +45,7 @@ try:
 except ModuleNotFoundError as err:  # the env library alone was installed
     raise missing_extra(err, "learners (the shared trainer)") from err
 
-from assistive_marl.files import STAGING_MARK, atomic_path, fsync_directory, remove_orphans, sync_tree
+from assistive_marl.files import atomic_path, copy_folder, remove_orphans
 from assistive_marl.locks import directory_lock
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, LearnerConfig, write_run_info
@@ -257,11 +257,7 @@ def copy_training(source: str, target: str) -> bool:
             return False
         with atomic_path(os.path.join(target, "log.csv"), fsync=True) as partial:
             shutil.copyfile(os.path.join(source, "log.csv"), partial)
-        staging = os.path.join(target, CHECKPOINT_DIR + STAGING_MARK + "copy")
-        shutil.copytree(os.path.join(source, CHECKPOINT_DIR), staging)
-        sync_tree(staging)
-        os.rename(staging, os.path.join(target, CHECKPOINT_DIR))
-        fsync_directory(target)
+        copy_folder(os.path.join(source, CHECKPOINT_DIR), os.path.join(target, CHECKPOINT_DIR))
     return True
 
 

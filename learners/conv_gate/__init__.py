@@ -45,7 +45,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-import shutil
 import time
 from typing import Any, Sequence
 
@@ -53,7 +52,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from assistive_marl.files import STAGING_MARK, fsync_directory, sync_tree
+from assistive_marl.files import copy_folder
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
 from learners.gate import GATE, GateKnobs
@@ -283,12 +282,7 @@ class ConventionGateLearner(Learner):
         learner, _ = read_run_info(source)  # refuses a folder that is not a run
         if not isinstance(learner, RMAParam):
             raise ValueError(f"conv-gate: member_runs {source!r} holds a {learner.name!r} run; expected rma-param")
-        staging = member_dir + STAGING_MARK + "copy"  # a killed copy leaves it; the next copy (or remove_orphans) clears it
-        shutil.rmtree(staging, ignore_errors=True)
-        shutil.copytree(source, staging)
-        sync_tree(staging)
-        os.rename(staging, member_dir)
-        fsync_directory(os.path.dirname(member_dir))
+        copy_folder(source, member_dir)
 
     @classmethod
     def load(cls, run_dir: str) -> ConventionGatedPolicy:

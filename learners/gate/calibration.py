@@ -37,11 +37,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from assistive_marl.files import PARTIAL_SUFFIX, STAGING_MARK, atomic_path, fsync_directory, sync_tree, write_json_atomic
+from assistive_marl.files import PARTIAL_SUFFIX, STAGING_MARK, atomic_path, copy_folder, fsync_directory, write_json_atomic
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, RUN_INFO, RobotPolicy, read_run_info
 from learners.evaluation import member_evaluation, member_returns, normalized_mean_return
 from learners.gate.familiarity import FamiliarityClassifier
+from learners.mixed_draws import condition_key
 
 __all__ = ["CALIBRATION", "CALIBRATION_EPISODES", "THRESHOLD_FILE", "THRESHOLDS", "TrainMembersView", "calibrate_threshold",
            "fold_tasks", "pick_threshold", "read_threshold", "start_from_run"]
@@ -97,17 +98,18 @@ class TrainMembersView:
         return self.population.is_partner(member)
 
 
-def _condition_key(member: Any) -> str:
-    return json.dumps(member.condition, sort_keys=True)
-
-
-def read_threshold(run_dir: str) -> float | None:
-    """The picked threshold of ``run_dir``'s calibration, or None where it has not finished."""
+def _threshold_record(run_dir: str) -> dict[str, Any] | None:
     path = os.path.join(run_dir, THRESHOLD_FILE)
     if not os.path.isfile(path):
         return None
     with open(path, encoding="utf-8") as handle:
-        return float(json.load(handle)["pick"])
+        return json.load(handle)
+
+
+def read_threshold(run_dir: str) -> float | None:
+    """The picked threshold of ``run_dir``'s calibration, or None where it has not finished."""
+    record = _threshold_record(run_dir)
+    return None if record is None else float(record["pick"])
 
 
 def _set_score(people: HumanPopulation, members: list[Any], policy: RobotPolicy, zero: np.ndarray, expert: np.ndarray,
@@ -121,14 +123,13 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
     """The threshold picked on the fold (module doc); ``fit(people, labels, folder)`` fits one classifier as the
     job's are, with ``people``; ``fitted(folder, fit)`` the classifiers a gate keeps in ``folder`` (fitting the
     missing ones); ``gated(classifiers, threshold)`` the gate with its members. Written to ``gate_threshold.json``."""
-    picked = read_threshold(run_dir)
-    if picked is not None:
-        with open(os.path.join(run_dir, THRESHOLD_FILE), encoding="utf-8") as handle:
-            share = json.load(handle).get("gate_edge_share", config.gate_edge_share)  # unrecorded: 2026-12-24's first runs, at 0.25
+    record = _threshold_record(run_dir)
+    if record is not None:
+        share = record.get("gate_edge_share", config.gate_edge_share)  # unrecorded: 2026-12-24's first runs, at 0.25
         if share != config.gate_edge_share:
             raise ValueError(f"{run_dir}: its threshold was picked with gate_edge_share={share}, this config has "
                              f"{config.gate_edge_share}; expected the same (remove {THRESHOLD_FILE} and {CALIBRATION}/ to pick again)")
-        return picked
+        return float(record["pick"])
     started = time.perf_counter()
     own, held_out = union.populations[0], union.populations[-1]
     seed = derive_seed(config.seed, "gate-calibration", 0)
@@ -141,13 +142,13 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
     tasks, task_of = np.unique(scene_tasks.round(6), axis=0, return_inverse=True)
     fold = fold_tasks(tasks, config.gate_edge_share)
     in_fold = fold[np.asarray(task_of).reshape(-1)]
-    fold_keys = {_condition_key(m) for m, f in zip(members, in_fold) if f}
+    fold_keys = {condition_key(m.condition) for m, f in zip(members, in_fold) if f}
     held_out_ids = {m.id for m in held_out.members()}
 
-    fit_people = TrainMembersView(union, lambda m: _condition_key(m) in fold_keys or m.id in held_out_ids)
+    fit_people = TrainMembersView(union, lambda m: condition_key(m.condition) in fold_keys or m.id in held_out_ids)
     classifiers = fitted(os.path.join(run_dir, CALIBRATION), lambda labels, folder: fit(fit_people, labels, folder))
     sets = {"own_fold": (own, [m for m, f in zip(members, in_fold) if f], zero.returns[in_fold]),
-            "held_out_draw": (held_out, [m for m in held_out.members("train") if _condition_key(m) not in fold_keys], None)}
+            "held_out_draw": (held_out, [m for m in held_out.members("train") if condition_key(m.condition) not in fold_keys], None)}
     references = {}
     for name, (people, chosen, zero_returns) in sets.items():
         if not chosen:
@@ -187,17 +188,12 @@ def start_from_run(learner: Learner, source: str, run_dir: str, finished: Callab
                          f"expected a finished run of {learner.name!r} that differs only in {sorted(START_EXEMPT)}")
     finished(source)
     os.makedirs(run_dir, exist_ok=True)
-    unfinished = shutil.ignore_patterns(f"*{PARTIAL_SUFFIX}", f"*{STAGING_MARK}*")
     for name in sorted(os.listdir(source)):
         target = os.path.join(run_dir, name)
         if name in _NOT_COPIED or name.endswith(PARTIAL_SUFFIX) or STAGING_MARK in name or os.path.exists(target):
             continue
         if os.path.isdir(os.path.join(source, name)):
-            staging = target + STAGING_MARK + "copy"  # a killed copy leaves it; the next copy (or remove_orphans) clears it
-            shutil.rmtree(staging, ignore_errors=True)
-            shutil.copytree(os.path.join(source, name), staging, ignore=unfinished)
-            sync_tree(staging)
-            os.rename(staging, target)
+            copy_folder(os.path.join(source, name), target, skip_unfinished=True)
         else:
             with atomic_path(target, fsync=True) as partial:
                 shutil.copyfile(os.path.join(source, name), partial)
