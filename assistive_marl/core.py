@@ -173,6 +173,20 @@ class AssistiveEnv(ParallelEnv):
         or None for envs without one (a joint-space human). Used to judge how informative humans are."""
         return None
 
+    @classmethod
+    def task_hypotheses(cls, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``count`` task values spread over the env's whole task range, for a reader that weighs every task
+        a person could have: (task vectors [count, task_dim], the person's task blocks [count, task_obs_dim])."""
+        raise NotImplementedError(f"{cls.env_id or cls.__name__} does not list its task values (task_hypotheses)")
+
+    @classmethod
+    def human_core_from_robot(cls, robot_core: np.ndarray, previous_robot_core: np.ndarray | None) -> np.ndarray:
+        """The person's observation less its task block ([B, human_core_obs_dim]), rebuilt from the robot's
+        observations of this step and the last ([B, robot_core_obs_dim]; None at an episode's first step), for
+        envs where the robot observes all of it (what a reader needs to run the population's humans)."""
+        raise NotImplementedError(f"{cls.env_id or cls.__name__}: the robot's observation does not give the person's "
+                                  "(human_core_from_robot)")
+
     def __init__(
         self,
         *,

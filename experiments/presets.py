@@ -204,6 +204,11 @@ PRESETS = {
                                                                         "strangers_member": "transferable",
                                                                         "gate_threshold_from": "task-fold",
                                                                         "start_from": "../rma-gate-both-a100-transfer-s{seed}"}),
+                  # candidate 18: candidate 16's members, the own one reading the task as a posterior under the own draw's human
+                  # networks, whose fit gates it; -c16: the members copied from candidate 16's job of the same draw in the same OUT
+                  "known-people-gate": ("known-people-gate", {"adapter_iterations": 100}),
+                  "known-people-gate-c16": ("known-people-gate", {"adapter_iterations": 100,
+                                                                  "member_run": "../rma-gate-both-a100-transfer-s{seed}"}),
                   # candidate 15: one RMA robot (its own people's reader, fitted 5x as long) per draw it trains with, and a
                   # classifier by return picking one per scene; -c14, for a screen: the members copied from candidate 14's
                   # jobs in the same OUT (its own/ members: rma-param-a100 of draw k, seed k; the replicates share them)
@@ -225,7 +230,7 @@ PRESETS = {
                        "gate-return", "gate-return-w32", "rma-adapter-partners", "rma-gate", "rma-adapter-partners-w32",
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
                        "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
-                       "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14",
+                       "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14", "known-people-gate", "known-people-gate-c16",
                        "conv-gate-a100", "conv-gate-c14",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),

@@ -152,6 +152,25 @@ class AssistiveReacherEnv(AssistiveEnv):
         reached = np.linalg.norm(offset, axis=-1, keepdims=True) < 0.05
         return np.where(reached, 0.0, offset)
 
+    @classmethod
+    def task_hypotheses(cls, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``count`` goals evenly around the whole circle (from angle 0): (cos, sin) and the goal's position."""
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ValueError(f"task_hypotheses: expected a positive int of task values, got {count!r}")
+        angles = 2 * np.pi * np.arange(count) / count
+        tasks = np.stack((np.cos(angles), np.sin(angles)), axis=-1)
+        return tasks.astype(np.float32), (GOAL_CENTRE + GOAL_CIRCLE_RADIUS * tasks).astype(np.float32)
+
+    @classmethod
+    def human_core_from_robot(cls, robot_core: np.ndarray, previous_robot_core: np.ndarray | None) -> np.ndarray:
+        """The human's position, hand, contact and time as the robot observes them; its velocity as the
+        difference of its last two positions over the step (zero at the first step, where it starts at rest)."""
+        robot_core = np.asarray(robot_core)
+        position = robot_core[..., 2:4]
+        velocity = (np.zeros_like(position) if previous_robot_core is None
+                    else (position - np.asarray(previous_robot_core)[..., 2:4]) / ENV_DT)
+        return np.concatenate((position, velocity, robot_core[..., 4:8]), axis=-1)
+
     #: nothing collides (every body is out of collision detection), so packed scenes step alone's bits
     packs_bit_exact = True
 

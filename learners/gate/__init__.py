@@ -72,7 +72,7 @@ from learners.rma import RMAConfig, RMAParam
 from learners.rnn import RNNConfig, RNNLearner
 from learners.trainer import TrainerConfig, copy_training
 
-__all__ = ["CLASSIFIER_LABELS", "GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner",
+__all__ = ["CLASSIFIER_LABELS", "GateConfig", "GateKnobs", "GateLearner", "GatedPolicy", "RMAGateConfig", "RMAGateLearner", "RMAMemberKnobs",
            "classifier_dirs", "saved_classifiers"]
 
 OWN, STRANGERS, GATE = "own", "strangers", "gate"  #: the run directory's sub-folders
@@ -135,10 +135,9 @@ class GateConfig(GateKnobs, RNNConfig):
 
 
 @dataclasses.dataclass
-class RMAGateConfig(GateKnobs, RMAConfig):
-    """RMA's knobs (both runs use them but ``adapter_people``, which each run sets) and the classifier's."""
+class RMAMemberKnobs(RMAConfig):
+    """RMA's knobs (both members use them but ``adapter_people``, which each sets) and the strangers' member's."""
 
-    gate_labels: str = knob("return", choices=tuple(CLASSIFIER_LABELS))  #: as GateKnobs', by return by default
     #: the strangers' member: RMA's policy read by an adapter fitted with every draw's people ("rma"), or a GRU
     #: trained with every draw's people ("gru", its other knobs the ``rnn`` learner's defaults)
     #: or that adapter on the training draw's phase-1 policy that transfers best on the true task ("transferable")
@@ -154,6 +153,13 @@ class RMAGateConfig(GateKnobs, RMAConfig):
         """The strangers' GRU with ``strangers_member="gru"``: this config's trainer settings, ``strangers_window``."""
         trainer = {f.name: getattr(self, f.name) for f in dataclasses.fields(TrainerConfig)}
         return RNNConfig(**{**trainer, "window": self.strangers_window})
+
+
+@dataclasses.dataclass
+class RMAGateConfig(GateKnobs, RMAMemberKnobs):
+    """RMA's knobs and the strangers' member's (:class:`RMAMemberKnobs`), and the classifier's."""
+
+    gate_labels: str = knob("return", choices=tuple(CLASSIFIER_LABELS))  #: as GateKnobs', by return by default
 
 
 class GatedPolicy(MemberGate):
