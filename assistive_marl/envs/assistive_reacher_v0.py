@@ -164,7 +164,8 @@ class AssistiveReacherEnv(AssistiveEnv):
     @classmethod
     def human_core_from_robot(cls, robot_core: np.ndarray, previous_robot_core: np.ndarray | None) -> np.ndarray:
         """The human's position, hand, contact and time as the robot observes them; its velocity as the
-        difference of its last two positions over the step (zero at the first step, where it starts at rest)."""
+        difference of its last two positions over the step (zero at the first step, where it starts at rest): the
+        mean over the step's two substeps, within a quarter of the end's (3/4 of it from rest, closer as it steadies)."""
         robot_core = np.asarray(robot_core)
         position = robot_core[..., 2:4]
         velocity = (np.zeros_like(position) if previous_robot_core is None

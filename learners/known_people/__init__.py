@@ -43,6 +43,7 @@ from typing import Any, Sequence
 
 import numpy as np
 import torch
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 from torch import nn
 
@@ -50,7 +51,6 @@ import assistive_marl
 from assistive_marl.files import atomic_path, copy_folder, write_json_atomic
 from learners.api import HumanPopulation, load_policy, read_run_info, register_learner, write_run_info
 from learners.gate import OWN, STRANGERS, RMAGateLearner, RMAMemberKnobs
-from learners.gate.members import MemberGate
 from learners.gate.transfer import TEACHERS, TRANSFER
 from learners.mixed_draws import union_draws
 from learners.policy import TrainedPolicy
@@ -117,8 +117,6 @@ class KnownPeople:
             env_id, entries = str(saved["env_id"]), saved["networks"]
             networks, configs = [], []
             for entry in entries:
-                from safetensors import safe_open
-
                 file = os.path.join(directory, entry["file"])
                 with safe_open(file, framework="pt") as handle:
                     config = MLPConfig.from_dict(json.loads((handle.metadata() or {})["config"]))
@@ -126,7 +124,7 @@ class KnownPeople:
                 network.load_state_dict(load_file(file), strict=True)
                 networks.append(network.eval())
                 configs.append(config)
-        except (OSError, ValueError, KeyError, TypeError, RuntimeError) as error:
+        except (OSError, ValueError, KeyError, TypeError, RuntimeError, SafetensorError) as error:
             raise ValueError(f"{directory}: unreadable known people ({error}); expected {PEOPLE_FILE} and its networks' "
                              "safetensors as this learner writes them") from None
         return cls(env_id, networks, configs, np.asarray([e["human_action_penalty"] for e in entries], dtype=np.float64),
@@ -211,22 +209,34 @@ class PosteriorTeacher(TrainedPolicy):
         return self.inputs
 
 
-class KnownPeopleGate(MemberGate):
+class KnownPeopleGate:
     """The own member on the posterior's factors while the best known person predicts this one's actions to
     ``familiar_error``, the strangers' member otherwise (per scene, from the episode's actions so far)."""
 
     latent_name = "task read, best fit error"
 
     def __init__(self, own: PosteriorTeacher, strangers: TrainedPolicy, familiar_error: float) -> None:
-        super().__init__([own, strangers], 1)
+        self.members = [own, strangers]
         self.posterior, self.familiar_error = own.posterior, float(familiar_error)
+        self.acted = False  #: whether a step was acted since the reset
+
+    @property
+    def own(self) -> PosteriorTeacher:
+        return self.members[0]
+
+    @property
+    def strangers(self) -> TrainedPolicy:
+        return self.members[1]
+
+    def attach(self, env: Any) -> None:
+        for member in self.members:
+            member.attach(env)
 
     def reset(self, num_envs: int) -> None:
-        super().reset(num_envs)
         self.posterior.reset(num_envs)
-
-    def empty_logits(self, num_envs: int) -> torch.Tensor:
-        return torch.zeros(num_envs)
+        self.acted = False
+        for member in self.members:
+            member.reset(num_envs)
 
     def familiar(self) -> np.ndarray:
         """[B]: whether the own member acts (no action seen yet, or the best hypothesis within ``familiar_error``)."""
@@ -234,18 +244,21 @@ class KnownPeopleGate(MemberGate):
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> np.ndarray:
-        self.push(observation)
-        self.pushed += 1
+        if self.posterior.steps.shape[0] != observation.shape[0]:
+            self.reset(observation.shape[0])
         self.posterior.observe_state(observation)
+        self.acted = True
         own, strangers = (member.act(observation) for member in self.members)
         return np.where(self.familiar()[:, None], own, strangers)
 
     def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        super().observe(human_action, robot_action)
         self.posterior.update(human_action)
+        for member in self.members:
+            member.observe(human_action, robot_action)
 
     def latent(self) -> np.ndarray | None:
-        if not self.pushed:
+        """[B, task_dim + 1]: the posterior mean task vector and the best hypothesis's error (None before the first step)."""
+        if not self.acted:
             return None
         task = self.posterior.factors()[:, :-1]
         return np.concatenate((task, self.posterior.best_error()[:, None]), axis=-1).astype(np.float32)
