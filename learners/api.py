@@ -116,6 +116,12 @@ class Learner(abc.ABC):
         """The trained policy of ``run_dir``, rebuilt from its files alone."""
         raise NotImplementedError(f"learner {cls.name!r} does not implement load")
 
+    @classmethod
+    def env_refusal(cls, env_id: str) -> str | None:
+        """Why this learner cannot train on ``env_id``'s people (its ``train`` refuses them), or None where it can:
+        most learners run on every env."""
+        return None
+
 
 _discovered = False
 

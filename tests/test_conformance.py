@@ -20,7 +20,11 @@ from partner_draws import RenamedDraw  # noqa: E402
 from populations.archive import Population  # noqa: E402
 
 TINY = {"iterations": 2, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "adapter_iterations": 2,
-        "gate_iterations": 3, "gate_own_scenes": 4, "gate_stranger_scenes": 4}
+        "gate_iterations": 3, "gate_own_scenes": 4, "gate_stranger_scenes": 4,
+        # rma-gate's default: a gate's strangers' member without the teachers of "transferable"; a coarse task grid
+        "strangers_member": "rma", "known_people_tasks": 12}
+
+MEMBERS = 4  #: the members the save / load check plays: all of itch-mini's, the first of the reacher's 64
 
 FRESH_PROCESS = (  # one process loads every run: the returns of each policy, as it plays from its files alone
     "import json, sys\n"
@@ -28,13 +32,15 @@ FRESH_PROCESS = (  # one process loads every run: the returns of each policy, as
     "from learners.evaluation import member_evaluation\n"
     "from populations.archive import Population\n"
     "population = Population.load(sys.argv[1])\n"
-    "print(json.dumps({run: member_evaluation(population, population.members(), load_policy(run), episodes=1).returns.tolist()\n"
-    "                  for run in sys.argv[2:]}))\n"
+    "members = population.members()[:int(sys.argv[2])]\n"
+    "print(json.dumps({run: member_evaluation(population, members, load_policy(run), episodes=1).returns.tolist()\n"
+    "                  for run in sys.argv[3:]}))\n"
 )
 
 
 def _fresh_returns(archive: str, run_dirs: list[str]) -> dict[str, np.ndarray]:
-    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, archive, *run_dirs], capture_output=True, text=True, timeout=600)
+    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, archive, str(MEMBERS), *run_dirs], capture_output=True, text=True,
+                         timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     return {run: np.array(returns) for run, returns in json.loads(out.stdout.strip().splitlines()[-1]).items()}
 
@@ -66,7 +72,7 @@ def conformance(name: str, archive: str, run_dir: str, learner=None, fresh: np.n
     policy = load_policy(run_dir)
     assert isinstance(policy, RobotPolicy)
     fresh = _fresh_returns(archive, [run_dir])[run_dir] if fresh is None else fresh
-    here = member_evaluation(population, population.members(), policy, episodes=1).returns
+    here = member_evaluation(population, population.members()[:MEMBERS], policy, episodes=1).returns
     np.testing.assert_allclose(fresh, here, rtol=1e-6, atol=1e-6)
     assert np.isfinite(here).all()
 
@@ -105,19 +111,38 @@ def conformance(name: str, archive: str, run_dir: str, learner=None, fresh: np.n
     np.testing.assert_array_equal(member_evaluation(population, [member], policy, episodes=1).returns, before)
 
 
+def _archive_for(name: str, mini_archive: str) -> str:
+    """itch-mini, or for a learner that refuses the itch env's people the shipped reacher-far population."""
+    if get_learner(name).env_refusal(Population.load(mini_archive).env_id) is None:
+        return mini_archive
+    from populations.zoo import zoo_path
+
+    return zoo_path("reacher-far")
+
+
 @pytest.fixture(scope="module")
 def registered_runs(mini_archive, tmp_path_factory):
-    """Every registered learner trained once, and every run loaded in one fresh process."""
+    """Every registered learner trained once, and the runs of each archive loaded in one fresh process."""
     root = tmp_path_factory.mktemp("conformance")
-    learners = {name: _train(name, mini_archive, str(root / name)) for name in list_learners()}
-    fresh = _fresh_returns(mini_archive, [str(root / name) for name in learners])
-    return {name: (learner, str(root / name), fresh[str(root / name)]) for name, learner in learners.items()}
+    archives = {name: _archive_for(name, mini_archive) for name in list_learners()}
+    learners = {name: _train(name, archives[name], str(root / name)) for name in list_learners()}
+    fresh = {}
+    for archive in set(archives.values()):
+        fresh.update(_fresh_returns(archive, [str(root / name) for name in learners if archives[name] == archive]))
+    return {name: (learner, str(root / name), fresh[str(root / name)], archives[name]) for name, learner in learners.items()}
 
 
 @pytest.mark.parametrize("name", list_learners())
-def test_registered_learner_conforms(name, mini_archive, registered_runs):
-    learner, run_dir, fresh = registered_runs[name]
-    conformance(name, mini_archive, run_dir, learner, fresh)
+def test_registered_learner_conforms(name, registered_runs):
+    learner, run_dir, fresh, archive = registered_runs[name]
+    conformance(name, archive, run_dir, learner, fresh)
+
+
+def test_a_learner_that_refuses_an_env_says_why(mini_archive):
+    env_id = Population.load(mini_archive).env_id
+    assert get_learner("palm").env_refusal(env_id) is None
+    assert "task_hypotheses" in get_learner("known-people-gate").env_refusal(env_id)
+    assert get_learner("known-people-gate").env_refusal("AssistiveReacher-v1") is None
 
 
 def test_plugin_learner_conforms(third_party, mini_archive, tmp_path):

@@ -1,7 +1,7 @@
 """The known-people reader (learners.known_people): the reacher's person rebuilt from the robot's view, the
 posterior worked out by hand, a planted goal read from a shipped network's actions (a held-out goal too) and a
-stranger told apart by the fit, the gate's choice, the saved networks and their refusals, and a run whose members
-are copied from an ``rma-gate`` run."""
+stranger told apart by the fit, the gate's choice, the saved networks and their refusals, and (slow) a run whose
+members are copied from an ``rma-gate`` run."""
 
 import json
 import math
@@ -177,6 +177,7 @@ def test_saved_people_load_as_the_same_networks_and_a_broken_folder_is_refused(t
         KnownPeople.load(str(tmp_path / "kp"))
 
 
+@pytest.mark.slow  # CI runs it with the slow ones (the default suite's 6-minute budget)
 def test_a_run_copies_an_rma_gate_runs_members_saves_its_people_and_loads_as_trained(tmp_path):
     from learners.api import get_learner, load_policy, make_config
     from learners.evaluation import member_evaluation

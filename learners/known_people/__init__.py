@@ -331,6 +331,14 @@ class KnownPeopleGateLearner(RMAGateLearner):
     config_class = KnownPeopleGateConfig
     member_name = "posterior"
 
+    @classmethod
+    def env_refusal(cls, env_id: str) -> str | None:
+        try:
+            env_class_of(env_id)
+        except ValueError as error:
+            return str(error)
+        return None
+
     def train(self, population: HumanPopulation, run_dir: str) -> KnownPeopleGate:
         draws = union_draws(self.name, population)
         env_class_of(draws[0].env_id)
