@@ -5,8 +5,8 @@
 RESULTS is a ``reproduce --preset protocol`` directory whose jobs kept their weights. For each draw,
 the gate plays one episode of ``--scenes`` scenes with IND (the draw's train members), OOD-task (its
 test members) and OOD-person (the next draw's train members) people, and prints the share of steps,
-and of scenes at the last step, where the own member acts (its latent, the probability that the own
-member scores more or that the person is one of its own, at or above 0.5: the default threshold).
+and of scenes at the last step, where the own member acts (:func:`chosen`: the gate's own rule, or its latent
+at or above 0.5, the default threshold).
 """
 
 from __future__ import annotations
@@ -20,16 +20,23 @@ from experiments.cli import draw_list
 from readings_common import PROTOCOL_SPLITS, over_chunks, protocol_people, start
 
 
+def chosen(policy) -> np.ndarray:
+    """[scenes]: whether the own member acts next: a gate's own rule where it has one (``familiar``), else its latent
+    (the probability that the own member scores more, or that the person is one of its own) at or above 0.5."""
+    familiar = getattr(policy, "familiar", None)
+    return familiar().copy() if familiar is not None else policy.latent()[:, 0] >= 0.5
+
+
 def own_shares(policy, population, split: str, scenes: int, seed: int) -> tuple[float, float]:
     """(share of steps, share of scenes at the last step) where the gate's own member acts."""
     from learners.rollout import play_episode
 
     def play(env) -> np.ndarray:
         steps: list[np.ndarray] = []
-        play_episode(env, policy, seed=seed, on_step=lambda step: steps.append(policy.latent()[:, 0].copy()))
+        play_episode(env, policy, seed=seed, on_step=lambda step: steps.append(chosen(policy)))
         return np.stack(steps, 1)
 
-    own = np.concatenate(over_chunks(population, split, scenes, play)) >= 0.5  # [scenes, steps]
+    own = np.concatenate(over_chunks(population, split, scenes, play))  # [scenes, steps]
     return float(own.mean()), float(own[:, -1].mean())
 
 
