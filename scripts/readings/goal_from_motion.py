@@ -1,15 +1,20 @@
-"""What reading a reacher person's goal from their motion alone would give: the strangers' member of a
-gate job (its RMA phase-1 policy) acted on a goal read from the person's pushes and position by a fixed
-rule, against the same policy on its trained reader and on the true goal (docs/new-people-motion.md).
+"""What reading a reacher person's goal from their motion would give: the strangers' member of a gate job
+(its RMA phase-1 policy) acting on the goal as a rule or a posterior reads it from the person's pushes and
+position, against the same policy on its trained reader and on the true goal (docs/new-people-motion.md).
 
-    python scripts/readings/goal_from_motion.py RESULTS --spec reacher-far --row rma-gate-both-a100-transfer-fold-c16 --draws 0,1,2
+    python scripts/readings/goal_from_motion.py RESULTS --row rma-gate-both-a100-transfer-fold-c16 --draws 0 \
+        --rules position,push,goal --kappas 1 --reaches 1,0.1,0.2 --sigmas 0.1,0.2,0.3
 
-RESULTS is a ``reproduce --preset protocol`` directory whose jobs kept their weights. Per draw, the
-job's splits (IND, OOD, OOD-person) as the job was evaluated (the protocol's episodes, the job's seed),
-normalized against the folder's references, with the member's policy read four ways: ``adapter`` (as
-deployed), ``true`` (the scene's goal and C_H), ``position`` (the goal direction taken as the direction
-of the person from their start point) and ``push`` (as ``position`` while the person's mean push over
-the window is weak, else that push's direction). Both rules read C_H as its train mean.
+RESULTS is a ``reproduce --preset protocol`` directory whose jobs kept their weights. Per draw, the job's
+splits (IND, OOD, OOD-person) as the job was evaluated (the protocol's episodes, the job's seed), normalized
+against the folder's references, with the member read as: ``adapter`` (as deployed); ``true`` (the scene's goal
+and C_H); the ``--rules``: ``position`` (the goal in the direction of the person from their start), ``push`` (the
+window's mean push where it is strong, else as ``position``), ``goal`` (the true goal); ``posterior-k*-r*`` (a
+posterior over 72 goals on the circle, each push a scored kappa a . u, u the unit vector to the goal, counted
+within ``reach`` m of the start; ``--kappas``, ``--reaches``); ``known-s*`` (a posterior over 72 goals under the
+human networks of the 9 training draws, the person one of them, Gaussian noise sigma; ``known-step-s*``: each
+step's action from any of them; ``--sigmas``). All but ``true`` read C_H as its train mean (``known``: the
+posterior mean of the networks' C_H; ``--true-penalty``: each push posterior also with the true C_H).
 """
 
 from __future__ import annotations
@@ -193,7 +198,7 @@ def main() -> None:
     parser.add_argument("--draws", type=draw_list, default=(0, 1, 2))
     parser.add_argument("--rules", type=lambda v: [x for x in v.split(",") if x], default=["position", "push"])
     parser.add_argument("--kappas", type=lambda v: [float(x) for x in v.split(",") if x], default=[1.0, 3.0])
-    parser.add_argument("--reaches", type=lambda v: [float(x) for x in v.split(",")], default=[0.15])
+    parser.add_argument("--reaches", type=lambda v: [float(x) for x in v.split(",") if x], default=[0.15])
     parser.add_argument("--true-penalty", action="store_true", help="also each posterior with the true C_H")
     parser.add_argument("--sigmas", type=lambda v: [float(x) for x in v.split(",") if x], default=[])
     parser.add_argument("--json", help="write every reading to this file")
