@@ -319,6 +319,17 @@ def run_preset(preset_name: str, out: str, *, backend: str = "local", workers: i
         return _run_stages(preset_name, preset, preset_specs(preset), every_row, out, backend, workers, address, True, None)
 
 
+def refused_rows(preset: Preset, names: tuple[str, ...], env_id: str) -> dict[str, str]:
+    """The rows of ``names`` whose learner refuses ``env_id``'s people (:meth:`~learners.api.Learner.env_refusal`),
+    with why: a preset's run leaves their jobs out on that env's populations."""
+    refused = {}
+    for label in names:
+        reason = get_learner(learner_of(preset, label)[0]).env_refusal(env_id)
+        if reason is not None:
+            refused[label] = reason
+    return refused
+
+
 def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], names: tuple[str, ...], out: str,
                 backend: str, workers: int | None, address: str | None, tables_only: bool,
                 draws: tuple[int, ...] | None = None, tables: bool = True) -> dict[str, Any]:
@@ -379,7 +390,10 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
         if chosen is not None and spec_name not in chosen:
             continue  # the people a chosen replicate meets: their references alone (they normalize its OOD-person scores)
         seeds = [draw_index(spec_name)] if preset.draws else preset.seeds  # a draw: its own replicate only
-        for label, seed in itertools.product(names, seeds):
+        refused = refused_rows(preset, names, population.env_id)
+        for label, reason in refused.items():
+            logger.info("%s: no %s jobs (%s)", spec_name, label, reason)
+        for label, seed in itertools.product([n for n in names if n not in refused], seeds):
             name, config = _job_config(preset, base_spec(spec_name), label, seed)
             full = make_config(name, config)
             person = person_population(preset, spec_name, seed)

@@ -203,3 +203,13 @@ def test_a_run_copies_an_rma_gate_runs_members_saves_its_people_and_loads_as_tra
     with pytest.raises(ValueError, match="other member knobs.*adapter_iterations"):
         get_learner("known-people-gate")(make_config("known-people-gate", {**knobs, "adapter_iterations": 3})).train(
             union, str(tmp_path / "other"))
+
+
+def test_a_preset_leaves_out_the_rows_whose_learner_refuses_a_populations_env():
+    from experiments.pipeline import refused_rows
+    from experiments.presets import PRESETS
+
+    names = ("mlp", "known-people-gate-c16", "rma-gate-both-a100-transfer")
+    refused = refused_rows(PRESETS["protocol"], names, "ItchScratching-v0")
+    assert list(refused) == ["known-people-gate-c16"] and "task_hypotheses" in refused["known-people-gate-c16"]
+    assert refused_rows(PRESETS["protocol"], names, "AssistiveReacher-v1") == {}
