@@ -89,8 +89,15 @@ def test_the_posterior_by_hand():
     assert posterior.best_error() == pytest.approx([0.0])
     posterior.errors[0, 1, 0] = 0.16  # best error: sqrt(0.16 / (2 steps * 2 entries)) = 0.2
     assert posterior.best_error() == pytest.approx([0.2])
+    fresh = KnownPeoplePosterior(_people((1.0, 0.5)), REACHER, 4, 0.5)
     with pytest.raises(ValueError, match="observe_state first"):
-        KnownPeoplePosterior(_people((1.0, 0.5)), REACHER, 4, 0.5).update(np.zeros((1, 2)))
+        fresh.update(np.zeros((1, 2)))
+    fresh.reset(1)
+    fresh.observe_state(np.zeros((1, 8)))
+    with pytest.raises(ValueError, match=r"shape \(1, 2\), got shape \(1, 3\)"):
+        fresh.update(np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="non-finite"):
+        fresh.update(np.array([[np.nan, 0.0]]))
 
 
 def _play(posterior: KnownPeoplePosterior, person, goal: np.ndarray, steps: int = 6) -> None:

@@ -165,6 +165,10 @@ class KnownPeoplePosterior:
         if self._state is None:
             raise ValueError("known-people posterior: an action to score before any observation (observe_state first)")
         action = torch.as_tensor(np.asarray(human_action, dtype=np.float32))
+        expected = (len(self._state), self.people.configs[0].out_dim // 2)
+        if tuple(action.shape) != expected or not torch.isfinite(action).all():
+            raise ValueError(f"known-people posterior: expected the person's finite actions of shape {expected}, got "
+                             f"shape {tuple(action.shape)}" + ("" if torch.isfinite(action).all() else " with non-finite values"))
         count = len(self.task_blocks)
         for scene, state in enumerate(torch.as_tensor(self._state)):
             inputs = torch.cat((state.expand(count, -1), self.task_blocks), dim=-1)
