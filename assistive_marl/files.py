@@ -22,9 +22,9 @@ import shutil
 import signal
 import tempfile
 from contextlib import contextmanager
-from typing import Any, Iterator
+from typing import Any, Iterable, Iterator
 
-__all__ = ["KILL_AT_WRITE_VARIABLE", "PARTIAL_SUFFIX", "STAGING_MARK", "atomic_path", "copy_folder", "fsync_directory",
+__all__ = ["KILL_AT_WRITE_VARIABLE", "PARTIAL_SUFFIX", "STAGING_MARK", "atomic_path", "copy_entries", "copy_folder", "fsync_directory",
            "remove_orphans", "sync_tree", "write_atomic", "write_json_atomic"]
 
 #: the suffix of a file being written (never a finished one)
@@ -105,6 +105,21 @@ def sync_tree(root: str) -> None:
             with open(os.path.join(here, name), "rb") as handle:
                 os.fsync(handle.fileno())
         fsync_directory(here)
+
+
+def copy_entries(source: str, target: str, names: Iterable[str]) -> None:
+    """Each of ``names`` (files or folders of ``source``) not yet in ``target`` copied there, each arriving whole in one
+    rename (a folder by :func:`copy_folder`, its files being written left out); ``target`` made if missing."""
+    os.makedirs(target, exist_ok=True)
+    for name in names:
+        origin, destination = os.path.join(source, name), os.path.join(target, name)
+        if os.path.exists(destination):
+            continue
+        if os.path.isdir(origin):
+            copy_folder(origin, destination, skip_unfinished=True)
+        else:
+            with atomic_path(destination, fsync=True) as partial:
+                shutil.copyfile(origin, partial)
 
 
 def copy_folder(source: str, target: str, *, skip_unfinished: bool = False) -> None:

@@ -32,12 +32,11 @@ from assistive_marl.extras import missing_extra
 from assistive_marl.files import STAGING_MARK, fsync_directory, write_json_atomic
 
 try:
+    import safetensors  # noqa: F401  (its networks' files: learners.rl.mlp reads and writes them)
     import torch
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file, save_file
 except ModuleNotFoundError as err:  # the env library alone was installed
     raise missing_extra(err, "populations (a population archive)") from err
-from learners.rl.mlp import MLPConfig, build_mlp, deterministic_action
+from learners.rl.mlp import MLPConfig, deterministic_action, load_mlp, save_mlp
 from populations.manifest import ManifestError, validate_manifest
 from populations.specs import PopulationSpec
 from populations.zoo import resolve_population
@@ -90,34 +89,17 @@ class FrozenPolicy:
 
 
 def save_policy(mlp: torch.nn.Sequential, config: MLPConfig, path: str) -> None:
-    """Weights as safetensors, with the network's config in the file's metadata.
-
-    One metadata key only: safetensors writes its metadata map in a per-process random order, so a
-    second key made the same weights hash differently from one build to the next."""
-    tensors = {name: tensor.detach().cpu().contiguous() for name, tensor in mlp.state_dict().items()}
-    save_file(tensors, path, metadata={"config": json.dumps(config.as_dict(), sort_keys=True)})
+    """Weights as safetensors, with the network's config in the file's metadata (:func:`~learners.rl.mlp.save_mlp`)."""
+    save_mlp(mlp, config, path)
 
 
 def load_policy(path: str, expected_config: Mapping[str, Any] | None = None) -> FrozenPolicy:
     try:
-        from safetensors import safe_open
-
-        with safe_open(path, framework="pt") as handle:
-            metadata = handle.metadata() or {}
-        tensors = load_file(path)
-    except (SafetensorError, OSError, ValueError) as err:
-        raise ArchiveError(f"{path}: not a readable safetensors file ({err})") from None
-    try:
-        config = MLPConfig.from_dict(json.loads(metadata["config"]))
-    except (KeyError, ValueError, TypeError) as err:
-        raise ArchiveError(f"{path}: no valid network config in its metadata ({err})") from None
+        mlp, config = load_mlp(path)
+    except ValueError as err:
+        raise ArchiveError(str(err)) from None
     if expected_config is not None and config.as_dict() != MLPConfig.from_dict(dict(expected_config)).as_dict():
         raise ArchiveError(f"{path}: network config {config.as_dict()} differs from the manifest's {dict(expected_config)}")
-    mlp = build_mlp(config)
-    try:
-        mlp.load_state_dict(tensors, strict=True)
-    except RuntimeError as err:
-        raise ArchiveError(f"{path}: weights do not fit the config {config.as_dict()}: {err}") from None
     return FrozenPolicy(mlp, config)
 
 

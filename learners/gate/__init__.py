@@ -249,24 +249,32 @@ class GateLearner(Learner):
         gru = RNNLearner(self.config.gru_config())
         return (gru, population.populations[0]), (gru, population)
 
+    def other_run(self, knob: str, run_dir: str) -> str:
+        """The run a path knob of this config names (``{seed}``: this config's seed; relative to ``run_dir``)."""
+        template = getattr(self.config, knob)
+        try:
+            return os.path.normpath(os.path.join(run_dir, template.format(seed=self.config.seed)))  # an absolute one stays
+        except (KeyError, IndexError, ValueError) as error:
+            raise ValueError(f"learner {self.name!r}: {knob} {template!r}: expected a path whose only field is {{seed}} "
+                             f"({error!r})") from None
+
+    def train_members(self, population: HumanPopulation, run_dir: str) -> None:
+        """Train (or resume, or find finished) the own member and then the strangers' in ``run_dir``."""
+        for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
+            if part == STRANGERS:
+                people = self.start_strangers(people, run_dir)
+            learner.train(people, os.path.join(run_dir, part))
+
     def train(self, population: HumanPopulation, run_dir: str) -> GatedPolicy:
         draws = union_draws(self.name, population)
         if self.config.gate_threshold_from == "task-fold" and len(draws) < 3:
             raise ValueError(f"learner {self.name!r}: gate_threshold_from='task-fold' holds one partner draw out of the "
                              f"classifiers' second fit; expected the own draw and at least 2 partner draws, got {len(draws)} draws")
         if self.config.start_from:
-            try:
-                source = os.path.join(run_dir, self.config.start_from.format(seed=self.config.seed))  # an absolute one stays
-            except (KeyError, IndexError, ValueError) as error:
-                raise ValueError(f"learner {self.name!r}: start_from {self.config.start_from!r}: expected a path whose only "
-                                 f"field is {{seed}} ({error!r})") from None
-            start_from_run(self, os.path.normpath(source), run_dir,
+            start_from_run(self, self.other_run("start_from", run_dir), run_dir,
                            lambda folder: saved_classifiers(folder, self.config.gate_labels))
         write_run_info(run_dir, self)
-        for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
-            if part == STRANGERS:
-                people = self.start_strangers(people, run_dir)
-            learner.train(people, os.path.join(run_dir, part))
+        self.train_members(population, run_dir)
         own, strangers = (load_policy(os.path.join(run_dir, part)) for part in (OWN, STRANGERS))
         def fit(labels: str, directory: str) -> FamiliarityClassifier:  # a killed fit starts again: its data and steps are seeded
             return fit_familiarity(dataclasses.replace(self.config, gate_labels=labels), population, [own, strangers], directory)

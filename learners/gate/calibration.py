@@ -31,13 +31,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
 import time
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from assistive_marl.files import PARTIAL_SUFFIX, STAGING_MARK, atomic_path, copy_folder, fsync_directory, write_json_atomic
+from assistive_marl.files import PARTIAL_SUFFIX, STAGING_MARK, copy_entries, fsync_directory, write_json_atomic
 from assistive_marl.randomness import derive_seed
 from learners.api import HumanPopulation, Learner, RUN_INFO, RobotPolicy, read_run_info
 from learners.evaluation import member_evaluation, member_returns, normalized_mean_return
@@ -187,15 +186,7 @@ def start_from_run(learner: Learner, source: str, run_dir: str, finished: Callab
                          f"({', '.join(f'{k}={theirs.get(k)!r}, here {ours.get(k)!r}' for k in differ) or 'another learner'}); "
                          f"expected a finished run of {learner.name!r} that differs only in {sorted(START_EXEMPT)}")
     finished(source)
-    os.makedirs(run_dir, exist_ok=True)
-    for name in sorted(os.listdir(source)):
-        target = os.path.join(run_dir, name)
-        if name in _NOT_COPIED or name.endswith(PARTIAL_SUFFIX) or STAGING_MARK in name or os.path.exists(target):
-            continue
-        if os.path.isdir(os.path.join(source, name)):
-            copy_folder(os.path.join(source, name), target, skip_unfinished=True)
-        else:
-            with atomic_path(target, fsync=True) as partial:
-                shutil.copyfile(os.path.join(source, name), partial)
+    copy_entries(source, run_dir, [name for name in sorted(os.listdir(source))
+                                   if name not in _NOT_COPIED and not name.endswith(PARTIAL_SUFFIX) and STAGING_MARK not in name])
     fsync_directory(run_dir)
     write_json_atomic(os.path.join(run_dir, STARTED_FROM), {"source": os.path.abspath(source)}, fsync=True)

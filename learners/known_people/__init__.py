@@ -38,24 +38,21 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
-from safetensors import SafetensorError, safe_open
-from safetensors.torch import load_file, save_file
 from torch import nn
 
 import assistive_marl
-from assistive_marl.files import atomic_path, copy_folder, write_json_atomic
+from assistive_marl.files import atomic_path, copy_entries, write_json_atomic
 from learners.api import HumanPopulation, load_policy, read_run_info, register_learner, write_run_info
 from learners.gate import OWN, STRANGERS, RMAGateLearner, RMAMemberKnobs
 from learners.gate.transfer import TEACHERS, TRANSFER
 from learners.mixed_draws import union_draws
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
-from learners.rl.mlp import MLPConfig, build_mlp, deterministic_action
+from learners.rl.mlp import MLPConfig, deterministic_action, load_mlp, save_mlp
 from learners.rma import RMATeacher
 
 __all__ = ["KNOWN_PEOPLE", "KnownPeople", "KnownPeopleGate", "KnownPeopleGateConfig", "KnownPeopleGateLearner",
@@ -100,8 +97,7 @@ class KnownPeople:
         for i, (network, config) in enumerate(zip(self.networks, self.configs)):
             name = f"human-{i}.safetensors"
             with atomic_path(os.path.join(directory, name), fsync=True) as partial:
-                save_file({k: v.detach().cpu().contiguous() for k, v in network.state_dict().items()}, partial,
-                          metadata={"config": json.dumps(config.as_dict(), sort_keys=True)})
+                save_mlp(network, config, partial)
             entries.append({"file": name, "run": self.runs[i], "human_action_penalty": float(self.penalties[i])})
         write_json_atomic(os.path.join(directory, PEOPLE_FILE), {"env_id": self.env_id, "networks": entries}, fsync=True)
 
@@ -115,20 +111,13 @@ class KnownPeople:
             with open(path, encoding="utf-8") as handle:
                 saved = json.load(handle)
             env_id, entries = str(saved["env_id"]), saved["networks"]
-            networks, configs = [], []
-            for entry in entries:
-                file = os.path.join(directory, entry["file"])
-                with safe_open(file, framework="pt") as handle:
-                    config = MLPConfig.from_dict(json.loads((handle.metadata() or {})["config"]))
-                network = build_mlp(config)
-                network.load_state_dict(load_file(file), strict=True)
-                networks.append(network.eval())
-                configs.append(config)
-        except (OSError, ValueError, KeyError, TypeError, RuntimeError, SafetensorError) as error:
+            networks, configs = zip(*(load_mlp(os.path.join(directory, entry["file"])) for entry in entries))
+            penalties = np.asarray([e["human_action_penalty"] for e in entries], dtype=np.float64)
+            runs = [e["run"] for e in entries]
+        except (OSError, ValueError, KeyError, TypeError) as error:
             raise ValueError(f"{directory}: unreadable known people ({error}); expected {PEOPLE_FILE} and its networks' "
                              "safetensors as this learner writes them") from None
-        return cls(env_id, networks, configs, np.asarray([e["human_action_penalty"] for e in entries], dtype=np.float64),
-                   [e["run"] for e in entries])
+        return cls(env_id, list(networks), list(configs), penalties, runs)
 
 
 class KnownPeoplePosterior:
@@ -303,23 +292,14 @@ def copy_members(config: KnownPeopleGateConfig, source: str, run_dir: str) -> No
                          + (f" with other member knobs ({', '.join(f'{k}={getattr(other.config, k, None)!r}, here {getattr(config, k)!r}' for k in differ)})" if differ else "")
                          + f"; expected a finished {RMAGateLearner.name!r} run with this config's member knobs")
     load_policy(os.path.join(source, OWN)), load_policy(os.path.join(source, STRANGERS))  # refuses unfinished members
-    os.makedirs(run_dir, exist_ok=True)
-    for part in _MEMBER_PARTS:
-        origin, target = os.path.join(source, part), os.path.join(run_dir, part)
-        if os.path.exists(target) or not os.path.exists(origin):
-            continue
-        if os.path.isdir(origin):
-            copy_folder(origin, target, skip_unfinished=True)
-        else:
-            with atomic_path(target, fsync=True) as partial:
-                shutil.copyfile(origin, partial)
+    copy_entries(source, run_dir, [part for part in _MEMBER_PARTS if os.path.exists(os.path.join(source, part))])
 
 
 def env_class_of(env_id: str) -> type:
     """The env class of ``env_id``, refused unless it lists its task values and rebuilds the person's observation."""
     env_class = assistive_marl.spec(env_id).load()
     try:
-        tasks, blocks = env_class.task_hypotheses(2)
+        env_class.task_hypotheses(2)
         env_class.human_core_from_robot(np.zeros((1, env_class.robot_core_obs_dim)), None)
     except NotImplementedError as error:
         raise ValueError(f"learner 'known-people-gate': {error}; it needs an env whose task values it can list and whose "
@@ -347,24 +327,19 @@ class KnownPeopleGateLearner(RMAGateLearner):
         draws = union_draws(self.name, population)
         env_class_of(draws[0].env_id)
         if self.config.member_run:
-            try:
-                source = os.path.join(run_dir, self.config.member_run.format(seed=self.config.seed))
-            except (KeyError, IndexError, ValueError) as error:
-                raise ValueError(f"learner {self.name!r}: member_run {self.config.member_run!r}: expected a path whose only "
-                                 f"field is {{seed}} ({error!r})") from None
-            copy_members(self.config, os.path.normpath(source), run_dir)
+            copy_members(self.config, self.other_run("member_run", run_dir), run_dir)
         write_run_info(run_dir, self)
-        for (learner, people), part in zip(self.members(population), (OWN, STRANGERS)):
-            if part == STRANGERS:
-                people = self.start_strangers(people, run_dir)
-            learner.train(people, os.path.join(run_dir, part))
+        self.train_members(population, run_dir)
         directory = os.path.join(run_dir, KNOWN_PEOPLE)
-        if KnownPeople.load(directory) is None:
-            KnownPeople.from_population(draws[0]).save(directory)
-        return self._policy(run_dir)
+        people = KnownPeople.load(directory)
+        if people is None:
+            people = KnownPeople.from_population(draws[0])
+            people.save(directory)
+        return self._policy(run_dir, people)
 
-    def _policy(self, run_dir: str) -> KnownPeopleGate:
-        people = KnownPeople.load(os.path.join(run_dir, KNOWN_PEOPLE))
+    def _policy(self, run_dir: str, people: KnownPeople | None = None) -> KnownPeopleGate:
+        """The deployed gate of ``run_dir``, with its saved networks (``people``: already read)."""
+        people = people or KnownPeople.load(os.path.join(run_dir, KNOWN_PEOPLE))
         if people is None:
             raise ValueError(f"{run_dir}: the own draw's networks ({KNOWN_PEOPLE}/) have not been saved yet; train the run to the end")
         posterior = KnownPeoplePosterior(people, env_class_of(people.env_id), self.config.known_people_tasks,

@@ -12,7 +12,8 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-__all__ = ["ACTIVATIONS", "MLPConfig", "build_mlp", "deterministic_action", "safe_tanh", "sample_tanh_normal"]
+__all__ = ["ACTIVATIONS", "MLPConfig", "build_mlp", "deterministic_action", "load_mlp", "safe_tanh", "sample_tanh_normal",
+           "save_mlp"]
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 
@@ -49,6 +50,44 @@ def build_mlp(config: MLPConfig) -> nn.Sequential:
     layers.append(nn.Linear(width, config.out_dim))
     return nn.Sequential(*layers)
 
+
+
+def save_mlp(mlp: nn.Sequential, config: MLPConfig, path: str) -> None:
+    """Weights as safetensors, with the network's config in the file's metadata.
+
+    One metadata key only: safetensors writes its metadata map in a per-process random order, so a
+    second key made the same weights hash differently from one build to the next."""
+    import json
+
+    from safetensors.torch import save_file
+
+    tensors = {name: tensor.detach().cpu().contiguous() for name, tensor in mlp.state_dict().items()}
+    save_file(tensors, path, metadata={"config": json.dumps(config.as_dict(), sort_keys=True)})
+
+
+def load_mlp(path: str) -> tuple[nn.Sequential, MLPConfig]:
+    """A network :func:`save_mlp` wrote (in eval mode), and its config; a ValueError that names the file otherwise."""
+    import json
+
+    from safetensors import SafetensorError, safe_open
+    from safetensors.torch import load_file
+
+    try:
+        with safe_open(path, framework="pt") as handle:
+            metadata = handle.metadata() or {}
+        tensors = load_file(path)
+    except (SafetensorError, OSError, ValueError) as err:
+        raise ValueError(f"{path}: not a readable safetensors file ({err})") from None
+    try:
+        config = MLPConfig.from_dict(json.loads(metadata["config"]))
+    except (KeyError, ValueError, TypeError) as err:
+        raise ValueError(f"{path}: no valid network config in its metadata ({err})") from None
+    mlp = build_mlp(config)
+    try:
+        mlp.load_state_dict(tensors, strict=True)
+    except RuntimeError as err:
+        raise ValueError(f"{path}: weights do not fit the config {config.as_dict()}: {err}") from None
+    return mlp.eval(), config
 
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
