@@ -187,6 +187,35 @@ class AssistiveEnv(ParallelEnv):
         raise NotImplementedError(f"{cls.env_id or cls.__name__}: the robot's observation does not give the person's "
                                   "(human_core_from_robot)")
 
+    @classmethod
+    def constructor_parameters(cls, **env_kwargs: Any) -> dict[str, Any]:
+        """The keyword parameters a scene built with ``env_kwargs`` holds: every constructor default along the class
+        chain, updated by ``env_kwargs`` (an unknown keyword refused with what the env takes)."""
+        import inspect
+
+        defaults: dict[str, Any] = {}
+        for klass in reversed(cls.__mro__):
+            init = klass.__dict__.get("__init__")
+            if init is None or not issubclass(klass, AssistiveEnv):
+                continue
+            defaults.update({name: param.default for name, param in inspect.signature(init).parameters.items()
+                             if param.kind is param.KEYWORD_ONLY and param.default is not param.empty})
+        unknown = sorted(set(env_kwargs) - set(defaults))
+        if unknown:
+            raise ValueError(f"{cls.env_id or cls.__name__}: unknown env arguments {unknown}; accepted arguments: {sorted(defaults)}")
+        return {**defaults, **env_kwargs}
+
+    @classmethod
+    def task_rewards_of_hypotheses(cls, robot_core: np.ndarray, task_blocks: np.ndarray,
+                                   parameters: Mapping[str, Any]) -> np.ndarray:
+        """[B, K]: the task reward (the sum of the ``task_terms``) a step that ended in the state the robot observes
+        ([B, robot_core_obs_dim], after the step) would have earned under each hypothesized task block ([K,
+        task_obs_dim]), with the scene's ``parameters`` (:meth:`constructor_parameters`); for envs where the robot
+        observes all the task reward depends on but the task (a reader of the task from the shared reward: the
+        reward less both action costs, ``C * action_cost_scale * |a|``, is this term at the true task)."""
+        raise NotImplementedError(f"{cls.env_id or cls.__name__}: the robot's observation does not give its task reward "
+                                  "under a hypothesized task (task_rewards_of_hypotheses)")
+
     def __init__(
         self,
         *,

@@ -209,6 +209,8 @@ PRESETS = {
                   "known-people-gate": ("known-people-gate", {"adapter_iterations": 100}),
                   "known-people-gate-c16": ("known-people-gate", {"adapter_iterations": 100,
                                                                   "member_run": "../rma-gate-both-a100-transfer-s{seed}"}),
+                  # candidate 19: rma-teacher's policy acting on the task and C_H read from the shared reward
+                  "reward-posterior": ("reward-posterior", {}),
                   # candidate 15: one RMA robot (its own people's reader, fitted 5x as long) per draw it trains with, and a
                   # classifier by return picking one per scene; -c14, for a screen: the members copied from candidate 14's
                   # jobs in the same OUT (its own/ members: rma-param-a100 of draw k, seed k; the replicates share them)

@@ -84,7 +84,7 @@ noise from the env's RNG, the arm with up to 0.02 rad); truncated after `max_ste
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import pybullet as p
@@ -171,6 +171,20 @@ class AssistiveReacherEnv(AssistiveEnv):
         velocity = (np.zeros_like(position) if previous_robot_core is None
                     else (position - np.asarray(previous_robot_core)[..., 2:4]) / ENV_DT)
         return np.concatenate((position, velocity, robot_core[..., 4:8]), axis=-1)
+
+    @classmethod
+    def task_rewards_of_hypotheses(cls, robot_core: np.ndarray, task_blocks: np.ndarray,
+                                   parameters: Mapping[str, Any]) -> np.ndarray:
+        """The three task terms of :meth:`_scene_rewards` at each goal position (the task block), from the human's
+        and the hand's positions the robot observes after the step."""
+        robot_core, goals = np.asarray(robot_core, dtype=np.float64), np.asarray(task_blocks, dtype=np.float64)
+        human, hand = robot_core[:, None, 2:4], robot_core[:, None, 4:6]
+        goal_distance = np.linalg.norm(human - goals[None], axis=-1)
+        hand_goal = np.linalg.norm(hand - goals[None], axis=-1)
+        at_goal = (goal_distance < parameters["goal_radius"]) & (hand_goal < parameters["goal_radius"])
+        return (-parameters["distance_weight"] * goal_distance
+                - parameters["hand_distance_weight"] * np.linalg.norm(hand - human, axis=-1)
+                + parameters["goal_bonus"] * at_goal)
 
     #: nothing collides (every body is out of collision detection), so packed scenes step alone's bits
     packs_bit_exact = True

@@ -1,0 +1,239 @@
+"""The ``reward-posterior`` learner (docs/new-people-reward.md's candidate 19): the task read from the shared reward,
+which depends on the task and not on whose convention the person follows, and RMA's phase-1 policy acting on it.
+
+Both agents earn the same reward, and at deployment the robot receives it (the rollout's ``observe_reward``, as
+LILI's and RILI's robots do; VariBAD's belief reads it too). Less the two action costs it is the task reward, a
+known function of the state and the task: for each hypothesis (task value k on a grid over the env's whole task
+range, :meth:`~assistive_marl.core.AssistiveEnv.task_hypotheses`; the person's C_H value j on a grid over
+``[0, reward_penalty_max]``) the env gives the task reward the step would have earned in the state the robot
+observes after it (:meth:`~assistive_marl.core.AssistiveEnv.task_rewards_of_hypotheses`), and the step's residual is
+
+    e_t(k, j) = r_t - T_k(s_t+1) + C_j * scale * |a^H_t| + C_R * scale * |a^R_t|
+
+(``scale`` the env's ``action_cost_scale``, C_R its ``robot_action_penalty``; the person's action as the robot
+observes it, clipped as the env clips it): zero at the true task and C_H. With Gaussian noise ``reward_sigma`` on
+the reward and a uniform prior, each step adds ``max(-e^2 / (2 sigma^2), -reward_outlier)`` to a hypothesis's log
+weight: the floor keeps one step that no grid point fits (a goal bonus at a disc's edge, where the nearest grid
+goal and the true one disagree) from ruling the true neighbourhood out. The policy, RMA's phase 1 trained with the
+own draw's people on the true task and C_H (as ``rma-teacher`` trains it), acts on the posterior mean task vector
+and C_H. Before the first reward (the episode's first step) the posterior is uniform.
+
+Nothing of the person's convention enters, so a person of another draw is read as the own people are, at held-out
+task values too. What it assumes: the deployment reports the shared reward, and the robot knows the reward's form
+and the env's parameters (saved with the run in ``reward-model.json``, so a loaded run needs no population). An env
+whose robot does not observe all its task reward depends on but the task (the itch and the washed patch lie on a
+moving arm) refuses it. ``latent()`` is the posterior mean task vector and its spread (the circular standard
+deviation of the task's angle, for the reacher), which ``play`` shows live.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from typing import Any
+
+import numpy as np
+import torch
+
+import assistive_marl
+from assistive_marl.files import write_json_atomic
+from learners.api import HumanPopulation, read_run_info, register_learner
+from learners.policy import TrainedPolicy
+from learners.rl.knobs import knob
+from learners.rma import RMAConfig, RMATeacher
+
+__all__ = ["REWARD_MODEL", "RewardPosterior", "RewardPosteriorConfig", "RewardPosteriorLearner", "RewardPosteriorTeacher",
+           "reward_env_class"]
+
+REWARD_MODEL = "reward-model.json"  #: in the run directory: the env id and its parameters, written before the policy's last file
+
+
+@dataclasses.dataclass
+class RewardPosteriorKnobs:
+    """The posterior's knobs."""
+
+    reward_tasks: int = knob(360, low=2)  #: task values the posterior weighs, evenly over the env's task range
+    reward_penalties: int = knob(101, low=2)  #: C_H values it weighs, evenly over [0, reward_penalty_max]
+    reward_penalty_max: float = knob(10.0, low=0, low_open=True)  #: the largest C_H it weighs
+    #: the reward's noise (std) in the likelihood: covers the grids' spacing (1 degree of goal: 2.6 mm of distance)
+    reward_sigma: float = knob(0.005, low=0, low_open=True)
+    reward_outlier: float = knob(8.0, low=0, low_open=True)  #: the most log weight one step can take from a hypothesis
+
+
+@dataclasses.dataclass
+class RewardPosteriorConfig(RewardPosteriorKnobs, RMAConfig):
+    """RMA's knobs (phase 1 alone is trained) and the posterior's."""
+
+
+def reward_env_class(env_id: str) -> type:
+    """The env class of ``env_id``, refused unless it lists its task values and gives its task reward under each."""
+    env_class = assistive_marl.spec(env_id).load()
+    try:
+        tasks, blocks = env_class.task_hypotheses(2)
+        env_class.task_rewards_of_hypotheses(np.zeros((1, env_class.robot_core_obs_dim)), blocks,
+                                             env_class.constructor_parameters())
+    except NotImplementedError as error:
+        raise ValueError(f"learner 'reward-posterior': {error}; it needs an env whose task values it can list and whose robot "
+                         "observes all its task reward depends on but the task") from None
+    return env_class
+
+
+class RewardPosterior:
+    """Per scene, the log weights of every (task, C_H) hypothesis from the episode's rewards so far.
+
+    ``update`` takes one step's evidence: the robot's observation after the step, both agents' actions and the
+    reward. Every scene's hypotheses are computed on their own (elementwise), so a scene's posterior does not
+    depend on its batch."""
+
+    def __init__(self, env_class: type, parameters: dict[str, Any], *, tasks: int = 360, penalties: int = 101,
+                 penalty_max: float = 10.0, sigma: float = 0.005, outlier: float = 8.0) -> None:
+        self.env_class, self.parameters = env_class, dict(parameters)
+        task_vectors, blocks = env_class.task_hypotheses(tasks)
+        self.tasks = np.asarray(task_vectors, dtype=np.float64)  #: [K, task_dim]
+        self.blocks = np.asarray(blocks, dtype=np.float64)  #: [K, task_obs_dim]
+        self.penalties = np.linspace(0.0, float(penalty_max), penalties)  #: [J]
+        self.sigma, self.outlier = float(sigma), float(outlier)
+        self.log_weights = np.zeros((0, len(self.tasks), len(self.penalties)))  #: [B, K, J]
+        self.steps = np.zeros(0, dtype=np.int64)  #: [B] rewards counted
+
+    def reset(self, num_envs: int) -> None:
+        self.log_weights = np.zeros((num_envs, len(self.tasks), len(self.penalties)))
+        self.steps = np.zeros(num_envs, dtype=np.int64)
+
+    def update(self, robot_observation: np.ndarray, human_action: np.ndarray, robot_action: np.ndarray,
+               reward: np.ndarray) -> None:
+        """Add one step's evidence: ``robot_observation`` [B, obs] after the step, the actions [B, act] it answered and
+        the reward [B] it earned."""
+        batch = len(self.steps)
+        core = np.asarray(robot_observation, dtype=np.float64)[:, : self.env_class.robot_core_obs_dim]
+        human, robot = np.asarray(human_action, dtype=np.float64), np.asarray(robot_action, dtype=np.float64)
+        reward = np.asarray(reward, dtype=np.float64)
+        for name, value, shape in (("robot observation", core, (batch, self.env_class.robot_core_obs_dim)),
+                                   ("human action", human, (batch, self.env_class.human_action_dim)),
+                                   ("robot action", robot, (batch, self.env_class.robot_action_dim)), ("reward", reward, (batch,))):
+            if value.shape != shape or not np.isfinite(value).all():
+                raise ValueError(f"reward posterior: expected a finite {name} of shape {shape}, got shape {value.shape}"
+                                 + ("" if np.isfinite(value).all() else " with non-finite values"))
+        scale = self.parameters["action_cost_scale"]
+        human_cost = scale * np.linalg.norm(np.clip(human, -1.0, 1.0), axis=-1)  # [B], per unit of C_H
+        robot_cost = self.parameters["robot_action_penalty"] * scale * np.linalg.norm(np.clip(robot, -1.0, 1.0), axis=-1)
+        task_reward = self.env_class.task_rewards_of_hypotheses(core, self.blocks, self.parameters)  # [B, K]
+        residual = (reward + robot_cost)[:, None, None] - task_reward[:, :, None] + human_cost[:, None, None] * self.penalties
+        self.log_weights += np.maximum(-residual ** 2 / (2 * self.sigma ** 2), -self.outlier)
+        self.steps += 1
+
+    def weights(self) -> np.ndarray:
+        """[B, K, J]: the posterior (uniform before any reward)."""
+        log = self.log_weights - self.log_weights.max(axis=(1, 2), keepdims=True)
+        weights = np.exp(log)
+        return weights / weights.sum(axis=(1, 2), keepdims=True)
+
+    def factors(self) -> np.ndarray:
+        """[B, task_dim + 1]: the posterior mean task vector and C_H (RMA's ``param`` factors)."""
+        weights = self.weights()
+        return np.concatenate((weights.sum(2) @ self.tasks, (weights.sum(1) @ self.penalties)[:, None]), axis=-1)
+
+
+class RewardPosteriorTeacher(TrainedPolicy):
+    """RMA's phase-1 policy acting on a :class:`RewardPosterior`'s factors; the step's evidence is added at the next
+    ``act``, which brings the observation the reward was earned in."""
+
+    latent_name = "task read from the reward, its spread"
+
+    def __init__(self, model: Any, posterior: RewardPosterior) -> None:
+        super().__init__(model)
+        if model.net_config.factors != "param":
+            raise ValueError(f"reward-posterior: RMA's factors must be the task and C_H ('param'), got {model.net_config.factors!r}")
+        self.posterior = posterior
+        self._actions: tuple[np.ndarray, np.ndarray] | None = None  #: the last step's (human, robot) actions
+        self._reward: np.ndarray | None = None  #: the last step's reward
+        self._factors: np.ndarray | None = None  #: the factors of the last ``act``
+
+    def reset(self, num_envs: int) -> None:
+        super().reset(num_envs)
+        self.posterior.reset(num_envs)
+        self._actions = self._reward = self._factors = None
+
+    def start_episode(self, new_human: np.ndarray) -> None:  # the task and the person change with the episode
+        self.reset(len(new_human))
+
+    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        super().observe(human_action, robot_action)
+        self._actions, self._reward = (np.asarray(human_action), np.asarray(robot_action)), None
+
+    def observe_reward(self, reward: np.ndarray) -> None:
+        super().observe_reward(reward)
+        self._reward = np.asarray(reward)
+
+    def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
+        if observation.shape[0] != len(self.posterior.steps):
+            self.reset(observation.shape[0])
+        if self._actions is not None and self._reward is not None:  # a step without its reward adds nothing
+            self.posterior.update(observation, *self._actions, self._reward)
+        self._actions = self._reward = None
+        inputs = super()._inputs(observation)
+        self._factors = self.posterior.factors()
+        self.inputs = (*inputs, torch.as_tensor(self._factors, dtype=torch.float32))
+        return self.inputs
+
+    def latent(self) -> np.ndarray | None:
+        """[B, task_dim + 1]: the posterior mean task vector and the circular spread of its angle (rad; sqrt(-2 ln R),
+        R the mean vector's length: 0 when sure, large before any reward); None before the first ``act``."""
+        if self._factors is None:
+            return None
+        task = self._factors[:, :-1]
+        length = np.clip(np.linalg.norm(task, axis=-1, keepdims=True), 1e-6, 1.0)
+        return np.concatenate((task, np.sqrt(-2.0 * np.log(length))), axis=-1).astype(np.float32)
+
+
+@register_learner
+class RewardPosteriorLearner(RMATeacher):
+    """RMA's phase 1 (as ``rma-teacher``), deployed on the task and C_H read from the shared reward."""
+
+    name = "reward-posterior"
+    config_class = RewardPosteriorConfig
+    privileged = False  # it reads the reward every robot receives, not the task
+
+    @classmethod
+    def env_refusal(cls, env_id: str) -> str | None:
+        try:
+            reward_env_class(env_id)
+        except ValueError as error:
+            return str(error)
+        return None
+
+    def train(self, population: HumanPopulation, run_dir: str) -> RewardPosteriorTeacher:
+        env_class = reward_env_class(population.env_id)
+        parameters = env_class.constructor_parameters(**dict(getattr(population.spec, "env_kwargs", {}) or {}))
+        model_file = os.path.join(run_dir, REWARD_MODEL)
+        os.makedirs(run_dir, exist_ok=True)
+        write_json_atomic(model_file, {"env_id": population.env_id, "parameters": _json_parameters(parameters)})
+        teacher = super().train(population, run_dir)
+        return self._policy(teacher.model, run_dir)
+
+    def _policy(self, model: Any, run_dir: str) -> RewardPosteriorTeacher:
+        model_file = os.path.join(run_dir, REWARD_MODEL)
+        if not os.path.exists(model_file):
+            raise ValueError(f"{run_dir}: the env's reward model ({REWARD_MODEL}) has not been saved; train the run to the end")
+        try:
+            with open(model_file, encoding="utf-8") as handle:
+                saved = json.load(handle)
+            env_id, parameters = saved["env_id"], dict(saved["parameters"])
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise ValueError(f"{model_file}: unreadable reward model ({err}); expected {{'env_id': ..., 'parameters': {{...}}}}") from None
+        c = self.config
+        posterior = RewardPosterior(reward_env_class(env_id), parameters, tasks=c.reward_tasks,
+                                    penalties=c.reward_penalties, penalty_max=c.reward_penalty_max, sigma=c.reward_sigma,
+                                    outlier=c.reward_outlier)
+        return RewardPosteriorTeacher(model, posterior)
+
+    @classmethod
+    def load(cls, run_dir: str) -> RewardPosteriorTeacher:
+        learner, _ = read_run_info(run_dir)
+        return learner._policy(RMATeacher.load(run_dir).model, run_dir)
+
+
+def _json_parameters(parameters: dict[str, Any]) -> dict[str, Any]:
+    """The numeric and plain parameters (what the reward may depend on); objects such as a shared world left out."""
+    return {k: v for k, v in parameters.items() if v is None or isinstance(v, (bool, int, float, str))}
