@@ -211,6 +211,8 @@ PRESETS = {
                                                                   "member_run": "../rma-gate-both-a100-transfer-s{seed}"}),
                   # candidate 19: rma-teacher's policy acting on the task and C_H read from the shared reward
                   "reward-posterior": ("reward-posterior", {}),
+                  # candidate 19b: the same, its phase 1 trained with the people of every training draw (a partner_draws row)
+                  "reward-posterior-partners": ("reward-posterior", {}),
                   # candidate 15: one RMA robot (its own people's reader, fitted 5x as long) per draw it trains with, and a
                   # classifier by return picking one per scene; -c14, for a screen: the members copied from candidate 14's
                   # jobs in the same OUT (its own/ members: rma-param-a100 of draw k, seed k; the replicates share them)
@@ -233,7 +235,7 @@ PRESETS = {
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
                        "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
                        "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14", "known-people-gate", "known-people-gate-c16",
-                       "conv-gate-a100", "conv-gate-c14",
+                       "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
