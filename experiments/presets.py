@@ -169,6 +169,8 @@ PRESETS = {
                   "rma-adapter-partners": ("rma-param", {"adapter_people": "partners"}),
                   "rma-gate": ("rma-gate", {}),  # that policy read by either adapter, chosen per scene by which scores more
                   "rma-teacher": ("rma-teacher", {}),  # that policy on the true task: a bound on any reader, not a robot
+                  # the same trained with every draw's people but the new people's: the bound of candidate 19b's reader
+                  "rma-teacher-partners": ("rma-teacher", {}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -235,7 +237,7 @@ PRESETS = {
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
                        "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
                        "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14", "known-people-gate", "known-people-gate-c16",
-                       "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners",
+                       "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
