@@ -16,7 +16,9 @@
 - ``learners.rl.knobs``: a config field's valid range, declared with it and checked when a config is made;
   ``learners.budgets``: training budgets named once (the paper's);
 - one folder per learner (networks, loss module, config): ``palm`` (with its ablations and its
-  test-time adaptation), ``rnn``, ``mlp``, ``vrnn``, ``rma``, ``lili``, ``rili``, ``oracle``.
+  test-time adaptation), ``rnn``, ``mlp``, ``vrnn``, ``rma``, ``lili``, ``rili``, ``oracle``, and issue 40's
+  candidates for new people: ``belief``, ``bayes``, ``gate`` (the gates, their members and threshold),
+  ``conv_gate``, ``known_people``, ``reward_reader``.
 
 Import direction: ``assistive_marl`` <- ``learners`` <- ``populations`` <- ``experiments``.
 """
