@@ -215,6 +215,10 @@ PRESETS = {
                   "reward-posterior": ("reward-posterior", {}),
                   # candidate 19b: the same, its phase 1 trained with the people of every training draw (a partner_draws row)
                   "reward-posterior-partners": ("reward-posterior", {}),
+                  # candidate 20: candidate 18's gate, its own member on the own networks' reading, its strangers' member 19b's;
+                  # -c19: both members copied from candidates 19's and 19b's jobs of the same draw in the same OUT
+                  "known-people-reward-gate-c19": ("known-people-reward-gate", {"own_run": "../reward-posterior-s{seed}",
+                                                                                "strangers_run": "../reward-posterior-partners-s{seed}"}),
                   # candidate 15: one RMA robot (its own people's reader, fitted 5x as long) per draw it trains with, and a
                   # classifier by return picking one per scene; -c14, for a screen: the members copied from candidate 14's
                   # jobs in the same OUT (its own/ members: rma-param-a100 of draw k, seed k; the replicates share them)
@@ -237,7 +241,7 @@ PRESETS = {
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
                        "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
                        "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14", "known-people-gate", "known-people-gate-c16",
-                       "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners",
+                       "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners", "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,

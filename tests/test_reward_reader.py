@@ -157,3 +157,40 @@ def test_a_trained_run_reads_its_peoples_goals_and_refuses_a_missing_or_corrupt_
     with pytest.raises(ValueError, match="reward model .* has not been saved"):
         load_policy(str(run))
     json.dumps(PARAMETERS, default=str)  # the parameters a run saves are plain
+
+
+def test_the_reward_gate_copies_its_members_tells_its_own_people_from_strangers_and_refuses_other_knobs(tmp_path):
+    from learners.api import get_learner, load_policy, make_config
+    from learners.evaluation import member_evaluation
+    from learners.frozen import FrozenHumanVectorEnv
+    from learners.mixed_draws import PopulationUnion
+    from learners.rollout import play_episode
+    from populations.archive import Population
+    from populations.zoo import zoo_path
+    from test_conv_gate import _draws
+
+    union = PopulationUnion(_draws(Population.load(zoo_path("reacher-far")), 2))
+    knobs = {"iterations": 1, "num_envs": 4, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "seed": 1, "reward_tasks": 36}
+    get_learner("reward-posterior")(make_config("reward-posterior", knobs)).train(union.populations[0], str(tmp_path / "own"))
+    get_learner("reward-posterior")(make_config("reward-posterior", knobs)).train(union, str(tmp_path / "partners"))
+    gate_knobs = {**knobs, "own_run": "../own", "strangers_run": "../partners"}
+    run = tmp_path / "gate"
+    policy = get_learner("known-people-reward-gate")(make_config("known-people-reward-gate", gate_knobs)).train(union, str(run))
+    for part, source in (("own", "own"), ("strangers", "partners")):  # copied, not trained again
+        assert (run / part / "log.csv").read_bytes() == (tmp_path / source / "log.csv").read_bytes()
+    assert (run / "known-people" / "people.json").exists()
+    for draw, familiar in ((union.populations[0], True), (union.populations[1], False)):
+        env = FrozenHumanVectorEnv(draw, "train", num_envs=4, seed=2)
+        try:
+            play_episode(env, policy, seed=2)
+        finally:
+            env.close()
+        assert policy.familiar().all() == familiar and (~policy.familiar()).all() == (not familiar)
+        assert policy.strangers.posterior.steps.min() == 99  # the strangers' member read every step's reward
+    people = union.populations[0].members("train")[:2]
+    trained = member_evaluation(union.populations[0], people, policy, 1, seed=4).returns
+    np.testing.assert_array_equal(trained, member_evaluation(union.populations[0], people, load_policy(str(run)), 1, seed=4).returns)
+    with pytest.raises(ValueError, match="other knobs \\(reward_sigma\\)"):
+        get_learner("known-people-reward-gate")(make_config("known-people-reward-gate", {**gate_knobs, "reward_sigma": 0.01})).train(
+            union, str(tmp_path / "other"))
+    assert "task_hypotheses" in get_learner("known-people-reward-gate").env_refusal("ItchScratching-v0")

@@ -56,7 +56,7 @@ from learners.rl.mlp import MLPConfig, deterministic_action, load_mlp, save_mlp
 from learners.rma import RMATeacher
 
 __all__ = ["KNOWN_PEOPLE", "KnownPeople", "KnownPeopleGate", "KnownPeopleGateConfig", "KnownPeopleGateLearner",
-           "KnownPeoplePosterior", "PosteriorTeacher"]
+           "KnownPeopleKnobs", "KnownPeoplePosterior", "KnownPeopleReaderKnobs", "PosteriorTeacher", "env_class_of"]
 
 KNOWN_PEOPLE = "known-people"  #: the run directory's folder of the own draw's human networks
 PEOPLE_FILE = "people.json"  #: in it: each network's file, run and C_H (written last)
@@ -249,6 +249,11 @@ class KnownPeopleGate:
         for member in self.members:
             member.observe(human_action, robot_action)
 
+    def observe_reward(self, reward: np.ndarray) -> None:
+        """The step's shared reward, to every member (a member that reads the task from it needs it)."""
+        for member in self.members:
+            member.observe_reward(reward)
+
     def latent(self) -> np.ndarray | None:
         """[B, task_dim + 1]: the posterior mean task vector and the best hypothesis's error (None before the first step)."""
         if not self.acted:
@@ -258,13 +263,19 @@ class KnownPeopleGate:
 
 
 @dataclasses.dataclass
-class KnownPeopleKnobs:
+class KnownPeopleReaderKnobs:
     """The posterior's and the gate's knobs."""
 
     known_people_sigma: float = knob(0.1, low=0, low_open=True)  #: the human model's action noise (the likelihood's std)
     known_people_tasks: int = knob(360, low=2)  #: task values the posterior weighs, evenly over the env's task range
     #: RMS action error (per entry) of the best known person at or below which the person is one of the own draw's
     familiar_error: float = knob(0.02, low=0, low_open=True)
+
+
+@dataclasses.dataclass
+class KnownPeopleKnobs(KnownPeopleReaderKnobs):
+    """The posterior's and the gate's knobs, and where the members come from."""
+
     #: a finished ``rma-gate`` run with these member knobs whose members are copied, not trained (``{seed}``: this
     #: config's; relative to the run directory); empty: train them
     member_run: str = ""

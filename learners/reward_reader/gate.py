@@ -1,0 +1,132 @@
+"""The ``known-people-reward-gate`` learner (docs/new-people-reward.md's candidate 20): candidate 18's gate between a
+policy for the own people and one for strangers, the strangers' one reading the task from the shared reward.
+
+The own member is RMA's phase-1 policy trained with the own draw's people on the true task, acting on the posterior
+mean task and C_H under the own draw's human networks (:class:`~learners.known_people.KnownPeoplePosterior`, which
+reads its own people exactly from their first push); the strangers' member is candidate 19b's, the same phase 1
+trained with every training draw's people, acting on the task and C_H read from the reward
+(:class:`~learners.reward_reader.RewardPosteriorTeacher`). As in candidate 18 the own member acts while the best
+(network, task) hypothesis predicts the person's actions to an RMS error of ``familiar_error`` (0.02 per entry),
+else the strangers' member; no classifier, nothing fitted for the gate.
+
+Both members are ``reward-posterior`` runs in ``own/`` and ``strangers/`` (the own draw's people; the union's), each
+trained with this config's RMA and reader knobs, or copied whole from finished runs of the same knobs (``own_run``,
+``strangers_run``: nothing trains). The own draw's networks are saved in ``known-people/`` (as candidate 18's).
+It needs an env whose robot observes all the person observes but the task and all its task reward depends on (the
+reacher), partner draws, and a deployment that reports the reward.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+from assistive_marl.files import copy_folder
+from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
+from learners.known_people import (KNOWN_PEOPLE, KnownPeople, KnownPeopleGate, KnownPeoplePosterior, KnownPeopleReaderKnobs,
+                                   PosteriorTeacher, env_class_of)
+from learners.mixed_draws import union_draws
+from learners.reward_reader import RewardPosteriorConfig, RewardPosteriorLearner, reward_env_class
+from learners.rma import RMATeacher
+
+__all__ = ["OWN", "STRANGERS", "RewardGateConfig", "RewardGateLearner"]
+
+OWN, STRANGERS = "own", "strangers"  #: the members' run folders
+
+
+@dataclasses.dataclass
+class RewardGateConfig(KnownPeopleReaderKnobs, RewardPosteriorConfig):
+    """The members' knobs (``reward-posterior``'s), the known-people posterior's and the gate's, and the members' source."""
+
+    #: a finished ``reward-posterior`` run of these knobs, trained with the own draw's people, copied as the own member
+    #: (``{seed}``: this config's; relative to the run directory); empty: train it
+    own_run: str = ""
+    #: the same, trained with every training draw's people, copied as the strangers' member; empty: train it
+    strangers_run: str = ""
+
+
+@register_learner
+class RewardGateLearner(Learner):
+    """Candidate 18's gate; the own member on the own networks' reading, the strangers' on the reward's (candidate 19b)."""
+
+    name = "known-people-reward-gate"
+    config_class = RewardGateConfig
+    needs_partners = True
+
+    @classmethod
+    def env_refusal(cls, env_id: str) -> str | None:
+        try:
+            env_class_of(env_id)
+            reward_env_class(env_id)
+        except ValueError as error:
+            return str(error).replace("'known-people-gate'", repr(cls.name)).replace("'reward-posterior'", repr(cls.name))
+        return None
+
+    def member_learner(self) -> RewardPosteriorLearner:
+        """The ``reward-posterior`` learner of this config's member knobs."""
+        names = {f.name for f in dataclasses.fields(RewardPosteriorConfig)}
+        return RewardPosteriorLearner(RewardPosteriorConfig(**{k: getattr(self.config, k) for k in names}))
+
+    def train(self, population: HumanPopulation, run_dir: str) -> KnownPeopleGate:
+        draws = union_draws(self.name, population)
+        refusal = self.env_refusal(draws[0].env_id)
+        if refusal:
+            raise ValueError(refusal)
+        os.makedirs(run_dir, exist_ok=True)
+        write_run_info(run_dir, self)
+        member = self.member_learner()
+        for part, people, knob_name in ((OWN, draws[0], "own_run"), (STRANGERS, population, "strangers_run")):
+            destination = os.path.join(run_dir, part)
+            if getattr(self.config, knob_name) and not os.path.exists(destination):
+                self._copy_member(self._other_run(knob_name, run_dir), destination, member)
+            elif not os.path.exists(destination) or _unfinished(destination):
+                member.train(people, destination)
+        directory = os.path.join(run_dir, KNOWN_PEOPLE)
+        people = KnownPeople.load(directory)
+        if people is None:
+            people = KnownPeople.from_population(draws[0])
+            people.save(directory)
+        return self._gate(run_dir, people)
+
+    def _other_run(self, knob_name: str, run_dir: str) -> str:
+        template = getattr(self.config, knob_name)
+        try:
+            return os.path.normpath(os.path.join(run_dir, template.format(seed=self.config.seed)))
+        except (KeyError, IndexError, ValueError) as error:
+            raise ValueError(f"learner {self.name!r}: {knob_name} {template!r}: expected a path whose only field is {{seed}} "
+                             f"({error!r})") from None
+
+    def _copy_member(self, source: str, destination: str, member: RewardPosteriorLearner) -> None:
+        """``source`` copied whole as ``destination``, refused unless it is a finished run of ``member``'s knobs."""
+        other, _ = read_run_info(source)
+        differ = [f.name for f in dataclasses.fields(RewardPosteriorConfig)
+                  if getattr(other.config, f.name, None) != getattr(member.config, f.name)]
+        if other.name != member.name or differ:
+            raise ValueError(f"{self.name}: {source!r} holds a {other.name!r} run"
+                             + (f" with other knobs ({', '.join(differ)})" if differ else "")
+                             + f"; expected a finished {member.name!r} run with this config's member knobs")
+        load_policy(source)  # refuses an unfinished run
+        copy_folder(source, destination, skip_unfinished=True)
+
+    def _gate(self, run_dir: str, people: KnownPeople | None = None) -> KnownPeopleGate:
+        people = people or KnownPeople.load(os.path.join(run_dir, KNOWN_PEOPLE))
+        if people is None:
+            raise ValueError(f"{run_dir}: the own draw's networks ({KNOWN_PEOPLE}/) have not been saved yet; train the run to the end")
+        posterior = KnownPeoplePosterior(people, env_class_of(people.env_id), self.config.known_people_tasks,
+                                         self.config.known_people_sigma)
+        own = PosteriorTeacher(RMATeacher.load(os.path.join(run_dir, OWN)).model, posterior)
+        return KnownPeopleGate(own, load_policy(os.path.join(run_dir, STRANGERS)), self.config.familiar_error)
+
+    @classmethod
+    def load(cls, run_dir: str) -> KnownPeopleGate:
+        learner, _ = read_run_info(run_dir)
+        return learner._gate(run_dir)
+
+
+def _unfinished(run_dir: str) -> bool:
+    """Whether ``run_dir`` holds no loadable ``reward-posterior`` run yet (its training resumes from its checkpoints)."""
+    try:
+        load_policy(run_dir)
+    except ValueError:
+        return True
+    return False
