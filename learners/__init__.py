@@ -18,7 +18,7 @@
 - one folder per learner (networks, loss module, config): ``palm`` (with its ablations and its
   test-time adaptation), ``rnn``, ``mlp``, ``vrnn``, ``rma``, ``lili``, ``rili``, ``oracle``, and issue 40's
   candidates for new people: ``belief``, ``bayes``, ``gate`` (the gates, their members and threshold),
-  ``conv_gate``, ``known_people``, ``reward_reader``.
+  ``conv_gate``, ``known_people``, ``reward_reader``, ``reward_gate``.
 
 Import direction: ``assistive_marl`` <- ``learners`` <- ``populations`` <- ``experiments``.
 """

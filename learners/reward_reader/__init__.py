@@ -237,6 +237,3 @@ class RewardPosteriorLearner(RMATeacher):
 def _json_parameters(parameters: dict[str, Any]) -> dict[str, Any]:
     """The numeric and plain parameters (what the reward may depend on); objects such as a shared world left out."""
     return {k: v for k, v in parameters.items() if v is None or isinstance(v, (bool, int, float, str))}
-
-
-from learners.reward_reader import gate as _gate  # noqa: E402,F401  (registers known-people-reward-gate)
