@@ -38,7 +38,7 @@ from learners.rl.registry import Registry
 
 __all__ = [
     "ENTRY_POINT_GROUP", "HumanPopulation", "Learner", "LearnerConfig", "RobotPolicy", "get_learner", "list_learners",
-    "load_policy", "make_config", "read_run_info", "register_learner", "write_run_info",
+    "load_policy", "make_config", "other_run_path", "read_run_info", "register_learner", "write_run_info",
 ]
 
 ENTRY_POINT_GROUP = "assistive_marl.learners"
@@ -160,6 +160,16 @@ def make_config(name: str, overrides: dict[str, Any] | None = None) -> LearnerCo
     """The learner's config with ``overrides`` (unknown keys and wrong types are refused by name)."""
     cls = get_learner(name).config_class
     return cls(**typed_overrides(cls, dict(overrides or {}), f"learner {name!r}"))
+
+
+def other_run_path(learner: Learner, knob: str, run_dir: str) -> str:
+    """The run a path knob of ``learner``'s config names (``{seed}``: the config's seed; relative to ``run_dir``)."""
+    template = getattr(learner.config, knob)
+    try:
+        return os.path.normpath(os.path.join(run_dir, template.format(seed=learner.config.seed)))  # an absolute one stays
+    except (KeyError, IndexError, ValueError) as error:
+        raise ValueError(f"learner {learner.name!r}: {knob} {template!r}: expected a path whose only field is {{seed}} "
+                         f"({error!r})") from None
 
 
 def write_run_info(run_dir: str, learner: Learner) -> None:

@@ -59,7 +59,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
-from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
+from learners.api import HumanPopulation, Learner, load_policy, other_run_path, read_run_info, register_learner, write_run_info
 from learners.gate.calibration import THRESHOLD_FILE, calibrate_threshold, read_threshold, start_from_run
 from learners.gate.familiarity import FamiliarityClassifier, fit_familiarity, load_familiarity
 from learners.gate.members import MemberGate
@@ -251,12 +251,7 @@ class GateLearner(Learner):
 
     def other_run(self, knob: str, run_dir: str) -> str:
         """The run a path knob of this config names (``{seed}``: this config's seed; relative to ``run_dir``)."""
-        template = getattr(self.config, knob)
-        try:
-            return os.path.normpath(os.path.join(run_dir, template.format(seed=self.config.seed)))  # an absolute one stays
-        except (KeyError, IndexError, ValueError) as error:
-            raise ValueError(f"learner {self.name!r}: {knob} {template!r}: expected a path whose only field is {{seed}} "
-                             f"({error!r})") from None
+        return other_run_path(self, knob, run_dir)
 
     def train_members(self, population: HumanPopulation, run_dir: str) -> None:
         """Train (or resume, or find finished) the own member and then the strangers' in ``run_dir``."""

@@ -56,7 +56,8 @@ from learners.rl.mlp import MLPConfig, deterministic_action, load_mlp, save_mlp
 from learners.rma import RMATeacher
 
 __all__ = ["KNOWN_PEOPLE", "KnownPeople", "KnownPeopleGate", "KnownPeopleGateConfig", "KnownPeopleGateLearner",
-           "KnownPeopleKnobs", "KnownPeoplePosterior", "KnownPeopleReaderKnobs", "PosteriorTeacher", "env_class_of"]
+           "KnownPeopleKnobs", "KnownPeoplePosterior", "KnownPeopleReaderKnobs", "PosteriorTeacher", "env_class_of",
+           "known_people_gate", "saved_people"]
 
 KNOWN_PEOPLE = "known-people"  #: the run directory's folder of the own draw's human networks
 PEOPLE_FILE = "people.json"  #: in it: each network's file, run and C_H (written last)
@@ -306,16 +307,38 @@ def copy_members(config: KnownPeopleGateConfig, source: str, run_dir: str) -> No
     copy_entries(source, run_dir, [part for part in _MEMBER_PARTS if os.path.exists(os.path.join(source, part))])
 
 
-def env_class_of(env_id: str) -> type:
-    """The env class of ``env_id``, refused unless it lists its task values and rebuilds the person's observation."""
+def env_class_of(env_id: str, learner: str = "known-people-gate") -> type:
+    """The env class of ``env_id``, refused (naming ``learner``) unless it lists its task values and rebuilds the
+    person's observation."""
     env_class = assistive_marl.spec(env_id).load()
     try:
         env_class.task_hypotheses(2)
         env_class.human_core_from_robot(np.zeros((1, env_class.robot_core_obs_dim)), None)
     except NotImplementedError as error:
-        raise ValueError(f"learner 'known-people-gate': {error}; it needs an env whose task values it can list and whose "
+        raise ValueError(f"learner {learner!r}: {error}; it needs an env whose task values it can list and whose "
                          "robot observes all the person observes but the task") from None
     return env_class
+
+
+def saved_people(run_dir: str, draw: HumanPopulation) -> KnownPeople:
+    """The own draw's networks saved in ``run_dir``'s ``known-people/``, saved there from ``draw`` if not yet."""
+    directory = os.path.join(run_dir, KNOWN_PEOPLE)
+    people = KnownPeople.load(directory)
+    if people is None:
+        people = KnownPeople.from_population(draw)
+        people.save(directory)
+    return people
+
+
+def known_people_gate(run_dir: str, config: KnownPeopleReaderKnobs, people: KnownPeople | None = None) -> KnownPeopleGate:
+    """The deployed gate of ``run_dir``: its ``own/`` RMA phase-1 policy on the saved networks' posterior, its
+    ``strangers/`` member as saved (``people``: the networks, already read)."""
+    people = people or KnownPeople.load(os.path.join(run_dir, KNOWN_PEOPLE))
+    if people is None:
+        raise ValueError(f"{run_dir}: the own draw's networks ({KNOWN_PEOPLE}/) have not been saved yet; train the run to the end")
+    posterior = KnownPeoplePosterior(people, env_class_of(people.env_id), config.known_people_tasks, config.known_people_sigma)
+    own = PosteriorTeacher(RMATeacher.load(os.path.join(run_dir, OWN)).model, posterior)
+    return KnownPeopleGate(own, load_policy(os.path.join(run_dir, STRANGERS)), config.familiar_error)
 
 
 @register_learner
@@ -341,24 +364,9 @@ class KnownPeopleGateLearner(RMAGateLearner):
             copy_members(self.config, self.other_run("member_run", run_dir), run_dir)
         write_run_info(run_dir, self)
         self.train_members(population, run_dir)
-        directory = os.path.join(run_dir, KNOWN_PEOPLE)
-        people = KnownPeople.load(directory)
-        if people is None:
-            people = KnownPeople.from_population(draws[0])
-            people.save(directory)
-        return self._policy(run_dir, people)
-
-    def _policy(self, run_dir: str, people: KnownPeople | None = None) -> KnownPeopleGate:
-        """The deployed gate of ``run_dir``, with its saved networks (``people``: already read)."""
-        people = people or KnownPeople.load(os.path.join(run_dir, KNOWN_PEOPLE))
-        if people is None:
-            raise ValueError(f"{run_dir}: the own draw's networks ({KNOWN_PEOPLE}/) have not been saved yet; train the run to the end")
-        posterior = KnownPeoplePosterior(people, env_class_of(people.env_id), self.config.known_people_tasks,
-                                         self.config.known_people_sigma)
-        own = PosteriorTeacher(RMATeacher.load(os.path.join(run_dir, OWN)).model, posterior)
-        return KnownPeopleGate(own, load_policy(os.path.join(run_dir, STRANGERS)), self.config.familiar_error)
+        return known_people_gate(run_dir, self.config, saved_people(run_dir, draws[0]))
 
     @classmethod
     def load(cls, run_dir: str) -> KnownPeopleGate:
         learner, _ = read_run_info(run_dir)
-        return learner._policy(run_dir)
+        return known_people_gate(run_dir, learner.config)

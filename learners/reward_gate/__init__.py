@@ -22,16 +22,13 @@ import dataclasses
 import os
 
 from assistive_marl.files import copy_folder
-from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
-from learners.known_people import (KNOWN_PEOPLE, KnownPeople, KnownPeopleGate, KnownPeoplePosterior, KnownPeopleReaderKnobs,
-                                   PosteriorTeacher, env_class_of)
+from learners.api import HumanPopulation, Learner, load_policy, other_run_path, read_run_info, register_learner, write_run_info
+from learners.gate import OWN, STRANGERS
+from learners.known_people import KnownPeopleGate, KnownPeopleReaderKnobs, env_class_of, known_people_gate, saved_people
 from learners.mixed_draws import union_draws
 from learners.reward_reader import RewardPosteriorConfig, RewardPosteriorLearner, reward_env_class
-from learners.rma import RMATeacher
 
-__all__ = ["OWN", "STRANGERS", "RewardGateConfig", "RewardGateLearner"]
-
-OWN, STRANGERS = "own", "strangers"  #: the members' run folders
+__all__ = ["RewardGateConfig", "RewardGateLearner"]
 
 
 @dataclasses.dataclass
@@ -56,10 +53,10 @@ class RewardGateLearner(Learner):
     @classmethod
     def env_refusal(cls, env_id: str) -> str | None:
         try:
-            env_class_of(env_id)
-            reward_env_class(env_id)
+            env_class_of(env_id, cls.name)
+            reward_env_class(env_id, cls.name)
         except ValueError as error:
-            return str(error).replace("'known-people-gate'", repr(cls.name)).replace("'reward-posterior'", repr(cls.name))
+            return str(error)
         return None
 
     def member_learner(self) -> RewardPosteriorLearner:
@@ -78,23 +75,10 @@ class RewardGateLearner(Learner):
         for part, people, knob_name in ((OWN, draws[0], "own_run"), (STRANGERS, population, "strangers_run")):
             destination = os.path.join(run_dir, part)
             if getattr(self.config, knob_name) and not os.path.exists(destination):
-                self._copy_member(self._other_run(knob_name, run_dir), destination, member)
-            elif not os.path.exists(destination) or _unfinished(destination):
+                self._copy_member(other_run_path(self, knob_name, run_dir), destination, member)
+            elif not getattr(self.config, knob_name):  # trains, resumes, or finds it finished
                 member.train(people, destination)
-        directory = os.path.join(run_dir, KNOWN_PEOPLE)
-        people = KnownPeople.load(directory)
-        if people is None:
-            people = KnownPeople.from_population(draws[0])
-            people.save(directory)
-        return self._gate(run_dir, people)
-
-    def _other_run(self, knob_name: str, run_dir: str) -> str:
-        template = getattr(self.config, knob_name)
-        try:
-            return os.path.normpath(os.path.join(run_dir, template.format(seed=self.config.seed)))
-        except (KeyError, IndexError, ValueError) as error:
-            raise ValueError(f"learner {self.name!r}: {knob_name} {template!r}: expected a path whose only field is {{seed}} "
-                             f"({error!r})") from None
+        return known_people_gate(run_dir, self.config, saved_people(run_dir, draws[0]))
 
     def _copy_member(self, source: str, destination: str, member: RewardPosteriorLearner) -> None:
         """``source`` copied whole as ``destination``, refused unless it is a finished run of ``member``'s knobs."""
@@ -108,25 +92,7 @@ class RewardGateLearner(Learner):
         load_policy(source)  # refuses an unfinished run
         copy_folder(source, destination, skip_unfinished=True)
 
-    def _gate(self, run_dir: str, people: KnownPeople | None = None) -> KnownPeopleGate:
-        people = people or KnownPeople.load(os.path.join(run_dir, KNOWN_PEOPLE))
-        if people is None:
-            raise ValueError(f"{run_dir}: the own draw's networks ({KNOWN_PEOPLE}/) have not been saved yet; train the run to the end")
-        posterior = KnownPeoplePosterior(people, env_class_of(people.env_id), self.config.known_people_tasks,
-                                         self.config.known_people_sigma)
-        own = PosteriorTeacher(RMATeacher.load(os.path.join(run_dir, OWN)).model, posterior)
-        return KnownPeopleGate(own, load_policy(os.path.join(run_dir, STRANGERS)), self.config.familiar_error)
-
     @classmethod
     def load(cls, run_dir: str) -> KnownPeopleGate:
         learner, _ = read_run_info(run_dir)
-        return learner._gate(run_dir)
-
-
-def _unfinished(run_dir: str) -> bool:
-    """Whether ``run_dir`` holds no loadable ``reward-posterior`` run yet (its training resumes from its checkpoints)."""
-    try:
-        load_policy(run_dir)
-    except ValueError:
-        return True
-    return False
+        return known_people_gate(run_dir, learner.config)

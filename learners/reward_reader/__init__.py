@@ -66,15 +66,16 @@ class RewardPosteriorConfig(RewardPosteriorKnobs, RMAConfig):
     """RMA's knobs (phase 1 alone is trained) and the posterior's."""
 
 
-def reward_env_class(env_id: str) -> type:
-    """The env class of ``env_id``, refused unless it lists its task values and gives its task reward under each."""
+def reward_env_class(env_id: str, learner: str = "reward-posterior") -> type:
+    """The env class of ``env_id``, refused (naming ``learner``) unless it lists its task values and gives its task
+    reward under each."""
     env_class = assistive_marl.spec(env_id).load()
     try:
         tasks, blocks = env_class.task_hypotheses(2)
         env_class.task_rewards_of_hypotheses(np.zeros((1, env_class.robot_core_obs_dim)), blocks,
                                              env_class.constructor_parameters())
     except NotImplementedError as error:
-        raise ValueError(f"learner 'reward-posterior': {error}; it needs an env whose task values it can list and whose robot "
+        raise ValueError(f"learner {learner!r}: {error}; it needs an env whose task values it can list and whose robot "
                          "observes all its task reward depends on but the task") from None
     return env_class
 
