@@ -171,6 +171,10 @@ PRESETS = {
                   "rma-teacher": ("rma-teacher", {}),  # that policy on the true task: a bound on any reader, not a robot
                   # the same trained with every draw's people but the new people's: the bound of candidate 19b's reader
                   "rma-teacher-partners": ("rma-teacher", {}),
+                  # the same with a GRU over the last 32 steps beside the true task: a policy that may tell the partners'
+                  # conventions apart as it plays (the bound of a many-convention policy), and with its own people alone
+                  "rma-teacher-m32-partners": ("rma-teacher", {"window": 32, "policy_memory": 64}),
+                  "rma-teacher-m32": ("rma-teacher", {"window": 32, "policy_memory": 64}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -241,7 +245,8 @@ PRESETS = {
                        "rma-adapter-partners-a100", "rma-gate-a100", "rma-gate-people-a100", "rma-gate-both-a100", "rma-gate-both-a100-gru32",
                        "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
                        "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14", "known-people-gate", "known-people-gate-c16",
-                       "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners", "known-people-reward-gate-c19",
+                       "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners", "rma-teacher-m32-partners",
+                       "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,

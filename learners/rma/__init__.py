@@ -24,6 +24,11 @@ spec; a one-hot member id does not, so ``rma-onehot`` refuses it.
 true factors (:class:`TeacherPolicy`). It reads what a deployed robot never sees, so it is a bound, not
 a robot: what ``rma-param``'s policy scores with a reader that makes no error (docs/new-people.md's
 candidate 8). With the same seed and people its network is ``rma-param``'s before phase 2.
+
+With ``policy_memory`` > 0 the policy also reads a GRU's final state over the history window, pi(o_t, z,
+GRU(window)): the task from z, and from the window how this person acts (docs/new-people-reward.md: a policy
+trained with several draws' people that tells their conventions apart as it plays). 0 is RMA's policy, whose runs
+load as before.
 """
 
 from __future__ import annotations
@@ -61,6 +66,8 @@ class RMAArch:
     factor_hidden: int = knob(64, low=1)  #: hidden size of the factor encoder mu (two layers)
     adapter_hidden: int = knob(64, low=1)  #: GRU hidden size of the adaptation module phi
     policy_hidden: int = knob(100, low=1)  #: policy and critic hidden size (PALM's)
+    #: hidden size of a GRU over the history window that the policy reads beside o_t and z (0: RMA's pi(o_t, z))
+    policy_memory: int = knob(0, low=0)
 
 
 @dataclasses.dataclass
@@ -99,16 +106,20 @@ class WindowAdapter(nn.Module):
 
 
 class RMAFeatures(nn.Module):
-    """concat(o_t, z): z = mu(factors) for the teacher (phase 1), phi(window) for the student."""
+    """concat(o_t, z): z = mu(factors) for the teacher (phase 1), phi(window) for the student; with a ``memory`` GRU,
+    its final hidden state over the history window as well (what the person did, beside the task z gives)."""
 
-    def __init__(self, factor_encoder: nn.Module, adapter: WindowAdapter) -> None:
+    def __init__(self, factor_encoder: nn.Module, adapter: WindowAdapter, memory: nn.GRU | None = None) -> None:
         super().__init__()
-        self.factor_encoder, self.adapter = factor_encoder, adapter
+        self.factor_encoder, self.adapter, self.memory = factor_encoder, adapter, memory
         self.student = False
 
     def forward(self, history: torch.Tensor, observation: torch.Tensor, factors: torch.Tensor | None = None) -> torch.Tensor:
         z = self.adapter(history) if self.student else self.factor_encoder(factors)
-        return torch.cat((observation, z), dim=-1)
+        if self.memory is None:
+            return torch.cat((observation, z), dim=-1)
+        _, hidden = self.memory(history)
+        return torch.cat((observation, z, hidden[-1]), dim=-1)
 
 
 class RMAModel(RobotModel):
@@ -123,10 +134,11 @@ class RMAModel(RobotModel):
             raise ValueError(f"RMA factors {config.factors!r}: the factor size is 0 (task_dim {config.task_dim}, members {config.members})")
         self.factor_encoder = build_mlp(MLPConfig(config.factor_dim, config.latent_dim, (config.factor_hidden, config.factor_hidden)))
         self.adapter = WindowAdapter(config)
-        self.features = RMAFeatures(self.factor_encoder, self.adapter)
+        memory = nn.GRU(config.entry_dim, config.policy_memory, batch_first=True) if config.policy_memory else None
+        self.features = RMAFeatures(self.factor_encoder, self.adapter, memory)
         self._teacher_keys = ("history", "observation", "factors")
-        self._finish(FeatureActor(self.features, config.obs_dim + config.latent_dim, config.policy_hidden, config.robot_act_dim),
-                     config.policy_hidden)
+        feature_dim = config.obs_dim + config.latent_dim + config.policy_memory
+        self._finish(FeatureActor(self.features, feature_dim, config.policy_hidden, config.robot_act_dim), config.policy_hidden)
 
     @property
     def in_keys(self) -> tuple[str, ...]:
