@@ -134,3 +134,30 @@ def test_the_teacher_is_phase_one_acting_on_the_true_factors(mini_archive, tmp_p
     unattached = load_policy(str(tmp_path / "teacher"))
     with pytest.raises(ValueError, match="needs the scenes it plays attached"):
         unattached.act(obs)
+
+
+def test_a_policy_memory_reads_the_history_window_and_none_is_rmas_policy():
+    config = dict(obs_dim=6, human_act_dim=2, robot_act_dim=3, task_dim=2, window=8)
+    plain, remembering = RMAModel(RMANetConfig(**config)), RMAModel(RMANetConfig(**config, policy_memory=5))
+    assert plain.features.memory is None and plain.actor_net.feature_dim == 6 + 4  # pi(o_t, z): RMA's, as before
+    assert remembering.actor_net.feature_dim == 6 + 4 + 5  # beside them the GRU's final state
+    generator = torch.Generator().manual_seed(0)
+    history, other = (torch.randn(3, 8, 11, generator=generator) for _ in range(2))
+    observation, factors = torch.randn(3, 6, generator=generator), torch.randn(3, 3, generator=generator)
+    with torch.no_grad():
+        assert torch.equal(plain.actor_net(history, observation, factors)[0], plain.actor_net(other, observation, factors)[0])
+        assert not torch.allclose(remembering.actor_net(history, observation, factors)[0],
+                                  remembering.actor_net(other, observation, factors)[0])
+        _, hidden = remembering.features.memory(history)  # the features are (o_t, z, the memory's last state)
+        z = remembering.factor_encoder(factors)
+        torch.testing.assert_close(remembering.features(history, observation, factors), torch.cat((observation, z, hidden[-1]), -1))
+
+
+def test_a_teacher_with_memory_trains_saves_and_loads(mini_archive, tmp_path):
+    population = Population.load(mini_archive)
+    run_dir = str(tmp_path / "teacher")
+    trained = get_learner("rma-teacher")(make_config("rma-teacher", {**TINY, "window": 6, "policy_memory": 8})).train(population, run_dir)
+    loaded = load_policy(run_dir)
+    assert loaded.model.net_config.policy_memory == 8 and loaded.model.features.memory.hidden_size == 8
+    for name, value in trained.model.state_dict().items():
+        torch.testing.assert_close(loaded.model.state_dict()[name], value)
