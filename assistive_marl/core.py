@@ -216,6 +216,14 @@ class AssistiveEnv(ParallelEnv):
         raise NotImplementedError(f"{cls.env_id or cls.__name__}: the robot's observation does not give its task reward "
                                   "under a hypothesized task (task_rewards_of_hypotheses)")
 
+    @classmethod
+    def task_bonus_of_hypotheses(cls, robot_core: np.ndarray, task_blocks: np.ndarray,
+                                 parameters: Mapping[str, Any]) -> tuple[float, np.ndarray] | None:
+        """A task term the robot's observation does not settle, left out of :meth:`task_rewards_of_hypotheses`: (its
+        value when earned, [B, K] bool: where the step may have earned it under each hypothesized task block); None
+        (the default) where the observation settles every task term."""
+        return None
+
     def __init__(
         self,
         *,

@@ -141,7 +141,7 @@ def test_registered_learner_conforms(name, registered_runs):
 def test_a_learner_that_refuses_an_env_says_why(mini_archive):
     env_id = Population.load(mini_archive).env_id
     assert get_learner("palm").env_refusal(env_id) is None
-    assert "task_hypotheses" in get_learner("known-people-gate").env_refusal(env_id)
+    assert "human_core_from_robot" in get_learner("known-people-gate").env_refusal(env_id)
     assert get_learner("known-people-gate").env_refusal("AssistiveReacher-v1") is None
 
 

@@ -53,8 +53,10 @@ def test_the_reacher_rebuilds_its_person_from_the_robots_view_and_lists_goals_ar
 
 
 def test_an_env_whose_robot_cannot_rebuild_the_person_is_refused():
-    with pytest.raises(ValueError, match="known-people-gate.*task_hypotheses.*robot observes all the person observes"):
+    with pytest.raises(ValueError, match="known-people-gate.*human_core_from_robot.*robot observes all the person observes"):
         env_class_of("ItchScratching-v0")
+    with pytest.raises(ValueError, match="known-people-gate.*task_hypotheses.*robot observes all the person observes"):
+        env_class_of("BedBathing-v0")
 
 
 def _toward_goal(gain: float) -> tuple[torch.nn.Sequential, MLPConfig]:
@@ -218,5 +220,5 @@ def test_a_preset_leaves_out_the_rows_whose_learner_refuses_a_populations_env():
 
     names = ("mlp", "known-people-gate-c16", "rma-gate-both-a100-transfer")
     refused = refused_rows(PRESETS["protocol"], names, "ItchScratching-v0")
-    assert list(refused) == ["known-people-gate-c16"] and "task_hypotheses" in refused["known-people-gate-c16"]
+    assert list(refused) == ["known-people-gate-c16"] and "human_core_from_robot" in refused["known-people-gate-c16"]
     assert refused_rows(PRESETS["protocol"], names, "AssistiveReacher-v1") == {}

@@ -123,7 +123,7 @@ def test_bad_evidence_and_envs_without_a_reward_model_are_refused():
     with pytest.raises(ValueError, match="finite human action of shape \\(2, 2\\).*non-finite"):
         posterior.update(core, np.full((2, 2), np.nan), action, np.zeros(2))
     with pytest.raises(ValueError, match="reward-posterior.*task_hypotheses.*observes all its task reward"):
-        reward_env_class("ItchScratching-v0")
+        reward_env_class("BedBathing-v0")
 
 
 def test_a_trained_run_reads_its_peoples_goals_and_refuses_a_missing_or_corrupt_reward_model(tmp_path):
@@ -193,4 +193,5 @@ def test_the_reward_gate_copies_its_members_tells_its_own_people_from_strangers_
     with pytest.raises(ValueError, match="other knobs \\(reward_sigma\\)"):
         get_learner("known-people-reward-gate")(make_config("known-people-reward-gate", {**gate_knobs, "reward_sigma": 0.01})).train(
             union, str(tmp_path / "other"))
-    assert "task_hypotheses" in get_learner("known-people-reward-gate").env_refusal("ItchScratching-v0")
+    assert "human_core_from_robot" in get_learner("known-people-reward-gate").env_refusal("ItchScratching-v0")
+    assert "task_hypotheses" in get_learner("known-people-reward-gate").env_refusal("BedBathing-v0")

@@ -95,7 +95,7 @@ same either way.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import pybullet as p
@@ -103,7 +103,7 @@ import pybullet as p
 from assistive_marl.conditions import Choice, Interval
 from assistive_marl.core import env_functions
 from assistive_marl.envs.arm_care import ARM_LINKS, HUMAN_ACTION_PENALTY, ArmCareEnv
-from assistive_marl.envs.bodies import build_human_arm, load_tool_arm, surface_point
+from assistive_marl.envs.bodies import FOREARM, UPPER_ARM, build_human_arm, load_tool_arm, surface_point
 from assistive_marl.physics import norm, rotate, static_body, visual_body
 
 __all__ = ["ItchScratchingEnv", "parallel_env", "env"]
@@ -116,6 +116,52 @@ ROBOT_BASE = np.array((0.45, -0.8, 0.5))
 ROBOT_BASE_YAW = np.pi / 2
 ROBOT_REST = np.array((0.185, 0.005, 0.284, -2.095, 0.048, 0.678, 0.604))  # tool tip at (0.25, -0.42, 0.86)
 FAR = np.full(3, 1e3)
+TOOL_LENGTH, TOOL_RADIUS = 0.12, 0.012  # the scratcher (load_tool_arm's capsule)
+LIMBS = (("upper", UPPER_ARM), ("fore", FOREARM))  # the task vector's limb flag: 0, 1
+
+
+def _arm_rotations(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """[B, 3, 3] world orientations of the upper arm's and the forearm's link frames from the arm's joint angles
+    [B, 4] (build_human_arm's chain: about x, y, the upper arm's z, then the elbow's y; the base unrotated)."""
+    def about(axis: int, angle: np.ndarray) -> np.ndarray:
+        c, s = np.cos(angle), np.sin(angle)
+        out = np.zeros((len(angle), 3, 3))
+        i, j = [k for k in range(3) if k != axis]
+        out[:, axis, axis] = 1.0
+        out[:, i, i], out[:, j, j] = c, c
+        sign = -1.0 if axis == 1 else 1.0  # y's rotation has its sines the other way round
+        out[:, i, j], out[:, j, i] = -s * sign, s * sign
+        return out
+
+    upper = about(0, angles[:, 0]) @ about(1, angles[:, 1]) @ about(2, angles[:, 2])
+    return upper, upper @ about(1, angles[:, 3])
+
+
+def _surface_points(limb: dict[str, float], tasks: np.ndarray) -> np.ndarray:
+    """[K, 3]: surface_point on ``limb`` for each task vector's (along, cos, sin) [K, 4], in the limb's frame."""
+    tasks = np.asarray(tasks, dtype=np.float64)
+    around = np.arctan2(tasks[:, 3], tasks[:, 2])
+    return np.stack((limb["radius"] * np.cos(around), limb["radius"] * np.sin(around), -tasks[:, 1] * limb["length"]), -1)
+
+
+def _aligned(rotation: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """[B, 3, 3]: ``rotation`` turned by the least rotation that takes its z axis onto ``axis`` [B, 3]."""
+    target = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
+    z = rotation[:, :, 2]
+    cross, cos = np.cross(z, target), np.einsum("bi,bi->b", z, target)
+    skew = np.zeros_like(rotation)
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -cross[:, 2], cross[:, 1], -cross[:, 0]
+    skew = skew - skew.transpose(0, 2, 1)
+    turn = np.eye(3)[None] + skew + skew @ skew / np.maximum(1.0 + cos, 1e-9)[:, None, None]  # Rodrigues, z -> target
+    return turn @ rotation
+
+
+def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """[B, K]: the distance of points [B, K, 3] from the segments [B, 3] -> [B, 3]."""
+    direction = end - start
+    length2 = np.maximum(np.einsum("bi,bi->b", direction, direction), 1e-12)
+    along = np.clip(np.einsum("bki,bi->bk", points - start[:, None], direction) / length2[:, None], 0.0, 1.0)
+    return np.linalg.norm(points - (start[:, None] + along[..., None] * direction[:, None]), axis=-1)
 
 
 class ItchScratchingEnv(ArmCareEnv):
@@ -182,7 +228,7 @@ class ItchScratchingEnv(ArmCareEnv):
         for static in (self._torso, self._head):  # the arm's joint limits keep it off the body
             for link in range(-1, 5):
                 p.setCollisionFilterPair(self._arm.body, static, link, -1, 0, physicsClientId=cid)
-        self._robot = load_tool_arm(cid, ROBOT_BASE, ROBOT_BASE_YAW)
+        self._robot = load_tool_arm(cid, ROBOT_BASE, ROBOT_BASE_YAW, tool_length=TOOL_LENGTH, tool_radius=TOOL_RADIUS)
         self._itch_marker = visual_body(cid, p.GEOM_SPHERE, (0.9, 0.1, 0.1, 1), (0, 0, -1), radius=0.012)
         self._itch_local = np.zeros(3)
         self._itch_link = 3
@@ -197,6 +243,69 @@ class ItchScratchingEnv(ArmCareEnv):
         """The itch's place from shoulder to hand: its fraction along its limb, plus 1 on the forearm."""
         task = np.asarray(task)
         return task[..., 0] + task[..., 1]
+
+    @classmethod
+    def task_hypotheses(cls, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """About ``count`` itches over both limbs' whole skin: per limb n x n points (n = floor(sqrt(count / 2))),
+        along [0, 1] in n steps and around the limb in n from angle 0: (task vectors, task blocks with the itch's
+        world position with the arm at rest; the reward reader places them on the arm as it moves)."""
+        if isinstance(count, bool) or not isinstance(count, int) or count < 2:
+            raise ValueError(f"task_hypotheses: expected an int of at least 2 task values, got {count!r}")
+        n = max(1, int(np.sqrt(count / 2)))
+        along, around = np.meshgrid(np.linspace(0.0, 1.0, n), 2 * np.pi * np.arange(n) / n, indexing="ij")
+        along, around = along.ravel(), around.ravel()
+        tasks = np.concatenate([np.stack((np.full_like(along, flag), along, np.cos(around), np.sin(around)), -1)
+                                for flag in (0.0, 1.0)])
+        places = cls._itches(cls.arm_at_rest(), tasks)[0]
+        return tasks.astype(np.float32), np.concatenate((places, tasks), axis=-1).astype(np.float32)
+
+    @classmethod
+    def arm_at_rest(cls) -> np.ndarray:
+        """[1, robot_core_obs_dim]: a robot observation whose arm (joint angles, elbow, wrist) is at rest, the rest zero."""
+        upper, fore = _arm_rotations(HUMAN_REST[None])
+        elbow = SHOULDER + upper[0] @ np.array((0.0, 0.0, -UPPER_ARM["length"]))
+        wrist = elbow + fore[0] @ np.array((0.0, 0.0, -FOREARM["length"] - 0.01))  # build_human_arm's hand link
+        return np.concatenate((np.zeros(13), HUMAN_REST, elbow, wrist, np.zeros(2)))[None]
+
+    @classmethod
+    def _itches(cls, robot_core: np.ndarray, tasks: np.ndarray) -> np.ndarray:
+        """[B, K, 3]: the world position of each task vector's itch [K, 4] on the arm the robot observes [B, obs].
+
+        Each limb's frame as the env reads it: from the shoulder and the observed elbow (the forearm: the observed elbow
+        and wrist), its axis along the limb, turned about it as the joint angles' forward kinematics turns it. (The link
+        frames the env reads lag its joint angles by up to a substep of motion: the angles alone miss the itch by up to
+        some 9 mm on a moving forearm, this by under 2 mm.)"""
+        core = np.asarray(robot_core, dtype=np.float64)
+        elbow, wrist = core[:, 17:20], core[:, 20:23]
+        frames = _arm_rotations(core[:, 13:17])
+        places = []
+        for rotation, origin, end, (_, limb) in zip(frames, (np.broadcast_to(SHOULDER, elbow.shape), elbow), (elbow, wrist), LIMBS):
+            rotation = _aligned(rotation, origin - end)  # the limb runs along its frame's -z
+            local = _surface_points(limb, tasks)
+            places.append(origin[:, None] + np.einsum("bij,kj->bki", rotation, local))
+        return np.where((np.asarray(tasks)[:, 0] > 0.5)[None, :, None], places[1], places[0])
+
+    @classmethod
+    def task_rewards_of_hypotheses(cls, robot_core: np.ndarray, task_blocks: np.ndarray,
+                                   parameters: Mapping[str, Any]) -> np.ndarray:
+        """The distance term at each hypothesized itch (the block's task vector), placed on the arm by the joint
+        angles the robot observes (forward kinematics of build_human_arm's chain); the scratch bonus, which depends on
+        where the tool touches the skin and how hard, is :meth:`task_bonus_of_hypotheses`."""
+        core = np.asarray(robot_core, dtype=np.float64)
+        itches = cls._itches(core, np.asarray(task_blocks, dtype=np.float64)[:, 3:])
+        return -parameters["distance_weight"] * np.linalg.norm(itches - core[:, None, 7:10], axis=-1)
+
+    @classmethod
+    def task_bonus_of_hypotheses(cls, robot_core: np.ndarray, task_blocks: np.ndarray,
+                                 parameters: Mapping[str, Any]) -> tuple[float, np.ndarray]:
+        """The scratch bonus, possible where the tool touches the arm (the robot's contact flag) within
+        ``scratch_radius`` of the itch: the scratcher's capsule, from its tip back along its axis, near enough."""
+        core = np.asarray(robot_core, dtype=np.float64)
+        itches = cls._itches(core, np.asarray(task_blocks, dtype=np.float64)[:, 3:])
+        tip, axis = core[:, 7:10], core[:, 10:13]
+        reach = parameters["scratch_radius"] + TOOL_RADIUS + 0.005  # the contact point on the tool's skin, some press
+        near = _segment_distance(itches, tip - TOOL_LENGTH * axis, tip) < reach
+        return float(parameters["scratch_bonus"]), near & (core[:, None, 23] > 0.5)
 
     def _scene_task_vector(self, condition: dict[str, Any]) -> np.ndarray:
         itch = condition["itch"]

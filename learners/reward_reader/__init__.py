@@ -14,16 +14,20 @@ observes after it (:meth:`~assistive_marl.core.AssistiveEnv.task_rewards_of_hypo
 observes it, clipped as the env clips it): zero at the true task and C_H. With Gaussian noise ``reward_sigma`` on
 the reward and a uniform prior, each step adds ``max(-e^2 / (2 sigma^2), -reward_outlier)`` to a hypothesis's log
 weight: the floor keeps one step that no grid point fits (a goal bonus at a disc's edge, where the nearest grid
-goal and the true one disagree) from ruling the true neighbourhood out. The policy, RMA's phase 1 trained with the
+goal and the true one disagree) from ruling the true neighbourhood out. A task term the robot's observation does not
+settle (the itch's scratch bonus, which depends on where the tool touches the skin:
+:meth:`~assistive_marl.core.AssistiveEnv.task_bonus_of_hypotheses`) is weighed as earned or not, whichever fits,
+where the env says it was possible. The policy, RMA's phase 1 trained with the
 own draw's people on the true task and C_H (as ``rma-teacher`` trains it), acts on the posterior mean task vector
 and C_H. Before the first reward (the episode's first step) the posterior is uniform.
 
 Nothing of the person's convention enters, so a person of another draw is read as the own people are, at held-out
 task values too. What it assumes: the deployment reports the shared reward, and the robot knows the reward's form
-and the env's parameters (saved with the run in ``reward-model.json``, so a loaded run needs no population). An env
-whose robot does not observe all its task reward depends on but the task (the itch and the washed patch lie on a
-moving arm) refuses it. ``latent()`` is the posterior mean task vector and its spread (the circular standard
-deviation of the task's angle, for the reacher), which ``play`` shows live.
+and the env's parameters (saved with the run in ``reward-model.json``, so a loaded run needs no population). The reacher
+and the itch give their task reward under a hypothesis (the itch placed on the arm by the joint angles, elbow and
+wrist the robot observes); bathing, whose reward depends on the patches washed so far, refuses it. ``latent()`` is
+the posterior mean task vector and its spread (the circular standard deviation of the task's angle: the reacher's
+goal, the itch's place about the limb), which ``play`` shows live.
 """
 
 from __future__ import annotations
@@ -121,7 +125,12 @@ class RewardPosterior:
         robot_cost = self.parameters["robot_action_penalty"] * scale * np.linalg.norm(np.clip(robot, -1.0, 1.0), axis=-1)
         task_reward = self.env_class.task_rewards_of_hypotheses(core, self.blocks, self.parameters)  # [B, K]
         residual = (reward + robot_cost)[:, None, None] - task_reward[:, :, None] + human_cost[:, None, None] * self.penalties
-        self.log_weights += np.maximum(-residual ** 2 / (2 * self.sigma ** 2), -self.outlier)
+        fit = -residual ** 2 / (2 * self.sigma ** 2)
+        bonus = self.env_class.task_bonus_of_hypotheses(core, self.blocks, self.parameters)
+        if bonus is not None:  # a term the observation does not settle: earned or not, where it is possible
+            value, possible = bonus
+            fit = np.where(possible[:, :, None], np.maximum(fit, -(residual - value) ** 2 / (2 * self.sigma ** 2)), fit)
+        self.log_weights += np.maximum(fit, -self.outlier)
         self.steps += 1
 
     def weights(self) -> np.ndarray:
@@ -180,11 +189,12 @@ class RewardPosteriorTeacher(TrainedPolicy):
 
     def latent(self) -> np.ndarray | None:
         """[B, task_dim + 1]: the posterior mean task vector and the circular spread of its angle (rad; sqrt(-2 ln R),
-        R the mean vector's length: 0 when sure, large before any reward); None before the first ``act``."""
+        R the length of the mean of the task's last two entries, its angle's (cos, sin): 0 when sure, large before any
+        reward); None before the first ``act``."""
         if self._factors is None:
             return None
         task = self._factors[:, :-1]
-        length = np.clip(np.linalg.norm(task, axis=-1, keepdims=True), 1e-6, 1.0)
+        length = np.clip(np.linalg.norm(task[:, -2:], axis=-1, keepdims=True), 1e-6, 1.0)  # the task's (cos, sin)
         return np.concatenate((task, np.sqrt(-2.0 * np.log(length))), axis=-1).astype(np.float32)
 
 
