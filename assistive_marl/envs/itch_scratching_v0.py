@@ -63,7 +63,11 @@ Positions are in the world frame, origin on the floor under the human's seat, x 
 | `reward_human_action` | -C_H * `action_cost_scale` * norm(a_H) | condition `human_action_penalty`, `action_cost_scale=0.05` |
 | `reward_robot_action` | -C_R * `action_cost_scale` * norm(a_R) | `robot_action_penalty=1.0` |
 
-`task_reward` = `reward_distance` + `reward_scratch`. Other infos: `task` (the task vector),
+`task_reward` = `reward_distance` + `reward_scratch`. For a robot that reads the itch from the shared reward,
+`task_rewards_of_hypotheses` gives the distance term at hypothesized itches (`task_hypotheses`) from the robot's
+observation alone (its joint angles, elbow and wrist place them on the arm), and `task_bonus_of_hypotheses` where
+the scratch bonus was possible (the tool touching the arm near the itch); nothing of the env's behaviour depends on
+them. Other infos: `task` (the task vector),
 `contact`, `contact_force` (N, total normal force of tool on arm), `tool_itch_distance` (m),
 `scratched` (0/1 this step), `scratches` (count this episode).
 
