@@ -178,6 +178,9 @@ PRESETS = {
                   # candidate 21: those policies acting on the itch and C_H read from the shared reward (1152 itches: 1 cm apart)
                   "reward-posterior-m32-partners": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152}),
                   "reward-posterior-m32": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152}),
+                  # candidate 21b: the partners' one with the likelihood's noise at the itch model's error (2 mm), not the reacher's 5
+                  "reward-posterior-m32-partners-s2": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
+                                                                            "reward_sigma": 0.002}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -249,7 +252,8 @@ PRESETS = {
                        "rma-gate-both-a100-transfer", "rma-gate-both-a100-transfer-fold", "rma-gate-both-a100-transfer-fold-c16",
                        "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14", "known-people-gate", "known-people-gate-c16",
                        "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners", "rma-teacher-m32-partners",
-                       "reward-posterior-m32-partners", "known-people-reward-gate-c19",
+                       "reward-posterior-m32-partners", "reward-posterior-m32-partners-s2",
+                       "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
