@@ -181,6 +181,9 @@ PRESETS = {
                   # candidate 21b: the partners' one with the likelihood's noise at the itch model's error (2 mm), not the reacher's 5
                   "reward-posterior-m32-partners-s2": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
                                                                             "reward_sigma": 0.002}),
+                  # candidate 21c: the same trained twice as long (the policy meets 9 draws' conventions in the budget of one)
+                  "reward-posterior-m32-partners-s2-i80": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
+                                                                                "reward_sigma": 0.002, "iterations": 80}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -253,6 +256,7 @@ PRESETS = {
                        "rma-gate-both-a100-gru32-fold", "rma-gate-both-a100-gru32-fold-c14", "known-people-gate", "known-people-gate-c16",
                        "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners", "rma-teacher-m32-partners",
                        "reward-posterior-m32-partners", "reward-posterior-m32-partners-s2",
+                       "reward-posterior-m32-partners-s2-i80",
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
