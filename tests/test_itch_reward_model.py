@@ -75,11 +75,11 @@ def test_the_scratch_bonus_is_possible_only_in_contact_near_the_tool_worked_out_
 
 
 def test_every_scratch_the_expert_scores_is_possible_under_the_true_itch():
+    pytest.importorskip("torchrl")
     from learners.frozen import FrozenHumanVectorEnv
     from populations.archive import Population
     from populations.zoo import zoo_path
 
-    pytest.importorskip("torchrl")
     population = Population.load(zoo_path("itch-d2"))
     env = FrozenHumanVectorEnv(population, "train", 4, seed=0)
     scratches = 0

@@ -25,11 +25,12 @@ import pybullet_data
 
 from assistive_marl.files import write_atomic
 
-__all__ = ["HumanArm", "build_human_arm", "ToolArm", "load_tool_arm", "UPPER_ARM", "FOREARM"]
+__all__ = ["HumanArm", "build_human_arm", "ToolArm", "load_tool_arm", "UPPER_ARM", "FOREARM", "WRIST_GAP"]
 
 UPPER_ARM = dict(length=0.27, radius=0.04, mass=2.0)
 FOREARM = dict(length=0.25, radius=0.03, mass=1.5)
 HAND_RADIUS = 0.04
+WRIST_GAP = 0.01  #: the hand's frame (the wrist) lies this far past the forearm's end
 #: Link indices of the arm multibody.
 UPPER_LINK, FORE_LINK, HAND_LINK = 2, 3, 4
 ARM_JOINTS = [0, 1, 2, 3]
@@ -76,7 +77,7 @@ def build_human_arm(client: int, shoulder: np.ndarray, base_orientation=(0.0, 0.
         linkMasses=[0.1, 0.1, up["mass"], fore["mass"], 0.4],
         linkCollisionShapeIndices=[-1, -1, shapes[0], shapes[1], hand],
         linkVisualShapeIndices=[-1, -1, visuals[0], visuals[1], hand_vis],
-        linkPositions=[[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, -up["length"]], [0, 0, -fore["length"] - 0.01]],
+        linkPositions=[[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, -up["length"]], [0, 0, -fore["length"] - WRIST_GAP]],
         linkOrientations=[[0, 0, 0, 1]] * 5,
         linkInertialFramePositions=[[0, 0, 0], [0, 0, 0], [0, 0, -up["length"] / 2], [0, 0, -fore["length"] / 2], [0, 0, 0]],
         linkInertialFrameOrientations=[[0, 0, 0, 1]] * 5,

@@ -107,7 +107,7 @@ import pybullet as p
 from assistive_marl.conditions import Choice, Interval
 from assistive_marl.core import env_functions
 from assistive_marl.envs.arm_care import ARM_LINKS, HUMAN_ACTION_PENALTY, ArmCareEnv
-from assistive_marl.envs.bodies import FOREARM, UPPER_ARM, build_human_arm, load_tool_arm, surface_point
+from assistive_marl.envs.bodies import FOREARM, UPPER_ARM, WRIST_GAP, build_human_arm, load_tool_arm, surface_point
 from assistive_marl.physics import norm, rotate, static_body, visual_body
 
 __all__ = ["ItchScratchingEnv", "parallel_env", "env"]
@@ -121,7 +121,7 @@ ROBOT_BASE_YAW = np.pi / 2
 ROBOT_REST = np.array((0.185, 0.005, 0.284, -2.095, 0.048, 0.678, 0.604))  # tool tip at (0.25, -0.42, 0.86)
 FAR = np.full(3, 1e3)
 TOOL_LENGTH, TOOL_RADIUS = 0.12, 0.012  # the scratcher (load_tool_arm's capsule)
-LIMBS = (("upper", UPPER_ARM), ("fore", FOREARM))  # the task vector's limb flag: 0, 1
+LIMBS = (UPPER_ARM, FOREARM)  # by the task vector's limb flag: 0, 1
 
 
 def _arm_rotations(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -268,7 +268,7 @@ class ItchScratchingEnv(ArmCareEnv):
         """[1, robot_core_obs_dim]: a robot observation whose arm (joint angles, elbow, wrist) is at rest, the rest zero."""
         upper, fore = _arm_rotations(HUMAN_REST[None])
         elbow = SHOULDER + upper[0] @ np.array((0.0, 0.0, -UPPER_ARM["length"]))
-        wrist = elbow + fore[0] @ np.array((0.0, 0.0, -FOREARM["length"] - 0.01))  # build_human_arm's hand link
+        wrist = elbow + fore[0] @ np.array((0.0, 0.0, -FOREARM["length"] - WRIST_GAP))
         return np.concatenate((np.zeros(13), HUMAN_REST, elbow, wrist, np.zeros(2)))[None]
 
     @classmethod
@@ -283,7 +283,7 @@ class ItchScratchingEnv(ArmCareEnv):
         elbow, wrist = core[:, 17:20], core[:, 20:23]
         frames = _arm_rotations(core[:, 13:17])
         places = []
-        for rotation, origin, end, (_, limb) in zip(frames, (np.broadcast_to(SHOULDER, elbow.shape), elbow), (elbow, wrist), LIMBS):
+        for rotation, origin, end, limb in zip(frames, (np.broadcast_to(SHOULDER, elbow.shape), elbow), (elbow, wrist), LIMBS):
             rotation = _aligned(rotation, origin - end)  # the limb runs along its frame's -z
             local = _surface_points(limb, tasks)
             places.append(origin[:, None] + np.einsum("bij,kj->bki", rotation, local))
@@ -293,8 +293,8 @@ class ItchScratchingEnv(ArmCareEnv):
     def task_rewards_of_hypotheses(cls, robot_core: np.ndarray, task_blocks: np.ndarray,
                                    parameters: Mapping[str, Any]) -> np.ndarray:
         """The distance term at each hypothesized itch (the block's task vector), placed on the arm by the joint
-        angles the robot observes (forward kinematics of build_human_arm's chain); the scratch bonus, which depends on
-        where the tool touches the skin and how hard, is :meth:`task_bonus_of_hypotheses`."""
+        angles, elbow and wrist the robot observes (:meth:`_itches`); the scratch bonus, which depends on where the
+        tool touches the skin and how hard, is :meth:`task_bonus_of_hypotheses`."""
         core = np.asarray(robot_core, dtype=np.float64)
         itches = cls._itches(core, np.asarray(task_blocks, dtype=np.float64)[:, 3:])
         return -parameters["distance_weight"] * np.linalg.norm(itches - core[:, None, 7:10], axis=-1)
@@ -305,11 +305,15 @@ class ItchScratchingEnv(ArmCareEnv):
         """The scratch bonus, possible where the tool touches the arm (the robot's contact flag) within
         ``scratch_radius`` of the itch: the scratcher's capsule, from its tip back along its axis, near enough."""
         core = np.asarray(robot_core, dtype=np.float64)
-        itches = cls._itches(core, np.asarray(task_blocks, dtype=np.float64)[:, 3:])
-        tip, axis = core[:, 7:10], core[:, 10:13]
-        reach = parameters["scratch_radius"] + TOOL_RADIUS + 0.005  # the contact point on the tool's skin, some press
-        near = _segment_distance(itches, tip - TOOL_LENGTH * axis, tip) < reach
-        return float(parameters["scratch_bonus"]), near & (core[:, None, 23] > 0.5)
+        touching = core[:, 23] > 0.5
+        possible = np.zeros((len(core), len(task_blocks)), dtype=bool)
+        if touching.any():  # the itches placed only for the scenes in contact
+            touch = core[touching]
+            itches = cls._itches(touch, np.asarray(task_blocks, dtype=np.float64)[:, 3:])
+            tip, axis = touch[:, 7:10], touch[:, 10:13]
+            reach = parameters["scratch_radius"] + TOOL_RADIUS + 0.005  # the contact point on the tool's skin, some press
+            possible[touching] = _segment_distance(itches, tip - TOOL_LENGTH * axis, tip) < reach
+        return float(parameters["scratch_bonus"]), possible
 
     def _scene_task_vector(self, condition: dict[str, Any]) -> np.ndarray:
         itch = condition["itch"]

@@ -15,9 +15,10 @@ person is normalized by draw p's zero robot and own experts. Rules:
 - ``satisfice-f``: keep the robot while the episode's return is at least its return with its own draw's people at
   the same condition (the record's ``self``, what its critic would predict) less a fraction f of that over the
   zero robot's; else the next robot (the last kept);
-- ``explore-commit``: each robot once in that order, then the best seen;
-- ``best per person``: the robot best with that person on the choosing episodes, from the first episode on (the
-  record's ceiling, which needs the choice made before meeting the person).
+- ``explore-commit``: each robot once in that order, then the best seen.
+
+(The record's own summary holds the ceiling, ``best per person``: the robot best with each person chosen before
+meeting them.)
 
 ``keeps``: a reading over robot draw i's score with its own people (``self``), the 80 % target's ratio for a robot
 that plays its own draw's robot with its own people.
@@ -31,7 +32,7 @@ import json
 import numpy as np
 
 from experiments.intervals import mean_interval
-from transferable_strangers import people_normalized
+from transferable_strangers import people_normalized, transfer_scores
 
 EPISODES = (1, 3, 5, 10, 20, 50)  #: consecutive episodes per person
 FRACTIONS = (0.0, 0.1, 0.25)  #: the satisficing rules' slack, as a fraction of own-people return over the zero robot's
@@ -40,11 +41,8 @@ REPEATS = 20  #: simulations per pair (their mean is the pair's figure)
 
 def robot_order(people: dict, robot_draw: int, people_draw: int) -> list[int]:
     """The robots a pair may hold (every draw but the people's), own draw first, then by transfer to the other known draws."""
-    n = len(people)
-    known = [k for k in range(n) if k != people_draw]
-    transfer = {k: float(np.mean([people_normalized(people[str(j)], people[str(j)]["choose"][str(k)]) for j in known if j != k]))
-                for k in known}
-    return [robot_draw] + sorted((k for k in known if k != robot_draw), key=lambda k: -transfer[k])
+    transfer = transfer_scores(people, people_draw)
+    return [robot_draw] + sorted((k for k in transfer if k != robot_draw), key=lambda k: -transfer[k])
 
 
 def play_rule(people: dict, p: int, order: list[int], episodes: int, rule: str, rng: np.random.Generator) -> np.ndarray:

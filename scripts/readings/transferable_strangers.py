@@ -39,6 +39,14 @@ def people_normalized(people: dict, returns: list[float]) -> float:
     return normalized_mean_return(*(np.asarray(r, float) for r in (returns, people["zero"], people["own"])))
 
 
+def transfer_scores(people: dict, people_draw: int) -> dict[int, float]:
+    """Per robot k of the draws but ``people_draw``: its mean normalized score with the other known draws' people
+    (choosing episodes)."""
+    known = [k for k in range(len(people)) if k != people_draw]
+    return {k: float(np.mean([people_normalized(people[str(j)], people[str(j)]["choose"][str(k)]) for j in known if j != k]))
+            for k in known}
+
+
 def transferable_picks(record: dict) -> list[dict]:
     """Reading 1, per pair i: the pick, its transfer score on the known draws, and its score with draw p's people."""
     people = record["people"]
@@ -46,9 +54,7 @@ def transferable_picks(record: dict) -> list[dict]:
     pairs = []
     for i in range(n):
         p = (i + 1) % n
-        known = [k for k in range(n) if k != p]
-        transfer = {k: float(np.mean([people_normalized(people[str(j)], people[str(j)]["choose"][str(k)]) for j in known if j != k]))
-                    for k in known}
+        transfer = transfer_scores(people, p)
         pick = max(transfer, key=transfer.get)
         pairs.append({"pair": i, "people": p, "pick": pick, "transfer": transfer[pick],
                       "with new people": people_normalized(people[str(p)], people[str(p)]["score"][str(pick)]),
