@@ -124,6 +124,10 @@ class TrainedLearner(Learner):
     def loss_module(self, model: RobotModel) -> LossModule:
         return self.loss_class(model, self.config)
 
+    def sampling_robot(self, model: RobotModel) -> SamplingRobot:
+        """The training rollout's robot (a learner whose inputs are read as the episode goes gives its own)."""
+        return SamplingRobot(model)
+
     def train(self, population: HumanPopulation, run_dir: str) -> TrainedPolicy:
         # the run info once the config is known to fit the population (inside the run directory's lock)
         return train_robot(self, population, run_dir, hooks=TrainingHooks(on_setup=lambda pool, robot: write_run_info(run_dir, self)))
@@ -274,7 +278,7 @@ def _train_locked(learner: TrainedLearner, population: HumanPopulation, run_dir:
     if restored is not None and "generator" in restored[1]:
         generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start)
-    robot = SamplingRobot(model)
+    robot = learner.sampling_robot(model)
     if restored is not None:
         if robot.memory_interactions and not state:  # a checkpoint written before the rollout state was kept
             logger.warning("%s: the checkpoint holds no rollout state; resuming with fresh member schedules and memories", run_dir)

@@ -1,7 +1,8 @@
 """The reward reader (learners.reward_reader): the reacher's task reward under hypothesized goals worked out by
 hand, the posterior's step worked out by hand, a planted goal and C_H read from the reward of a person whose pushes
 follow no known convention (a held-out goal), a scene read alike in any batch, the refusals, and a trained run
-that reads its people's goals and refuses a missing or corrupt reward model."""
+that reads its people's goals and refuses a missing or corrupt reward model, and phase 1 trained on the posterior it
+reads (``reward_in_training``): the factors it acted on at each step are the posterior's of the steps before."""
 
 import json
 import math
@@ -195,3 +196,41 @@ def test_the_reward_gate_copies_its_members_tells_its_own_people_from_strangers_
             union, str(tmp_path / "other"))
     assert "human_core_from_robot" in get_learner("known-people-reward-gate").env_refusal("ItchScratching-v0")
     assert "task_hypotheses" in get_learner("known-people-reward-gate").env_refusal("BedBathing-v0")
+
+
+@pytest.mark.parametrize("in_training", [False, True])
+def test_phase_one_trains_on_the_posterior_it_reads_only_with_reward_in_training(tmp_path, in_training):
+    import torch
+
+    from learners.api import get_learner, make_config
+    from learners.trainer import collect, training_setup
+    from populations.archive import Population
+    from populations.zoo import zoo_path
+
+    population = Population.load(zoo_path("reacher-far"))
+    knobs = {"iterations": 1, "num_envs": 3, "epochs": 1, "minibatches": 2, "checkpoint_every": 1, "seed": 2,
+             "reward_tasks": 72, "reward_penalties": 11, "reward_in_training": in_training}
+    learner = get_learner("reward-posterior")(make_config("reward-posterior", knobs))
+    learner.train(population, str(tmp_path / "run"))  # writes the reward model the training robot reads
+    pool, model, _, _ = training_setup(learner, population)
+    try:
+        robot = learner.sampling_robot(model)
+        batch = collect(pool, robot, 7, 0.99, 0.95)
+        truth = model.factors(pool.env.privileged())
+    finally:
+        pool.close()
+    factors = batch["factors"]  # [B, T, task_dim + 1], what the policy acted on at each step
+    if not in_training:  # the true task and C_H at every step
+        assert torch.equal(factors, truth[:, None].expand_as(factors))
+        return
+    saved = json.loads((tmp_path / "run" / REWARD_MODEL).read_text())
+    posterior = RewardPosterior(reward_env_class(saved["env_id"]), saved["parameters"], tasks=72, penalties=11)
+    posterior.reset(factors.shape[0])
+    uniform = np.concatenate((posterior.tasks.mean(0), [posterior.penalties.mean()]))
+    assert np.allclose(factors[:, 0].numpy(), uniform, atol=1e-6)  # nothing read before the first reward
+    for t in range(factors.shape[1] - 1):  # the same posterior fed the batch's steps gives the factors acted on
+        posterior.update(batch["next_observation"][:, t].numpy(), batch["human_action"][:, t].numpy(),
+                         batch["action"][:, t].numpy(), batch["reward"][:, t, 0].numpy())
+        assert np.allclose(factors[:, t + 1].numpy(), posterior.factors(), atol=1e-3)  # the batch keeps float32 evidence
+    goal_error = np.abs(np.arctan2(factors[:, -1, 1], factors[:, -1, 0]) - np.arctan2(truth[:, 1], truth[:, 0]))
+    assert (np.minimum(goal_error, 2 * np.pi - goal_error) < np.radians(10)).all()  # and it read the goal by the end

@@ -43,11 +43,11 @@ import torch
 import assistive_marl
 from assistive_marl.files import write_json_atomic
 from learners.api import HumanPopulation, read_run_info, register_learner
-from learners.policy import TrainedPolicy
+from learners.policy import SamplingRobot, TrainedPolicy
 from learners.rl.knobs import knob
 from learners.rma import RMAConfig, RMATeacher
 
-__all__ = ["REWARD_MODEL", "RewardPosterior", "RewardPosteriorConfig", "RewardPosteriorLearner", "RewardPosteriorTeacher",
+__all__ = ["REWARD_MODEL", "PosteriorEvidence", "PosteriorSamplingRobot", "RewardPosterior", "RewardPosteriorConfig", "RewardPosteriorLearner", "RewardPosteriorTeacher",
            "reward_env_class"]
 
 REWARD_MODEL = "reward-model.json"  #: in the run directory: the env id and its parameters, written before the policy's last file
@@ -63,6 +63,9 @@ class RewardPosteriorKnobs:
     #: the reward's noise (std) in the likelihood: covers the grids' spacing (1 degree of goal: 2.6 mm of distance)
     reward_sigma: float = knob(0.005, low=0, low_open=True)
     reward_outlier: float = knob(8.0, low=0, low_open=True)  #: the most log weight one step can take from a hypothesis
+    #: phase 1 acts on the posterior's factors, read from the training rollout's rewards as at deployment, instead of
+    #: the true task and C_H (the policy learns to act while it reads; each training step pays for the posterior)
+    reward_in_training: bool = False
 
 
 @dataclasses.dataclass
@@ -145,46 +148,74 @@ class RewardPosterior:
         return np.concatenate((weights.sum(2) @ self.tasks, (weights.sum(1) @ self.penalties)[:, None]), axis=-1)
 
 
+class PosteriorEvidence:
+    """A :class:`RewardPosterior` fed as a rollout hands a step over: the actions at ``observe``, the reward at
+    ``observe_reward``, added at the next ``act``, which brings the observation the reward was earned in."""
+
+    def __init__(self, posterior: RewardPosterior) -> None:
+        self.posterior = posterior
+        self._actions: tuple[np.ndarray, np.ndarray] | None = None  #: the last step's (human, robot) actions
+        self._reward: np.ndarray | None = None  #: the last step's reward
+
+    def reset(self, num_envs: int) -> None:
+        self.posterior.reset(num_envs)
+        self._actions = self._reward = None
+
+    def actions(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        self._actions, self._reward = (np.asarray(human_action), np.asarray(robot_action)), None
+
+    def reward(self, reward: np.ndarray) -> None:
+        self._reward = np.asarray(reward)
+
+    def factors(self, observation: np.ndarray) -> torch.Tensor:
+        """[B, task_dim + 1] float32: the posterior's mean task and C_H, once the last step's evidence is in (a step
+        without its reward adds nothing)."""
+        if self._actions is not None and self._reward is not None:
+            self.posterior.update(observation, *self._actions, self._reward)
+        self._actions = self._reward = None
+        return torch.as_tensor(self.posterior.factors(), dtype=torch.float32)
+
+
+def _check_param_factors(model: Any) -> None:
+    if model.net_config.factors != "param":
+        raise ValueError(f"reward-posterior: RMA's factors must be the task and C_H ('param'), got {model.net_config.factors!r}")
+
+
 class RewardPosteriorTeacher(TrainedPolicy):
-    """RMA's phase-1 policy acting on a :class:`RewardPosterior`'s factors; the step's evidence is added at the next
-    ``act``, which brings the observation the reward was earned in."""
+    """RMA's phase-1 policy acting on a :class:`RewardPosterior`'s factors (fed by :class:`PosteriorEvidence`)."""
 
     latent_name = "task read from the reward, its spread"
 
     def __init__(self, model: Any, posterior: RewardPosterior) -> None:
         super().__init__(model)
-        if model.net_config.factors != "param":
-            raise ValueError(f"reward-posterior: RMA's factors must be the task and C_H ('param'), got {model.net_config.factors!r}")
+        _check_param_factors(model)
         self.posterior = posterior
-        self._actions: tuple[np.ndarray, np.ndarray] | None = None  #: the last step's (human, robot) actions
-        self._reward: np.ndarray | None = None  #: the last step's reward
+        self.evidence = PosteriorEvidence(posterior)
         self._factors: np.ndarray | None = None  #: the factors of the last ``act``
 
     def reset(self, num_envs: int) -> None:
         super().reset(num_envs)
-        self.posterior.reset(num_envs)
-        self._actions = self._reward = self._factors = None
+        self.evidence.reset(num_envs)
+        self._factors = None
 
     def start_episode(self, new_human: np.ndarray) -> None:  # the task and the person change with the episode
         self.reset(len(new_human))
 
     def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
         super().observe(human_action, robot_action)
-        self._actions, self._reward = (np.asarray(human_action), np.asarray(robot_action)), None
+        self.evidence.actions(human_action, robot_action)
 
     def observe_reward(self, reward: np.ndarray) -> None:
         super().observe_reward(reward)
-        self._reward = np.asarray(reward)
+        self.evidence.reward(reward)
 
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         if observation.shape[0] != len(self.posterior.steps):
             self.reset(observation.shape[0])
-        if self._actions is not None and self._reward is not None:  # a step without its reward adds nothing
-            self.posterior.update(observation, *self._actions, self._reward)
-        self._actions = self._reward = None
+        factors = self.evidence.factors(observation)
         inputs = super()._inputs(observation)
-        self._factors = self.posterior.factors()
-        self.inputs = (*inputs, torch.as_tensor(self._factors, dtype=torch.float32))
+        self._factors = factors.numpy()
+        self.inputs = (*inputs, factors)
         return self.inputs
 
     def latent(self) -> np.ndarray | None:
@@ -196,6 +227,39 @@ class RewardPosteriorTeacher(TrainedPolicy):
         task = self._factors[:, :-1]
         length = np.clip(np.linalg.norm(task[:, -2:], axis=-1, keepdims=True), 1e-6, 1.0)  # the task's (cos, sin)
         return np.concatenate((task, np.sqrt(-2.0 * np.log(length))), axis=-1).astype(np.float32)
+
+
+class PosteriorSamplingRobot(SamplingRobot):
+    """The training rollout's robot with ``reward_in_training``: it samples as every learner's does, acting on the
+    posterior's factors of each step (fed by :class:`PosteriorEvidence`), which its batch keeps as ``factors``."""
+
+    def __init__(self, model: Any, posterior: RewardPosterior) -> None:
+        _check_param_factors(model)
+        self.evidence = PosteriorEvidence(posterior)
+        super().__init__(model)
+
+    def reset(self, num_envs: int) -> None:
+        super().reset(num_envs)
+        self.evidence.reset(num_envs)
+
+    def start_episode(self, new_human: np.ndarray) -> None:
+        super().start_episode(new_human)
+        self.evidence.reset(len(new_human))
+
+    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
+        super().observe(human_action, robot_action)
+        self.evidence.actions(human_action, robot_action)
+
+    def observe_reward(self, reward: np.ndarray) -> None:
+        super().observe_reward(reward)
+        self.evidence.reward(reward)
+
+    def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
+        if observation.shape[0] != len(self.evidence.posterior.steps):
+            self.reset(observation.shape[0])
+        factors = self.evidence.factors(observation)
+        self.inputs = (*TrainedPolicy._inputs(self, observation), factors)  # not the env's privileged factors
+        return self.inputs
 
 
 @register_learner
@@ -220,10 +284,17 @@ class RewardPosteriorLearner(RMATeacher):
         model_file = os.path.join(run_dir, REWARD_MODEL)
         os.makedirs(run_dir, exist_ok=True)
         write_json_atomic(model_file, {"env_id": population.env_id, "parameters": _json_parameters(parameters)})
+        self._training_run_dir = run_dir  # where sampling_robot finds the reward model
         teacher = super().train(population, run_dir)
         return self._policy(teacher.model, run_dir)
 
-    def _policy(self, model: Any, run_dir: str) -> RewardPosteriorTeacher:
+    def sampling_robot(self, model: Any) -> SamplingRobot:
+        if not self.config.reward_in_training:
+            return super().sampling_robot(model)
+        return PosteriorSamplingRobot(model, self._posterior(self._training_run_dir))
+
+    def _posterior(self, run_dir: str) -> RewardPosterior:
+        """The posterior of the env's reward model saved in ``run_dir``."""
         model_file = os.path.join(run_dir, REWARD_MODEL)
         if not os.path.exists(model_file):
             raise ValueError(f"{run_dir}: the env's reward model ({REWARD_MODEL}) has not been saved; train the run to the end")
@@ -234,10 +305,11 @@ class RewardPosteriorLearner(RMATeacher):
         except (OSError, ValueError, KeyError, TypeError) as err:
             raise ValueError(f"{model_file}: unreadable reward model ({err}); expected {{'env_id': ..., 'parameters': {{...}}}}") from None
         c = self.config
-        posterior = RewardPosterior(reward_env_class(env_id), parameters, tasks=c.reward_tasks,
-                                    penalties=c.reward_penalties, penalty_max=c.reward_penalty_max, sigma=c.reward_sigma,
-                                    outlier=c.reward_outlier)
-        return RewardPosteriorTeacher(model, posterior)
+        return RewardPosterior(reward_env_class(env_id), parameters, tasks=c.reward_tasks, penalties=c.reward_penalties,
+                               penalty_max=c.reward_penalty_max, sigma=c.reward_sigma, outlier=c.reward_outlier)
+
+    def _policy(self, model: Any, run_dir: str) -> RewardPosteriorTeacher:
+        return RewardPosteriorTeacher(model, self._posterior(run_dir))
 
     @classmethod
     def load(cls, run_dir: str) -> RewardPosteriorTeacher:
