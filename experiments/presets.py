@@ -187,6 +187,9 @@ PRESETS = {
                   # candidate 22: 21b with phase 1 trained on the posterior it reads (as deployed), not the true task
                   "reward-posterior-m32-partners-s2-rt": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
                                                                                "reward_sigma": 0.002, "reward_in_training": True}),
+                  # candidate 23: 21b acting on the posterior's mode (a task it trained on), not its mean
+                  "reward-posterior-m32-partners-s2-mode": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
+                                                                                 "reward_sigma": 0.002, "reward_estimate": "mode"}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -260,6 +263,7 @@ PRESETS = {
                        "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners", "rma-teacher-m32-partners",
                        "reward-posterior-m32-partners", "reward-posterior-m32-partners-s2",
                        "reward-posterior-m32-partners-s2-i80", "reward-posterior-m32-partners-s2-rt",
+                       "reward-posterior-m32-partners-s2-mode",
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),

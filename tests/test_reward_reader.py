@@ -75,6 +75,21 @@ def test_one_step_of_the_posterior_worked_out_by_hand():
     assert far.log_weights[0, 0, 0] == -8.0 and far.log_weights[0, 0, 1] == pytest.approx(0.0, abs=1e-9)  # the floor, the fit
 
 
+
+def test_the_mode_is_a_task_value_where_a_spread_posterior_s_mean_is_none():
+    posterior = RewardPosterior(REACHER, PARAMETERS, tasks=4, penalties=3, penalty_max=2.0, estimate="mode")
+    posterior.reset(2)
+    tasks = posterior.tasks  # goals at 0, 90, 180 and 270 degrees: their (cos, sin) mean is (0, 0), no goal at all
+    posterior.log_weights[0] = np.log([[1, 1, 1], [2, 2, 2], [1, 1, 1], [2.5, 1, 1]])  # marginals 3, 6, 3, 4.5: goal 1
+    posterior.log_weights[1] = np.log([[1, 1, 1]] * 4)  # uniform: the first goal (a tie), C_H's mean
+    np.testing.assert_allclose(posterior.factors(), [[*tasks[1], (1.0 * 5 + 2.0 * 5) / 16.5],  # C_H 0, 1, 2 weigh 6.5, 5, 5
+                                                     [*tasks[0], 1.0]], atol=1e-6)
+    mean = RewardPosterior(REACHER, PARAMETERS, tasks=4, penalties=3, penalty_max=2.0)
+    mean.reset(1)
+    np.testing.assert_allclose(mean.factors()[0, :2], 0.0, atol=1e-6)  # the uniform posterior's mean goal: the centre
+    with pytest.raises(ValueError, match="estimate expected 'mean' or 'mode', got 'median'"):
+        RewardPosterior(REACHER, PARAMETERS, tasks=4, estimate="median")
+
 def _follow_a_stranger(goal_angle: float, penalty: float, scenes: int = 1, steps: int = 25):
     """A real reacher episode with a person who pushes 60 degrees off the line to the goal (a convention no population
     has) and a robot that reaches for the person; each scene's posterior after ``steps`` steps."""

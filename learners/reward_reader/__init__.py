@@ -65,7 +65,11 @@ class RewardPosteriorKnobs:
     reward_outlier: float = knob(8.0, low=0, low_open=True)  #: the most log weight one step can take from a hypothesis
     #: phase 1 acts on the posterior's factors, read from the training rollout's rewards as at deployment, instead of
     #: the true task and C_H (the policy learns to act while it reads; each training step pays for the posterior)
-    reward_in_training: bool = False
+    reward_in_training: bool = knob(False, choices=(False, True))
+    #: the task the policy acts on: the posterior's ``mean`` task vector, or its ``mode`` (the task value of the largest
+    #: marginal weight: always a task the policy trained on, where a spread posterior's mean may be none, e.g. an itch
+    #: inside the arm); C_H is the posterior mean either way
+    reward_estimate: str = knob("mean", choices=("mean", "mode"))
 
 
 @dataclasses.dataclass
@@ -95,8 +99,10 @@ class RewardPosterior:
     depend on its batch."""
 
     def __init__(self, env_class: type, parameters: dict[str, Any], *, tasks: int = 360, penalties: int = 101,
-                 penalty_max: float = 10.0, sigma: float = 0.005, outlier: float = 8.0) -> None:
-        self.env_class, self.parameters = env_class, dict(parameters)
+                 penalty_max: float = 10.0, sigma: float = 0.005, outlier: float = 8.0, estimate: str = "mean") -> None:
+        if estimate not in ("mean", "mode"):
+            raise ValueError(f"reward posterior: estimate expected 'mean' or 'mode', got {estimate!r}")
+        self.env_class, self.parameters, self.estimate = env_class, dict(parameters), estimate
         task_vectors, blocks = env_class.task_hypotheses(tasks)
         self.tasks = np.asarray(task_vectors, dtype=np.float64)  #: [K, task_dim]
         self.blocks = np.asarray(blocks, dtype=np.float64)  #: [K, task_obs_dim]
@@ -143,9 +149,12 @@ class RewardPosterior:
         return weights / weights.sum(axis=(1, 2), keepdims=True)
 
     def factors(self) -> np.ndarray:
-        """[B, task_dim + 1]: the posterior mean task vector and C_H (RMA's ``param`` factors)."""
+        """[B, task_dim + 1]: the posterior's task vector (its mean, or with ``estimate="mode"`` the task value of the
+        largest marginal weight, the first on a tie) and C_H's mean (RMA's ``param`` factors)."""
         weights = self.weights()
-        return np.concatenate((weights.sum(2) @ self.tasks, (weights.sum(1) @ self.penalties)[:, None]), axis=-1)
+        marginal = weights.sum(2)  # [B, K]
+        task = marginal @ self.tasks if self.estimate == "mean" else self.tasks[marginal.argmax(1)]
+        return np.concatenate((task, (weights.sum(1) @ self.penalties)[:, None]), axis=-1)
 
 
 class PosteriorEvidence:
@@ -306,7 +315,8 @@ class RewardPosteriorLearner(RMATeacher):
             raise ValueError(f"{model_file}: unreadable reward model ({err}); expected {{'env_id': ..., 'parameters': {{...}}}}") from None
         c = self.config
         return RewardPosterior(reward_env_class(env_id), parameters, tasks=c.reward_tasks, penalties=c.reward_penalties,
-                               penalty_max=c.reward_penalty_max, sigma=c.reward_sigma, outlier=c.reward_outlier)
+                               penalty_max=c.reward_penalty_max, sigma=c.reward_sigma, outlier=c.reward_outlier,
+                               estimate=c.reward_estimate)
 
     def _policy(self, model: Any, run_dir: str) -> RewardPosteriorTeacher:
         return RewardPosteriorTeacher(model, self._posterior(run_dir))
