@@ -19,7 +19,9 @@ settle (the itch's scratch bonus, which depends on where the tool touches the sk
 :meth:`~assistive_marl.core.AssistiveEnv.task_bonus_of_hypotheses`) is weighed as earned or not, whichever fits,
 where the env says it was possible. The policy, RMA's phase 1 trained with the
 own draw's people on the true task and C_H (as ``rma-teacher`` trains it), acts on the posterior mean task vector
-and C_H. Before the first reward (the episode's first step) the posterior is uniform.
+and C_H (``reward_estimate="mode"``: the task value of the largest marginal weight, always one the policy trained on;
+``reward_in_training``: phase 1 trains on the posterior's factors too, fed by the training rollout's rewards as at
+deployment). Before the first reward (the episode's first step) the posterior is uniform.
 
 Nothing of the person's convention enters, so a person of another draw is read as the own people are, at held-out
 task values too. What it assumes: the deployment reports the shared reward, and the robot knows the reward's form
