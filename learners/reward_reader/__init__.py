@@ -67,7 +67,7 @@ class RewardPosteriorKnobs:
     reward_outlier: float = knob(8.0, low=0, low_open=True)  #: the most log weight one step can take from a hypothesis
     #: phase 1 acts on the posterior's factors, read from the training rollout's rewards as at deployment, instead of
     #: the true task and C_H (the policy learns to act while it reads; each training step pays for the posterior)
-    reward_in_training: bool = knob(False, choices=(False, True))
+    reward_in_training: bool = False
     #: the task the policy acts on: the posterior's ``mean`` task vector, or its ``mode`` (the task value of the largest
     #: marginal weight: always a task the policy trained on, where a spread posterior's mean may be none, e.g. an itch
     #: inside the arm); C_H is the posterior mean either way
