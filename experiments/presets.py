@@ -175,6 +175,8 @@ PRESETS = {
                   # conventions apart as it plays (the bound of a many-convention policy), and with its own people alone
                   "rma-teacher-m32-partners": ("rma-teacher", {"window": 32, "policy_memory": 64}),
                   "rma-teacher-m32": ("rma-teacher", {"window": 32, "policy_memory": 64}),
+                  # the many-convention bound with a wider policy (256 units for 100): is capacity what limits it?
+                  "rma-teacher-m32-partners-h256": ("rma-teacher", {"window": 32, "policy_memory": 64, "policy_hidden": 256}),
                   # candidate 21: those policies acting on the itch and C_H read from the shared reward (1152 itches: 1 cm apart)
                   "reward-posterior-m32-partners": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152}),
                   "reward-posterior-m32": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152}),
@@ -263,7 +265,7 @@ PRESETS = {
                        "conv-gate-a100", "conv-gate-c14", "reward-posterior-partners", "rma-teacher-partners", "rma-teacher-m32-partners",
                        "reward-posterior-m32-partners", "reward-posterior-m32-partners-s2",
                        "reward-posterior-m32-partners-s2-i80", "reward-posterior-m32-partners-s2-rt",
-                       "reward-posterior-m32-partners-s2-mode",
+                       "reward-posterior-m32-partners-s2-mode", "rma-teacher-m32-partners-h256",
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
