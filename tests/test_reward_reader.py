@@ -247,5 +247,6 @@ def test_phase_one_trains_on_the_posterior_it_reads_only_with_reward_in_training
         posterior.update(batch["next_observation"][:, t].numpy(), batch["human_action"][:, t].numpy(),
                          batch["action"][:, t].numpy(), batch["reward"][:, t, 0].numpy())
         assert np.allclose(factors[:, t + 1].numpy(), posterior.factors(), atol=1e-3)  # the batch keeps float32 evidence
-    goal_error = np.abs(np.arctan2(factors[:, -1, 1], factors[:, -1, 0]) - np.arctan2(truth[:, 1], truth[:, 0]))
+    last, truth = factors[:, -1].numpy(), truth.numpy()
+    goal_error = np.abs(np.arctan2(last[:, 1], last[:, 0]) - np.arctan2(truth[:, 1], truth[:, 0]))
     assert (np.minimum(goal_error, 2 * np.pi - goal_error) < np.radians(10)).all()  # and it read the goal by the end
