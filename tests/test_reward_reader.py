@@ -75,7 +75,6 @@ def test_one_step_of_the_posterior_worked_out_by_hand():
     assert far.log_weights[0, 0, 0] == -8.0 and far.log_weights[0, 0, 1] == pytest.approx(0.0, abs=1e-9)  # the floor, the fit
 
 
-
 def test_the_mode_is_a_task_value_where_a_spread_posterior_s_mean_is_none():
     posterior = RewardPosterior(REACHER, PARAMETERS, tasks=4, penalties=3, penalty_max=2.0, estimate="mode")
     posterior.reset(2)
@@ -89,6 +88,7 @@ def test_the_mode_is_a_task_value_where_a_spread_posterior_s_mean_is_none():
     np.testing.assert_allclose(mean.factors()[0, :2], 0.0, atol=1e-6)  # the uniform posterior's mean goal: the centre
     with pytest.raises(ValueError, match="estimate expected 'mean' or 'mode', got 'median'"):
         RewardPosterior(REACHER, PARAMETERS, tasks=4, estimate="median")
+
 
 def _follow_a_stranger(goal_angle: float, penalty: float, scenes: int = 1, steps: int = 25):
     """A real reacher episode with a person who pushes 60 degrees off the line to the goal (a convention no population
@@ -229,7 +229,7 @@ def test_phase_one_trains_on_the_posterior_it_reads_only_with_reward_in_training
     learner.train(population, str(tmp_path / "run"))  # writes the reward model the training robot reads
     pool, model, _, _ = training_setup(learner, population)
     try:
-        robot = learner.sampling_robot(model)
+        robot = learner.sampling_robot(model, str(tmp_path / "run"))
         batch = collect(pool, robot, 7, 0.99, 0.95)
         truth = model.factors(pool.env.privileged())
     finally:

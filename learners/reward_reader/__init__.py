@@ -49,8 +49,8 @@ from learners.policy import SamplingRobot, TrainedPolicy
 from learners.rl.knobs import knob
 from learners.rma import RMAConfig, RMATeacher
 
-__all__ = ["REWARD_MODEL", "PosteriorEvidence", "PosteriorSamplingRobot", "RewardPosterior", "RewardPosteriorConfig", "RewardPosteriorLearner", "RewardPosteriorTeacher",
-           "reward_env_class"]
+__all__ = ["REWARD_MODEL", "PosteriorEvidence", "PosteriorSamplingRobot", "RewardPosterior", "RewardPosteriorConfig",
+           "RewardPosteriorLearner", "RewardPosteriorTeacher", "reward_env_class"]
 
 REWARD_MODEL = "reward-model.json"  #: in the run directory: the env id and its parameters, written before the policy's last file
 
@@ -179,55 +179,56 @@ class PosteriorEvidence:
         self._reward = np.asarray(reward)
 
     def factors(self, observation: np.ndarray) -> torch.Tensor:
-        """[B, task_dim + 1] float32: the posterior's mean task and C_H, once the last step's evidence is in (a step
-        without its reward adds nothing)."""
+        """[B, task_dim + 1] float32: the posterior's factors (:meth:`RewardPosterior.factors`), once the last step's
+        evidence is in (a step without its reward adds nothing)."""
         if self._actions is not None and self._reward is not None:
             self.posterior.update(observation, *self._actions, self._reward)
         self._actions = self._reward = None
         return torch.as_tensor(self.posterior.factors(), dtype=torch.float32)
 
 
-def _check_param_factors(model: Any) -> None:
-    if model.net_config.factors != "param":
-        raise ValueError(f"reward-posterior: RMA's factors must be the task and C_H ('param'), got {model.net_config.factors!r}")
-
-
-class RewardPosteriorTeacher(TrainedPolicy):
-    """RMA's phase-1 policy acting on a :class:`RewardPosterior`'s factors (fed by :class:`PosteriorEvidence`)."""
-
-    latent_name = "task read from the reward, its spread"
+class _PosteriorFed:
+    """What both robots acting on the posterior share (placed before their policy class): each step's evidence to a
+    :class:`PosteriorEvidence`, and the model's inputs (history window, observation) with the posterior's factors in
+    place of the env's privileged ones. A new episode is a new task and person: everything is reset."""
 
     def __init__(self, model: Any, posterior: RewardPosterior) -> None:
-        super().__init__(model)
-        _check_param_factors(model)
+        if model.net_config.factors != "param":
+            raise ValueError(f"reward-posterior: RMA's factors must be the task and C_H ('param'), got {model.net_config.factors!r}")
         self.posterior = posterior
         self.evidence = PosteriorEvidence(posterior)
         self._factors: np.ndarray | None = None  #: the factors of the last ``act``
+        super().__init__(model)  # type: ignore[call-arg]
 
     def reset(self, num_envs: int) -> None:
-        super().reset(num_envs)
+        super().reset(num_envs)  # type: ignore[misc]
         self.evidence.reset(num_envs)
         self._factors = None
 
-    def start_episode(self, new_human: np.ndarray) -> None:  # the task and the person change with the episode
+    def start_episode(self, new_human: np.ndarray) -> None:
         self.reset(len(new_human))
 
     def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        super().observe(human_action, robot_action)
+        super().observe(human_action, robot_action)  # type: ignore[misc]
         self.evidence.actions(human_action, robot_action)
 
     def observe_reward(self, reward: np.ndarray) -> None:
-        super().observe_reward(reward)
+        super().observe_reward(reward)  # type: ignore[misc]
         self.evidence.reward(reward)
 
     def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
         if observation.shape[0] != len(self.posterior.steps):
             self.reset(observation.shape[0])
         factors = self.evidence.factors(observation)
-        inputs = super()._inputs(observation)
         self._factors = factors.numpy()
-        self.inputs = (*inputs, factors)
+        self.inputs = (*TrainedPolicy._inputs(self, observation), factors)  # type: ignore[arg-type]
         return self.inputs
+
+
+class RewardPosteriorTeacher(_PosteriorFed, TrainedPolicy):
+    """RMA's phase-1 policy acting on a :class:`RewardPosterior`'s factors (fed by :class:`PosteriorEvidence`)."""
+
+    latent_name = "task read from the reward, its spread"
 
     def latent(self) -> np.ndarray | None:
         """[B, task_dim + 1]: the posterior mean task vector and the circular spread of its angle (rad; sqrt(-2 ln R),
@@ -240,37 +241,9 @@ class RewardPosteriorTeacher(TrainedPolicy):
         return np.concatenate((task, np.sqrt(-2.0 * np.log(length))), axis=-1).astype(np.float32)
 
 
-class PosteriorSamplingRobot(SamplingRobot):
+class PosteriorSamplingRobot(_PosteriorFed, SamplingRobot):
     """The training rollout's robot with ``reward_in_training``: it samples as every learner's does, acting on the
-    posterior's factors of each step (fed by :class:`PosteriorEvidence`), which its batch keeps as ``factors``."""
-
-    def __init__(self, model: Any, posterior: RewardPosterior) -> None:
-        _check_param_factors(model)
-        self.evidence = PosteriorEvidence(posterior)
-        super().__init__(model)
-
-    def reset(self, num_envs: int) -> None:
-        super().reset(num_envs)
-        self.evidence.reset(num_envs)
-
-    def start_episode(self, new_human: np.ndarray) -> None:
-        super().start_episode(new_human)
-        self.evidence.reset(len(new_human))
-
-    def observe(self, human_action: np.ndarray, robot_action: np.ndarray) -> None:
-        super().observe(human_action, robot_action)
-        self.evidence.actions(human_action, robot_action)
-
-    def observe_reward(self, reward: np.ndarray) -> None:
-        super().observe_reward(reward)
-        self.evidence.reward(reward)
-
-    def _inputs(self, observation: np.ndarray) -> tuple[torch.Tensor, ...]:
-        if observation.shape[0] != len(self.evidence.posterior.steps):
-            self.reset(observation.shape[0])
-        factors = self.evidence.factors(observation)
-        self.inputs = (*TrainedPolicy._inputs(self, observation), factors)  # not the env's privileged factors
-        return self.inputs
+    posterior's factors of each step, which its batch keeps as ``factors`` (not the env's privileged ones)."""
 
 
 @register_learner
@@ -296,13 +269,24 @@ class RewardPosteriorLearner(RMATeacher):
         os.makedirs(run_dir, exist_ok=True)
         write_json_atomic(model_file, {"env_id": population.env_id, "parameters": _json_parameters(parameters)})
         self._training_run_dir = run_dir  # where sampling_robot finds the reward model
-        teacher = super().train(population, run_dir)
+        try:
+            teacher = super().train(population, run_dir)
+        finally:
+            self._training_run_dir = None
         return self._policy(teacher.model, run_dir)
 
-    def sampling_robot(self, model: Any) -> SamplingRobot:
+    _training_run_dir: str | None = None  #: the run being trained (its reward model feeds the training robot)
+
+    def sampling_robot(self, model: Any, run_dir: str | None = None) -> SamplingRobot:
+        """With ``reward_in_training``, a robot acting on the posterior of ``run_dir``'s reward model (the run being
+        trained by default)."""
         if not self.config.reward_in_training:
             return super().sampling_robot(model)
-        return PosteriorSamplingRobot(model, self._posterior(self._training_run_dir))
+        run_dir = run_dir or self._training_run_dir
+        if run_dir is None:
+            raise ValueError("reward-posterior: reward_in_training reads the run's reward model; name the run directory "
+                             "(sampling_robot(model, run_dir)) or train the learner")
+        return PosteriorSamplingRobot(model, self._posterior(run_dir))
 
     def _posterior(self, run_dir: str) -> RewardPosterior:
         """The posterior of the env's reward model saved in ``run_dir``."""
