@@ -1,7 +1,7 @@
 """Robot-only views of an env whose human is a frozen population member.
 
 :class:`FrozenHumanVectorEnv` steps B scenes; at every episode start each scene draws a member of
-the chosen split (uniformly, with the env's own RNG), resets with that member's condition, and the
+the chosen split (uniformly, or by ``member_weight``, with the env's own RNG), resets with that member's condition, and the
 member's frozen human acts inside ``step``. Only the robot's side shows: its observation (without
 the task, as a deployed robot would see), the shared reward, dones, and infos with the privileged
 extras a learner may use in training: the task vector, the member index, and the member's expert
@@ -26,7 +26,9 @@ The expert's action is computed only where it is asked for: ``expert_labels=True
 step's infos (the DAgger label of training); otherwise :meth:`expert_actions` computes it on demand
 (the expert reference robot), and evaluations of other robots never query the experts. With a
 ``label_weight`` (member -> weight), each step's infos carry ``expert_weight`` [B] beside the labels:
-how much each scene's label counts in the BC loss (the trainer's ``partner_bc``).
+how much each scene's label counts in the BC loss (the trainer's ``partner_bc``). With a
+``member_weight`` (member -> weight), a scene draws its member in proportion to it (the trainer's
+``partner_scenes``); without one, uniformly (the same draws as ever).
 
 :class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
 (``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
@@ -60,7 +62,8 @@ class FrozenHumanVectorEnv:
 
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
                  members: Sequence[Any] | None = None, episodes_per_member: int = 1, expert_labels: bool = True,
-                 label_weight: Callable[[Any], float] | None = None, vector: VectorEnv | None = None) -> None:
+                 label_weight: Callable[[Any], float] | None = None, member_weight: Callable[[Any], float] | None = None,
+                 vector: VectorEnv | None = None) -> None:
         if isinstance(episodes_per_member, bool) or not isinstance(episodes_per_member, int) or episodes_per_member < 1:
             raise ValueError(f"episodes_per_member: expected a positive int, got {episodes_per_member!r}")
         self.episodes_per_member = episodes_per_member
@@ -68,6 +71,8 @@ class FrozenHumanVectorEnv:
         self.members = list(members) if members is not None else population.members(split)
         if not self.members:
             raise ValueError(f"population has no {split!r} members")
+        #: each member's chance of being drawn at a scene's reset; None: uniform (``rng.integers``, as before the knob)
+        self.member_probabilities = None if member_weight is None else _probabilities(member_weight, self.members)
         env_kwargs = dict(getattr(population.spec, "env_kwargs", {}) or {})
         # The scenes run with the task in the robot's observation, for the expert; the robot's view drops it.
         # ``vector``: scenes lent by another view (a chunk of a larger rollout), not closed here.
@@ -111,7 +116,8 @@ class FrozenHumanVectorEnv:
         scene_seeds = [0] * self.num_envs
         for j in np.flatnonzero(which):  # member first, then the reset seed: both always drawn
             rng = generator(self._base, "scene", int(self.keys[j]), int(self._episodes[j]))
-            draws[j] = rng.integers(len(self.members))
+            p = self.member_probabilities
+            draws[j] = rng.integers(len(self.members)) if p is None else rng.choice(len(self.members), p=p)
             scene_seeds[j] = int(rng.integers(2**31))
         self._episodes = np.where(which, self._episodes + 1, self._episodes)
         first = self._episodes_left < 0  # never reset yet
@@ -266,3 +272,15 @@ class RobotGymEnv(gymnasium.Env):
 
 def _first(info: dict[str, Any]) -> dict[str, Any]:
     return {k: v[0] for k, v in info.items()}
+
+
+def _probabilities(member_weight: Callable[[Any], float], members: Sequence[Any]) -> np.ndarray:
+    """Each member's weight over their sum; a weight that is not finite and >= 0, or a sum of 0, is refused."""
+    weights = np.array([float(member_weight(m)) for m in members], np.float64)
+    bad = np.flatnonzero(~np.isfinite(weights) | (weights < 0))
+    if bad.size:
+        raise ValueError(f"member_weight: expected a finite weight >= 0 for every member, got {weights[bad[0]]} for "
+                         f"member {getattr(members[bad[0]], 'id', bad[0])!r}")
+    if weights.sum() <= 0:
+        raise ValueError(f"member_weight: expected a positive weight for at least one of the {len(members)} members, got all 0")
+    return weights / weights.sum()

@@ -60,7 +60,7 @@ from learners.rl.ppo import ppo_update
 from learners.rl.ppo_config import PPOConfig
 from learners.rollout import ScenePool, play_episode
 
-__all__ = ["TrainedLearner", "TrainerConfig", "TrainingHooks", "collect", "copy_training", "partner_label_weight", "train_robot",
+__all__ = ["TrainedLearner", "TrainerConfig", "TrainingHooks", "collect", "copy_training", "partner_weight", "train_robot",
            "training_setup", "update"]
 
 logger = logging.getLogger(__name__)
@@ -80,6 +80,9 @@ class TrainerConfig(LearnerConfig, PPOConfig):
     #: weight of a partner draw's scenes in the BC loss (a population union's people beyond the learner's own
     #: population); 0: partners teach by reward only, the own draw's experts stay the only labels
     partner_bc: float = knob(1.0, low=0)
+    #: weight of a partner draw's member when a training rollout draws each scene's person, against 1 for an own
+    #: member; 1: every member alike (the default), below 1 the own draw's people get more of the scenes
+    partner_scenes: float = knob(1.0, low=0)
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
 
 
@@ -155,20 +158,22 @@ def update(loss: LossModule, batch: TensorDict, optimizer: torch.optim.Optimizer
 def training_pool(population: HumanPopulation, config: TrainerConfig) -> ScenePool:
     """The train humans' scenes of a training rollout: ``config.num_envs`` of them, played in chunks under
     the scene budget (one chunk for learners with memory across episodes, whose scenes carry it). Expert
-    labels only where the loss reads them (``lambda_bc`` > 0), weighted by :func:`partner_label_weight`."""
+    labels only where the loss reads them (``lambda_bc`` > 0); the labels weighted and the people drawn by
+    :func:`partner_weight` (``partner_bc``, ``partner_scenes``)."""
     interactions = getattr(config, "interactions", 1)  # declared by the learners with memory across episodes
     budget = config.num_envs if interactions > 1 else None
     return ScenePool(population, "train", config.num_envs, budget=budget, seed=config.seed, episodes_per_member=interactions,
-                     expert_labels=config.lambda_bc > 0, label_weight=partner_label_weight(population, config.partner_bc))
+                     expert_labels=config.lambda_bc > 0, label_weight=partner_weight(population, config.partner_bc),
+                     member_weight=partner_weight(population, config.partner_scenes))
 
 
-def partner_label_weight(population: HumanPopulation, partner_bc: float) -> Callable[[Any], float] | None:
-    """Each member's weight in the BC loss: ``partner_bc`` for a partner draw's person, 1 for the own
-    draw's; None (every label counts 1, the unweighted mean) at 1 or without partners."""
+def partner_weight(population: HumanPopulation, weight: float) -> Callable[[Any], float] | None:
+    """Each member's weight (in the BC loss, or in a rollout's draw of people): ``weight`` for a partner
+    draw's person, 1 for the own draw's; None (every member alike) at 1 or without partners."""
     is_partner = getattr(population, "is_partner", None)
-    if partner_bc == 1 or is_partner is None:
+    if weight == 1 or is_partner is None:
         return None
-    return lambda member: partner_bc if is_partner(member) else 1.0
+    return lambda member: weight if is_partner(member) else 1.0
 
 
 def training_setup(learner: TrainedLearner, population: HumanPopulation

@@ -150,14 +150,14 @@ def test_the_bc_loss_weighs_each_label_by_its_weight():
 
 def test_partner_bc_weighs_only_the_partner_draws_labels(mini_archive):
     from learners.frozen import FrozenHumanVectorEnv
-    from learners.trainer import partner_label_weight
+    from learners.trainer import partner_weight
     from populations.archive import Population
 
     union = PopulationUnion([_Draw(0), _Draw(1)])
-    weight = partner_label_weight(union, 0.25)
+    weight = partner_weight(union, 0.25)
     assert [weight(m) for m in union.members()] == [1.0, 1.0, 0.25, 0.25]
-    assert partner_label_weight(union, 1.0) is None  # the default: the unweighted mean, as before the knob
-    assert partner_label_weight(_Draw(0), 0.0) is None  # no partners: nothing to weigh
+    assert partner_weight(union, 1.0) is None  # the default: the unweighted mean, as before the knob
+    assert partner_weight(_Draw(0), 0.0) is None  # no partners: nothing to weigh
 
     population = Population.load(mini_archive)
     members = population.members("train")
@@ -174,6 +174,45 @@ def test_partner_bc_weighs_only_the_partner_draws_labels(mini_archive):
         assert "expert_weight" not in plain.reset(seed=0)[1]
     finally:
         plain.close()
+
+
+def test_partner_scenes_draws_the_people_in_proportion_to_their_weight(mini_archive):
+    from assistive_marl.randomness import check_seed, generator
+    from learners.api import make_config
+    from learners.frozen import FrozenHumanVectorEnv
+    from learners.trainer import training_pool
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    union = PopulationUnion([population, RenamedDraw(population, "p")])
+    own = len(population.members("train"))
+    tiny = {"num_envs": 4, "seed": 3}
+    pool = training_pool(union, make_config("mlp", tiny))  # the default: every member alike, the uniform draws as ever
+    try:
+        assert pool.env.member_probabilities is None
+    finally:
+        pool.close()
+    pool = training_pool(union, make_config("mlp", {**tiny, "partner_scenes": 0.25}))
+    try:  # by hand: own members weigh 1, partners 0.25, so each own member gets 1 / (1.25 own) of the draws
+        expected = [1 / (1.25 * own)] * own + [0.25 / (1.25 * own)] * own
+        assert pool.env.member_probabilities == pytest.approx(expected)
+        env = pool.env
+        _, info = env.reset(seed=5)
+        for j in range(env.num_envs):  # each scene's member is its keyed generator's weighted choice
+            rng = generator(check_seed(5), "scene", j, 0)
+            assert info["member"][j] == rng.choice(2 * own, p=env.member_probabilities)
+    finally:
+        pool.close()
+    env = FrozenHumanVectorEnv(union, "train", 4, seed=0, member_weight=lambda m: float(not union.is_partner(m)))
+    try:  # partners at weight 0: no partner is ever drawn
+        drawn = {int(i) for _ in range(10) for i in env.reset()[1]["member"]}
+        assert drawn and max(drawn) < own
+    finally:
+        env.close()
+    for weight, match in ((lambda m: -1.0, "finite weight >= 0"), (lambda m: float("nan"), "finite weight >= 0"),
+                          (lambda m: 0.0, "positive weight for at least one")):
+        with pytest.raises(ValueError, match=match):
+            FrozenHumanVectorEnv(union, "train", 2, member_weight=weight)
 
 
 def test_partner_bc_zero_trains_the_partner_scenes_by_reward_only(mini_archive, tmp_path):
