@@ -192,10 +192,11 @@ PRESETS = {
                   # candidate 23: 21b acting on the posterior's mode (a task it trained on), not its mean
                   "reward-posterior-m32-partners-s2-mode": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
                                                                                  "reward_sigma": 0.002, "reward_estimate": "mode"}),
-                  # candidate 24: 21b with its own draw's people a fifth, a quarter, or half, of phase 1's scenes (a ninth by default)
+                  # candidate 24: 21b with its own draw's people a fifth, a quarter, or half, of phase 1's scenes (a ninth by default);
+                  # own11 (0.99: a ninth to 0.001) is 21b's share drawn by the weighted path, a control of the scene draws' noise
                   **{f"reward-posterior-m32-partners-s2-own{share}": ("reward-posterior", {
                       "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
-                     for share, weight in ((20, 0.5), (25, 0.375), (50, 0.125))},
+                     for share, weight in ((11, 0.99), (20, 0.5), (25, 0.375), (50, 0.125))},
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -270,7 +271,8 @@ PRESETS = {
                        "reward-posterior-m32-partners", "reward-posterior-m32-partners-s2",
                        "reward-posterior-m32-partners-s2-i80", "reward-posterior-m32-partners-s2-rt",
                        "reward-posterior-m32-partners-s2-mode", "rma-teacher-m32-partners-h256",
-                       "reward-posterior-m32-partners-s2-own20", "reward-posterior-m32-partners-s2-own25",
+                       "reward-posterior-m32-partners-s2-own11", "reward-posterior-m32-partners-s2-own20",
+                       "reward-posterior-m32-partners-s2-own25",
                        "reward-posterior-m32-partners-s2-own50",
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
