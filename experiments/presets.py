@@ -102,6 +102,9 @@ class Preset:
 STANDARD_SPECS = ("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")  # reacher-far: its split passes the margin rule per run
 #: the protocol's settings with headroom (docs/protocol.md: itch D1's seeds spread too far, nothing learns D3)
 PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
+# candidate 24's rows: the own draw's share of phase 1's scenes (percent) -> ``partner_scenes`` with 9 training draws;
+# 11 (0.99: a ninth to 0.001) is the default share drawn by the weighted path, a control of the scene draws' noise
+_OWN_SHARE_ROWS = {11: 0.99, 20: 0.5, 25: 0.375, 50: 0.125}
 
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
@@ -192,11 +195,10 @@ PRESETS = {
                   # candidate 23: 21b acting on the posterior's mode (a task it trained on), not its mean
                   "reward-posterior-m32-partners-s2-mode": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
                                                                                  "reward_sigma": 0.002, "reward_estimate": "mode"}),
-                  # candidate 24: 21b with its own draw's people a fifth, a quarter, or half, of phase 1's scenes (a ninth by default);
-                  # own11 (0.99: a ninth to 0.001) is 21b's share drawn by the weighted path, a control of the scene draws' noise
+                  # candidate 24: 21b with its own draw's people a fifth, a quarter, or half, of phase 1's scenes (a ninth by default)
                   **{f"reward-posterior-m32-partners-s2-own{share}": ("reward-posterior", {
                       "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
-                     for share, weight in ((11, 0.99), (20, 0.5), (25, 0.375), (50, 0.125))},
+                     for share, weight in _OWN_SHARE_ROWS.items()},
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -271,9 +273,7 @@ PRESETS = {
                        "reward-posterior-m32-partners", "reward-posterior-m32-partners-s2",
                        "reward-posterior-m32-partners-s2-i80", "reward-posterior-m32-partners-s2-rt",
                        "reward-posterior-m32-partners-s2-mode", "rma-teacher-m32-partners-h256",
-                       "reward-posterior-m32-partners-s2-own11", "reward-posterior-m32-partners-s2-own20",
-                       "reward-posterior-m32-partners-s2-own25",
-                       "reward-posterior-m32-partners-s2-own50",
+                       *(f"reward-posterior-m32-partners-s2-own{share}" for share in _OWN_SHARE_ROWS),
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),

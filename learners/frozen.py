@@ -114,9 +114,9 @@ class FrozenHumanVectorEnv:
         which = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
         draws = np.zeros(self.num_envs, dtype=np.int64)
         scene_seeds = [0] * self.num_envs
+        p = self.member_probabilities
         for j in np.flatnonzero(which):  # member first, then the reset seed: both always drawn
             rng = generator(self._base, "scene", int(self.keys[j]), int(self._episodes[j]))
-            p = self.member_probabilities
             draws[j] = rng.integers(len(self.members)) if p is None else rng.choice(len(self.members), p=p)
             scene_seeds[j] = int(rng.integers(2**31))
         self._episodes = np.where(which, self._episodes + 1, self._episodes)

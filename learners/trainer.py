@@ -81,7 +81,8 @@ class TrainerConfig(LearnerConfig, PPOConfig):
     #: population); 0: partners teach by reward only, the own draw's experts stay the only labels
     partner_bc: float = knob(1.0, low=0)
     #: weight of a partner draw's member when a training rollout draws each scene's person, against 1 for an own
-    #: member; 1: every member alike (the default), below 1 the own draw's people get more of the scenes
+    #: member; 1: every member alike (the default), below 1 the own draw's people get more of the scenes (the
+    #: training rollouts only: RMA's adapter fitting still draws every member alike, the gates' data assign theirs)
     partner_scenes: float = knob(1.0, low=0)
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
 
