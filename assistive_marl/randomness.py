@@ -30,6 +30,8 @@ purpose                key                         draws
 ``scene``              (scene key, episode)        a scene's member draw, then its reset seed
 ``policy-noise``       (scene key, episode)        a sampling policy's noise for one episode
 ``latent-offset``      (scene key, episode)        PALM's training latent offset for one episode
+``human-bias``         (scene key, episode)        the constant in a training human's action for one
+                                                   episode (the trainer's ``human_action_bias``)
 ``online-bias``        ()                          the rollout seed of the train-human episodes PALM's
                                                    online offset measures its bias on
 ``gate-data``          ()                          which partner people the gate's classifier data plays
@@ -56,7 +58,7 @@ PURPOSES = (
     "train-rollout", "evaluation", "adaptation-data", "adaptation-check", "adaptation-steps", "selection-train",
     "selection-eval", "selection-steps", "adapter-rollout", "adapter-batches", "pair-evaluation", "scene",
     "policy-noise", "latent-offset", "online-bias", "gate-data", "gate-rollout", "gate-batches", "transfer-scores",
-    "gate-calibration",
+    "gate-calibration", "human-bias",
 )
 
 #: a purpose's code in the spawn key: a hash of its name, so that adding a purpose moves no other stream

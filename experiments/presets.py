@@ -199,6 +199,13 @@ PRESETS = {
                   **{f"reward-posterior-m32-partners-s2-own{share}": ("reward-posterior", {
                       "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
                      for share, weight in _OWN_SHARE_ROWS.items()},
+                  # candidate 25: 21b and -own25 with each training episode's human biased (sigma 0.12: the spread of the
+                  # 10 itch D2 draws' humans' mean actions, docs/new-people-reward.md)
+                  "reward-posterior-m32-partners-s2-b12": ("reward-posterior", {
+                      "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "human_action_bias": 0.12}),
+                  "reward-posterior-m32-partners-s2-own25-b12": ("reward-posterior", {
+                      "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002,
+                      "partner_scenes": _OWN_SHARE_ROWS[25], "human_action_bias": 0.12}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -274,6 +281,7 @@ PRESETS = {
                        "reward-posterior-m32-partners-s2-i80", "reward-posterior-m32-partners-s2-rt",
                        "reward-posterior-m32-partners-s2-mode", "rma-teacher-m32-partners-h256",
                        *(f"reward-posterior-m32-partners-s2-own{share}" for share in _OWN_SHARE_ROWS),
+                       "reward-posterior-m32-partners-s2-b12", "reward-posterior-m32-partners-s2-own25-b12",
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),

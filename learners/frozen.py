@@ -28,7 +28,11 @@ step's infos (the DAgger label of training); otherwise :meth:`expert_actions` co
 ``label_weight`` (member -> weight), each step's infos carry ``expert_weight`` [B] beside the labels:
 how much each scene's label counts in the BC loss (the trainer's ``partner_bc``). With a
 ``member_weight`` (member -> weight), a scene draws its member in proportion to it (the trainer's
-``partner_scenes``); without one, uniformly (the same draws as ever).
+``partner_scenes``); without one, uniformly (the same draws as ever). With ``human_action_bias`` sigma > 0
+each scene's human acts with a constant added to its action for the episode (one N(0, sigma^2) per action
+dimension, drawn at the reset from the scene's keyed generator for that purpose, the sum clipped to [-1, 1]):
+a person who holds or moves the arm otherwise than the population's networks (the trainer's
+``human_action_bias``); the member draws and reset seeds are the same as without it.
 
 :class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
 (``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
@@ -63,7 +67,7 @@ class FrozenHumanVectorEnv:
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
                  members: Sequence[Any] | None = None, episodes_per_member: int = 1, expert_labels: bool = True,
                  label_weight: Callable[[Any], float] | None = None, member_weight: Callable[[Any], float] | None = None,
-                 vector: VectorEnv | None = None) -> None:
+                 human_action_bias: float = 0.0, vector: VectorEnv | None = None) -> None:
         if isinstance(episodes_per_member, bool) or not isinstance(episodes_per_member, int) or episodes_per_member < 1:
             raise ValueError(f"episodes_per_member: expected a positive int, got {episodes_per_member!r}")
         self.episodes_per_member = episodes_per_member
@@ -73,6 +77,10 @@ class FrozenHumanVectorEnv:
             raise ValueError(f"population has no {split!r} members")
         #: each member's chance of being drawn at a scene's reset; None: uniform (``rng.integers``, as before the knob)
         self.member_probabilities = None if member_weight is None else _probabilities(member_weight, self.members)
+        if isinstance(human_action_bias, bool) or not isinstance(human_action_bias, (int, float)) \
+                or not np.isfinite(human_action_bias) or human_action_bias < 0:
+            raise ValueError(f"human_action_bias: expected a finite float >= 0, got {human_action_bias!r}")
+        self.human_action_bias = float(human_action_bias)  #: sigma of each episode's constant in the human's action
         env_kwargs = dict(getattr(population.spec, "env_kwargs", {}) or {})
         # The scenes run with the task in the robot's observation, for the expert; the robot's view drops it.
         # ``vector``: scenes lent by another view (a chunk of a larger rollout), not closed here.
@@ -90,6 +98,7 @@ class FrozenHumanVectorEnv:
         self.robot_obs_dim = first.robot_core_obs_dim
         self.robot_action_dim = first.robot_action_dim
         self.human_action_dim = first.human_action_dim
+        self._bias = np.zeros((num_envs, self.human_action_dim))  # each scene's constant in its human's action this episode
         self._seed = seed
         self._base = check_seed(seed) if seed is not None else None  # the seed the scenes draw under
         self._episodes = np.zeros(num_envs, dtype=np.int64)  # each scene's resets since the last seeded one
@@ -119,6 +128,9 @@ class FrozenHumanVectorEnv:
             rng = generator(self._base, "scene", int(self.keys[j]), int(self._episodes[j]))
             draws[j] = rng.integers(len(self.members)) if p is None else rng.choice(len(self.members), p=p)
             scene_seeds[j] = int(rng.integers(2**31))
+            if self.human_action_bias > 0:  # its own stream: the member draws and seeds stay those without a bias
+                bias_rng = generator(self._base, "human-bias", int(self.keys[j]), int(self._episodes[j]))
+                self._bias[j] = self.human_action_bias * bias_rng.standard_normal(self.human_action_dim)
         self._episodes = np.where(which, self._episodes + 1, self._episodes)
         first = self._episodes_left < 0  # never reset yet
         if assign is not None:
@@ -164,6 +176,8 @@ class FrozenHumanVectorEnv:
             raise ValueError(f"robot action: expected shape {expected}, got {robot_action.shape}")
         human_observation = self._obs[HUMAN]  # VectorEnv hands out fresh arrays each step
         human_action = self._human_actions(human_observation)
+        if self.human_action_bias > 0:
+            human_action = np.clip(human_action + self._bias, -1.0, 1.0)
         obs, rewards, terminations, truncations, info = self.vector.step({HUMAN: human_action, ROBOT: robot_action})
         self._obs = obs
         self._new_member = np.zeros(self.num_envs, bool)

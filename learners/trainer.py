@@ -84,6 +84,10 @@ class TrainerConfig(LearnerConfig, PPOConfig):
     #: member; 1: every member alike (the default), below 1 the own draw's people get more of the scenes (the
     #: training rollouts only: RMA's adapter fitting still draws every member alike, the gates' data assign theirs)
     partner_scenes: float = knob(1.0, low=0)
+    #: sigma of a constant added to each training human's action for an episode (per action dimension, drawn anew
+    #: each episode; actions in [-1, 1]): people who hold or move otherwise than the population's networks; 0: the
+    #: networks as they are (the default; training rollouts only, as ``partner_scenes``)
+    human_action_bias: float = knob(0.0, low=0)
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
 
 
@@ -160,12 +164,13 @@ def training_pool(population: HumanPopulation, config: TrainerConfig) -> ScenePo
     """The train humans' scenes of a training rollout: ``config.num_envs`` of them, played in chunks under
     the scene budget (one chunk for learners with memory across episodes, whose scenes carry it). Expert
     labels only where the loss reads them (``lambda_bc`` > 0); the labels weighted and the people drawn by
-    :func:`partner_weight` (``partner_bc``, ``partner_scenes``)."""
+    :func:`partner_weight` (``partner_bc``, ``partner_scenes``), each episode's human acting with its bias
+    (``human_action_bias``)."""
     interactions = getattr(config, "interactions", 1)  # declared by the learners with memory across episodes
     budget = config.num_envs if interactions > 1 else None
     return ScenePool(population, "train", config.num_envs, budget=budget, seed=config.seed, episodes_per_member=interactions,
                      expert_labels=config.lambda_bc > 0, label_weight=partner_weight(population, config.partner_bc),
-                     member_weight=partner_weight(population, config.partner_scenes))
+                     member_weight=partner_weight(population, config.partner_scenes), human_action_bias=config.human_action_bias)
 
 
 def partner_weight(population: HumanPopulation, weight: float) -> Callable[[Any], float] | None:

@@ -215,6 +215,41 @@ def test_partner_scenes_draws_the_people_in_proportion_to_their_weight(mini_arch
             FrozenHumanVectorEnv(union, "train", 2, member_weight=weight)
 
 
+def test_human_action_bias_moves_each_episodes_human_by_a_constant_of_its_own_stream(mini_archive):
+    from assistive_marl.randomness import check_seed, generator
+    from learners.api import make_config
+    from learners.frozen import FrozenHumanVectorEnv
+    from learners.trainer import training_pool
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+
+    def play(bias: float, steps: int = 3):
+        env = FrozenHumanVectorEnv(population, "train", 3, seed=0, expert_labels=False, human_action_bias=bias)
+        try:
+            _, info = env.reset(seed=7)
+            actions = [env.step(np.zeros((3, env.robot_action_dim)))[4]["human_action"] for _ in range(steps)]
+            return info["member"], actions, env.human_action_dim
+        finally:
+            env.close()
+
+    members, plain, dim = play(0.0)
+    members_biased, biased, _ = play(0.5, steps=1)
+    assert (members_biased == members).all()  # the member draws (and reset seeds) are those without a bias
+    for j in range(3):  # at the first step both see the same state: the difference is the scene's own constant, clipped
+        bias = 0.5 * generator(check_seed(7), "human-bias", j, 0).standard_normal(dim)
+        assert biased[0][j] == pytest.approx(np.clip(plain[0][j] + bias, -1.0, 1.0))
+    assert not np.allclose(biased[0], plain[0])
+    pool = training_pool(population, make_config("mlp", {"num_envs": 2, "seed": 3, "human_action_bias": 0.25}))
+    try:  # the trainer's knob reaches the training rollout's scenes
+        assert pool.env.human_action_bias == 0.25
+    finally:
+        pool.close()
+    for bad in (-0.1, float("nan"), True):
+        with pytest.raises(ValueError, match="human_action_bias"):
+            FrozenHumanVectorEnv(population, "train", 1, human_action_bias=bad)
+
+
 def test_partner_bc_zero_trains_the_partner_scenes_by_reward_only(mini_archive, tmp_path):
     from learners.api import get_learner, make_config
     from populations.archive import Population
