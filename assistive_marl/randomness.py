@@ -38,6 +38,10 @@ purpose                key                         draws
 ``gate-rollout``       (driver,)                   the rollout seed of that data, per driving GRU
 ``gate-batches``       (0,) / (1,)                 torch's seed for the classifier's initial weights /
                                                    its mini-batches
+``transfer-scores``    (0,)                        the rollout seed of the transfer gate's scores of each
+                                                   training draw's teacher with each draw's people
+``gate-calibration``   (0,)                        the rollout seed of the episodes a gate's threshold is
+                                                   picked on
 =====================  ==========================  ===============================================
 
 A rollout seed is itself ``derive_seed(job seed, purpose, *key)``; the scenes of that rollout draw
