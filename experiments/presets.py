@@ -105,6 +105,8 @@ PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
 # candidate 24's rows: the own draw's share of phase 1's scenes (percent) -> ``partner_scenes`` with 9 training draws;
 # 11 (0.99: a ninth to 0.001) is the default share drawn by the weighted path, a control of the scene draws' noise
 _OWN_SHARE_ROWS = {11: 0.99, 20: 0.5, 25: 0.375, 50: 0.125}
+# candidate 25's rows: suffix -> (the own people's share as in _OWN_SHARE_ROWS, or None for 21b's; the human bias's sigma)
+_BIAS_ROWS = {"-b12": (None, 0.12), "-own25-b12": (25, 0.12), "-own25-b18": (25, 0.18), "-own25-b24": (25, 0.24)}
 
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
@@ -200,12 +202,11 @@ PRESETS = {
                       "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
                      for share, weight in _OWN_SHARE_ROWS.items()},
                   # candidate 25: 21b and -own25 with each training episode's human biased (sigma 0.12: the spread of the
-                  # 10 itch D2 draws' humans' mean actions, docs/new-people-reward.md)
-                  "reward-posterior-m32-partners-s2-b12": ("reward-posterior", {
-                      "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "human_action_bias": 0.12}),
-                  "reward-posterior-m32-partners-s2-own25-b12": ("reward-posterior", {
+                  # 10 itch D2 draws' humans' mean actions, docs/new-people-reward.md; 0.18 and 0.24 its doses)
+                  **{f"reward-posterior-m32-partners-s2{suffix}": ("reward-posterior", {
                       "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002,
-                      "partner_scenes": _OWN_SHARE_ROWS[25], "human_action_bias": 0.12}),
+                      **({} if share is None else {"partner_scenes": _OWN_SHARE_ROWS[share]}), "human_action_bias": bias})
+                     for suffix, (share, bias) in _BIAS_ROWS.items()},
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -281,7 +282,7 @@ PRESETS = {
                        "reward-posterior-m32-partners-s2-i80", "reward-posterior-m32-partners-s2-rt",
                        "reward-posterior-m32-partners-s2-mode", "rma-teacher-m32-partners-h256",
                        *(f"reward-posterior-m32-partners-s2-own{share}" for share in _OWN_SHARE_ROWS),
-                       "reward-posterior-m32-partners-s2-b12", "reward-posterior-m32-partners-s2-own25-b12",
+                       *(f"reward-posterior-m32-partners-s2{suffix}" for suffix in _BIAS_ROWS),
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         seeds=tuple(range(10)),
