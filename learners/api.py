@@ -28,7 +28,7 @@ import json
 import logging
 import os
 import pkgutil
-from typing import Any, Callable, ClassVar, Protocol, runtime_checkable
+from typing import Any, Callable, ClassVar, Iterable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -216,6 +216,20 @@ def read_run_info(run_dir: str) -> tuple[Learner, dict[str, Any]]:
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise ValueError(f"{path}: unreadable run info ({err}); expected {{'learner': name, 'config': {{...}}}}") from None
     return get_learner(name)(make_config(name, _without_retired(name, config))), info
+
+
+def matching_run(source: str, *, who: str, role: str, name: str, config: Any, knobs: Iterable[str],
+                 expected: str = "") -> Learner:
+    """The learner of the run in ``source``, refused (naming ``who``, the knob ``role`` that named it, and each
+    differing knob's two values) unless it is a ``name`` run whose ``knobs`` equal ``config``'s: a copied part of
+    another run is only what this run would have trained if those knobs agree. ``expected`` ends the error."""
+    other, _ = read_run_info(source)  # refuses a folder that is not a run
+    differ = sorted(k for k in knobs if getattr(other.config, k, None) != getattr(config, k, None))
+    if other.name != name or differ:
+        values = ", ".join(f"{k}={getattr(other.config, k, None)!r}, here {getattr(config, k, None)!r}" for k in differ)
+        raise ValueError(f"{who}: {role} {source!r} holds a {other.name!r} run"
+                         + (f" with other knobs ({values})" if differ else "") + f"; expected a finished {name!r} run{expected}")
+    return other
 
 
 def load_policy(run_dir: str) -> RobotPolicy:

@@ -124,6 +124,24 @@ def test_a_run_written_before_a_knob_retired_still_loads(tmp_path):
     assert make_config("lili", {}).interactions == 3 and make_config("rili", {}).interactions == 4
 
 
+def test_a_copied_run_must_be_the_named_learner_with_the_same_knobs(tmp_path):
+    """What a run copies from another (a gate's members, a start_from) is refused unless it is the expected learner
+    with the knobs that matter equal, each differing knob named with both values."""
+    from learners.api import get_learner, matching_run, write_run_info
+
+    source = tmp_path / "source"
+    write_run_info(str(source), get_learner("mlp")(make_config("mlp", {"seed": 2, "iterations": 7})))
+    here = make_config("mlp", {"seed": 2, "iterations": 9})
+    assert matching_run(str(source), who="x", role="y", name="mlp", config=here, knobs=["seed"]).config.iterations == 7
+    with pytest.raises(ValueError, match="x: member_runs .* holds a 'mlp' run with other knobs \\(iterations=7, here 9\\); "
+                                         "expected a finished 'mlp' run$"):
+        matching_run(str(source), who="x", role="member_runs", name="mlp", config=here, knobs=["seed", "iterations"])
+    with pytest.raises(ValueError, match="holds a 'mlp' run; expected a finished 'rnn' run with these knobs"):
+        matching_run(str(source), who="x", role="y", name="rnn", config=None, knobs=(), expected=" with these knobs")
+    with pytest.raises(ValueError, match="not a training run"):
+        matching_run(str(tmp_path / "nothing"), who="x", role="y", name="mlp", config=here, knobs=())
+
+
 def _numeric(value) -> bool:
     if isinstance(value, (tuple, list)):
         return bool(value) and all(_numeric(v) for v in value)

@@ -209,7 +209,7 @@ def test_a_run_copies_an_rma_gate_runs_members_saves_its_people_and_loads_as_tra
     trained = member_evaluation(union.populations[0], people, policy, 1, seed=4).returns
     loaded = member_evaluation(union.populations[0], people, load_policy(str(run)), 1, seed=4).returns
     np.testing.assert_array_equal(trained, loaded)
-    with pytest.raises(ValueError, match="other member knobs.*adapter_iterations"):
+    with pytest.raises(ValueError, match="other knobs.*adapter_iterations"):
         get_learner("known-people-gate")(make_config("known-people-gate", {**knobs, "adapter_iterations": 3})).train(
             union, str(tmp_path / "other"))
 

@@ -206,7 +206,7 @@ def test_the_reward_gate_copies_its_members_tells_its_own_people_from_strangers_
     people = union.populations[0].members("train")[:2]
     trained = member_evaluation(union.populations[0], people, policy, 1, seed=4).returns
     np.testing.assert_array_equal(trained, member_evaluation(union.populations[0], people, load_policy(str(run)), 1, seed=4).returns)
-    with pytest.raises(ValueError, match="other knobs \\(reward_sigma\\)"):
+    with pytest.raises(ValueError, match="other knobs \\(reward_sigma=[0-9.]+, here 0.01\\)"):
         get_learner("known-people-reward-gate")(make_config("known-people-reward-gate", {**gate_knobs, "reward_sigma": 0.01})).train(
             union, str(tmp_path / "other"))
     assert "human_core_from_robot" in get_learner("known-people-reward-gate").env_refusal("ItchScratching-v0")

@@ -54,7 +54,7 @@ from torch import nn
 
 from assistive_marl.files import copy_folder
 from assistive_marl.randomness import derive_seed
-from learners.api import HumanPopulation, Learner, load_policy, read_run_info, register_learner, write_run_info
+from learners.api import HumanPopulation, Learner, load_policy, matching_run, read_run_info, register_learner, write_run_info
 from learners.gate import GATE, GateKnobs
 from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, _play, _scenes, adam_fit, load_familiarity,
                                        new_classifier, save_classifier)
@@ -279,9 +279,7 @@ class ConventionGateLearner(Learner):
         """A finished run copied whole, arriving in one rename (a half-copied member is never taken for one)."""
         if os.path.isdir(member_dir):
             return
-        learner, _ = read_run_info(source)  # refuses a folder that is not a run
-        if not isinstance(learner, RMAParam):
-            raise ValueError(f"conv-gate: member_runs {source!r} holds a {learner.name!r} run; expected rma-param")
+        matching_run(source, who="conv-gate", role="member_runs", name=RMAParam.name, config=None, knobs=())
         copy_folder(source, member_dir)
 
     @classmethod

@@ -38,7 +38,7 @@ import numpy as np
 
 from assistive_marl.files import PARTIAL_SUFFIX, STAGING_MARK, copy_entries, fsync_directory, write_json_atomic
 from assistive_marl.randomness import derive_seed
-from learners.api import HumanPopulation, Learner, RUN_INFO, RobotPolicy, read_run_info
+from learners.api import HumanPopulation, Learner, RUN_INFO, RobotPolicy, matching_run
 from learners.evaluation import member_evaluation, member_returns, normalized_mean_return
 from learners.gate.familiarity import FamiliarityClassifier
 from learners.mixed_draws import condition_key
@@ -178,13 +178,9 @@ def start_from_run(learner: Learner, source: str, run_dir: str, finished: Callab
     written there left out), then ``started_from.json``; once that is written, nothing is read from ``source``."""
     if os.path.isfile(os.path.join(run_dir, STARTED_FROM)):
         return
-    other, _ = read_run_info(source)  # refuses a folder that is not a run
-    ours, theirs = dataclasses.asdict(learner.config), dataclasses.asdict(other.config)
-    differ = sorted(k for k in ours.keys() | theirs.keys() if k not in START_EXEMPT and ours.get(k) != theirs.get(k))
-    if other.name != learner.name or differ:
-        raise ValueError(f"{learner.name}: start_from {source!r} holds a {other.name!r} run with other knobs "
-                         f"({', '.join(f'{k}={theirs.get(k)!r}, here {ours.get(k)!r}' for k in differ) or 'another learner'}); "
-                         f"expected a finished run of {learner.name!r} that differs only in {sorted(START_EXEMPT)}")
+    knobs = {f.name for f in dataclasses.fields(learner.config)} - set(START_EXEMPT)
+    matching_run(source, who=learner.name, role="start_from", name=learner.name, config=learner.config, knobs=knobs,
+                 expected=f" that differs only in {sorted(START_EXEMPT)}")
     finished(source)
     copy_entries(source, run_dir, [name for name in sorted(os.listdir(source))
                                    if name not in _NOT_COPIED and not name.endswith(PARTIAL_SUFFIX) and STAGING_MARK not in name])

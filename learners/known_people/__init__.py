@@ -46,7 +46,7 @@ from torch import nn
 
 import assistive_marl
 from assistive_marl.files import atomic_path, copy_entries, write_json_atomic
-from learners.api import HumanPopulation, load_policy, read_run_info, register_learner, write_run_info
+from learners.api import HumanPopulation, load_policy, matching_run, read_run_info, register_learner, write_run_info
 from learners.gate import OWN, STRANGERS, RMAGateLearner, RMAMemberKnobs
 from learners.gate.transfer import TEACHERS, TRANSFER
 from learners.mixed_draws import union_draws
@@ -296,13 +296,9 @@ _MEMBER_PARTS = (OWN, STRANGERS, TEACHERS, TRANSFER)
 def copy_members(config: KnownPeopleGateConfig, source: str, run_dir: str) -> None:
     """``run_dir`` given the finished members of the ``rma-gate`` run ``source`` (refused unless its member knobs
     are this config's); each part not yet in ``run_dir`` arrives whole (one rename)."""
-    other, _ = read_run_info(source)
-    member_knobs = [f.name for f in dataclasses.fields(RMAMemberKnobs)]
-    differ = [k for k in member_knobs if getattr(other.config, k, None) != getattr(config, k)]
-    if other.name != RMAGateLearner.name or differ:
-        raise ValueError(f"known-people-gate: member_run {source!r} holds a {other.name!r} run"
-                         + (f" with other member knobs ({', '.join(f'{k}={getattr(other.config, k, None)!r}, here {getattr(config, k)!r}' for k in differ)})" if differ else "")
-                         + f"; expected a finished {RMAGateLearner.name!r} run with this config's member knobs")
+    matching_run(source, who="known-people-gate", role="member_run", name=RMAGateLearner.name, config=config,
+                 knobs=[f.name for f in dataclasses.fields(RMAMemberKnobs)],
+                 expected=" with this config's member knobs")
     load_policy(os.path.join(source, OWN)), load_policy(os.path.join(source, STRANGERS))  # refuses unfinished members
     copy_entries(source, run_dir, [part for part in _MEMBER_PARTS if os.path.exists(os.path.join(source, part))])
 

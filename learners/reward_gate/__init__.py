@@ -22,7 +22,7 @@ import dataclasses
 import os
 
 from assistive_marl.files import copy_folder
-from learners.api import HumanPopulation, Learner, load_policy, other_run_path, read_run_info, register_learner, write_run_info
+from learners.api import HumanPopulation, Learner, load_policy, matching_run, other_run_path, read_run_info, register_learner, write_run_info
 from learners.gate import OWN, STRANGERS
 from learners.known_people import KnownPeopleGate, KnownPeopleReaderKnobs, env_class_of, known_people_gate, saved_people
 from learners.mixed_draws import union_draws
@@ -82,13 +82,9 @@ class RewardGateLearner(Learner):
 
     def _copy_member(self, source: str, destination: str, member: RewardPosteriorLearner) -> None:
         """``source`` copied whole as ``destination``, refused unless it is a finished run of ``member``'s knobs."""
-        other, _ = read_run_info(source)
-        differ = [f.name for f in dataclasses.fields(RewardPosteriorConfig)
-                  if getattr(other.config, f.name, None) != getattr(member.config, f.name)]
-        if other.name != member.name or differ:
-            raise ValueError(f"{self.name}: {source!r} holds a {other.name!r} run"
-                             + (f" with other knobs ({', '.join(differ)})" if differ else "")
-                             + f"; expected a finished {member.name!r} run with this config's member knobs")
+        matching_run(source, who=self.name, role="member run", name=member.name, config=member.config,
+                     knobs=[f.name for f in dataclasses.fields(RewardPosteriorConfig)],
+                     expected=" with this config's member knobs")
         load_policy(source)  # refuses an unfinished run
         copy_folder(source, destination, skip_unfinished=True)
 
