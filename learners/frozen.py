@@ -53,7 +53,10 @@ from gymnasium import spaces
 from assistive_marl.core import HUMAN, ROBOT
 from assistive_marl.randomness import check_seed, generator
 from assistive_marl.vector import VectorEnv
+from learners.rl.knobs import Range
 from learners.rl.rows import by_blocks
+
+_BIAS_RANGE = Range(low=0)  #: ``human_action_bias``: a finite number >= 0
 
 __all__ = ["FrozenHumanVectorEnv", "RobotGymEnv"]
 
@@ -77,9 +80,8 @@ class FrozenHumanVectorEnv:
             raise ValueError(f"population has no {split!r} members")
         #: each member's chance of being drawn at a scene's reset; None: uniform (``rng.integers``, as before the knob)
         self.member_probabilities = None if member_weight is None else _probabilities(member_weight, self.members)
-        if isinstance(human_action_bias, bool) or not isinstance(human_action_bias, (int, float)) \
-                or not np.isfinite(human_action_bias) or human_action_bias < 0:
-            raise ValueError(f"human_action_bias: expected a finite float >= 0, got {human_action_bias!r}")
+        if not _BIAS_RANGE.accepts(human_action_bias):  # the range the trainer knob declares
+            raise ValueError(f"human_action_bias: expected {_BIAS_RANGE.describe()}, got {human_action_bias!r}")
         self.human_action_bias = float(human_action_bias)  #: sigma of each episode's constant in the human's action
         env_kwargs = dict(getattr(population.spec, "env_kwargs", {}) or {})
         # The scenes run with the task in the robot's observation, for the expert; the robot's view drops it.
