@@ -105,8 +105,11 @@ PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
 # candidate 24's rows: the own draw's share of phase 1's scenes (percent) -> ``partner_scenes`` with 9 training draws;
 # 11 (0.99: a ninth to 0.001) is the default share drawn by the weighted path, a control of the scene draws' noise
 _OWN_SHARE_ROWS = {11: 0.99, 20: 0.5, 25: 0.375, 50: 0.125}
-# candidate 25's rows: suffix -> (the own people's share as in _OWN_SHARE_ROWS, or None for 21b's; the human bias's sigma)
-_BIAS_ROWS = {"-b12": (None, 0.12), "-own25-b12": (25, 0.12), "-own25-b18": (25, 0.18), "-own25-b24": (25, 0.24)}
+# candidate 25's rows: suffix -> (the own people's share as in _OWN_SHARE_ROWS, or None for 21b's; the human bias's
+# sigma; other trainer knobs); candidate 26's: half the episodes biased, their expert labels weighted 1 or 0
+_BIAS_ROWS = {"-b12": (None, 0.12, {}), "-own25-b12": (25, 0.12, {}), "-own25-b18": (25, 0.18, {}),
+              "-own25-b24": (25, 0.24, {}), "-own25-b12-h50": (25, 0.12, {"biased_share": 0.5}),
+              "-own25-b12-h50-bc0": (25, 0.12, {"biased_share": 0.5, "biased_bc": 0.0})}
 
 PRESETS = {
     "quick": Preset(  # 60 iterations: the learning curves of a 100-iteration run had flattened by 30-60
@@ -205,8 +208,9 @@ PRESETS = {
                   # 10 itch D2 draws' humans' mean actions, docs/new-people-reward.md; 0.18 and 0.24 its doses)
                   **{f"reward-posterior-m32-partners-s2{suffix}": ("reward-posterior", {
                       "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002,
-                      **({} if share is None else {"partner_scenes": _OWN_SHARE_ROWS[share]}), "human_action_bias": bias})
-                     for suffix, (share, bias) in _BIAS_ROWS.items()},
+                      **({} if share is None else {"partner_scenes": _OWN_SHARE_ROWS[share]}), "human_action_bias": bias,
+                      **other})
+                     for suffix, (share, bias, other) in _BIAS_ROWS.items()},
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),

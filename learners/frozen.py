@@ -32,7 +32,11 @@ how much each scene's label counts in the BC loss (the trainer's ``partner_bc``)
 each scene's human acts with a constant added to its action for the episode (one N(0, sigma^2) per action
 dimension, drawn at the reset from the scene's keyed generator for that purpose, the sum clipped to [-1, 1]):
 a person who holds or moves the arm otherwise than the population's networks (the trainer's
-``human_action_bias``); the member draws and reset seeds are the same as without it.
+``human_action_bias``); the member draws and reset seeds are the same as without it. With ``biased_share`` p < 1
+only a share p of the episodes is biased (drawn from the same keyed generator after the constant, so p = 1 gives
+the same constants), and ``biased_label_weight`` w scales the expert labels' weight in a biased episode
+(``expert_weight``; the trainer's ``biased_bc``): the experts were co-optimized with unbiased people, so their
+label for a biased person may be a poor one.
 
 :class:`RobotGymEnv` is the same with B = 1 as a single-agent Gymnasium env
 (``gymnasium.utils.env_checker.check_env`` passes), so any single-agent library can train a robot.
@@ -56,7 +60,8 @@ from assistive_marl.vector import VectorEnv
 from learners.rl.knobs import Range
 from learners.rl.rows import by_blocks
 
-_BIAS_RANGE = Range(low=0)  #: ``human_action_bias``: a finite number >= 0
+_BIAS_RANGE = Range(low=0)  #: ``human_action_bias`` and ``biased_label_weight``: a finite number >= 0
+_SHARE_RANGE = Range(low=0, high=1)  #: ``biased_share``: a number in [0, 1]
 
 __all__ = ["FrozenHumanVectorEnv", "RobotGymEnv"]
 
@@ -70,7 +75,8 @@ class FrozenHumanVectorEnv:
     def __init__(self, population: Any, split: str = "train", num_envs: int = 1, *, seed: int | None = None,
                  members: Sequence[Any] | None = None, episodes_per_member: int = 1, expert_labels: bool = True,
                  label_weight: Callable[[Any], float] | None = None, member_weight: Callable[[Any], float] | None = None,
-                 human_action_bias: float = 0.0, vector: VectorEnv | None = None) -> None:
+                 human_action_bias: float = 0.0, biased_share: float = 1.0, biased_label_weight: float = 1.0,
+                 vector: VectorEnv | None = None) -> None:
         if isinstance(episodes_per_member, bool) or not isinstance(episodes_per_member, int) or episodes_per_member < 1:
             raise ValueError(f"episodes_per_member: expected a positive int, got {episodes_per_member!r}")
         self.episodes_per_member = episodes_per_member
@@ -83,6 +89,12 @@ class FrozenHumanVectorEnv:
         if not _BIAS_RANGE.accepts(human_action_bias):  # the range the trainer knob declares
             raise ValueError(f"human_action_bias: expected {_BIAS_RANGE.describe()}, got {human_action_bias!r}")
         self.human_action_bias = float(human_action_bias)  #: sigma of each episode's constant in the human's action
+        for name, value, valid in (("biased_share", biased_share, _SHARE_RANGE),
+                                   ("biased_label_weight", biased_label_weight, _BIAS_RANGE)):
+            if not valid.accepts(value):  # the ranges the trainer's knobs declare
+                raise ValueError(f"{name}: expected {valid.describe()}, got {value!r}")
+        self.biased_share = float(biased_share)  #: the share of episodes whose human is biased
+        self.biased_label_weight = float(biased_label_weight)  #: an expert label's weight in a biased episode
         env_kwargs = dict(getattr(population.spec, "env_kwargs", {}) or {})
         # The scenes run with the task in the robot's observation, for the expert; the robot's view drops it.
         # ``vector``: scenes lent by another view (a chunk of a larger rollout), not closed here.
@@ -101,6 +113,7 @@ class FrozenHumanVectorEnv:
         self.robot_action_dim = first.robot_action_dim
         self.human_action_dim = first.human_action_dim
         self._bias = np.zeros((num_envs, self.human_action_dim))  # each scene's constant in its human's action this episode
+        self._biased = np.zeros(num_envs, bool)  # whether a scene's human is biased this episode
         self._seed = seed
         self._base = check_seed(seed) if seed is not None else None  # the seed the scenes draw under
         self._episodes = np.zeros(num_envs, dtype=np.int64)  # each scene's resets since the last seeded one
@@ -132,7 +145,9 @@ class FrozenHumanVectorEnv:
             scene_seeds[j] = int(rng.integers(2**31))
             if self.human_action_bias > 0:  # its own stream: the member draws and seeds stay those without a bias
                 bias_rng = generator(self._base, "human-bias", int(self.keys[j]), int(self._episodes[j]))
-                self._bias[j] = self.human_action_bias * bias_rng.standard_normal(self.human_action_dim)
+                constant = self.human_action_bias * bias_rng.standard_normal(self.human_action_dim)
+                self._biased[j] = self.biased_share >= 1 or bias_rng.random() < self.biased_share
+                self._bias[j] = constant if self._biased[j] else 0.0
         self._episodes = np.where(which, self._episodes + 1, self._episodes)
         first = self._episodes_left < 0  # never reset yet
         if assign is not None:
@@ -237,8 +252,11 @@ class FrozenHumanVectorEnv:
         self._expert_action = None
         if self.expert_labels:
             out["expert_action"] = self.expert_actions()
-            if self._label_weights is not None:
-                out["expert_weight"] = self._label_weights[self._assigned]
+            reweighs_biased = self.human_action_bias > 0 and self.biased_label_weight != 1
+            if self._label_weights is not None or reweighs_biased:
+                weight = np.ones(self.num_envs, np.float32) if self._label_weights is None else self._label_weights[self._assigned]
+                out["expert_weight"] = np.where(self._biased, weight * self.biased_label_weight, weight).astype(np.float32) \
+                    if reweighs_biased else weight
         return out
 
     def _human_actions(self, human_obs: np.ndarray) -> np.ndarray:

@@ -88,6 +88,11 @@ class TrainerConfig(LearnerConfig, PPOConfig):
     #: each episode; actions in [-1, 1]): people who hold or move otherwise than the population's networks; 0: the
     #: networks as they are (the default; training rollouts only, as ``partner_scenes``)
     human_action_bias: float = knob(0.0, low=0)
+    #: the share of training episodes whose human is biased (with ``human_action_bias`` > 0; 1: every episode)
+    biased_share: float = knob(1.0, low=0, high=1)
+    #: weight of a biased episode's expert labels in the BC loss (the experts were co-optimized with unbiased
+    #: people); 0: biased people teach by reward only
+    biased_bc: float = knob(1.0, low=0)
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
 
 
@@ -165,12 +170,13 @@ def training_pool(population: HumanPopulation, config: TrainerConfig) -> ScenePo
     the scene budget (one chunk for learners with memory across episodes, whose scenes carry it). Expert
     labels only where the loss reads them (``lambda_bc`` > 0); the labels weighted and the people drawn by
     :func:`partner_weight` (``partner_bc``, ``partner_scenes``), each episode's human acting with its bias
-    (``human_action_bias``)."""
+    (``human_action_bias``) in a share of the episodes (``biased_share``), its labels weighted ``biased_bc``."""
     interactions = getattr(config, "interactions", 1)  # declared by the learners with memory across episodes
     budget = config.num_envs if interactions > 1 else None
     return ScenePool(population, "train", config.num_envs, budget=budget, seed=config.seed, episodes_per_member=interactions,
                      expert_labels=config.lambda_bc > 0, label_weight=partner_weight(population, config.partner_bc),
-                     member_weight=partner_weight(population, config.partner_scenes), human_action_bias=config.human_action_bias)
+                     member_weight=partner_weight(population, config.partner_scenes), human_action_bias=config.human_action_bias,
+                     biased_share=config.biased_share, biased_label_weight=config.biased_bc)
 
 
 def partner_weight(population: HumanPopulation, weight: float) -> Callable[[Any], float] | None:

@@ -250,6 +250,51 @@ def test_human_action_bias_moves_each_episodes_human_by_a_constant_of_its_own_st
             FrozenHumanVectorEnv(population, "train", 1, human_action_bias=bad)
 
 
+def test_biased_share_biases_a_share_of_the_episodes_and_biased_label_weight_reweighs_their_labels(mini_archive):
+    from assistive_marl.randomness import check_seed, generator
+    from learners.api import make_config
+    from learners.frozen import FrozenHumanVectorEnv
+    from learners.trainer import training_pool
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+    scenes = 8
+
+    def first_step(**knobs):
+        env = FrozenHumanVectorEnv(population, "train", scenes, seed=0, **knobs)
+        try:
+            _, info = env.reset(seed=7)
+            step_info = env.step(np.zeros((scenes, env.robot_action_dim)))[4]
+            return info, step_info, env.human_action_dim
+        finally:
+            env.close()
+
+    _, plain, dim = first_step(expert_labels=False)
+    info, half, _ = first_step(human_action_bias=0.5, biased_share=0.5, biased_label_weight=0.0)
+    biased = []
+    for j in range(scenes):  # the constant drawn first (as at share 1), then the uniform that says whether it applies
+        rng = generator(check_seed(7), "human-bias", j, 0)
+        constant, is_biased = 0.5 * rng.standard_normal(dim), rng.random() < 0.5
+        expected = np.clip(plain["human_action"][j] + constant, -1.0, 1.0) if is_biased else plain["human_action"][j]
+        assert half["human_action"][j] == pytest.approx(expected)
+        biased.append(is_biased)
+    assert 0 < sum(biased) < scenes  # both kinds of episode among the 8 scenes (seed 7)
+    for infos in (info, half):  # the reset's and the step's labels: weight 0 where biased, 1 elsewhere
+        assert infos["expert_weight"].tolist() == [0.0 if b else 1.0 for b in biased]
+    _, every, _ = first_step(human_action_bias=0.5)  # the defaults: every episode biased, no weights reported
+    assert "expert_weight" not in every
+    pool = training_pool(population, make_config("mlp", {"num_envs": 2, "seed": 3, "human_action_bias": 0.25,
+                                                         "biased_share": 0.5, "biased_bc": 0.0}))
+    try:  # the trainer's knobs reach the training rollout's scenes
+        assert (pool.env.biased_share, pool.env.biased_label_weight) == (0.5, 0.0)
+    finally:
+        pool.close()
+    for name, bad in (("biased_share", 1.5), ("biased_share", -0.1), ("biased_label_weight", -1.0),
+                      ("biased_label_weight", float("nan"))):
+        with pytest.raises(ValueError, match=name):
+            FrozenHumanVectorEnv(population, "train", 1, **{name: bad})
+
+
 def test_partner_bc_zero_trains_the_partner_scenes_by_reward_only(mini_archive, tmp_path):
     from learners.api import get_learner, make_config
     from populations.archive import Population
