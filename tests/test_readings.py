@@ -89,3 +89,17 @@ def test_the_threshold_reading_parses_its_thresholds_and_names_bad_ones():
         thresholds_list("0,low")
     with pytest.raises(argparse.ArgumentTypeError, match="at least one"):
         thresholds_list(",")
+
+
+def test_the_expert_bias_reading_keeps_1_unbiased_and_moves_with_a_bias(mini_archive):
+    from populations.archive import Population
+
+    sys.path.insert(0, READINGS)
+    try:
+        from expert_bias import draw_reading
+    finally:
+        sys.path.remove(READINGS)
+    found = draw_reading(Population.load(mini_archive), [0.0, 0.5], scenes=3, seed=1)
+    assert found["expert normalized@0"] == 1.0  # sigma 0 plays the unbiased scenes again, exactly
+    assert found["expert@0.5"] != found["expert@0"] and set(found) == {
+        "zero@0", "expert@0", "zero@0.5", "expert@0.5", "expert normalized@0", "expert normalized@0.5"}
