@@ -402,7 +402,7 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
                                 else (_learner_job_with_people, (archive, every_archive[person])))
             job_args = args if person is None else (person, *args)
             if label in preset.partner_draws:
-                partners = tuple(every_archive[draw] for draw in partner_populations(preset, spec_name, seed))
+                partners = tuple(every_archive[draw] for draw in partner_populations(preset, spec_name, seed, label))
                 function, inputs, job_args = _learner_job_with_partners, (*inputs, *partners), (*job_args, len(partners))
             jobs.append(Job(JobKey(spec_name, label, seed), function, run_path(out, spec_name, label, seed),
                             inputs=inputs, args=job_args,

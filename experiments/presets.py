@@ -71,6 +71,9 @@ class Preset:
     #: labels (learners or variants) that train with the humans of every draw but the one they meet as
     #: new people (docs/new-people.md's candidate 4, more diverse partners); evaluated as the others, on their own draw
     partner_draws: tuple[str, ...] = ()
+    #: labels of ``partner_draws`` that train with only N of those draws: the N after the one they meet as new people,
+    #: in turn (replicate i with draws i + 2, ..., i + N + 1 mod n): what the number of training draws is worth
+    partner_counts: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         # a per-spec setting keyed by a spec the preset does not run would be silently ignored
@@ -80,7 +83,7 @@ class Preset:
                 raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
         if self.draws and (tuple(self.seeds) != tuple(range(len(self.seeds))) or len(self.seeds) < 2):
             raise ValueError(f"Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2 (seed i on draw i), got {list(self.seeds)}")
-        if self.partner_draws:
+        if self.partner_draws or self.partner_counts:
             self._check_partner_draws()
         named = (*(self.learners or ()), *self.variants)
         alone = sorted(label for label in named if label not in self.partner_draws
@@ -91,12 +94,20 @@ class Preset:
     def _check_partner_draws(self) -> None:
         """A label the preset does not train would silently train nothing with partners; partners need a third draw."""
         labels = set(self.variants) | set(self.learners if self.learners is not None else list_learners())
+        outside = sorted(set(self.partner_counts) - set(self.partner_draws))
+        if outside:
+            raise ValueError(f"Preset.partner_counts names {outside}, which are not among partner_draws")
         unknown = sorted(set(self.partner_draws) - labels)
         if unknown:
             raise ValueError(f"Preset.partner_draws names {unknown}, which the preset does not train; expected some of {sorted(labels)}")
         if not self.draws or len(self.seeds) < 3:
             raise ValueError(f"Preset.partner_draws {list(self.partner_draws)}: expected draws with at least 3 seeds (a draw to train on "
                              f"beside the replicate's own and the one it meets as new people), got draws={self.draws}, seeds {list(self.seeds)}")
+        others = len(self.seeds) - 2
+        for label, count in self.partner_counts.items():
+            if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= others:
+                raise ValueError(f"Preset.partner_counts[{label!r}]: expected an int in [1, {others}] (the draws but a "
+                                 f"replicate's own and its new people's), got {count!r}")
 
 
 STANDARD_SPECS = ("reacher-far", "itch-d1", "itch-d2", "itch-d3", "bathing")  # reacher-far: its split passes the margin rule per run
@@ -107,6 +118,9 @@ PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
 _OWN_SHARE_ROWS = {11: 0.99, 20: 0.5, 25: 0.375, 50: 0.125}
 # candidate 25's rows: suffix -> (the own people's share as in _OWN_SHARE_ROWS, or None for 21b's; the human bias's
 # sigma; other trainer knobs); candidate 26's: half the episodes biased, their expert labels weighted 1 or 0
+# candidate 27's rows: training draws beside the own one -> the partner's ``partner_scenes`` weight that keeps the own
+# people a quarter of the scenes (-own25's share with 8: 1 / (1 + 8 x 0.375))
+_PARTNER_COUNT_ROWS = {4: 0.75, 2: 1.5}
 _BIAS_ROWS = {"-b12": (None, 0.12, {}), "-own25-b12": (25, 0.12, {}), "-own25-b18": (25, 0.18, {}),
               "-own25-b24": (25, 0.24, {}), "-own25-b12-h50": (25, 0.12, {"biased_share": 0.5}),
               "-own25-b12-h50-bc0": (25, 0.12, {"biased_share": 0.5, "biased_bc": 0.0})}
@@ -211,6 +225,10 @@ PRESETS = {
                       **({} if share is None else {"partner_scenes": _OWN_SHARE_ROWS[share]}), "human_action_bias": bias,
                       **other})
                      for suffix, (share, bias, other) in _BIAS_ROWS.items()},
+                  # candidate 27: -own25 with 4 or 2 of the 8 other training draws (partner_counts), the own share kept
+                  **{f"reward-posterior-m32-partners-s2-own25-p{count}": ("reward-posterior", {
+                      "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
+                     for count, weight in _PARTNER_COUNT_ROWS.items()},
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -287,8 +305,10 @@ PRESETS = {
                        "reward-posterior-m32-partners-s2-mode", "rma-teacher-m32-partners-h256",
                        *(f"reward-posterior-m32-partners-s2-own{share}" for share in _OWN_SHARE_ROWS),
                        *(f"reward-posterior-m32-partners-s2{suffix}" for suffix in _BIAS_ROWS),
+                       *(f"reward-posterior-m32-partners-s2-own25-p{count}" for count in _PARTNER_COUNT_ROWS),
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
+        partner_counts={f"reward-posterior-m32-partners-s2-own25-p{count}": count for count in _PARTNER_COUNT_ROWS},
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built
@@ -367,12 +387,14 @@ def person_population(preset: Preset, population: str, seed: int) -> str | None:
     return draw_name(base_spec(population), (seed + 1) % len(preset.seeds))
 
 
-def partner_populations(preset: Preset, population: str, seed: int) -> tuple[str, ...]:
-    """The other draws whose humans seed ``seed``'s row trains with beside its own (a label of
-    ``preset.partner_draws``): every draw of the spec but its own and the one it meets as new people."""
-    person = person_population(preset, population, seed)
-    return tuple(draw_name(base_spec(population), k) for k in preset.seeds
-                 if k != seed and draw_name(base_spec(population), k) != person)
+def partner_populations(preset: Preset, population: str, seed: int, label: str | None = None) -> tuple[str, ...]:
+    """The other draws whose humans seed ``seed``'s row ``label`` trains with beside its own (a label of
+    ``preset.partner_draws``), in the order of their seeds: every draw of the spec but its own and the one it meets
+    as new people, or the ``preset.partner_counts[label]`` of them that follow the latter in turn."""
+    n = len(preset.seeds)
+    count = preset.partner_counts.get(label, n - 2) if label is not None else n - 2
+    chosen = {(seed + 2 + k) % n for k in range(count)}  # after its own draw and its new people's (seed + 1)
+    return tuple(draw_name(base_spec(population), k) for k in preset.seeds if k in chosen)
 
 
 def population_spec(preset: Preset, population: str):

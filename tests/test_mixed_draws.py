@@ -95,6 +95,15 @@ def test_partner_rows_train_with_every_other_draw_but_the_new_people(monkeypatch
         Preset(specs=("itch-d2",), partner_draws=("mlp",))
     with pytest.raises(ValueError, match=r"Preset.partner_draws names \['rnn-partner'\], which the preset does not train"):
         dataclasses.replace(screen, partner_draws=("rnn-partner",))
+    protocol = PRESETS["protocol"]  # 10 draws; candidate 27's rows train with 4 or 2 of the 8 others, those after the new people's
+    every = partner_populations(protocol, "itch-d2@8", 8, "reward-posterior-m32-partners-s2-own25")
+    assert every == tuple(f"itch-d2@{k}" for k in range(8))  # all but its own (8) and its new people's (9), in order
+    assert partner_populations(protocol, "itch-d2@8", 8, "reward-posterior-m32-partners-s2-own25-p4") == (
+        "itch-d2@0", "itch-d2@1", "itch-d2@2", "itch-d2@3")  # 8 + 2, ..., 8 + 5 mod 10
+    assert partner_populations(protocol, "itch-d2@3", 3, "reward-posterior-m32-partners-s2-own25-p2") == ("itch-d2@5", "itch-d2@6")
+    for label, count, match in (("rnn-partners", 9, r"an int in \[1, 1\]"), ("mlp", 1, "not among partner_draws")):
+        with pytest.raises(ValueError, match=match):
+            dataclasses.replace(screen, partner_counts={label: count})
 
 
 def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path, monkeypatch):
@@ -103,10 +112,11 @@ def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path,
     from experiments import pipeline
 
     out = tmp_path / "results"
-    for draw in range(3):  # three draws (copies: the jobs are only built here, never run)
+    for draw in range(4):  # four draws (copies: the jobs are only built here, never run)
         shutil.copytree(mini_archive, out / "populations" / f"itch-mini@{draw}")
-    preset = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), variants={"mlp-partners": ("mlp", {})}, seeds=(0, 1, 2),
-                                 draws=True, partner_draws=("mlp-partners",))
+    preset = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), seeds=(0, 1, 2, 3), draws=True,
+                                 variants={"mlp-partners": ("mlp", {}), "mlp-partners-1": ("mlp", {})},
+                                 partner_draws=("mlp-partners", "mlp-partners-1"), partner_counts={"mlp-partners-1": 1})
     monkeypatch.setitem(pipeline.PRESETS, "partners", preset)
     built = {}
 
@@ -120,13 +130,15 @@ def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path,
     draw = lambda i: str(out / "populations" / f"itch-mini@{i}")  # noqa: E731
     plain, partners = built[("mlp", 0)], built[("mlp-partners", 0)]
     assert plain.function is pipeline._learner_job_with_people and plain.inputs == (draw(0), draw(1))
-    assert partners.function is pipeline._learner_job_with_partners and partners.inputs == (draw(0), draw(1), draw(2))
-    assert partners.args == (*plain.args, 1)
+    assert partners.function is pipeline._learner_job_with_partners and partners.inputs == (draw(0), draw(1), draw(2), draw(3))
+    assert partners.args == (*plain.args, 2)
+    assert built[("mlp-partners-1", 0)].inputs == (draw(0), draw(1), draw(2))  # partner_counts: the draw after its new people's
+    assert built[("mlp-partners-1", 3)].inputs == (draw(3), draw(0), draw(1))
     seen = {}  # the job's call, as the job runner makes it, reaches the learner job with its partners
     monkeypatch.setattr(pipeline, "_learner_job", lambda *args, **kwargs: seen.update(args=args, kwargs=kwargs))
     partners.function(*partners.inputs, partners.output, *partners.args)
     assert seen["args"] == (draw(0), partners.output, *plain.args[1:])
-    assert seen["kwargs"] == {"person_archive": draw(1), "person_draw": "itch-mini@1", "partner_archives": (draw(2),)}
+    assert seen["kwargs"] == {"person_archive": draw(1), "person_draw": "itch-mini@1", "partner_archives": (draw(2), draw(3))}
 
 
 def test_the_bc_loss_weighs_each_label_by_its_weight():
