@@ -89,7 +89,7 @@ nav:
           - "Candidate 17: the threshold from training data": new-people-threshold.md
           - "Reading goals from motion; candidate 18": new-people-motion.md
           - "Reading the task from the reward; candidates 19-23": new-people-reward.md
-          - "The reward reader's training people; candidates 24-26": new-people-partners.md
+          - "The reward reader's training people; candidates 24-27": new-people-partners.md
       - Records (dated tables):
           - "Protocol, itch D2: 10 replicates": data/protocol-itch-d2.md
           - "Protocol, reacher-far: 10 replicates": data/protocol-reacher-far.md
