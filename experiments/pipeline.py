@@ -47,8 +47,8 @@ import numpy as np
 from assistive_marl.files import remove_orphans, sync_tree, write_json_atomic
 from assistive_marl.locks import directory_lock
 from experiments.charts import write_bar_chart, write_learning_curve
-from experiments.presets import (PRESETS, Preset, base_spec, draw_index, learner_of, partner_populations, person_population,
-                                 population_spec, preset_learners, preset_populations, preset_specs)
+from experiments.presets import (PRESETS, Preset, base_spec, draw_index, extra_populations, learner_of, partner_populations,
+                                 person_population, population_spec, preset_learners, preset_populations, preset_specs)
 from experiments.tables import adaptation_gains, job_machines, summarize, write_json, write_results
 from experiments.timing import PEAK_PREFIX, Invocation, timing_totals
 from learners.adapters import make_adapter
@@ -350,12 +350,13 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
     t0 = time.perf_counter()
     archives = preset_populations(preset, spec_names, out)  # population name (a spec, or a draw of one) -> archive
     named = {p for p in archives if base_spec(p) in preset.archives and draw_index(p) == 0}  # the preset's own archives
-    missing = [(population_spec(preset, p), archives[p]) for p in archives
-               if p not in named and not os.path.isfile(os.path.join(archives[p], "manifest.json"))]
+    extras = extra_populations(preset, spec_names, names, out)  # further draws only partner rows train with: no jobs
+    missing = [(population_spec(preset, p), path) for p, path in {**archives, **extras}.items()
+               if p not in named and not os.path.isfile(os.path.join(path, "manifest.json"))]
     for name in sorted(named):  # a named archive that is not there is an error, not a build
         if not os.path.isfile(os.path.join(archives[name], "manifest.json")):
             raise FileNotFoundError(f"preset {preset_name!r}: the archive of {base_spec(name)!r} ({archives[name]}) has no manifest.json")
-    every_archive = dict(archives)  # the draws a job meets as new people, built or not
+    every_archive = {**archives, **extras}  # the draws a job meets as new people or trains with, built or not
     if tables_only:  # the populations built so far
         archives = {s: a for s, a in archives.items() if os.path.isfile(os.path.join(a, "manifest.json"))}
     elif missing:

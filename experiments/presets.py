@@ -37,7 +37,7 @@ from learners.api import get_learner, list_learners
 from learners.budgets import PAPER_BUDGET
 
 __all__ = ["DRAW_MARK", "PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "base_spec", "draw_index", "draw_name", "learner_of",
-           "partner_populations", "person_population", "population_spec", "preset_archive", "preset_learners", "preset_populations", "preset_spec",
+           "partner_populations", "extra_populations", "person_population", "population_spec", "preset_archive", "preset_learners", "preset_populations", "preset_spec",
            "preset_specs"]
 
 #: the standard preset's budget: 40 iterations of the quick budget (where its learning curves had flattened)
@@ -74,6 +74,9 @@ class Preset:
     #: labels of ``partner_draws`` that train with only N of those draws: the N after the one they meet as new people,
     #: in turn (replicate i with draws i + 2, ..., i + N + 1 mod n): what the number of training draws is worth
     partner_counts: dict[str, int] = field(default_factory=dict)
+    #: labels of ``partner_draws`` that also train with E further co-optimization draws of the spec (seeds n, ...,
+    #: n + E - 1 for n replicates): built like the others, never a replicate, never anyone's new people
+    partner_extra_draws: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         # a per-spec setting keyed by a spec the preset does not run would be silently ignored
@@ -83,7 +86,7 @@ class Preset:
                 raise ValueError(f"Preset.{what} names specs {unknown} that the preset does not run; its specs are {list(self.specs)}")
         if self.draws and (tuple(self.seeds) != tuple(range(len(self.seeds))) or len(self.seeds) < 2):
             raise ValueError(f"Preset.draws: expected seeds 0, 1, ..., n - 1 with n >= 2 (seed i on draw i), got {list(self.seeds)}")
-        if self.partner_draws or self.partner_counts:
+        if self.partner_draws or self.partner_counts or self.partner_extra_draws:
             self._check_partner_draws()
         named = (*(self.learners or ()), *self.variants)
         alone = sorted(label for label in named if label not in self.partner_draws
@@ -94,9 +97,13 @@ class Preset:
     def _check_partner_draws(self) -> None:
         """A label the preset does not train would silently train nothing with partners; partners need a third draw."""
         labels = set(self.variants) | set(self.learners if self.learners is not None else list_learners())
-        outside = sorted(set(self.partner_counts) - set(self.partner_draws))
-        if outside:
-            raise ValueError(f"Preset.partner_counts names {outside}, which are not among partner_draws")
+        for what in ("partner_counts", "partner_extra_draws"):
+            outside = sorted(set(getattr(self, what)) - set(self.partner_draws))
+            if outside:
+                raise ValueError(f"Preset.{what} names {outside}, which are not among partner_draws")
+        for label, extra in self.partner_extra_draws.items():
+            if isinstance(extra, bool) or not isinstance(extra, int) or extra < 1:
+                raise ValueError(f"Preset.partner_extra_draws[{label!r}]: expected a positive int (further draws), got {extra!r}")
         unknown = sorted(set(self.partner_draws) - labels)
         if unknown:
             raise ValueError(f"Preset.partner_draws names {unknown}, which the preset does not train; expected some of {sorted(labels)}")
@@ -121,6 +128,9 @@ _OWN_SHARE_ROWS = {11: 0.99, 20: 0.5, 25: 0.375, 50: 0.125}
 # candidate 27's rows: training draws beside the own one -> the partner's ``partner_scenes`` weight that keeps the own
 # people a quarter of the scenes (-own25's share with 8: 1 / (1 + 8 x 0.375))
 _PARTNER_COUNT_ROWS = {4: 0.75, 2: 1.5}
+# candidate 28's row: -own25 with 10 further co-optimization draws beside the 8 others, the own people a quarter
+# of the scenes (1 / (1 + 18 / 6))
+_EXTRA_DRAWS_ROW = ("reward-posterior-m32-partners-s2-own25-x10", 10, 1 / 6)
 _BIAS_ROWS = {"-b12": (None, 0.12, {}), "-own25-b12": (25, 0.12, {}), "-own25-b18": (25, 0.18, {}),
               "-own25-b24": (25, 0.24, {}), "-own25-b12-h50": (25, 0.12, {"biased_share": 0.5}),
               "-own25-b12-h50-bc0": (25, 0.12, {"biased_share": 0.5, "biased_bc": 0.0})}
@@ -229,6 +239,9 @@ PRESETS = {
                   **{f"reward-posterior-m32-partners-s2-own25-p{count}": ("reward-posterior", {
                       "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
                      for count, weight in _PARTNER_COUNT_ROWS.items()},
+                  # candidate 28: -own25 with 10 further draws' people too (partner_extra_draws), the own share kept
+                  _EXTRA_DRAWS_ROW[0]: ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
+                                                             "reward_sigma": 0.002, "partner_scenes": _EXTRA_DRAWS_ROW[2]}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -305,10 +318,11 @@ PRESETS = {
                        "reward-posterior-m32-partners-s2-mode", "rma-teacher-m32-partners-h256",
                        *(f"reward-posterior-m32-partners-s2-own{share}" for share in _OWN_SHARE_ROWS),
                        *(f"reward-posterior-m32-partners-s2{suffix}" for suffix in _BIAS_ROWS),
-                       *(f"reward-posterior-m32-partners-s2-own25-p{count}" for count in _PARTNER_COUNT_ROWS),
+                       *(f"reward-posterior-m32-partners-s2-own25-p{count}" for count in _PARTNER_COUNT_ROWS), _EXTRA_DRAWS_ROW[0],
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         partner_counts={f"reward-posterior-m32-partners-s2-own25-p{count}": count for count in _PARTNER_COUNT_ROWS},
+        partner_extra_draws={_EXTRA_DRAWS_ROW[0]: _EXTRA_DRAWS_ROW[1]},
         seeds=tuple(range(10)),
         learner_config=STANDARD_BUDGET,
         archives={name: f"zoo:{name}" for name in PROTOCOL_SPECS},  # draw 0; draws 1-9 are built
@@ -369,6 +383,14 @@ def preset_populations(preset: Preset, spec_names: tuple[str, ...], out: str) ->
     return {draw_name(s, i): _draw_archive(preset, s, i, out) for s in spec_names for i in preset.seeds}
 
 
+def extra_populations(preset: Preset, spec_names: tuple[str, ...], labels: tuple[str, ...], out: str) -> dict[str, str]:
+    """{population name: archive directory} of the further draws (``preset.partner_extra_draws``) the rows
+    ``labels`` train with on ``spec_names``: draws n, n + 1, ... after the n replicates', built under ``out``."""
+    extra = max((preset.partner_extra_draws.get(label, 0) for label in labels), default=0)
+    n = len(preset.seeds)
+    return {draw_name(s, n + k): _draw_archive(preset, s, n + k, out) for s in spec_names for k in range(extra)}
+
+
 def _draw_archive(preset: Preset, spec_name: str, draw: int, out: str) -> str:
     """Draw 0: the preset's archive of the spec; a draw the zoo ships: its archive there; else built under ``out``."""
     from populations.zoo import ZOO_DRAWS, zoo_path
@@ -390,11 +412,14 @@ def person_population(preset: Preset, population: str, seed: int) -> str | None:
 def partner_populations(preset: Preset, population: str, seed: int, label: str | None = None) -> tuple[str, ...]:
     """The other draws whose humans seed ``seed``'s row ``label`` trains with beside its own (a label of
     ``preset.partner_draws``), in the order of their seeds: every draw of the spec but its own and the one it meets
-    as new people, or the ``preset.partner_counts[label]`` of them that follow the latter in turn."""
+    as new people, or the ``preset.partner_counts[label]`` of them that follow the latter in turn; then the
+    ``preset.partner_extra_draws[label]`` further draws (:func:`extra_populations`)."""
     n = len(preset.seeds)
     count = preset.partner_counts.get(label, n - 2) if label is not None else n - 2
     chosen = {(seed + 2 + k) % n for k in range(count)}  # after its own draw and its new people's (seed + 1)
-    return tuple(draw_name(base_spec(population), k) for k in preset.seeds if k in chosen)
+    extra = preset.partner_extra_draws.get(label, 0) if label is not None else 0
+    return (tuple(draw_name(base_spec(population), k) for k in preset.seeds if k in chosen)
+            + tuple(draw_name(base_spec(population), n + k) for k in range(extra)))
 
 
 def population_spec(preset: Preset, population: str):

@@ -104,6 +104,11 @@ def test_partner_rows_train_with_every_other_draw_but_the_new_people(monkeypatch
     for label, count, match in (("rnn-partners", 9, r"an int in \[1, 1\]"), ("mlp", 1, "not among partner_draws")):
         with pytest.raises(ValueError, match=match):
             dataclasses.replace(screen, partner_counts={label: count})
+    for label, extra, match in (("rnn-partners", 0, "a positive int"), ("mlp", 2, "not among partner_draws")):
+        with pytest.raises(ValueError, match=match):
+            dataclasses.replace(screen, partner_extra_draws={label: extra})
+    assert partner_populations(protocol, "itch-d2@8", 8, "reward-posterior-m32-partners-s2-own25-x10") == (
+        *every, *(f"itch-d2@{k}" for k in range(10, 20)))  # candidate 28: the 8 others, then draws 10-19
 
 
 def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path, monkeypatch):
@@ -112,11 +117,12 @@ def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path,
     from experiments import pipeline
 
     out = tmp_path / "results"
-    for draw in range(4):  # four draws (copies: the jobs are only built here, never run)
+    for draw in range(6):  # four draws and two further ones (copies: the jobs are only built here, never run)
         shutil.copytree(mini_archive, out / "populations" / f"itch-mini@{draw}")
     preset = dataclasses.replace(pipeline.PRESETS["smoke"], learners=("mlp",), seeds=(0, 1, 2, 3), draws=True,
-                                 variants={"mlp-partners": ("mlp", {}), "mlp-partners-1": ("mlp", {})},
-                                 partner_draws=("mlp-partners", "mlp-partners-1"), partner_counts={"mlp-partners-1": 1})
+                                 variants={"mlp-partners": ("mlp", {}), "mlp-partners-1": ("mlp", {}), "mlp-partners-x2": ("mlp", {})},
+                                 partner_draws=("mlp-partners", "mlp-partners-1", "mlp-partners-x2"), partner_counts={"mlp-partners-1": 1},
+                                 partner_extra_draws={"mlp-partners-x2": 2})
     monkeypatch.setitem(pipeline.PRESETS, "partners", preset)
     built = {}
 
@@ -134,6 +140,10 @@ def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path,
     assert partners.args == (*plain.args, 2)
     assert built[("mlp-partners-1", 0)].inputs == (draw(0), draw(1), draw(2))  # partner_counts: the draw after its new people's
     assert built[("mlp-partners-1", 3)].inputs == (draw(3), draw(0), draw(1))
+    # partner_extra_draws: draws 4 and 5 after the others, trained with but never a replicate nor anyone's new people
+    assert built[("mlp-partners-x2", 1)].inputs == (draw(1), draw(2), draw(0), draw(3), draw(4), draw(5))
+    assert {seed for _, seed in built} == {0, 1, 2, 3, None} and not any("@4" in job.output or "@5" in job.output
+                                                                        for job in built.values())
     seen = {}  # the job's call, as the job runner makes it, reaches the learner job with its partners
     monkeypatch.setattr(pipeline, "_learner_job", lambda *args, **kwargs: seen.update(args=args, kwargs=kwargs))
     partners.function(*partners.inputs, partners.output, *partners.args)
