@@ -37,7 +37,7 @@ from learners.api import get_learner, list_learners
 from learners.budgets import PAPER_BUDGET
 
 __all__ = ["DRAW_MARK", "PAPER_PRESET_BUDGET", "Preset", "PRESETS", "STANDARD_BUDGET", "base_spec", "draw_index", "draw_name", "learner_of",
-           "partner_populations", "extra_populations", "person_population", "population_spec", "preset_archive", "preset_learners", "preset_populations", "preset_spec",
+           "extra_populations", "partner_populations", "person_population", "population_spec", "preset_archive", "preset_learners", "preset_populations", "preset_spec",
            "preset_specs"]
 
 #: the standard preset's budget: 40 iterations of the quick budget (where its learning curves had flattened)
@@ -123,14 +123,16 @@ PROTOCOL_SPECS = ("reacher-far", "itch-d2", "bathing")
 # candidate 24's rows: the own draw's share of phase 1's scenes (percent) -> ``partner_scenes`` with 9 training draws;
 # 11 (0.99: a ninth to 0.001) is the default share drawn by the weighted path, a control of the scene draws' noise
 _OWN_SHARE_ROWS = {11: 0.99, 20: 0.5, 25: 0.375, 50: 0.125}
-# candidate 25's rows: suffix -> (the own people's share as in _OWN_SHARE_ROWS, or None for 21b's; the human bias's
-# sigma; other trainer knobs); candidate 26's: half the episodes biased, their expert labels weighted 1 or 0
+#: candidate 21b's knobs (``reward-posterior-m32-partners-s2``), which candidates 24-28 change
+_S2_KNOBS: dict[str, Any] = {"window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002}
 # candidate 27's rows: training draws beside the own one -> the partner's ``partner_scenes`` weight that keeps the own
 # people a quarter of the scenes (-own25's share with 8: 1 / (1 + 8 x 0.375))
 _PARTNER_COUNT_ROWS = {4: 0.75, 2: 1.5}
 # candidate 28's row: -own25 with 10 further co-optimization draws beside the 8 others, the own people a quarter
 # of the scenes (1 / (1 + 18 / 6))
 _EXTRA_DRAWS_ROW = ("reward-posterior-m32-partners-s2-own25-x10", 10, 1 / 6)
+# candidate 25's rows: suffix -> (the own people's share as in _OWN_SHARE_ROWS, or None for 21b's; the human bias's
+# sigma; other trainer knobs); candidate 26's: half the episodes biased, their expert labels weighted 1 or 0
 _BIAS_ROWS = {"-b12": (None, 0.12, {}), "-own25-b12": (25, 0.12, {}), "-own25-b18": (25, 0.18, {}),
               "-own25-b24": (25, 0.24, {}), "-own25-b12-h50": (25, 0.12, {"biased_share": 0.5}),
               "-own25-b12-h50-bc0": (25, 0.12, {"biased_share": 0.5, "biased_bc": 0.0})}
@@ -213,35 +215,27 @@ PRESETS = {
                   "reward-posterior-m32-partners": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152}),
                   "reward-posterior-m32": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152}),
                   # candidate 21b: the partners' one with the likelihood's noise at the itch model's error (2 mm), not the reacher's 5
-                  "reward-posterior-m32-partners-s2": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
-                                                                            "reward_sigma": 0.002}),
+                  "reward-posterior-m32-partners-s2": ("reward-posterior", dict(_S2_KNOBS)),
                   # candidate 21c: the same trained twice as long (the policy meets 9 draws' conventions in the budget of one)
-                  "reward-posterior-m32-partners-s2-i80": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
-                                                                                "reward_sigma": 0.002, "iterations": 80}),
+                  "reward-posterior-m32-partners-s2-i80": ("reward-posterior", {**_S2_KNOBS, "iterations": 80}),
                   # candidate 22: 21b with phase 1 trained on the posterior it reads (as deployed), not the true task
-                  "reward-posterior-m32-partners-s2-rt": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
-                                                                               "reward_sigma": 0.002, "reward_in_training": True}),
+                  "reward-posterior-m32-partners-s2-rt": ("reward-posterior", {**_S2_KNOBS, "reward_in_training": True}),
                   # candidate 23: 21b acting on the posterior's mode (a task it trained on), not its mean
-                  "reward-posterior-m32-partners-s2-mode": ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
-                                                                                 "reward_sigma": 0.002, "reward_estimate": "mode"}),
+                  "reward-posterior-m32-partners-s2-mode": ("reward-posterior", {**_S2_KNOBS, "reward_estimate": "mode"}),
                   # candidate 24: 21b with its own draw's people a fifth, a quarter, or half, of phase 1's scenes (a ninth by default)
-                  **{f"reward-posterior-m32-partners-s2-own{share}": ("reward-posterior", {
-                      "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
+                  **{f"reward-posterior-m32-partners-s2-own{share}": ("reward-posterior", {**_S2_KNOBS, "partner_scenes": weight})
                      for share, weight in _OWN_SHARE_ROWS.items()},
                   # candidate 25: 21b and -own25 with each training episode's human biased (sigma 0.12: the spread of the
                   # 10 itch D2 draws' humans' mean actions, docs/new-people-reward.md; 0.18 and 0.24 its doses)
                   **{f"reward-posterior-m32-partners-s2{suffix}": ("reward-posterior", {
-                      "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002,
-                      **({} if share is None else {"partner_scenes": _OWN_SHARE_ROWS[share]}), "human_action_bias": bias,
-                      **other})
+                      **_S2_KNOBS, **({} if share is None else {"partner_scenes": _OWN_SHARE_ROWS[share]}),
+                      "human_action_bias": bias, **other})
                      for suffix, (share, bias, other) in _BIAS_ROWS.items()},
                   # candidate 27: -own25 with 4 or 2 of the 8 other training draws (partner_counts), the own share kept
-                  **{f"reward-posterior-m32-partners-s2-own25-p{count}": ("reward-posterior", {
-                      "window": 32, "policy_memory": 64, "reward_tasks": 1152, "reward_sigma": 0.002, "partner_scenes": weight})
+                  **{f"reward-posterior-m32-partners-s2-own25-p{count}": ("reward-posterior", {**_S2_KNOBS, "partner_scenes": weight})
                      for count, weight in _PARTNER_COUNT_ROWS.items()},
                   # candidate 28: -own25 with 10 further draws' people too (partner_extra_draws), the own share kept
-                  _EXTRA_DRAWS_ROW[0]: ("reward-posterior", {"window": 32, "policy_memory": 64, "reward_tasks": 1152,
-                                                             "reward_sigma": 0.002, "partner_scenes": _EXTRA_DRAWS_ROW[2]}),
+                  _EXTRA_DRAWS_ROW[0]: ("reward-posterior", {**_S2_KNOBS, "partner_scenes": _EXTRA_DRAWS_ROW[2]}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),

@@ -86,13 +86,11 @@ class FrozenHumanVectorEnv:
             raise ValueError(f"population has no {split!r} members")
         #: each member's chance of being drawn at a scene's reset; None: uniform (``rng.integers``, as before the knob)
         self.member_probabilities = None if member_weight is None else _probabilities(member_weight, self.members)
-        if not _BIAS_RANGE.accepts(human_action_bias):  # the range the trainer knob declares
-            raise ValueError(f"human_action_bias: expected {_BIAS_RANGE.describe()}, got {human_action_bias!r}")
-        self.human_action_bias = float(human_action_bias)  #: sigma of each episode's constant in the human's action
-        for name, value, valid in (("biased_share", biased_share, _SHARE_RANGE),
+        for name, value, valid in (("human_action_bias", human_action_bias, _BIAS_RANGE), ("biased_share", biased_share, _SHARE_RANGE),
                                    ("biased_label_weight", biased_label_weight, _BIAS_RANGE)):
             if not valid.accepts(value):  # the ranges the trainer's knobs declare
                 raise ValueError(f"{name}: expected {valid.describe()}, got {value!r}")
+        self.human_action_bias = float(human_action_bias)  #: sigma of each episode's constant in the human's action
         self.biased_share = float(biased_share)  #: the share of episodes whose human is biased
         self.biased_label_weight = float(biased_label_weight)  #: an expert label's weight in a biased episode
         env_kwargs = dict(getattr(population.spec, "env_kwargs", {}) or {})
@@ -113,7 +111,6 @@ class FrozenHumanVectorEnv:
         self.robot_action_dim = first.robot_action_dim
         self.human_action_dim = first.human_action_dim
         self._bias = np.zeros((num_envs, self.human_action_dim))  # each scene's constant in its human's action this episode
-        self._biased = np.zeros(num_envs, bool)  # whether a scene's human is biased this episode
         self._seed = seed
         self._base = check_seed(seed) if seed is not None else None  # the seed the scenes draw under
         self._episodes = np.zeros(num_envs, dtype=np.int64)  # each scene's resets since the last seeded one
@@ -146,8 +143,8 @@ class FrozenHumanVectorEnv:
             if self.human_action_bias > 0:  # its own stream: the member draws and seeds stay those without a bias
                 bias_rng = generator(self._base, "human-bias", int(self.keys[j]), int(self._episodes[j]))
                 constant = self.human_action_bias * bias_rng.standard_normal(self.human_action_dim)
-                self._biased[j] = self.biased_share >= 1 or bias_rng.random() < self.biased_share
-                self._bias[j] = constant if self._biased[j] else 0.0
+                biased = self.biased_share >= 1 or bias_rng.random() < self.biased_share
+                self._bias[j] = constant if biased else 0.0  # an unbiased episode's constant is 0 (a drawn one never is)
         self._episodes = np.where(which, self._episodes + 1, self._episodes)
         first = self._episodes_left < 0  # never reset yet
         if assign is not None:
@@ -252,11 +249,12 @@ class FrozenHumanVectorEnv:
         self._expert_action = None
         if self.expert_labels:
             out["expert_action"] = self.expert_actions()
-            reweighs_biased = self.human_action_bias > 0 and self.biased_label_weight != 1
-            if self._label_weights is not None or reweighs_biased:
-                weight = np.ones(self.num_envs, np.float32) if self._label_weights is None else self._label_weights[self._assigned]
-                out["expert_weight"] = np.where(self._biased, weight * self.biased_label_weight, weight).astype(np.float32) \
-                    if reweighs_biased else weight
+            weight = None if self._label_weights is None else self._label_weights[self._assigned]
+            if self.human_action_bias > 0 and self.biased_label_weight != 1:  # a biased episode's labels reweighed
+                biased = np.where(self._bias.any(axis=1), self.biased_label_weight, 1.0).astype(np.float32)
+                weight = biased if weight is None else weight * biased
+            if weight is not None:
+                out["expert_weight"] = weight
         return out
 
     def _human_actions(self, human_obs: np.ndarray) -> np.ndarray:

@@ -35,7 +35,7 @@ def mean_return(population: Any, reference: str, sigma: float, scenes: int, seed
                 chunk[:] += step.reward
 
             play_episode(env, reference_policy(reference), seed=seed, on_step=add)
-            totals[part] = chunk[: part.stop - part.start]
+            totals[part] = chunk
     return float(totals.mean())
 
 
