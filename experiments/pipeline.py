@@ -330,6 +330,16 @@ def refused_rows(preset: Preset, names: tuple[str, ...], env_id: str) -> dict[st
     return refused
 
 
+def further_draws(preset: Preset, spec_names: tuple[str, ...], names: tuple[str, ...], out: str) -> dict[str, str]:
+    """:func:`~experiments.presets.extra_populations` of the rows ``names`` on each spec, less those of the rows its
+    env refuses: a draw nobody will train with is not built (bathing's 10 would cost 7.8 core-hours)."""
+    extras: dict[str, str] = {}
+    for spec_name in spec_names:
+        refused = refused_rows(preset, names, population_spec(preset, spec_name).env_id)
+        extras.update(extra_populations(preset, (spec_name,), tuple(n for n in names if n not in refused), out))
+    return extras
+
+
 def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], names: tuple[str, ...], out: str,
                 backend: str, workers: int | None, address: str | None, tables_only: bool,
                 draws: tuple[int, ...] | None = None, tables: bool = True) -> dict[str, Any]:
@@ -350,7 +360,7 @@ def _run_stages(preset_name: str, preset: Preset, spec_names: tuple[str, ...], n
     t0 = time.perf_counter()
     archives = preset_populations(preset, spec_names, out)  # population name (a spec, or a draw of one) -> archive
     named = {p for p in archives if base_spec(p) in preset.archives and draw_index(p) == 0}  # the preset's own archives
-    extras = extra_populations(preset, spec_names, names, out)  # further draws only partner rows train with: no jobs
+    extras = further_draws(preset, spec_names, names, out)  # further draws only partner rows train with: no jobs
     missing = [(population_spec(preset, p), path) for p, path in {**archives, **extras}.items()
                if p not in named and not os.path.isfile(os.path.join(path, "manifest.json"))]
     for name in sorted(named):  # a named archive that is not there is an error, not a build

@@ -111,6 +111,17 @@ def test_partner_rows_train_with_every_other_draw_but_the_new_people(monkeypatch
         *every, *(f"itch-d2@{k}" for k in range(10, 20)))  # candidate 28: the 8 others, then draws 10-19
 
 
+def test_further_draws_are_built_only_where_their_row_runs(tmp_path):
+    from experiments.pipeline import further_draws
+    from experiments.presets import PRESETS
+
+    protocol, row = PRESETS["protocol"], "reward-posterior-m32-partners-s2-own25-x10"
+    extras = further_draws(protocol, ("itch-d2", "bathing"), ("mlp", row), str(tmp_path))
+    assert sorted(extras) == sorted(f"itch-d2@{k}" for k in range(10, 20))  # bathing refuses the reward reader: none there
+    assert extras["itch-d2@10"] == str(tmp_path / "populations" / "itch-d2@10")
+    assert further_draws(protocol, ("itch-d2",), ("mlp",), str(tmp_path)) == {}  # no row with further draws
+
+
 def test_a_run_builds_partner_jobs_with_every_other_draw(mini_archive, tmp_path, monkeypatch):
     import shutil
 
