@@ -62,7 +62,7 @@ PURPOSES = (
     "train-rollout", "evaluation", "adaptation-data", "adaptation-check", "adaptation-steps", "selection-train",
     "selection-eval", "selection-steps", "adapter-rollout", "adapter-batches", "pair-evaluation", "scene",
     "policy-noise", "latent-offset", "online-bias", "gate-data", "gate-rollout", "gate-batches", "transfer-scores",
-    "gate-calibration", "human-bias",
+    "gate-calibration", "human-bias", "training-stream",
 )
 
 #: a purpose's code in the spawn key: a hash of its name, so that adding a purpose moves no other stream

@@ -131,6 +131,8 @@ _PARTNER_COUNT_ROWS = {4: 0.75, 2: 1.5}
 # candidate 28's row: -own25 with 10 further co-optimization draws beside the 8 others, the own people a quarter
 # of the scenes (1 / (1 + 18 / 6))
 _EXTRA_DRAWS_ROW = ("reward-posterior-m32-partners-s2-own25-x10", 10, 1 / 6)
+#: the A/A control of one training's noise: -own25 with its training's streams salted (docs/new-people-partners.md)
+_AA_ROW = "reward-posterior-m32-partners-s2-own25-aa1"
 # candidate 25's rows: suffix -> (the own people's share as in _OWN_SHARE_ROWS, or None for 21b's; the human bias's
 # sigma; other trainer knobs); candidate 26's: half the episodes biased, their expert labels weighted 1 or 0
 _BIAS_ROWS = {"-b12": (None, 0.12, {}), "-own25-b12": (25, 0.12, {}), "-own25-b18": (25, 0.18, {}),
@@ -236,6 +238,8 @@ PRESETS = {
                      for count, weight in _PARTNER_COUNT_ROWS.items()},
                   # candidate 28: -own25 with 10 further draws' people too (partner_extra_draws), the own share kept
                   _EXTRA_DRAWS_ROW[0]: ("reward-posterior", {**_S2_KNOBS, "partner_scenes": _EXTRA_DRAWS_ROW[2]}),
+                  # the A/A control: -own25 as it is but for its training's streams (``stream``), its evaluation's the same
+                  _AA_ROW: ("reward-posterior", {**_S2_KNOBS, "partner_scenes": _OWN_SHARE_ROWS[25], "stream": 1}),
                   # its readers reading the last 32 steps instead of 4
                   "rma-param-w32": ("rma-param", {"window": 32}),
                   "rma-adapter-partners-w32": ("rma-param", {"window": 32, "adapter_people": "partners"}),
@@ -313,6 +317,7 @@ PRESETS = {
                        *(f"reward-posterior-m32-partners-s2-own{share}" for share in _OWN_SHARE_ROWS),
                        *(f"reward-posterior-m32-partners-s2{suffix}" for suffix in _BIAS_ROWS),
                        *(f"reward-posterior-m32-partners-s2-own25-p{count}" for count in _PARTNER_COUNT_ROWS), _EXTRA_DRAWS_ROW[0],
+                       _AA_ROW,
                        "known-people-reward-gate-c19",
                        "conv-gate-c14-k16", "conv-gate-c14-k16-others", "rma-adapter-partners-a300", "rma-adapter-partners-h256-a100"),
         partner_counts={f"reward-posterior-m32-partners-s2-own25-p{count}": count for count in _PARTNER_COUNT_ROWS},

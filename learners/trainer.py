@@ -61,7 +61,7 @@ from learners.rl.ppo_config import PPOConfig
 from learners.rollout import ScenePool, play_episode
 
 __all__ = ["TrainedLearner", "TrainerConfig", "TrainingHooks", "collect", "copy_training", "partner_weight", "train_robot",
-           "training_setup", "update"]
+           "training_seed", "training_setup", "update"]
 
 logger = logging.getLogger(__name__)
 
@@ -93,7 +93,15 @@ class TrainerConfig(LearnerConfig, PPOConfig):
     #: weight of a biased episode's expert labels in the BC loss (the experts were co-optimized with unbiased
     #: people); 0: biased people teach by reward only
     biased_bc: float = knob(1.0, low=0)
+    #: salts the training's random streams (initial weights, scene draws, rollouts) but not its evaluation's:
+    #: rows that differ only in it are an A/A control of one training's noise; 0: the seed's streams as they are
+    stream: int = knob(0, low=0)
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
+
+
+def training_seed(config: TrainerConfig) -> int:
+    """The seed a training's random streams start from: the learner's seed, salted by ``config.stream``."""
+    return config.seed if config.stream == 0 else derive_seed(config.seed, "training-stream", config.stream)
 
 
 def collect(pool: ScenePool, robot: SamplingRobot, seed: int | None, gamma: float, lmbda: float) -> TensorDict:
@@ -173,7 +181,7 @@ def training_pool(population: HumanPopulation, config: TrainerConfig) -> ScenePo
     (``human_action_bias``) in a share of the episodes (``biased_share``), its labels weighted ``biased_bc``."""
     interactions = getattr(config, "interactions", 1)  # declared by the learners with memory across episodes
     budget = config.num_envs if interactions > 1 else None
-    return ScenePool(population, "train", config.num_envs, budget=budget, seed=config.seed, episodes_per_member=interactions,
+    return ScenePool(population, "train", config.num_envs, budget=budget, seed=training_seed(config), episodes_per_member=interactions,
                      expert_labels=config.lambda_bc > 0, label_weight=partner_weight(population, config.partner_bc),
                      member_weight=partner_weight(population, config.partner_scenes), human_action_bias=config.human_action_bias,
                      biased_share=config.biased_share, biased_label_weight=config.biased_bc)
@@ -193,7 +201,7 @@ def training_setup(learner: TrainedLearner, population: HumanPopulation
     """What one training run steps and updates: torch seeded with the learner's seed (one thread), the
     train humans' scenes, the learner's model, its loss module and Adam over the loss's parameters."""
     config = learner.config
-    torch.manual_seed(config.seed)
+    torch.manual_seed(training_seed(config))
     torch.set_num_threads(1)
     pool = training_pool(population, config)
     env = pool.env
@@ -291,7 +299,7 @@ def _train_locked(learner: TrainedLearner, population: HumanPopulation, run_dir:
     state: dict[str, torch.Tensor] = {}  # what the rollouts carried between iterations (LILI, RILI)
     restored = load_checkpoint(checkpoints, modules, {"adam": optimizer}, state=state)
     start = 0 if restored is None else restored[0]
-    generator = torch.Generator().manual_seed(config.seed)
+    generator = torch.Generator().manual_seed(training_seed(config))
     if restored is not None and "generator" in restored[1]:
         generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log = MetricLog(os.path.join(run_dir, "log.csv"), resume_from=start)
@@ -305,7 +313,7 @@ def _train_locked(learner: TrainedLearner, population: HumanPopulation, run_dir:
     bar = tqdm(total=config.iterations, initial=start, desc=f"train {learner.name}", disable=not (progress and run_bars_enabled()), unit="it")
     for iteration in range(start, config.iterations):
         t0 = time.perf_counter()
-        batch = collect(pool, robot, derive_seed(config.seed, "train-rollout", iteration), config.gamma, config.lmbda).reshape(-1)
+        batch = collect(pool, robot, derive_seed(training_seed(config), "train-rollout", iteration), config.gamma, config.lmbda).reshape(-1)
         t1 = time.perf_counter()
         means = update(loss, batch, optimizer, config, generator)
         t2 = time.perf_counter()

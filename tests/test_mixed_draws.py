@@ -345,3 +345,29 @@ def test_partner_bc_zero_trains_the_partner_scenes_by_reward_only(mini_archive, 
     default, zero = (dict(zip(header, map(float, logs[k][1].split(",")))) for k in ("default", "zero"))
     assert default["return"] == zero["return"]  # the same first rollout: the knob changes only the loss
     assert default["bc"] > 0 and zero["bc"] > 0 and default["bc"] != zero["bc"]  # only the own draw's labels count
+
+
+def test_the_stream_salts_the_training_not_the_seed_its_evaluation_reads(mini_archive):
+    import torch
+
+    from assistive_marl.randomness import derive_seed
+    from learners.api import get_learner, make_config
+    from learners.trainer import training_seed, training_setup
+    from populations.archive import Population
+
+    population = Population.load(mini_archive)
+
+    def first_weights(config: dict) -> tuple[int, torch.Tensor]:
+        learner = get_learner("mlp")(make_config("mlp", {"num_envs": 2, "seed": 3, **config}))
+        pool, model, _, _ = training_setup(learner, population)
+        pool.close()
+        return training_seed(learner.config), torch.cat([p.detach().flatten() for p in model.parameters()])
+
+    plain_seed, plain = first_weights({})
+    same_seed, same = first_weights({"stream": 0})
+    salted_seed, salted = first_weights({"stream": 1})
+    assert plain_seed == same_seed == 3 and torch.equal(plain, same)  # stream 0: the seed's streams as ever
+    assert salted_seed == derive_seed(3, "training-stream", 1) != 3 and not torch.equal(plain, salted)  # another training
+    assert make_config("mlp", {"seed": 3, "stream": 1}).seed == 3  # what the evaluation reads: the same scenes
+    with pytest.raises(ValueError, match="stream"):
+        make_config("mlp", {"stream": -1})

@@ -53,7 +53,7 @@ from learners.rollout import ScenePool, Step, play_episode
 from learners.rl.knobs import knob
 from learners.model import FeatureActor, RobotModel, with_dims
 from learners.policy import TrainedPolicy
-from learners.trainer import TrainedLearner, TrainerConfig
+from learners.trainer import TrainedLearner, TrainerConfig, training_seed
 
 __all__ = ["RMAArch", "RMAConfig", "RMAModel", "RMANetConfig", "RMAOneHot", "RMAParam", "RMATeacher", "TeacherPolicy",
            "train_adapter"]
@@ -212,7 +212,7 @@ def train_adapter(learner: "RMALearner", model: RMAModel, population: HumanPopul
     directory = os.path.join(run_dir, "adapter")
     restored = load_checkpoint(directory, {"adapter": model.adapter}, {"adam": optimizer})
     start = 0 if restored is None else restored[0]
-    generator = torch.Generator().manual_seed(derive_seed(config.seed, "adapter-batches"))
+    generator = torch.Generator().manual_seed(derive_seed(training_seed(config), "adapter-batches"))
     if restored is not None:
         generator.set_state(torch.tensor(restored[1]["generator"], dtype=torch.uint8))
     log = MetricLog(os.path.join(run_dir, "adapter_log.csv"), resume_from=start)
@@ -224,7 +224,7 @@ def train_adapter(learner: "RMALearner", model: RMAModel, population: HumanPopul
             windows, targets = [], []
             for env, _ in pool.chunks():  # each chunk's steps, scene-major within it: [scenes x steps] in key order
                 student.windows, student.targets = [], []
-                play_episode(env, student, seed=derive_seed(config.seed, "adapter-rollout", iteration), on_step=student.keep)
+                play_episode(env, student, seed=derive_seed(training_seed(config), "adapter-rollout", iteration), on_step=student.keep)
                 windows.append(torch.stack(student.windows, dim=1).flatten(0, 1))
                 targets.append(torch.stack(student.targets, dim=1).flatten(0, 1))
             data = TensorDict({"history": torch.cat(windows), "z": torch.cat(targets)}, [sum(len(w) for w in windows)])
