@@ -37,7 +37,8 @@ def test_presets_with_draws_name_each_replicate_its_population():
                                "reward-posterior-m32-partners-s2-own25-b12", "reward-posterior-m32-partners-s2-own25-b18",
                                "reward-posterior-m32-partners-s2-own25-b24", "reward-posterior-m32-partners-s2-own25-b12-h50",
                                "reward-posterior-m32-partners-s2-own25-b12-h50-bc0", "reward-posterior-m32-partners-s2-own25-p4",
-                               "reward-posterior-m32-partners-s2-own25-p2", "reward-posterior-m32-partners-s2-own25-x10")}}  # RMA's policies with a memory of 32 steps (candidate 21)
+                               "reward-posterior-m32-partners-s2-own25-p2", "reward-posterior-m32-partners-s2-own25-x10",
+                               "reward-posterior-m32-partners-s2-own25-aa1")}}  # RMA's policies with a memory of 32 steps (candidate 21)
     assert protocol.variants["reward-posterior-m32-partners-s2-own25-b12-h50-bc0"][1].items() >= {  # candidate 26
         "human_action_bias": 0.12, "biased_share": 0.5, "biased_bc": 0.0, "partner_scenes": 0.375}.items()
     assert "gate-return-w32" in protocol.partner_draws and protocol.variants["rma-gate-both-a100"][1]["gate_labels"] == "both"
