@@ -93,8 +93,8 @@ class TrainerConfig(LearnerConfig, PPOConfig):
     #: weight of a biased episode's expert labels in the BC loss (the experts were co-optimized with unbiased
     #: people); 0: biased people teach by reward only
     biased_bc: float = knob(1.0, low=0)
-    #: salts the training's random streams (initial weights, scene draws, rollouts) but not its evaluation's:
-    #: rows that differ only in it are an A/A control of one training's noise; 0: the seed's streams as they are
+    #: salts the training's random streams (initial weights, scene draws, rollouts, gate data) but not its evaluation's:
+    #: rows that differ only in it are an A/A control of one training's noise; 0: the streams of ``seed`` unsalted
     stream: int = knob(0, low=0)
     checkpoint_every: int = knob(20, low=1)  #: iterations between checkpoints
 

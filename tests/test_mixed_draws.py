@@ -366,7 +366,7 @@ def test_the_stream_salts_the_training_not_the_seed_its_evaluation_reads(mini_ar
     plain_seed, plain = first_weights({})
     same_seed, same = first_weights({"stream": 0})
     salted_seed, salted = first_weights({"stream": 1})
-    assert plain_seed == same_seed == 3 and torch.equal(plain, same)  # stream 0: the seed's streams as ever
+    assert plain_seed == same_seed == 3 and torch.equal(plain, same)  # stream 0: the streams of seed 3 unsalted
     assert salted_seed == derive_seed(3, "training-stream", 1) != 3 and not torch.equal(plain, salted)  # another training
     assert make_config("mlp", {"seed": 3, "stream": 1}).seed == 3  # what the evaluation reads: the same scenes
     with pytest.raises(ValueError, match="stream"):

@@ -60,6 +60,7 @@ from learners.gate.familiarity import (KEEP_EVERY, FamiliarityClassifier, _play,
                                        new_classifier, save_classifier)
 from learners.gate.members import MemberGate
 from learners.mixed_draws import union_draws
+from learners.trainer import training_seed
 from learners.policy import TrainedPolicy
 from learners.rl.knobs import knob
 from learners.rl.rows import by_blocks
@@ -137,12 +138,12 @@ def collect_commit_windows(config: Any, population: Any, members: Sequence[Any])
     """As :func:`collect_convention_windows` for a commit step k: the windows of step k in the own member's
     play (``COMMIT_ROLLOUTS`` rollouts), labelled by :func:`person_labels` of every member's returns."""
     all_members, assign, people = _scenes(config, population)
-    seed, step = derive_seed(config.seed, "gate-rollout", 0), config.gate_commit_step
+    seed, step = derive_seed(training_seed(config), "gate-rollout", 0), config.gate_commit_step
     played = [_play(population, all_members, member, assign, config.gate_window, seed, at_step=step if k == 0 else -1)
               for k, member in enumerate(members)]  # the others' returns only (step -1: no window kept)
     labels, weights = person_labels(_member_returns(config, population, np.stack([returns for _, returns in played]), all_members, assign), assign)
     got = played[0][0] + [window for r in range(1, COMMIT_ROLLOUTS) for window in _play(
-        population, all_members, members[0], assign, config.gate_window, derive_seed(config.seed, "gate-rollout", r),
+        population, all_members, members[0], assign, config.gate_window, derive_seed(training_seed(config), "gate-rollout", r),
         at_step=step)[0]]
     if not got:
         raise ValueError(f"conv-gate: gate_commit_step {step} is past the episode's last step; expected a step the episodes reach")
@@ -155,7 +156,7 @@ def collect_convention_windows(config: Any, population: Any, members: Sequence[A
     """(windows [N, w, entry], labels [N], weights [N], people [N]): every scene of the gate's data played by
     every member from the same start (one seed); see the module's doc. ``people``: 1 for the own draw's."""
     all_members, assign, people = _scenes(config, population)
-    seed = derive_seed(config.seed, "gate-rollout", 0)
+    seed = derive_seed(training_seed(config), "gate-rollout", 0)
     keep_every = max(KEEP_EVERY, KEEP_EVERY * len(members) // 2)
     played = [_play(population, all_members, member, assign, config.gate_window, seed, keep_every) for member in members]
     labels, weights = best_member_labels(_member_returns(config, population, np.stack([returns for _, returns in played]), all_members, assign))
@@ -181,7 +182,7 @@ def fit_conventions(config: Any, population: Any, members: Sequence[Any], direct
         weights = torch.ones_like(weights)
     collected = time.perf_counter()
     classifier = new_classifier(config, windows, outputs=len(members))
-    batches = torch.Generator().manual_seed(derive_seed(config.seed, "gate-batches", 1))
+    batches = torch.Generator().manual_seed(derive_seed(training_seed(config), "gate-batches", 1))
     losses = adam_fit(config, classifier, windows, labels,
                       lambda: torch.multinomial(weights, config.gate_batch, replacement=True, generator=batches),
                       nn.functional.cross_entropy)

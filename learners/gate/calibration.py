@@ -42,6 +42,7 @@ from learners.api import HumanPopulation, Learner, RUN_INFO, RobotPolicy, matchi
 from learners.evaluation import member_evaluation, member_returns, normalized_mean_return
 from learners.gate.familiarity import FamiliarityClassifier
 from learners.mixed_draws import condition_key
+from learners.trainer import training_seed
 
 __all__ = ["CALIBRATION", "CALIBRATION_EPISODES", "THRESHOLD_FILE", "THRESHOLDS", "TrainMembersView", "calibrate_threshold",
            "fold_tasks", "pick_threshold", "read_threshold", "start_from_run"]
@@ -131,7 +132,7 @@ def calibrate_threshold(config: Any, union: Any, fit: Callable[[Any, str, str], 
         return float(record["pick"])
     started = time.perf_counter()
     own, held_out = union.populations[0], union.populations[-1]
-    seed = derive_seed(config.seed, "gate-calibration", 0)
+    seed = derive_seed(training_seed(config), "gate-calibration", 0)
     members = own.members("train")
     zero = member_evaluation(own, members, "zero", CALIBRATION_EPISODES, seed, trace=True)
     scene_tasks = np.asarray(zero.tasks, dtype=np.float64).reshape(len(members), CALIBRATION_EPISODES, -1)

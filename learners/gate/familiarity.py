@@ -32,6 +32,7 @@ from learners.history import HistoryWindow
 from learners.rl.checkpoint import checkpoint_extra, latest_pointer, load_checkpoint, save_checkpoint
 from learners.rl.logger import MetricLog
 from learners.rollout import Step, play_scenes
+from learners.trainer import training_seed
 
 __all__ = ["FamiliarityClassifier", "FamiliarityNet", "fit_familiarity", "history_window", "load_familiarity"]
 
@@ -116,7 +117,7 @@ def _scenes(config: Any, population: Any) -> tuple[list[Any], np.ndarray, np.nda
     strangers = np.array([i for i, m in enumerate(members) if population.is_partner(m)])
     if not own or not len(strangers):
         raise ValueError(f"gate: expected train people of the own draw and of partner draws, got {len(own)} and {len(strangers)}")
-    rng = generator(config.seed, "gate-data")
+    rng = generator(training_seed(config), "gate-data")
     picked = np.concatenate([rng.permutation(strangers) for _ in range(-(-config.gate_stranger_scenes // len(strangers)))])
     assign = np.concatenate([np.resize(own, config.gate_own_scenes), picked[: config.gate_stranger_scenes]])
     labels = np.array([0.0 if population.is_partner(members[i]) else 1.0 for i in assign], dtype=np.float32)
@@ -130,7 +131,7 @@ def collect_windows(config: Any, population: Any, drivers: Sequence[Any]) -> tup
     windows, targets = [], []
     for d, driver in enumerate(drivers):
         scenes = np.arange(d, len(assign), len(drivers))
-        got, _ = _play(population, members, driver, assign[scenes], config.gate_window, derive_seed(config.seed, "gate-rollout", d))
+        got, _ = _play(population, members, driver, assign[scenes], config.gate_window, derive_seed(training_seed(config), "gate-rollout", d))
         windows += [window for _, window in got]
         targets += [torch.as_tensor(labels[scenes[rows]]) for rows, _ in got]
     return torch.cat(windows), torch.cat(targets)
@@ -142,7 +143,7 @@ def collect_return_windows(config: Any, population: Any, own: Any, strangers: An
     1 where its scene's own-GRU return is at least the strangers' GRU's, its weight that return gap,
     ``people`` 1 for the own draw's people."""
     members, assign, people = _scenes(config, population)
-    seed = derive_seed(config.seed, "gate-rollout", 0)
+    seed = derive_seed(training_seed(config), "gate-rollout", 0)
     played = [_play(population, members, driver, assign, config.gate_window, seed) for driver in (own, strangers)]
     gap = played[0][1] - played[1][1]  # [scenes] own GRU's return - strangers' GRU's
     windows, labels, weights, owners = [], [], [], []
@@ -185,7 +186,7 @@ def fit_familiarity(config: Any, population: Any, drivers: Sequence[Any], direct
                          "expected a return gap to learn from (gate_labels='return')")
     collected = time.perf_counter()
     classifier = new_classifier(config, windows)
-    batches = torch.Generator().manual_seed(derive_seed(config.seed, "gate-batches", 1))
+    batches = torch.Generator().manual_seed(derive_seed(training_seed(config), "gate-batches", 1))
     own, strangers = torch.nonzero(people > 0.5).squeeze(-1), torch.nonzero(people < 0.5).squeeze(-1)
     half = config.gate_batch // 2
 
@@ -216,7 +217,7 @@ def new_classifier(config: Any, windows: torch.Tensor, outputs: int = 1) -> Fami
     """A classifier of ``config``'s window and width over ``windows``' entries, its initial weights from its own
     seeded stream (the global RNG is left as it was), normalized on ``windows``."""
     with torch.random.fork_rng():
-        torch.manual_seed(derive_seed(config.seed, "gate-batches", 0))
+        torch.manual_seed(derive_seed(training_seed(config), "gate-batches", 0))
         classifier = FamiliarityClassifier(FamiliarityNet(windows.shape[-1], config.gate_window, config.gate_hidden, outputs))
     classifier.set_normalization(windows)
     return classifier

@@ -34,7 +34,7 @@ from learners.api import HumanPopulation
 from learners.evaluation import member_evaluation, normalized_mean_return
 from learners.references import EXPERT, ZERO
 from learners.rma import RMAConfig, RMATeacher
-from learners.trainer import copy_training
+from learners.trainer import copy_training, training_seed
 
 logger = logging.getLogger(__name__)
 
@@ -66,7 +66,7 @@ def transferable_teacher(config: RMAConfig, populations: Sequence[HumanPopulatio
             copy_training(own_dir, directory)  # once: a copied or trained teacher is kept
         teachers.append(RMATeacher(config).train(people, directory))
     started = time.perf_counter()
-    seed = derive_seed(config.seed, "transfer-scores", 0)
+    seed = derive_seed(training_seed(config), "transfer-scores", 0)
     scores = np.full((len(populations), len(populations)), np.nan)
     for j, people in enumerate(populations):
         members = people.members("train")
